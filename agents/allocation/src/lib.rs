@@ -1,0 +1,1 @@
+//! The allocation core (pure, no I/O).

@@ -1,0 +1,1 @@
+//! The patrolbench harness library.

@@ -1,0 +1,1 @@
+//! The bus: everything that crosses a process boundary.
