@@ -4,6 +4,7 @@
 //! fault model. It exists so that `agents` and `world` can share these without depending on
 //! each other.
 
+pub mod faults;
 pub mod graph;
 pub mod time;
 
