@@ -1,0 +1,2 @@
+//! Criterion benchmarks of the allocation core (filled in below).
+fn main() {}

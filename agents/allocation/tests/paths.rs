@@ -1,0 +1,122 @@
+//! Shortest paths against petgraph's Dijkstra (the oracle), and incremental repair against a
+//! full recompute after thousands of random arc cost changes.
+
+mod common;
+
+use allocation::graph::{CsrGraph, EdgeSpec, INF, grid_graph};
+use allocation::paths::ShortestPaths;
+use petgraph::graph::{DiGraph, NodeIndex};
+use proptest::prelude::*;
+
+fn oracle(g: &CsrGraph, source: u32) -> Vec<u64> {
+    let mut pg = DiGraph::<(), u64>::new();
+    let nodes: Vec<NodeIndex> = (0..g.vertex_count()).map(|_| pg.add_node(())).collect();
+    for a in 0..g.arc_count() as u32 {
+        pg.add_edge(nodes[g.arc_from(a) as usize], nodes[g.arc_to(a) as usize], g.cost(a));
+    }
+    let d = petgraph::algo::dijkstra(&pg, nodes[source as usize], None, |e| *e.weight());
+    (0..g.vertex_count()).map(|v| d.get(&nodes[v]).copied().unwrap_or(INF)).collect()
+}
+
+fn random_graph(n: u32, extra: &[(u32, u32, u64, u64)]) -> CsrGraph {
+    // A spanning path keeps most of it connected; extra edges add alternatives (and, when they
+    // land on the same pair twice, parallel arcs).
+    let mut edges: Vec<EdgeSpec> = (1..n).map(|v| EdgeSpec { a: v - 1, b: v, cost_ab: 7 * v as u64 % 13 + 1, cost_ba: 5 }).collect();
+    for &(a, b, c1, c2) in extra {
+        let (a, b) = (a % n, b % n);
+        if a != b {
+            edges.push(EdgeSpec { a, b, cost_ab: c1, cost_ba: c2 });
+        }
+    }
+    CsrGraph::from_edges(vec![[0.0; 2]; n as usize], &edges).unwrap()
+}
+
+#[test]
+fn agrees_with_petgraph_on_cumberland_from_every_source() {
+    let g = common::load_map("cumberland");
+    assert_eq!(g.vertex_count(), 40);
+    let mut sp = ShortestPaths::new(g.vertex_count());
+    let mut path = Vec::new();
+    for s in 0..40 {
+        sp.compute(&g, s);
+        assert_eq!(sp.distances(), oracle(&g, s).as_slice(), "source {s}");
+        for t in 0..40 {
+            assert!(sp.path_to(t, &mut path));
+            let len: u64 = path.windows(2).map(|w| g.cost(g.arc_between(w[0], w[1]).unwrap())).sum();
+            assert_eq!(len, sp.dist(t));
+            assert_eq!(sp.hops(t), Some(path.len() as u32 - 1));
+            assert_eq!(sp.first_hop(t), path.get(1).copied());
+        }
+    }
+}
+
+#[test]
+fn agrees_with_petgraph_on_a_grid_and_the_other_maps() {
+    for g in [grid_graph(30, 30, 1.0, 3), common::load_map("grid"), common::load_map("example")] {
+        let mut sp = ShortestPaths::new(g.vertex_count());
+        for s in [0, g.vertex_count() as u32 / 2, g.vertex_count() as u32 - 1] {
+            sp.compute(&g, s);
+            assert_eq!(sp.distances(), oracle(&g, s).as_slice());
+        }
+    }
+}
+
+#[test]
+fn ties_go_to_the_lowest_vertex_index() {
+    // Square 0-1-3 and 0-2-3 with equal costs: the path to 3 goes through 1.
+    let e = |a, b| EdgeSpec { a, b, cost_ab: 10, cost_ba: 10 };
+    let g = CsrGraph::from_edges(vec![[0.0; 2]; 4], &[e(0, 2), e(2, 3), e(0, 1), e(1, 3)]).unwrap();
+    let mut sp = ShortestPaths::new(4);
+    sp.compute(&g, 0);
+    assert_eq!(sp.parent(3), 1);
+    // After raising 1->3 the tree switches to 2; lowering it back restores 1.
+    let a = g.arc_between(1, 3).unwrap();
+    let mut g2 = g.clone();
+    let old = g2.set_cost(a, 11);
+    sp.update_arc(&g2, a, old);
+    assert_eq!((sp.parent(3), sp.dist(3)), (2, 20));
+    let old = g2.set_cost(a, 10);
+    sp.update_arc(&g2, a, old);
+    assert_eq!((sp.parent(3), sp.dist(3)), (1, 20));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_graphs_agree_with_petgraph(
+        n in 2u32..40,
+        extra in prop::collection::vec((0u32..40, 0u32..40, 1u64..30, 1u64..30), 0..60),
+        source in 0u32..40,
+    ) {
+        let g = random_graph(n, &extra);
+        let mut sp = ShortestPaths::new(g.vertex_count());
+        sp.compute(&g, source % n);
+        let expected = oracle(&g, source % n);
+        prop_assert_eq!(sp.distances(), expected.as_slice());
+    }
+
+    /// Thousands of random cost changes in total (48 cases x up to 200 changes): after each, the
+    /// incrementally repaired distances and tree equal a full recompute bit for bit.
+    #[test]
+    fn incremental_equals_full_recompute(
+        n in 2u32..30,
+        extra in prop::collection::vec((0u32..30, 0u32..30, 1u64..20, 1u64..20), 0..40),
+        source in 0u32..30,
+        changes in prop::collection::vec((any::<u32>(), 1u64..25), 50..200),
+    ) {
+        let mut g = random_graph(n, &extra);
+        let source = source % n;
+        let mut inc = ShortestPaths::new(g.vertex_count());
+        let mut full = ShortestPaths::new(g.vertex_count());
+        inc.compute(&g, source);
+        for (arc, cost) in changes {
+            let arc = arc % g.arc_count() as u32;
+            let old = g.set_cost(arc, cost);
+            inc.update_arc(&g, arc, old);
+            full.compute(&g, source);
+            prop_assert_eq!(inc.distances(), full.distances());
+            prop_assert_eq!(inc.parents(), full.parents());
+        }
+    }
+}
