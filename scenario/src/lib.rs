@@ -4,8 +4,13 @@
 //! fault model. It exists so that `agents` and `world` can share these without depending on
 //! each other.
 
+pub mod embedded;
 pub mod faults;
 pub mod graph;
+pub mod map;
+pub mod robot;
+pub mod source;
+pub mod spec;
 pub mod time;
 
 pub use time::{SimDuration, SimTime};
