@@ -1,1 +1,6 @@
 //! The patrolbench harness library.
+
+pub mod stats;
+pub mod supervise;
+pub mod bound;
+pub mod plan;
