@@ -134,6 +134,48 @@ impl CsrGraph {
         Ok(CsrGraph { out_start, arc_to, arc_from, cost, in_start, in_arcs, edge_arcs, positions })
     }
 
+    /// The reversed graph (every arc flipped, same costs) and, per arc of `self`, the id of its
+    /// flipped copy. A shortest-path tree of the reversed graph rooted at a goal gives every
+    /// vertex its next hop toward that goal.
+    pub fn reversed(&self) -> (CsrGraph, Vec<ArcId>) {
+        let n = self.vertex_count();
+        let mut order: Vec<ArcId> = (0..self.arc_count() as ArcId).collect();
+        order.sort_by_key(|&a| (self.arc_to(a), self.arc_from(a), a));
+        let mut out_start = vec![0u32; n + 1];
+        for &a in &order {
+            out_start[self.arc_to(a) as usize + 1] += 1;
+        }
+        for i in 0..n {
+            out_start[i + 1] += out_start[i];
+        }
+        let mut map = vec![0; self.arc_count()];
+        let mut arc_to = Vec::with_capacity(order.len());
+        let mut arc_from = Vec::with_capacity(order.len());
+        let mut cost = Vec::with_capacity(order.len());
+        for (id, &a) in order.iter().enumerate() {
+            map[a as usize] = id as ArcId;
+            arc_from.push(self.arc_to(a));
+            arc_to.push(self.arc_from(a));
+            cost.push(self.cost(a));
+        }
+        let mut in_start = vec![0u32; n + 1];
+        for &t in &arc_to {
+            in_start[t as usize + 1] += 1;
+        }
+        for i in 0..n {
+            in_start[i + 1] += in_start[i];
+        }
+        let mut fill = in_start.clone();
+        let mut in_arcs = vec![0; arc_to.len()];
+        for (id, &t) in arc_to.iter().enumerate() {
+            in_arcs[fill[t as usize] as usize] = id as ArcId;
+            fill[t as usize] += 1;
+        }
+        let edge_arcs = self.edge_arcs.iter().map(|[x, y]| [map[*x as usize], map[*y as usize]]).collect();
+        let g = CsrGraph { out_start, arc_to, arc_from, cost, in_start, in_arcs, edge_arcs, positions: self.positions.clone() };
+        (g, map)
+    }
+
     /// Build from a parsed `.graph` file: positions in metres, costs = the file's pixel path
     /// lengths times the resolution.
     pub fn from_patrol_graph(g: &PatrolGraph) -> Self {
@@ -274,6 +316,11 @@ mod tests {
         assert_eq!(g2.cost(ab), 9);
         assert_eq!(g.euclid(0, 2), 2f64.sqrt());
         assert_eq!(g.nearest_vertex([0.9, 0.8]), Some(2));
+        let (r, map) = g.reversed();
+        for a in 0..g.arc_count() as u32 {
+            let ra = map[a as usize];
+            assert_eq!((r.arc_from(ra), r.arc_to(ra), r.cost(ra)), (g.arc_to(a), g.arc_from(a), g.cost(a)));
+        }
     }
 
     #[test]

@@ -4,8 +4,21 @@
 //! interface, plus an in-process multi-agent simulation for tests and fast experiments.
 
 pub mod capability;
+pub mod dtag;
 pub mod graph;
 pub mod heap;
+pub mod idleness;
+pub mod message;
+pub mod method;
+pub mod monitor;
 pub mod ontology;
 pub mod paths;
+pub mod saude;
+pub mod sim;
+pub mod ssi;
+pub mod strategy;
 pub mod uncertain;
+
+pub use message::{AgentId, ArcObservation, Body, GoalUpdate, Message, Outbox, ProtocolEvent, Recipient};
+pub use method::{AgentSetup, Method, build};
+pub use strategy::Strategy;

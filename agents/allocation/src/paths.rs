@@ -225,52 +225,48 @@ impl ShortestPaths {
     }
 }
 
-/// Distances, hop counts and first hops between every pair of vertices, rows computed on first
-/// use (for the baselines, whose costs never change).
+/// Distances, hop counts and first hops between every pair of vertices (for the baselines,
+/// whose costs never change): n full Dijkstras at construction, O(1) lookups after.
 #[derive(Clone, Debug)]
 pub struct PairTable {
-    rows: Vec<Option<PairRow>>,
-    sp: ShortestPaths,
-}
-
-#[derive(Clone, Debug)]
-struct PairRow {
+    n: usize,
     dist: Vec<Cost>,
     hops: Vec<u32>,
     first_hop: Vec<u32>,
 }
 
 impl PairTable {
-    pub fn new(n: usize) -> Self {
-        PairTable { rows: vec![None; n], sp: ShortestPaths::new(n) }
-    }
-
-    fn row(&mut self, g: &CsrGraph, from: u32) -> &PairRow {
-        let sp = &mut self.sp;
-        self.rows[from as usize].get_or_insert_with(|| {
-            sp.compute(g, from);
-            let n = g.vertex_count() as u32;
-            PairRow {
-                dist: sp.distances().to_vec(),
-                hops: (0..n).map(|v| sp.hops(v).unwrap_or(u32::MAX)).collect(),
-                first_hop: (0..n).map(|v| sp.first_hop(v).unwrap_or(NONE)).collect(),
+    pub fn full(g: &CsrGraph) -> Self {
+        let n = g.vertex_count();
+        let mut sp = ShortestPaths::new(n);
+        let mut t = PairTable { n, dist: Vec::with_capacity(n * n), hops: Vec::with_capacity(n * n), first_hop: Vec::with_capacity(n * n) };
+        for s in 0..n as u32 {
+            sp.compute(g, s);
+            t.dist.extend_from_slice(sp.distances());
+            for v in 0..n as u32 {
+                t.hops.push(sp.hops(v).unwrap_or(u32::MAX));
+                t.first_hop.push(sp.first_hop(v).unwrap_or(NONE));
             }
-        })
+        }
+        t
     }
 
     /// Shortest path cost `from -> to` (INF if unreachable).
-    pub fn cost(&mut self, g: &CsrGraph, from: u32, to: u32) -> Cost {
-        self.row(g, from).dist[to as usize]
+    #[inline]
+    pub fn cost(&self, from: u32, to: u32) -> Cost {
+        self.dist[from as usize * self.n + to as usize]
     }
 
     /// Arcs on the canonical shortest path `from -> to` (u32::MAX if unreachable).
-    pub fn hops(&mut self, g: &CsrGraph, from: u32, to: u32) -> u32 {
-        self.row(g, from).hops[to as usize]
+    #[inline]
+    pub fn hops(&self, from: u32, to: u32) -> u32 {
+        self.hops[from as usize * self.n + to as usize]
     }
 
     /// First hop from `from` toward `to` (None if unreachable or equal).
-    pub fn first_hop(&mut self, g: &CsrGraph, from: u32, to: u32) -> Option<u32> {
-        let h = self.row(g, from).first_hop[to as usize];
+    #[inline]
+    pub fn first_hop(&self, from: u32, to: u32) -> Option<u32> {
+        let h = self.first_hop[from as usize * self.n + to as usize];
         (h != NONE).then_some(h)
     }
 }

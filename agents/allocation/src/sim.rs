@@ -1,0 +1,384 @@
+//! In-process multi-agent simulation for tests and fast experiments.
+//!
+//! Agents move along graph arcs at their own speeds (no physics, no obstacles), deciding with the
+//! same [`Strategy`] code the agent process runs. Messages pass through an in-memory bus that
+//! applies the bus's fault model ([`scenario::faults::FaultInjector`], one per sender, receivers
+//! planned in ascending id order) and delivers one tick after sending plus any injected latency.
+//! Everything is seeded: the same configuration gives the same result.
+//!
+//! Optional dynamics stand in for the paper's moved walls: every `period`, a seeded set of
+//! edges becomes `factor` times longer (the previous set is restored), so observed arc lengths
+//! differ from the map's.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scenario::faults::{Delivery, FaultCounters, FaultInjector, FaultModel};
+use scenario::time::{SimDuration, SimTime};
+
+use crate::capability::{self, CapabilityModel, TaskDescription};
+use crate::dtag::{DtagConfig, TooManyVertices};
+use crate::graph::{Cost, CsrGraph};
+use crate::message::{AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, ProtocolEvent, Recipient};
+use crate::method::{AgentSetup, Method, build};
+use crate::monitor::Monitor;
+use crate::saude::SaudeConfig;
+use crate::ssi::SsiConfig;
+use crate::strategy::Strategy;
+
+/// One simulated robot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotSpec {
+    /// m/s
+    pub velocity: f64,
+    /// The mass capability (paper's Table 2 units).
+    pub mass: f64,
+    pub start: u32,
+}
+
+/// Moving-wall stand-in: see the module doc.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dynamics {
+    pub period: SimDuration,
+    pub edges: usize,
+    pub factor: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct SimConfig {
+    pub method: Method,
+    pub robots: Vec<RobotSpec>,
+    pub duration: SimDuration,
+    /// Control period: strategies are ticked and robots moved once per tick.
+    pub tick: SimDuration,
+    pub seed: u64,
+    pub faults: FaultModel,
+    pub task: TaskDescription,
+    pub saude: SaudeConfig,
+    pub dtag: DtagConfig,
+    pub ssi: SsiConfig,
+    pub dynamics: Option<Dynamics>,
+    /// A visit counts as an unresolved duplicate if another robot still heads for the same target,
+    /// with a goal set before the visit, this long after it.
+    pub duplicate_grace: SimDuration,
+}
+
+impl SimConfig {
+    /// Defaults: 100 ms ticks, no faults, the shipped patrolling task, 30 simulated minutes.
+    pub fn new(method: Method, robots: Vec<RobotSpec>, seed: u64) -> Self {
+        let task = crate::ontology::parse_task(crate::ontology::PATROLLING_OWL, "patrolling.owl", "Patrolling")
+            .expect("shipped ontology parses");
+        SimConfig {
+            method,
+            robots,
+            duration: SimDuration::from_secs(1800),
+            tick: SimDuration::from_millis(100),
+            seed,
+            faults: FaultModel::none(),
+            task,
+            saude: SaudeConfig::default(),
+            dtag: DtagConfig::default(),
+            ssi: SsiConfig::default(),
+            dynamics: None,
+            duplicate_grace: SimDuration::from_secs(5),
+        }
+    }
+}
+
+/// Why a simulation could not start.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SimError {
+    NoRobots,
+    BadStart { robot: usize, vertex: u32 },
+    BadVelocity { robot: usize, velocity: f64 },
+    Graph(TooManyVertices),
+}
+
+impl std::fmt::Display for SimError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SimError::NoRobots => write!(f, "no robots to simulate"),
+            SimError::BadStart { robot, vertex } => write!(f, "robot {robot}: start vertex {vertex} is not in the graph"),
+            SimError::BadVelocity { robot, velocity } => write!(f, "robot {robot}: velocity {velocity} m/s must be positive"),
+            SimError::Graph(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+/// Counts of protocol events over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EventCounts {
+    pub negotiations: u64,
+    pub self_allocated: u64,
+    pub awarded: u64,
+    pub lost_ack_self_allocations: u64,
+    pub takeovers: u64,
+    pub retransmissions: u64,
+    pub duplicates_detected: u64,
+    pub interruptions: u64,
+    pub messages_sent: u64,
+}
+
+#[derive(Clone, Debug)]
+pub struct SimResult {
+    pub method: Method,
+    pub monitor: Monitor,
+    pub events: EventCounts,
+    pub faults: FaultCounters,
+    /// Visits after which another robot kept heading for the same target (see `duplicate_grace`).
+    pub unresolved_duplicates: usize,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Place {
+    At(u32),
+    OnArc { from: u32, to: u32, left: Cost, len: Cost },
+}
+
+struct Bus {
+    injectors: Vec<FaultInjector>,
+    heap: BinaryHeap<Reverse<(SimTime, u64, usize, u32)>>,
+    slab: Vec<Option<Message>>,
+    free: Vec<usize>,
+    seq: u64,
+    tick: SimDuration,
+    n: u32,
+    events: EventCounts,
+    goal_set_at: Vec<SimTime>,
+}
+
+impl Bus {
+    fn route(&mut self, from: usize, now: SimTime, out: &mut Outbox) {
+        for msg in &out.messages {
+            self.events.messages_sent += 1;
+            let kind = msg.body.kind();
+            let (lo, hi) = match msg.to {
+                Recipient::All => (0, self.n),
+                Recipient::One(j) => (j, (j + 1).min(self.n)),
+            };
+            for j in lo..hi {
+                if j as usize == from {
+                    continue;
+                }
+                if let Delivery::Deliver { extra_delay, copies } = self.injectors[from].plan(kind, j, now) {
+                    for _ in 0..copies {
+                        let slot = match self.free.pop() {
+                            Some(s) => {
+                                self.slab[s] = Some(*msg);
+                                s
+                            }
+                            None => {
+                                self.slab.push(Some(*msg));
+                                self.slab.len() - 1
+                            }
+                        };
+                        self.seq += 1;
+                        self.heap.push(Reverse((now + self.tick + extra_delay, self.seq, slot, j)));
+                    }
+                }
+            }
+        }
+        for e in &out.events {
+            let c = &mut self.events;
+            match e {
+                ProtocolEvent::NegotiationStarted { .. } => c.negotiations += 1,
+                ProtocolEvent::NegotiationDecided { outcome: Outcome::SelfAllocated, .. } => c.self_allocated += 1,
+                ProtocolEvent::NegotiationDecided { outcome: Outcome::Awarded { .. }, .. } => c.awarded += 1,
+                ProtocolEvent::SelfAllocatedAfterLostAck { .. } => c.lost_ack_self_allocations += 1,
+                ProtocolEvent::TakenOver { .. } => c.takeovers += 1,
+                ProtocolEvent::Retransmission { .. } => c.retransmissions += 1,
+                ProtocolEvent::DuplicateDetected { .. } => c.duplicates_detected += 1,
+                ProtocolEvent::Interrupted { .. } => c.interruptions += 1,
+                ProtocolEvent::Allocated { .. } => {}
+            }
+        }
+        if out.goal != GoalUpdate::Unchanged {
+            self.goal_set_at[from] = now;
+        }
+        out.clear();
+    }
+}
+
+/// Run one simulation of `cfg` on `graph` (the map's costs are the true arc lengths, changed by
+/// `cfg.dynamics` if set).
+pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
+    let n = cfg.robots.len();
+    if n == 0 {
+        return Err(SimError::NoRobots);
+    }
+    let mut agents: Vec<Box<dyn Strategy>> = Vec::with_capacity(n);
+    for (i, r) in cfg.robots.iter().enumerate() {
+        if r.start as usize >= graph.vertex_count() {
+            return Err(SimError::BadStart { robot: i, vertex: r.start });
+        }
+        if !(r.velocity > 0.0 && r.velocity.is_finite()) {
+            return Err(SimError::BadVelocity { robot: i, velocity: r.velocity });
+        }
+        let model = CapabilityModel::virtual_robot(r.velocity, r.mass);
+        let setup = AgentSetup {
+            id: i as AgentId,
+            n_agents: n as u32,
+            graph: graph.clone(),
+            start: r.start,
+            velocity: r.velocity,
+            score: capability::score(&cfg.task, &model),
+            saude: cfg.saude,
+            dtag: cfg.dtag,
+            ssi: cfg.ssi,
+        };
+        agents.push(build(cfg.method, setup).map_err(SimError::Graph)?);
+    }
+    let mut bus = Bus {
+        injectors: (0..n).map(|i| FaultInjector::new(&cfg.faults, cfg.seed, i as u32)).collect(),
+        heap: BinaryHeap::new(),
+        slab: Vec::new(),
+        free: Vec::new(),
+        seq: 0,
+        tick: cfg.tick,
+        n: n as u32,
+        events: EventCounts::default(),
+        goal_set_at: vec![SimTime::ZERO; n],
+    };
+    let mut truth: Vec<Cost> = graph.costs().to_vec();
+    let mut changed: Vec<usize> = Vec::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5a0d_e5a0_de00_0001);
+    let mut monitor = Monitor::new(graph.vertex_count());
+    let mut places: Vec<Place> = cfg.robots.iter().map(|r| Place::At(r.start)).collect();
+    let mut recent: std::collections::VecDeque<(SimTime, usize, u32)> = Default::default();
+    let mut unresolved = 0;
+    let mut out = Outbox::new();
+    let mut now = SimTime::ZERO;
+    for (i, a) in agents.iter_mut().enumerate() {
+        a.start(now, &mut out);
+        bus.route(i, now, &mut out);
+    }
+    let end = SimTime::ZERO + cfg.duration;
+    let mut next_dynamics = cfg.dynamics.map(|d| SimTime::ZERO + d.period);
+    while now < end {
+        now += cfg.tick;
+        if let (Some(d), Some(t)) = (cfg.dynamics, next_dynamics)
+            && now >= t
+        {
+            for &e in &changed {
+                for a in graph.edge_arcs(e) {
+                    truth[a as usize] = graph.cost(a);
+                }
+            }
+            changed.clear();
+            for _ in 0..d.edges.min(graph.edge_count()) {
+                let e = rng.random_range(0..graph.edge_count());
+                changed.push(e);
+                for a in graph.edge_arcs(e) {
+                    truth[a as usize] = crate::graph::metres_to_cost(crate::graph::cost_to_metres(graph.cost(a)) * d.factor);
+                }
+            }
+            next_dynamics = Some(t + d.period);
+        }
+        while let Some(&Reverse((at, _, slot, to))) = bus.heap.peek() {
+            if at > now {
+                break;
+            }
+            bus.heap.pop();
+            let msg = bus.slab[slot].take().expect("queued message");
+            bus.free.push(slot);
+            agents[to as usize].on_message(now, &msg, &mut out);
+            bus.route(to as usize, now, &mut out);
+        }
+        for (i, a) in agents.iter_mut().enumerate() {
+            a.on_tick(now, &mut out);
+            bus.route(i, now, &mut out);
+        }
+        for i in 0..n {
+            let a = &mut agents[i];
+            let mut budget = (cfg.robots[i].velocity * cfg.tick.as_secs_f64() * 1e6) as Cost;
+            for _ in 0..64 {
+                match places[i] {
+                    Place::At(v) => {
+                        let Some(goal) = a.goal() else { break };
+                        if goal == v {
+                            a.on_arrived(now, v, &mut out);
+                            monitor.record(now, i as AgentId, v);
+                            recent.push_back((now, i, v));
+                            bus.route(i, now, &mut out);
+                            if a.goal() == Some(v) {
+                                break;
+                            }
+                            continue;
+                        }
+                        let arc = a.path_next_hop(v, goal).and_then(|h| graph.arc_between(v, h));
+                        match arc {
+                            Some(arc) => {
+                                let len = truth[arc as usize];
+                                places[i] = Place::OnArc { from: v, to: graph.arc_to(arc), left: len, len };
+                            }
+                            None => {
+                                a.on_interrupted(now, &mut out);
+                                bus.route(i, now, &mut out);
+                                break;
+                            }
+                        }
+                    }
+                    Place::OnArc { from, to, left, len } => {
+                        if left > budget {
+                            places[i] = Place::OnArc { from, to, left: left - budget, len };
+                            break;
+                        }
+                        budget -= left;
+                        places[i] = Place::At(to);
+                        a.on_arc_observed(ArcObservation { from, to, length: len });
+                    }
+                }
+            }
+        }
+        while let Some(&(t, robot, v)) = recent.front() {
+            if t + cfg.duplicate_grace > now {
+                break;
+            }
+            recent.pop_front();
+            for (j, a) in agents.iter().enumerate() {
+                if j != robot && a.goal() == Some(v) && bus.goal_set_at[j] < t {
+                    unresolved += 1;
+                }
+            }
+        }
+    }
+    let mut faults = FaultCounters::default();
+    for inj in &bus.injectors {
+        faults.merge(inj.counters());
+    }
+    Ok(SimResult { method: cfg.method, monitor, events: bus.events, faults, unresolved_duplicates: unresolved })
+}
+
+/// The paper's Table 2 virtual robots (velocity m/s, mass), in robot order.
+pub const TABLE2_VIRTUAL: [(f64, f64); 6] = [(0.4, 0.10), (0.15, 0.01), (0.4, 0.01), (0.1, 0.20), (0.4, 0.10), (0.15, 0.01)];
+
+/// Start poses (m) of the patrolling simulator on Cumberland for 2, 4 and 6 robots
+/// (shared/maps/initial_poses.txt).
+pub fn cumberland_start_poses(n: usize) -> Option<&'static [[f64; 2]]> {
+    const P2: [[f64; 2]; 2] = [[22.8, 21.975], [2.325, 21.675]];
+    const P4: [[f64; 2]; 4] = [[49.875, 11.325], [2.325, 21.675], [22.8, 21.975], [26.25, 18.525]];
+    const P6: [[f64; 2]; 6] = [[38.625, 16.5], [26.25, 18.525], [46.0, 24.5], [2.325, 21.675], [21.525, 25.05], [23.1, 12.0]];
+    match n {
+        2 => Some(&P2),
+        4 => Some(&P4),
+        6 => Some(&P6),
+        _ => None,
+    }
+}
+
+/// The paper's virtual team of `n` robots (2, 4 or 6) on Cumberland: Table 2 capabilities, each
+/// starting at the graph vertex nearest its simulator start pose.
+pub fn paper_virtual_team(graph: &CsrGraph, n: usize) -> Option<Vec<RobotSpec>> {
+    let poses = cumberland_start_poses(n)?;
+    Some(
+        poses
+            .iter()
+            .zip(TABLE2_VIRTUAL)
+            .map(|(p, (velocity, mass))| RobotSpec { velocity, mass, start: graph.nearest_vertex(*p).unwrap_or(0) })
+            .collect(),
+    )
+}

@@ -1,0 +1,32 @@
+//! The common interface of all allocation strategies, driven by the agent process or by the
+//! in-process simulation: a clock value and an input in, messages, a goal and events out.
+
+use scenario::time::SimTime;
+
+use crate::message::{ArcObservation, Message, Outbox};
+
+/// A pure, message-driven allocation strategy for one agent.
+///
+/// Callers clear the [`Outbox`] between calls if they want per-call output (the strategies only
+/// append). `on_tick` must be called regularly (e.g. at the control rate): it runs timeouts and
+/// retransmissions.
+pub trait Strategy {
+    /// The run starts; the agent stands at its start vertex.
+    fn start(&mut self, now: SimTime, out: &mut Outbox);
+    fn on_message(&mut self, now: SimTime, msg: &Message, out: &mut Outbox);
+    fn on_tick(&mut self, now: SimTime, out: &mut Outbox);
+    /// The agent reached `vertex`, its current goal.
+    fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox);
+    /// Navigation measured an arc while driving.
+    fn on_arc_observed(&mut self, arc: ArcObservation);
+    /// The current goal is unreachable or the agent is blocked.
+    fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox);
+    /// The vertex the agent is driving to.
+    fn goal(&self) -> Option<u32>;
+    /// Next vertex on the way from `from` to `goal`, by this strategy's own arc costs.
+    fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32>;
+    /// The last vertex the agent reached (or its start vertex).
+    fn position(&self) -> u32;
+    /// Method name ("saude", "dtag", "dtap", "dtas").
+    fn name(&self) -> &'static str;
+}
