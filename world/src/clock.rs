@@ -1,0 +1,270 @@
+//! The simulation clock, independent of the transport: which agents are live, and when the next
+//! physics tick may start.
+//!
+//! - Lockstep: ticks that are not control ticks run at once; at a control tick the world
+//!   publishes the tick's observations and tick k+1 starts only when every live agent has
+//!   reported "done" for control tick k. Deterministic whatever the OS scheduling.
+//! - Realtime(factor): tick k starts at wall time `start + k * dt / factor`; agents are not
+//!   waited for.
+//!
+//! An agent is dropped (and never waited for again) when it exits or when nothing was heard
+//! from it (tick done, heartbeat) for `heartbeat_timeout` of wall time.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+use scenario::SimTime;
+use scenario::time::SimDuration;
+
+/// How simulation time relates to the wall clock.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClockMode {
+    Lockstep,
+    /// Sim seconds per wall second (1 = real time).
+    Realtime(f64),
+}
+
+impl FromStr for ClockMode {
+    type Err = String;
+    /// `lockstep`, `realtime` or `realtime:FACTOR`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.split_once(':') {
+            None if s == "lockstep" => Ok(ClockMode::Lockstep),
+            None if s == "realtime" => Ok(ClockMode::Realtime(1.0)),
+            Some(("realtime", f)) => match f.parse::<f64>() {
+                Ok(v) if v.is_finite() && v > 0.0 => Ok(ClockMode::Realtime(v)),
+                _ => Err(format!("'{s}': the realtime factor must be a positive number")),
+            },
+            _ => Err(format!("'{s}' is not a clock mode (use lockstep, realtime or realtime:FACTOR)")),
+        }
+    }
+}
+
+impl fmt::Display for ClockMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ClockMode::Lockstep => write!(f, "lockstep"),
+            ClockMode::Realtime(x) => write!(f, "realtime:{x}"),
+        }
+    }
+}
+
+/// What the process loop should do before starting the next tick.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Gate {
+    /// Start the next tick now.
+    Go,
+    /// Lockstep: these live agents have not finished the current control tick.
+    WaitForAgents(Vec<u32>),
+    /// Realtime: sleep until this instant.
+    WaitUntil(Instant),
+}
+
+#[derive(Clone, Debug)]
+struct AgentState {
+    /// Last control tick index the agent reported done.
+    done: Option<u64>,
+    last_heard: Instant,
+}
+
+/// The clock: current tick, control cadence, live agents.
+pub struct Clock {
+    mode: ClockMode,
+    dt: SimDuration,
+    ticks_per_control: u64,
+    tick: u64,
+    agents: BTreeMap<u32, AgentState>,
+    dropped: Vec<u32>,
+    heartbeat_timeout: Duration,
+    start: Option<Instant>,
+}
+
+impl Clock {
+    pub fn new(
+        mode: ClockMode,
+        dt: SimDuration,
+        control_period: SimDuration,
+        heartbeat_timeout: Duration,
+    ) -> Clock {
+        let ticks_per_control = (control_period.micros() / dt.micros().max(1)).max(1);
+        Clock {
+            mode,
+            dt,
+            ticks_per_control,
+            tick: 0,
+            agents: BTreeMap::new(),
+            dropped: Vec::new(),
+            heartbeat_timeout,
+            start: None,
+        }
+    }
+
+    pub fn mode(&self) -> ClockMode {
+        self.mode
+    }
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    pub fn now(&self) -> SimTime {
+        SimTime(self.tick * self.dt.micros())
+    }
+    /// Control ticks are every `ticks_per_control` physics ticks, starting at tick 0.
+    pub fn is_control_tick(&self) -> bool {
+        self.tick.is_multiple_of(self.ticks_per_control)
+    }
+    /// Index of the current control tick (valid when `is_control_tick`).
+    pub fn control_index(&self) -> u64 {
+        self.tick / self.ticks_per_control
+    }
+
+    pub fn register(&mut self, agent: u32, wall: Instant) {
+        self.agents.insert(agent, AgentState { done: None, last_heard: wall });
+    }
+
+    /// The agent finished control tick `index`.
+    pub fn tick_done(&mut self, agent: u32, index: u64, wall: Instant) {
+        if let Some(a) = self.agents.get_mut(&agent) {
+            a.done = Some(a.done.map_or(index, |d| d.max(index)));
+            a.last_heard = wall;
+        }
+    }
+
+    /// Any sign of life from the agent.
+    pub fn heard_from(&mut self, agent: u32, wall: Instant) {
+        if let Some(a) = self.agents.get_mut(&agent) {
+            a.last_heard = wall;
+        }
+    }
+
+    /// The agent's process exited (or was killed): stop waiting for it.
+    pub fn exited(&mut self, agent: u32) {
+        if self.agents.remove(&agent).is_some() {
+            self.dropped.push(agent);
+        }
+    }
+
+    /// Agents dropped since the last call (exited or timed out), in the order noticed.
+    pub fn take_dropped(&mut self) -> Vec<u32> {
+        std::mem::take(&mut self.dropped)
+    }
+
+    pub fn live_agents(&self) -> impl Iterator<Item = u32> + '_ {
+        self.agents.keys().copied()
+    }
+
+    /// May the next tick start now? Drops agents that timed out.
+    pub fn gate(&mut self, wall: Instant) -> Gate {
+        let timeout = self.heartbeat_timeout;
+        let dead: Vec<u32> = self
+            .agents
+            .iter()
+            .filter(|(_, a)| wall.saturating_duration_since(a.last_heard) > timeout)
+            .map(|(id, _)| *id)
+            .collect();
+        for id in dead {
+            self.exited(id);
+        }
+        match self.mode {
+            ClockMode::Lockstep => {
+                if !self.is_control_tick() {
+                    return Gate::Go;
+                }
+                let k = self.control_index();
+                let missing: Vec<u32> = self
+                    .agents
+                    .iter()
+                    .filter(|(_, a)| a.done.is_none_or(|d| d < k))
+                    .map(|(id, _)| *id)
+                    .collect();
+                if missing.is_empty() { Gate::Go } else { Gate::WaitForAgents(missing) }
+            }
+            ClockMode::Realtime(factor) => {
+                let start = *self.start.get_or_insert(wall);
+                let next = self.tick + 1;
+                let due = start + Duration::from_secs_f64(next as f64 * self.dt.as_secs_f64() / factor);
+                if due <= wall { Gate::Go } else { Gate::WaitUntil(due) }
+            }
+        }
+    }
+
+    /// Move to the next tick (after the gate said Go and the tick was computed).
+    pub fn advance(&mut self) {
+        if self.start.is_none() {
+            self.start = Some(Instant::now());
+        }
+        self.tick += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lockstep() -> Clock {
+        Clock::new(
+            ClockMode::Lockstep,
+            SimDuration::from_millis(20),
+            SimDuration::from_millis(100),
+            Duration::from_secs(2),
+        )
+    }
+
+    #[test]
+    fn lockstep_waits_for_every_live_agent_at_control_ticks_only() {
+        let t0 = Instant::now();
+        let mut c = lockstep();
+        c.register(0, t0);
+        c.register(1, t0);
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0, 1]));
+        c.tick_done(1, 0, t0);
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0]));
+        c.tick_done(0, 0, t0);
+        assert_eq!(c.gate(t0), Gate::Go);
+        for _ in 1..5 {
+            c.advance();
+            assert_eq!(c.gate(t0), Gate::Go, "tick {} is not a control tick", c.tick());
+        }
+        c.advance();
+        assert!(c.is_control_tick());
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0, 1]));
+        assert_eq!(c.now(), SimTime(100_000));
+    }
+
+    #[test]
+    fn dead_agents_are_dropped() {
+        let t0 = Instant::now();
+        let mut c = lockstep();
+        c.register(0, t0);
+        c.register(1, t0);
+        c.exited(1);
+        c.tick_done(0, 0, t0);
+        assert_eq!(c.gate(t0), Gate::Go);
+        assert_eq!(c.take_dropped(), vec![1]);
+        // agent 0 goes silent: dropped after the heartbeat timeout
+        for _ in 0..5 {
+            c.advance();
+        }
+        assert_eq!(c.gate(t0 + Duration::from_secs(1)), Gate::WaitForAgents(vec![0]));
+        assert_eq!(c.gate(t0 + Duration::from_secs(3)), Gate::Go);
+        assert_eq!(c.take_dropped(), vec![0]);
+    }
+
+    #[test]
+    fn realtime_paces_by_the_factor_and_modes_parse() {
+        let t0 = Instant::now();
+        let mut c = Clock::new(
+            ClockMode::Realtime(2.0),
+            SimDuration::from_millis(20),
+            SimDuration::from_millis(100),
+            Duration::from_secs(2),
+        );
+        assert_eq!(c.gate(t0), Gate::WaitUntil(t0 + Duration::from_millis(10)));
+        assert_eq!(c.gate(t0 + Duration::from_millis(11)), Gate::Go);
+        assert_eq!("realtime:2.5".parse::<ClockMode>(), Ok(ClockMode::Realtime(2.5)));
+        assert_eq!("lockstep".parse::<ClockMode>(), Ok(ClockMode::Lockstep));
+        assert!("realtime:-1".parse::<ClockMode>().is_err());
+        assert!("fast".parse::<ClockMode>().is_err());
+    }
+}

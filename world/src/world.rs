@@ -1,0 +1,561 @@
+//! [`World`]: a scenario turned into a running simulation, driven one physics tick at a time.
+//!
+//! The process loop (or a test) calls [`World::step_physics`] at the physics rate with the
+//! robots' latest velocity commands, asks [`World::scan_due`] which robots' sensors fire this
+//! tick (robots are staggered across ticks so the scan load per tick is flat) and fills the
+//! caller's buffers with [`World::scan`]. The monitor observes every tick.
+//!
+//! Choices: a command is (forward speed, turn rate) for a differential-drive base; forward speed
+//! is clamped to the robot's max velocity and reaches it under the robot's max acceleration;
+//! turn rate is clamped to [`MAX_TURN_RATE`] (Table 2 gives no angular capability). A team
+//! larger than the scenario's robot list repeats the list (robot k uses description k mod n)
+//! and starts the extra robots at vertex `(k - n) mod V`; every start is moved to the nearest
+//! free spot clear of walls and of robots already placed.
+
+use std::fmt;
+use std::path::Path;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use scenario::SimTime;
+use scenario::map::OccupancyMap;
+use scenario::spec::{MovingWallSpec, OdometrySpec, RangeSensorSpec, Scenario, SensorKind};
+use scenario::time::SimDuration;
+
+use crate::monitor::Monitor;
+use crate::people::People;
+use crate::physics::Physics;
+use crate::scan::{self, BeamTable, Disc, DynamicScene, ScanScratch, StaticIndex};
+use crate::sightlines::straight_arcs;
+use crate::walls::{Rect, merge_blocked_cells};
+
+/// Highest turn rate a robot may be commanded (rad/s): a Kobuki base turns at up to ~3 rad/s;
+/// we use a gentler 2 rad/s.
+pub const MAX_TURN_RATE: f64 = 2.0;
+
+/// Bucket size of the static wall index used by the fast scan (m).
+const INDEX_CELL: f32 = 1.0;
+
+/// A velocity command for one robot: forward speed (m/s) and turn rate (rad/s, counter-clockwise).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VelocityCommand {
+    pub linear: f64,
+    pub angular: f64,
+}
+
+/// A planar pose in the map frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose2 {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+/// Noisy odometry: the integrated pose estimate and the measured velocities.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Odometry {
+    pub pose: Pose2,
+    pub linear: f64,
+    pub angular: f64,
+}
+
+/// What a scan was taken with (the beams go into the caller's buffer).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanInfo {
+    pub time: SimTime,
+    pub robot: u32,
+    pub sensor: SensorKind,
+    /// True pose of the sensor when the scan was taken.
+    pub pose: Pose2,
+    /// Beam 0's angle relative to the heading, the angle between beams (rad), max range (m).
+    pub angle_min: f32,
+    pub angle_step: f32,
+    pub range_max: f32,
+    pub beams: u32,
+}
+
+/// Why a world could not be built.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct WorldError(pub String);
+
+impl fmt::Display for WorldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for WorldError {}
+
+/// One robot's simulation state.
+#[derive(Clone, Debug)]
+pub struct RobotState {
+    pub name: String,
+    /// Index into the scenario's robot list.
+    pub template: usize,
+    pub radius: f64,
+    pub max_velocity: f64,
+    pub max_acceleration: f64,
+    pub mass: f64,
+    pub sensor: SensorKind,
+    pub alive: bool,
+    /// Forward speed and turn rate currently applied (after limits).
+    speed: f64,
+    turn: f64,
+    last_true: Pose2,
+    odom: Odometry,
+}
+
+struct MovingWall {
+    spec: MovingWallSpec,
+    handle: rapier2d::prelude::RigidBodyHandle,
+}
+
+impl MovingWall {
+    /// Centre of the wall at time `t` and whether it is fully closed then (pure function of t).
+    fn state_at(&self, t: SimTime) -> ([f64; 2], bool) {
+        let s = &self.spec;
+        let mut closed = s.initially_closed;
+        for &toggle in &s.toggle_at {
+            let start = SimTime::ZERO + toggle;
+            if t < start {
+                break;
+            }
+            let end = start + s.move_time;
+            if t < end && s.move_time.micros() > 0 {
+                let (from, to) = if closed { (s.closed, s.open) } else { (s.open, s.closed) };
+                let f = (t - start).micros() as f64 / s.move_time.micros() as f64;
+                return ([from[0] + (to[0] - from[0]) * f, from[1] + (to[1] - from[1]) * f], false);
+            }
+            closed = !closed;
+        }
+        (if closed { s.closed } else { s.open }, closed)
+    }
+}
+
+/// A running simulation.
+pub struct World {
+    name: String,
+    duration: SimDuration,
+    seed: u64,
+    dt: SimDuration,
+    tick: u64,
+    physics: Physics,
+    index: StaticIndex,
+    laser: (RangeSensorSpec, BeamTable),
+    depth: (RangeSensorSpec, BeamTable),
+    odometry: OdometrySpec,
+    robots: Vec<RobotState>,
+    walls: Vec<MovingWall>,
+    people: People,
+    people_arcs: Vec<Vec<u32>>,
+    vertices: Vec<[f64; 2]>,
+    monitor: Monitor,
+    map: OccupancyMap,
+    noise: Vec<ChaCha8Rng>,
+    // reusable buffers (no allocation per tick)
+    scratch: ScanScratch,
+    scene_tick: Option<u64>,
+    dyn_rects: Vec<Rect>,
+    dyn_discs: Vec<Disc>,
+    positions: Vec<[f64; 2]>,
+    alive: Vec<bool>,
+    people_changes: Vec<(usize, bool)>,
+}
+
+impl World {
+    /// Build the world for a team of `team_size` robots; `seed` drives every random draw.
+    pub fn new(scenario: &Scenario, team_size: usize, seed: u64) -> Result<World, WorldError> {
+        if team_size == 0 {
+            return Err(WorldError("the team needs at least one robot".into()));
+        }
+        let dt = scenario.rates.physics_dt();
+        let rects = merge_blocked_cells(&scenario.map);
+        let mut physics = Physics::new(dt.as_secs_f64() as f32, &rects);
+        let index = StaticIndex::new(rects, INDEX_CELL);
+        let vertices: Vec<[f64; 2]> = scenario.graph.vertices.iter().map(|v| v.position_m).collect();
+        let n = scenario.robots.len();
+        let mut robots = Vec::with_capacity(team_size);
+        let mut placed: Vec<([f64; 2], f64)> = Vec::with_capacity(team_size);
+        for k in 0..team_size {
+            let t = &scenario.robots[k % n];
+            let desired = if k < n { t.start } else { vertices[(k - n) % vertices.len()] };
+            let radius = t.description.radius_m;
+            let start = place(&scenario.map, desired, radius, &placed).ok_or_else(|| {
+                WorldError(format!(
+                    "no free spot to start robot {k} ({}) near ({:.2}, {:.2})",
+                    t.name, desired[0], desired[1]
+                ))
+            })?;
+            placed.push((start, radius));
+            physics.add_robot(start, t.start_heading, radius, t.description.mass_kg);
+            let pose = Pose2 { x: start[0], y: start[1], theta: t.start_heading };
+            robots.push(RobotState {
+                name: if k < n { t.name.clone() } else { format!("Robot_{k}") },
+                template: k % n,
+                radius,
+                max_velocity: t.capabilities.max_velocity,
+                max_acceleration: t.capabilities.max_acceleration,
+                mass: t.capabilities.mass,
+                sensor: t.sensor,
+                alive: true,
+                speed: 0.0,
+                turn: 0.0,
+                last_true: pose,
+                odom: Odometry { pose, linear: 0.0, angular: 0.0 },
+            });
+        }
+        let mut walls = Vec::with_capacity(scenario.walls.len());
+        for w in &scenario.walls {
+            let mut wall = MovingWall { spec: w.clone(), handle: Default::default() };
+            let (centre, _) = wall.state_at(SimTime::ZERO);
+            wall.handle = physics.add_moving_wall(Rect::from_centre(centre, w.size));
+            walls.push(wall);
+        }
+        let people_arcs = straight_arcs(&scenario.graph, &scenario.map, scenario.people.radius);
+        let people = People::new(scenario.people, seed, &people_arcs, &vertices);
+        for p in &people.persons {
+            let h = physics.add_person(p.position, p.radius);
+            physics.set_enabled(h, false);
+        }
+        let noise = (0..team_size)
+            .map(|k| {
+                let mut r = ChaCha8Rng::seed_from_u64(seed);
+                r.set_stream(1 + k as u64);
+                r
+            })
+            .collect();
+        let mut monitor = Monitor::new(
+            vertices.clone(),
+            team_size,
+            scenario.monitor.visit_radius,
+            scenario.monitor.timeseries_period,
+        );
+        let positions: Vec<[f64; 2]> = placed.iter().map(|p| p.0).collect();
+        let alive = vec![true; team_size];
+        monitor.observe(SimTime::ZERO, &positions, &alive, &scenario.map);
+        let beams = |s: &RangeSensorSpec| BeamTable::new(s.beams as usize, s.fov as f32, s.range as f32);
+        Ok(World {
+            name: scenario.name.clone(),
+            duration: scenario.duration,
+            seed,
+            dt,
+            tick: 0,
+            physics,
+            index,
+            laser: (scenario.laser, beams(&scenario.laser)),
+            depth: (scenario.depth, beams(&scenario.depth)),
+            odometry: scenario.odometry,
+            robots,
+            walls,
+            people,
+            people_arcs,
+            vertices,
+            monitor,
+            map: scenario.map.clone(),
+            noise,
+            scratch: ScanScratch::default(),
+            scene_tick: None,
+            dyn_rects: Vec::new(),
+            dyn_discs: Vec::new(),
+            positions,
+            alive,
+            people_changes: Vec::new(),
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    pub fn time(&self) -> SimTime {
+        SimTime(self.tick * self.dt.micros())
+    }
+    pub fn dt(&self) -> SimDuration {
+        self.dt
+    }
+    pub fn duration(&self) -> SimDuration {
+        self.duration
+    }
+    /// True once the scenario's duration has been simulated.
+    pub fn finished(&self) -> bool {
+        self.time() >= SimTime::ZERO + self.duration
+    }
+    pub fn robots(&self) -> &[RobotState] {
+        &self.robots
+    }
+    pub fn monitor(&self) -> &Monitor {
+        &self.monitor
+    }
+    pub fn map(&self) -> &OccupancyMap {
+        &self.map
+    }
+    pub fn vertices(&self) -> &[[f64; 2]] {
+        &self.vertices
+    }
+    pub fn physics(&self) -> &Physics {
+        &self.physics
+    }
+    /// Number of static wall colliders (after rectangle merging).
+    pub fn static_wall_count(&self) -> usize {
+        self.index.rects().len()
+    }
+
+    /// The robot's agent died: it stops, stays as an obstacle, and leaves the monitor.
+    pub fn set_robot_alive(&mut self, robot: usize, alive: bool) {
+        self.robots[robot].alive = alive;
+        self.alive[robot] = alive;
+    }
+
+    /// True pose of a robot.
+    pub fn robot_pose(&self, robot: usize) -> Pose2 {
+        let (p, theta) = self.physics.pose(self.physics.robots[robot]);
+        Pose2 { x: p[0], y: p[1], theta }
+    }
+
+    /// Noisy odometry of a robot (starts at the true start pose).
+    pub fn odometry(&self, robot: usize) -> Odometry {
+        self.robots[robot].odom
+    }
+
+    /// Centre of moving wall `i` now, and whether it is fully closed.
+    pub fn wall_state(&self, i: usize) -> ([f64; 2], bool) {
+        self.walls[i].state_at(self.time())
+    }
+
+    /// Positions of the people currently in the building.
+    pub fn people_positions(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
+        self.people.persons.iter().filter(|p| p.walking).map(|p| p.position)
+    }
+
+    /// Advance one physics tick with the robots' current commands (missing entries = stop).
+    pub fn step_physics(&mut self, commands: &[VelocityCommand]) {
+        let dt = self.dt.as_secs_f64();
+        for (i, r) in self.robots.iter_mut().enumerate() {
+            let cmd = if r.alive {
+                commands.get(i).copied().unwrap_or_default()
+            } else {
+                VelocityCommand::default()
+            };
+            let want = finite(cmd.linear).clamp(-r.max_velocity, r.max_velocity);
+            let dv = r.max_acceleration * dt;
+            r.speed += (want - r.speed).clamp(-dv, dv);
+            r.turn = finite(cmd.angular).clamp(-MAX_TURN_RATE, MAX_TURN_RATE);
+            self.physics.drive(i, r.speed, r.turn);
+        }
+        let next = SimTime((self.tick + 1) * self.dt.micros());
+        for w in &self.walls {
+            let (c, _) = w.state_at(next);
+            self.physics.set_kinematic_target(w.handle, c);
+        }
+        self.people.step(next, self.dt, &self.people_arcs, &self.vertices, &mut self.people_changes);
+        for &(k, entered) in &self.people_changes {
+            let h = self.physics.people[k];
+            if entered {
+                self.physics.place(h, self.people.persons[k].position);
+            }
+            self.physics.set_enabled(h, entered);
+        }
+        for (k, p) in self.people.persons.iter().enumerate() {
+            if p.walking {
+                self.physics.set_kinematic_target(self.physics.people[k], p.position);
+            }
+        }
+        self.physics.step();
+        self.tick += 1;
+        self.update_odometry();
+        for i in 0..self.robots.len() {
+            let (p, _) = self.physics.pose(self.physics.robots[i]);
+            self.positions[i] = p;
+        }
+        let now = self.time();
+        self.monitor.observe(now, &self.positions, &self.alive, &self.map);
+    }
+
+    fn update_odometry(&mut self) {
+        let dt = self.dt.as_secs_f64();
+        let (lin_noise, ang_noise) = (self.odometry.linear_noise, self.odometry.angular_noise);
+        for i in 0..self.robots.len() {
+            let (p, theta) = self.physics.pose(self.physics.robots[i]);
+            let r = &mut self.robots[i];
+            let prev = r.last_true;
+            let (dx, dy) = (p[0] - prev.x, p[1] - prev.y);
+            // forward displacement along the previous heading, and the turn
+            let trans = dx * prev.theta.cos() + dy * prev.theta.sin();
+            let rot = wrap_pi(theta - prev.theta);
+            let rng = &mut self.noise[i];
+            let n1: f64 = StandardNormal.sample(rng);
+            let n2: f64 = StandardNormal.sample(rng);
+            let trans_m = trans + n1 * lin_noise * trans.abs();
+            let rot_m = rot + n2 * ang_noise * rot.abs();
+            let o = &mut r.odom;
+            let mid = o.pose.theta + rot_m / 2.0;
+            o.pose.x += trans_m * mid.cos();
+            o.pose.y += trans_m * mid.sin();
+            o.pose.theta = wrap_pi(o.pose.theta + rot_m);
+            o.linear = trans_m / dt;
+            o.angular = rot_m / dt;
+            r.last_true = Pose2 { x: p[0], y: p[1], theta };
+        }
+    }
+
+    /// The range sensor spec of a robot.
+    pub fn sensor_spec(&self, robot: usize) -> &RangeSensorSpec {
+        match self.robots[robot].sensor {
+            SensorKind::Laser => &self.laser.0,
+            SensorKind::Depth => &self.depth.0,
+        }
+    }
+
+    fn beams(&self, robot: usize) -> &BeamTable {
+        match self.robots[robot].sensor {
+            SensorKind::Laser => &self.laser.1,
+            SensorKind::Depth => &self.depth.1,
+        }
+    }
+
+    /// Physics ticks between two scans of this robot's sensor.
+    pub fn scan_period_ticks(&self, robot: usize) -> u64 {
+        let hz = self.sensor_spec(robot).rate_hz as u64;
+        (1_000_000 / self.dt.micros() / hz).max(1)
+    }
+
+    /// Does this robot's sensor fire at the current tick? Robot i fires when
+    /// `tick % period == i % period`, spreading the team evenly over the ticks of a period.
+    pub fn scan_due(&self, robot: usize) -> bool {
+        let p = self.scan_period_ticks(robot);
+        self.tick % p == robot as u64 % p
+    }
+
+    fn refresh_scene(&mut self) {
+        if self.scene_tick == Some(self.tick) {
+            return;
+        }
+        self.dyn_rects.clear();
+        for w in &self.walls {
+            let (c, _) = self.physics.pose(w.handle);
+            self.dyn_rects.push(Rect::from_centre(c, w.spec.size));
+        }
+        self.dyn_discs.clear();
+        for (i, r) in self.robots.iter().enumerate() {
+            let p = self.positions[i];
+            self.dyn_discs.push(Disc { centre: [p[0] as f32, p[1] as f32], radius: r.radius as f32 });
+        }
+        for p in self.people.persons.iter().filter(|p| p.walking) {
+            self.dyn_discs
+                .push(Disc { centre: [p.position[0] as f32, p.position[1] as f32], radius: p.radius as f32 });
+        }
+        self.scene_tick = Some(self.tick);
+    }
+
+    /// Take robot `robot`'s range scan now into `out` (at least `beams` long), with gaussian
+    /// noise on every beam that hits something (clamped to [0, range]).
+    pub fn scan(&mut self, robot: usize, out: &mut [f32]) -> ScanInfo {
+        self.scan_exact(robot, out);
+        let spec = *self.sensor_spec(robot);
+        let n = (spec.beams as usize).min(out.len());
+        if spec.noise_std > 0.0 {
+            let rng = &mut self.noise[robot];
+            let range = spec.range as f32;
+            for o in &mut out[..n] {
+                if *o < range {
+                    let z: f64 = StandardNormal.sample(rng);
+                    *o = (*o + (z * spec.noise_std) as f32).clamp(0.0, range);
+                }
+            }
+        }
+        self.scan_info(robot)
+    }
+
+    /// The noiseless fast scan (what [`World::scan`] adds noise to).
+    pub fn scan_exact(&mut self, robot: usize, out: &mut [f32]) {
+        self.refresh_scene();
+        let pose = self.robot_pose(robot);
+        let beams = match self.robots[robot].sensor {
+            SensorKind::Laser => &self.laser.1,
+            SensorKind::Depth => &self.depth.1,
+        };
+        let scene = DynamicScene { rects: &self.dyn_rects, discs: &self.dyn_discs };
+        scan::scan(
+            &self.index,
+            &scene,
+            Some(robot),
+            [pose.x as f32, pose.y as f32],
+            pose.theta as f32,
+            beams,
+            &mut self.scratch,
+            out,
+        );
+    }
+
+    /// The same scan by rapier ray casts (the correctness oracle; slower).
+    pub fn scan_oracle(&self, robot: usize, out: &mut [f32]) {
+        self.physics.oracle_scan(robot, self.beams(robot), out);
+    }
+
+    fn scan_info(&self, robot: usize) -> ScanInfo {
+        let b = self.beams(robot);
+        ScanInfo {
+            time: self.time(),
+            robot: robot as u32,
+            sensor: self.robots[robot].sensor,
+            pose: self.robot_pose(robot),
+            angle_min: b.start,
+            angle_step: b.step,
+            range_max: b.range,
+            beams: b.beams as u32,
+        }
+    }
+
+    /// Write `visits.csv`, `timeseries.csv` and `world.json` into `dir`.
+    pub fn write_results(&self, dir: &Path) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join("visits.csv"), self.monitor.visits_csv())?;
+        std::fs::write(dir.join("timeseries.csv"), self.monitor.timeseries_csv())?;
+        let mut j = self.monitor.summary_json(self.time().as_secs_f64());
+        j["scenario"] = self.name.clone().into();
+        j["seed"] = self.seed.into();
+        j["team"] = self.robots.iter().map(|r| r.name.clone()).collect::<Vec<_>>().into();
+        let text = serde_json::to_string_pretty(&j).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("world.json"), text + "\n")
+    }
+}
+
+fn finite(x: f64) -> f64 {
+    if x.is_finite() { x } else { 0.0 }
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    (a + PI).rem_euclid(TAU) - PI
+}
+
+/// The nearest spot to `desired` (searched on rings 5 cm apart, up to 5 m) where a disc of
+/// `radius` touches no wall and no already placed robot.
+fn place(map: &OccupancyMap, desired: [f64; 2], radius: f64, placed: &[([f64; 2], f64)]) -> Option<[f64; 2]> {
+    let ok = |p: [f64; 2]| {
+        map.disc_is_free(p[0], p[1], radius + 0.02)
+            && placed
+                .iter()
+                .all(|(q, r)| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= (radius + r + 0.05).powi(2))
+    };
+    if ok(desired) {
+        return Some(desired);
+    }
+    for ring in 1..=100 {
+        let d = ring as f64 * 0.05;
+        let steps = (ring * 8).max(8);
+        for s in 0..steps {
+            let a = s as f64 / steps as f64 * std::f64::consts::TAU;
+            let p = [desired[0] + d * a.cos(), desired[1] + d * a.sin()];
+            if ok(p) {
+                return Some(p);
+            }
+        }
+    }
+    None
+}
