@@ -21,7 +21,10 @@ use serde::{Deserialize, Serialize};
 pub enum BoundError {
     EmptyGraph,
     /// Some vertex cannot be reached from another: no closed tour exists.
-    Disconnected { from: u32, to: u32 },
+    Disconnected {
+        from: u32,
+        to: u32,
+    },
     /// No robots, or a speed that is not a positive finite number.
     BadSpeeds(Vec<f64>),
 }

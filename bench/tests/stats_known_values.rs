@@ -44,7 +44,9 @@ fn two_means_equal_students_t() {
     // Copenhaver & Holland's quadrature is accurate to ~1e-10 from df = 3; at df = 2 the chi
     // density no longer damps the sqrt(u) kink of the integrand at 0 and the error grows to
     // ~2e-4 (R's ptukey shares this; Tukey tests in patrolbench have df in the hundreds).
-    for (df, tol) in [(2.0, 5e-4), (3.0, 1e-8), (5.0, 1e-8), (12.0, 1e-8), (40.0, 1e-8), (250.0, 1e-8), (2000.0, 1e-8)] {
+    for (df, tol) in
+        [(2.0, 5e-4), (3.0, 1e-8), (5.0, 1e-8), (12.0, 1e-8), (40.0, 1e-8), (250.0, 1e-8), (2000.0, 1e-8)]
+    {
         let t = StudentsT::new(0.0, 1.0, df).unwrap();
         for q in [0.1, 0.3, 1.0, 2.5, 4.0, 7.0, 15.0] {
             let expected = 2.0 * t.cdf(q / 2f64.sqrt()) - 1.0;
@@ -102,9 +104,8 @@ fn tukey_plant_growth_matches_r() {
     // trt2-ctrl  0.494 -0.1972161 1.1852161 0.1979960
     // trt2-trt1  0.865  0.1737839 1.5562161 0.0120064
     let t = tukey_hsd(&plant_growth(), 0.05).unwrap();
-    let pair = |a: &str, b: &str| {
-        t.pairs.iter().find(|p| (p.a == a && p.b == b) || (p.a == b && p.b == a)).unwrap()
-    };
+    let pair =
+        |a: &str, b: &str| t.pairs.iter().find(|p| (p.a == a && p.b == b) || (p.a == b && p.b == a)).unwrap();
     let check = |a: &str, b: &str, diff: f64, half: f64, p: f64| {
         let c = pair(a, b);
         assert!((c.diff.abs() - diff).abs() < 1e-9, "{a}-{b} diff {}", c.diff);
@@ -134,8 +135,7 @@ fn tukey_letters_separate_clearly_different_groups() {
         values: (0..8).map(|i| base + (i % 4) as f64 * 0.1).collect(),
     };
     let t = tukey_hsd(&[g("slow", 50.0), g("fast", 10.0), g("fast2", 10.05)], 0.05).unwrap();
-    let letters: Vec<(&str, &str)> =
-        t.ranked.iter().map(|r| (r.name.as_str(), r.letters.as_str())).collect();
+    let letters: Vec<(&str, &str)> = t.ranked.iter().map(|r| (r.name.as_str(), r.letters.as_str())).collect();
     assert_eq!(letters, [("fast", "A"), ("fast2", "A"), ("slow", "B")]);
 }
 

@@ -26,29 +26,14 @@ impl Descriptive {
         let n = sorted.len();
         let mean = sorted.iter().sum::<f64>() / n as f64;
         let var = sorted.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;
-        let median = if n % 2 == 1 {
-            sorted[n / 2]
-        } else {
-            0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
-        };
-        Some(Descriptive {
-            count: n,
-            mean,
-            std: var.sqrt(),
-            min: sorted[0],
-            max: sorted[n - 1],
-            median,
-        })
+        let median = if n % 2 == 1 { sorted[n / 2] } else { 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]) };
+        Some(Descriptive { count: n, mean, std: var.sqrt(), min: sorted[0], max: sorted[n - 1], median })
     }
 }
 
 /// Arithmetic mean; `None` for an empty slice.
 pub fn mean(samples: &[f64]) -> Option<f64> {
-    if samples.is_empty() {
-        None
-    } else {
-        Some(samples.iter().sum::<f64>() / samples.len() as f64)
-    }
+    if samples.is_empty() { None } else { Some(samples.iter().sum::<f64>() / samples.len() as f64) }
 }
 
 #[cfg(test)]

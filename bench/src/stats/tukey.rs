@@ -108,11 +108,7 @@ pub fn tukey_hsd(groups: &[Group], alpha: f64) -> Result<TukeyHsd, TukeyError> {
             let se = (anova.ms_within / 2.0 * (1.0 / na + 1.0 / nb)).sqrt();
             let diff = means[a] - means[b];
             let q = diff.abs() / se;
-            let p_adj = if q.is_nan() || df < 2.0 {
-                1.0
-            } else {
-                (1.0 - ptukey(q, k, df)?).max(0.0)
-            };
+            let p_adj = if q.is_nan() || df < 2.0 { 1.0 } else { (1.0 - ptukey(q, k, df)?).max(0.0) };
             let half = q_critical * se;
             let significant = p_adj < alpha;
             differs[a][b] = significant;
@@ -144,17 +140,16 @@ pub fn tukey_hsd(groups: &[Group], alpha: f64) -> Result<TukeyHsd, TukeyError> {
                 .iter()
                 .enumerate()
                 .filter(|(_, c)| c.contains(&i))
-                .map(|(l, _)| letter(l))
+                .map(|(l, _)| letter_of(l))
                 .collect(),
         })
         .collect();
-    let groups_named =
-        cliques.iter().map(|c| c.iter().map(|&i| groups[i].name.clone()).collect()).collect();
+    let groups_named = cliques.iter().map(|c| c.iter().map(|&i| groups[i].name.clone()).collect()).collect();
     Ok(TukeyHsd { alpha, anova, q_critical, ranked, pairs, groups: groups_named })
 }
 
 /// Letter number `l`: A..Z, then a..z, then A27, A28...
-fn letter(l: usize) -> String {
+pub fn letter_of(l: usize) -> String {
     match l {
         0..=25 => ((b'A' + l as u8) as char).to_string(),
         26..=51 => ((b'a' + (l - 26) as u8) as char).to_string(),

@@ -1,0 +1,208 @@
+//! What the report shows, computed from a run's files: per team size, the Table-3 statistics of
+//! each method, the waiting-time samples for the histogram and scatter, and the ANOVA + Tukey
+//! summary over the 3-minute global waiting-time samples.
+//!
+//! Choices (for the README):
+//! - Table 3 pools every interval of every trial of a method (the paper shows its "most
+//!   significant trial", which it does not define); pooled mean and population std are combined
+//!   exactly from the per-trial statistics of `summary.json`, max is the largest.
+//! - The ANOVA's observations are the `window_mean_s` values of `timeseries.csv` (the mean waiting
+//!   time of the intervals completed in each 180 s window, the paper's "global waiting time of all
+//!   targets recorded every 3 min"), all trials of a method pooled into one group; windows with no
+//!   completed interval carry no sample and are skipped. Tukey uses alpha = 0.05.
+
+use crate::bound::CyclicBound;
+use crate::results::{RunData, Summary, WaitingStats, method_order};
+use crate::stats::{Group, TukeyHsd, tukey_hsd};
+
+/// Significance level of the Tukey test.
+pub const ALPHA: f64 = 0.05;
+
+/// Waiting-time statistics pooled over trials.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pooled {
+    pub count: u64,
+    pub mean: f64,
+    pub std: f64,
+    pub max: f64,
+}
+
+/// Pools per-trial statistics exactly: N = sum n_i, M = sum n_i m_i / N,
+/// var = sum n_i (s_i^2 + (m_i - M)^2) / N (population variances), max = max of maxima.
+pub fn pool(stats: &[&WaitingStats]) -> Pooled {
+    let with: Vec<&&WaitingStats> = stats.iter().filter(|s| s.count > 0).collect();
+    let n: u64 = with.iter().map(|s| s.count).sum();
+    if n == 0 {
+        return Pooled { count: 0, mean: f64::NAN, std: f64::NAN, max: f64::NAN };
+    }
+    let nf = n as f64;
+    let mean = with.iter().map(|s| s.count as f64 * s.mean).sum::<f64>() / nf;
+    let var = with
+        .iter()
+        .map(|s| s.count as f64 * (s.std * s.std + (s.mean - mean) * (s.mean - mean)))
+        .sum::<f64>()
+        / nf;
+    let max = with.iter().map(|s| s.max).fold(f64::NEG_INFINITY, f64::max);
+    Pooled { count: n, mean, std: var.max(0.0).sqrt(), max }
+}
+
+/// One method within one team size.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MethodResult {
+    pub method: String,
+    pub trials: usize,
+    pub table: Pooled,
+    /// Every interval (waiting time), s, with its target id and visit time, all trials.
+    pub samples: Vec<Sample>,
+    /// The 3-minute global waiting-time samples (ANOVA observations).
+    pub window_means: Vec<f64>,
+}
+
+/// One waiting-time sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    pub target: u32,
+    pub time_s: f64,
+    pub waiting_s: f64,
+}
+
+/// Everything shown for one team size.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TeamResult {
+    pub agents: u32,
+    /// In the paper's method order.
+    pub methods: Vec<MethodResult>,
+    pub bound: Option<CyclicBound>,
+    /// The ANOVA + Tukey summary, or why it could not be computed.
+    pub tukey: Result<TukeyHsd, String>,
+    /// The paper's Table 3 column values for this team, when the run is the Cumberland
+    /// virtual experiment with 2, 4 or 6 robots.
+    pub paper: Option<&'static PaperTeam>,
+}
+
+/// The paper's Table 3 values for one team size (seconds).
+#[derive(Debug, PartialEq)]
+pub struct PaperTeam {
+    pub agents: u32,
+    /// (method, mean, std dev, max), in the paper's column order.
+    pub columns: [(&'static str, f64, f64, f64); 4],
+}
+
+/// Elgibreen & al. 2019, Table 3: waiting time metrics with two, four and six virtual robots
+/// on the Cumberland map.
+pub const PAPER_TABLE3: [PaperTeam; 3] = [
+    PaperTeam {
+        agents: 2,
+        columns: [
+            ("saude", 270.5, 173.1, 582.9),
+            ("dtap", 357.5, 143.2, 733.1),
+            ("dtas", 291.7, 203.7, 1134.4),
+            ("dtag", 351.4, 141.6, 565.9),
+        ],
+    },
+    PaperTeam {
+        agents: 4,
+        columns: [
+            ("saude", 121.6, 77.6, 396.0),
+            ("dtap", 153.8, 72.7, 450.5),
+            ("dtas", 403.0, 412.3, 1218.8),
+            ("dtag", 149.7, 89.2, 520.8),
+        ],
+    },
+    PaperTeam {
+        agents: 6,
+        columns: [
+            ("saude", 93.2, 103.7, 776.1),
+            ("dtap", 100.6, 55.9, 307.2),
+            ("dtas", 147.2, 110.6, 1284.1),
+            ("dtag", 96.6, 63.8, 350.5),
+        ],
+    },
+];
+
+/// True when the run is on the Cumberland map (the paper's virtual experiment).
+pub fn is_cumberland(summary: &Summary) -> bool {
+    let s = &summary.scenario;
+    [&s.name, &s.file].into_iter().any(|t| {
+        let t = t.to_ascii_lowercase();
+        t.contains("cumberland") || t.contains("paper-virtual")
+    })
+}
+
+/// The paper's Table 3 column for this run and team size, if it applies.
+pub fn paper_team(summary: &Summary, agents: u32) -> Option<&'static PaperTeam> {
+    if !is_cumberland(summary) {
+        return None;
+    }
+    PAPER_TABLE3.iter().find(|p| p.agents == agents)
+}
+
+/// Methods of one team size, in the paper's order.
+pub fn methods_of(summary: &Summary, agents: u32) -> Vec<String> {
+    let mut m: Vec<String> =
+        summary.trials.iter().filter(|t| t.agents == agents).map(|t| t.method.clone()).collect();
+    m.sort_by_key(|a| method_order(a));
+    m.dedup();
+    m
+}
+
+/// The Table-3 statistics of one method and team, pooled over its trials.
+pub fn table_entry(summary: &Summary, agents: u32, method: &str) -> (usize, Pooled) {
+    let stats: Vec<&WaitingStats> = summary
+        .trials
+        .iter()
+        .filter(|t| t.agents == agents && t.method == method)
+        .map(|t| &t.waiting)
+        .collect();
+    (stats.len(), pool(&stats))
+}
+
+/// Analyses every team size of a run.
+pub fn analyse(run: &RunData) -> Vec<TeamResult> {
+    let summary = &run.summary;
+    summary
+        .team_sizes()
+        .into_iter()
+        .map(|agents| {
+            let methods: Vec<MethodResult> = methods_of(summary, agents)
+                .into_iter()
+                .map(|method| {
+                    let (trials, table) = table_entry(summary, agents, &method);
+                    let samples = run
+                        .visits
+                        .iter()
+                        .filter(|(k, _)| k.agents == agents && k.method == method)
+                        .filter_map(|(_, v)| {
+                            v.interval_s.map(|w| Sample { target: v.target, time_s: v.time_s, waiting_s: w })
+                        })
+                        .collect();
+                    let window_means = run
+                        .windows
+                        .iter()
+                        .filter(|(k, _)| k.agents == agents && k.method == method)
+                        .filter_map(|(_, w)| w.window_mean_s)
+                        .collect();
+                    MethodResult { method, trials, table, samples, window_means }
+                })
+                .collect();
+            let groups: Vec<Group> = methods
+                .iter()
+                .filter(|m| !m.window_means.is_empty())
+                .map(|m| Group { name: m.method.clone(), values: m.window_means.clone() })
+                .collect();
+            let tukey = tukey_hsd(&groups, ALPHA).map_err(|e| e.to_string());
+            TeamResult {
+                agents,
+                methods,
+                bound: summary.bound_for(agents).cloned(),
+                tukey,
+                paper: paper_team(summary, agents),
+            }
+        })
+        .collect()
+}
+
+/// Display name of a method: upper case, as in the paper.
+pub fn display_name(method: &str) -> String {
+    method.to_ascii_uppercase()
+}

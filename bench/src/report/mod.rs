@@ -1,0 +1,69 @@
+//! Paper-style reports of a run: [`build_report`] reads a run folder's `summary.json`,
+//! `visits.csv` and `timeseries.csv` and writes `figures/*.svg` and `index.html` ([`build`] does
+//! the same with a summary already in hand); [`table3_text`] is the Table-3-shaped table for the
+//! terminal. Errors are [`ResultsError`]s: each names the file it concerns.
+
+pub mod analysis;
+pub mod figures;
+pub mod html;
+pub mod table;
+
+pub use analysis::{TeamResult, analyse};
+pub use table::table3_text;
+
+use crate::results::{self, ResultsError, RunData, Summary, csv};
+use std::path::{Path, PathBuf};
+
+/// What [`build_report`] wrote.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub summary: Summary,
+    pub index: PathBuf,
+    pub figures: Vec<PathBuf>,
+    pub teams: Vec<TeamResult>,
+}
+
+fn write(path: &Path, text: &str) -> Result<(), ResultsError> {
+    std::fs::write(path, text).map_err(|e| ResultsError::io(path, &e))
+}
+
+/// Rebuilds `figures/*.svg` and `index.html` in `run_dir` from its raw files.
+pub fn build_report(run_dir: &Path) -> Result<Report, ResultsError> {
+    let run = results::read_run(run_dir)?;
+    write_report(run)
+}
+
+/// Writes `figures/*.svg` and `index.html` for `summary` (as just returned by
+/// [`results::write_run`]), reading the run-level CSVs of `run_dir`.
+pub fn build(run_dir: &Path, summary: &Summary) -> Result<Report, ResultsError> {
+    if !run_dir.is_dir() {
+        return Err(ResultsError::MissingFolder(run_dir.to_path_buf()));
+    }
+    write_report(RunData {
+        dir: run_dir.to_path_buf(),
+        summary: summary.clone(),
+        visits: csv::read_run_visits(&run_dir.join("visits.csv"))?,
+        windows: csv::read_run_timeseries(&run_dir.join("timeseries.csv"))?,
+    })
+}
+
+fn write_report(run: RunData) -> Result<Report, ResultsError> {
+    let teams = analyse(&run);
+    let fig_dir = run.dir.join("figures");
+    std::fs::create_dir_all(&fig_dir).map_err(|e| ResultsError::io(&fig_dir, &e))?;
+    let mut written = Vec::new();
+    for team in &teams {
+        let draw: [fn(&TeamResult) -> Result<String, figures::FigureError>; 4] =
+            [figures::bar_chart, figures::histogram, figures::scatter, figures::cd_diagram];
+        for ((file, _), draw) in html::figure_names(team.agents).iter().zip(draw) {
+            let path = run.dir.join(file);
+            let svg =
+                draw(team).map_err(|e| ResultsError::Io { path: path.clone(), message: e.to_string() })?;
+            write(&path, &svg)?;
+            written.push(path);
+        }
+    }
+    let index = run.dir.join("index.html");
+    write(&index, &html::index_html(&run.summary, &teams))?;
+    Ok(Report { summary: run.summary, index, figures: written, teams })
+}

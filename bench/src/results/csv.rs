@@ -1,0 +1,215 @@
+//! Reading and validating the CSV files of a run: the world's per-trial `visits.csv` and
+//! `timeseries.csv`, and the run-level files the harness writes from them (the same columns
+//! behind `method,agents,trial,seed`). Plain comma-separated values without quoting: every field
+//! is a number or a bare identifier. Every error names the file and the 1-based line.
+
+use super::ResultsError;
+use std::path::Path;
+use std::str::FromStr;
+
+/// Header of a trial's `visits.csv`.
+pub const TRIAL_VISITS_HEADER: &str = "time_s,robot,target,interval_s,interferences";
+/// Header of a trial's `timeseries.csv`.
+pub const TRIAL_TIMESERIES_HEADER: &str = "time_s,window_intervals,window_min_s,window_mean_s,window_std_s,window_max_s,idleness_mean_s,idleness_max_s,total_visits,interferences";
+/// Columns the run-level files put in front of the per-trial columns.
+pub const RUN_PREFIX_HEADER: &str = "method,agents,trial,seed";
+
+/// One visit of a target.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Visit {
+    pub time_s: f64,
+    pub robot: String,
+    pub target: u32,
+    /// None on the target's first visit.
+    pub interval_s: Option<f64>,
+    pub interferences: u64,
+}
+
+/// One 180-second window of the time series.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Window {
+    pub time_s: f64,
+    pub window_intervals: u64,
+    /// None when the window holds no interval.
+    pub window_min_s: Option<f64>,
+    pub window_mean_s: Option<f64>,
+    pub window_std_s: Option<f64>,
+    pub window_max_s: Option<f64>,
+    pub idleness_mean_s: Option<f64>,
+    pub idleness_max_s: Option<f64>,
+    pub total_visits: u64,
+    pub interferences: u64,
+}
+
+/// Which trial a run-level row belongs to.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct TrialKey {
+    pub method: String,
+    pub agents: u32,
+    pub trial: u32,
+    pub seed: u64,
+}
+
+/// A parsed line with its original text (kept so merged files copy rows byte for byte).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row<T> {
+    pub line: String,
+    pub value: T,
+}
+
+/// The fields of one line, with what is needed to report an error at `file:line`.
+struct Fields<'a> {
+    path: &'a Path,
+    line_no: usize,
+    names: Vec<&'a str>,
+    fields: Vec<&'a str>,
+    next: usize,
+}
+
+impl<'a> Fields<'a> {
+    fn err(&self, msg: String) -> ResultsError {
+        ResultsError::Csv { path: self.path.to_path_buf(), line: self.line_no, message: msg }
+    }
+
+    fn raw(&mut self) -> (&'a str, &'a str) {
+        let i = self.next;
+        self.next += 1;
+        (self.names[i], self.fields[i].trim())
+    }
+
+    fn parse<T: FromStr>(&mut self) -> Result<T, ResultsError> {
+        let (name, text) = self.raw();
+        text.parse::<T>().map_err(|_| self.err(format!("column {name}: cannot read {text:?} as a number")))
+    }
+
+    /// A float that may be empty (or `nan`) to mean "no value".
+    fn opt_f64(&mut self) -> Result<Option<f64>, ResultsError> {
+        let (name, text) = self.raw();
+        if text.is_empty() || text.eq_ignore_ascii_case("nan") {
+            return Ok(None);
+        }
+        match text.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(Some(v)),
+            _ => Err(self.err(format!("column {name}: cannot read {text:?} as a number"))),
+        }
+    }
+
+    fn finite(&mut self) -> Result<f64, ResultsError> {
+        let (name, text) = self.raw();
+        match text.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(self.err(format!("column {name}: cannot read {text:?} as a number"))),
+        }
+    }
+
+    fn text(&mut self) -> Result<String, ResultsError> {
+        let (name, text) = self.raw();
+        if text.is_empty() {
+            return Err(self.err(format!("column {name} is empty")));
+        }
+        Ok(text.to_string())
+    }
+}
+
+/// Reads `path`, checks its header is `header` and parses each non-empty data line with `row`.
+fn read_rows<T>(
+    path: &Path,
+    header: &str,
+    mut row: impl FnMut(&mut Fields) -> Result<T, ResultsError>,
+) -> Result<Vec<Row<T>>, ResultsError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ResultsError::io(path, &e))?;
+    parse_rows(&text, path, header, &mut row)
+}
+
+fn parse_rows<T>(
+    text: &str,
+    path: &Path,
+    header: &str,
+    row: &mut impl FnMut(&mut Fields) -> Result<T, ResultsError>,
+) -> Result<Vec<Row<T>>, ResultsError> {
+    let mut lines = text.lines();
+    let first = lines.next().unwrap_or("").trim_end_matches('\r');
+    if first.trim() != header {
+        return Err(ResultsError::Csv {
+            path: path.to_path_buf(),
+            line: 1,
+            message: format!("expected the header {header:?}, found {first:?}"),
+        });
+    }
+    let names: Vec<&str> = header.split(',').collect();
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let line = line.trim_end_matches('\r');
+        if line.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').collect();
+        let mut f = Fields { path, line_no: i + 2, names: names.clone(), fields, next: 0 };
+        if f.fields.len() != names.len() {
+            return Err(f.err(format!("expected {} fields, found {}", names.len(), f.fields.len())));
+        }
+        let value = row(&mut f)?;
+        out.push(Row { line: line.to_string(), value });
+    }
+    Ok(out)
+}
+
+fn visit(f: &mut Fields) -> Result<Visit, ResultsError> {
+    let time_s = f.finite()?;
+    let robot = f.text()?;
+    let target = f.parse()?;
+    let interval_s = f.opt_f64()?;
+    let interferences = f.parse()?;
+    if interval_s.is_some_and(|v| v < 0.0) {
+        return Err(f.err("column interval_s: a waiting time cannot be negative".into()));
+    }
+    Ok(Visit { time_s, robot, target, interval_s, interferences })
+}
+
+fn window(f: &mut Fields) -> Result<Window, ResultsError> {
+    Ok(Window {
+        time_s: f.finite()?,
+        window_intervals: f.parse()?,
+        window_min_s: f.opt_f64()?,
+        window_mean_s: f.opt_f64()?,
+        window_std_s: f.opt_f64()?,
+        window_max_s: f.opt_f64()?,
+        idleness_mean_s: f.opt_f64()?,
+        idleness_max_s: f.opt_f64()?,
+        total_visits: f.parse()?,
+        interferences: f.parse()?,
+    })
+}
+
+fn key(f: &mut Fields) -> Result<TrialKey, ResultsError> {
+    Ok(TrialKey { method: f.text()?, agents: f.parse()?, trial: f.parse()?, seed: f.parse()? })
+}
+
+/// A trial's `visits.csv` as the world writes it.
+pub fn read_trial_visits(path: &Path) -> Result<Vec<Row<Visit>>, ResultsError> {
+    read_rows(path, TRIAL_VISITS_HEADER, visit)
+}
+
+/// A trial's `timeseries.csv` as the world writes it.
+pub fn read_trial_timeseries(path: &Path) -> Result<Vec<Row<Window>>, ResultsError> {
+    read_rows(path, TRIAL_TIMESERIES_HEADER, window)
+}
+
+/// The run-level `visits.csv`.
+pub fn read_run_visits(path: &Path) -> Result<Vec<(TrialKey, Visit)>, ResultsError> {
+    let header = format!("{RUN_PREFIX_HEADER},{TRIAL_VISITS_HEADER}");
+    let rows = read_rows(path, &header, |f| Ok((key(f)?, visit(f)?)))?;
+    Ok(rows.into_iter().map(|r| r.value).collect())
+}
+
+/// The run-level `timeseries.csv`.
+pub fn read_run_timeseries(path: &Path) -> Result<Vec<(TrialKey, Window)>, ResultsError> {
+    let header = format!("{RUN_PREFIX_HEADER},{TRIAL_TIMESERIES_HEADER}");
+    let rows = read_rows(path, &header, |f| Ok((key(f)?, window(f)?)))?;
+    Ok(rows.into_iter().map(|r| r.value).collect())
+}
+
+/// The `method,agents,trial,seed,` prefix of a run-level row.
+pub fn run_row_prefix(method: &str, agents: u32, trial: u32, seed: u64) -> String {
+    format!("{method},{agents},{trial},{seed},")
+}

@@ -1,0 +1,306 @@
+//! The serde structs of a run's results: what the harness hands over per trial
+//! ([`TrialRecord`]), what the world process writes per trial ([`WorldJson`]) and the run's
+//! `summary.json` ([`Summary`]). Field names and units are part of the contract other tools
+//! rely on (design.md, "Results"): extend, never rename.
+//!
+//! Everything that depends on the wall clock lives in `wall_seconds` and `wall_clock` keys, so
+//! [`Summary::deterministic_json`] can drop exactly those and two runs of the same scenario and
+//! seed can be compared byte for byte.
+
+use crate::bound::{CyclicBound, Tour};
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Version of the `summary.json` layout; bumped on incompatible changes.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// A float that JSON writes as `null` when it is not finite (serde_json's behaviour) and that
+/// reads `null` back as NaN, so "no samples" survives a round trip.
+fn nullable_f64<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Messages the fault injector saw and what it did to them (bus counters, summed over agents).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultCounters {
+    pub sent: u64,
+    pub dropped: u64,
+    pub delayed: u64,
+    pub duplicated: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reordered: Option<u64>,
+    /// Messages not delivered because of a partition.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partitioned: Option<u64>,
+    /// Agent processes killed by the crash fault.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crashes: Option<u64>,
+}
+
+/// One child process that ended abnormally.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProcessDeath {
+    /// e.g. "agent-3" or "world".
+    pub name: String,
+    /// How it ended, e.g. "signal 9" or "exit status 101".
+    pub how: String,
+    /// Simulation time at which the harness noticed it, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim_seconds: Option<f64>,
+    /// True when the death was an injected crash fault.
+    #[serde(default)]
+    pub injected: bool,
+}
+
+/// What happened to the trial's child processes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessCounters {
+    pub started: u32,
+    pub exited_ok: u32,
+    pub died: u32,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub deaths: Vec<ProcessDeath>,
+}
+
+/// Negotiation counts and protocol health, summed over the team; every field is optional
+/// because not every method has every notion (DTAG does not negotiate).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProtocolCounters {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub negotiations: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offers: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acknowledgements: Option<u64>,
+    /// A target held by two robots at once.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate_allocations: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retransmissions: Option<u64>,
+    /// Allocations a robot made to itself without an answer (timeout fallbacks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub self_allocations: Option<u64>,
+    /// A better robot took a target over from the one that held it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub takeovers: Option<u64>,
+}
+
+/// Latency percentiles of one metric, in microseconds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LatencyPercentiles {
+    /// e.g. `announce_to_ack`, `announce_to_all_offers`, `path_update`.
+    pub metric: String,
+    pub count: u64,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+}
+
+/// What the harness knows about one trial and hands to [`crate::results::write_run`]; the rest
+/// comes from the world's files in the trial folder.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TrialRecord {
+    /// Lower-case method name as on the command line: `saude`, `dtag`, `dtap`, `dtas`.
+    pub method: String,
+    pub agents: u32,
+    /// 1-based trial number.
+    pub trial: u32,
+    pub seed: u64,
+    /// Speed of each robot of the team, m/s, in robot order (for the reference bound).
+    pub robot_speeds: Vec<f64>,
+    pub faults: FaultCounters,
+    pub processes: ProcessCounters,
+    pub protocol: ProtocolCounters,
+    /// Latencies measured in simulation time (deterministic in lockstep).
+    pub sim_latency: Vec<LatencyPercentiles>,
+    /// Wall-clock seconds the trial took.
+    pub wall_seconds: f64,
+    /// Latencies measured in wall-clock time.
+    pub wall_latency: Vec<LatencyPercentiles>,
+}
+
+/// Waiting-time (visit interval) statistics, seconds of sim time; NaN (JSON null) when empty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WaitingStats {
+    #[serde(deserialize_with = "nullable_f64")]
+    pub mean: f64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub std: f64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub max: f64,
+    #[serde(default = "nan", deserialize_with = "nullable_f64")]
+    pub min: f64,
+    pub count: u64,
+    #[serde(default = "nan", deserialize_with = "nullable_f64")]
+    pub median: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// Per-target statistics as the monitor reports them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetStats {
+    pub target: u32,
+    pub visits: u64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub mean: f64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub std: f64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub max: f64,
+}
+
+/// The world process's `world.json` for one trial.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorldJson {
+    pub sim_seconds: f64,
+    pub targets: u32,
+    pub targets_never_visited: Vec<u32>,
+    pub waiting: WaitingStats,
+    #[serde(default)]
+    pub per_target: Vec<TargetStats>,
+    #[serde(default = "nan", deserialize_with = "nullable_f64")]
+    pub worst_idleness: f64,
+    #[serde(default = "nan", deserialize_with = "nullable_f64")]
+    pub average_idleness: f64,
+    #[serde(default)]
+    pub complete_cycles: u64,
+    #[serde(default)]
+    pub interferences: u64,
+    #[serde(default = "nan", deserialize_with = "nullable_f64")]
+    pub interference_rate_per_min: f64,
+    #[serde(default)]
+    pub robots_inside_walls: u64,
+}
+
+/// Wall-clock-dependent facts of one trial.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrialWallClock {
+    pub wall_seconds: f64,
+    /// Simulated seconds per wall second.
+    #[serde(default, deserialize_with = "nullable_f64")]
+    pub realtime_factor: f64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub latency: Vec<LatencyPercentiles>,
+}
+
+/// One trial in `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrialSummary {
+    pub method: String,
+    pub agents: u32,
+    pub trial: u32,
+    pub seed: u64,
+    /// Trial folder relative to the run folder, e.g. `trials/saude-4r-t1`.
+    pub dir: String,
+    pub sim_seconds: f64,
+    /// Required by the contract at this level; also in `wall_clock`.
+    pub wall_seconds: f64,
+    pub targets: u32,
+    pub targets_never_visited: Vec<u32>,
+    pub waiting: WaitingStats,
+    pub per_target: Vec<TargetStats>,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub worst_idleness: f64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub average_idleness: f64,
+    pub complete_cycles: u64,
+    pub total_visits: u64,
+    pub interferences: u64,
+    #[serde(deserialize_with = "nullable_f64")]
+    pub interference_rate_per_min: f64,
+    pub robots_inside_walls: u64,
+    pub robot_speeds: Vec<f64>,
+    pub faults: FaultCounters,
+    pub processes: ProcessCounters,
+    #[serde(default)]
+    pub protocol: ProtocolCounters,
+    /// Latency percentiles in simulation time.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub latency: Vec<LatencyPercentiles>,
+    #[serde(default)]
+    pub wall_clock: TrialWallClock,
+}
+
+/// The scenario a run used.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioInfo {
+    pub name: String,
+    /// The scenario file (or the preset's name) as given.
+    pub file: String,
+    /// Simulated length of each trial.
+    pub duration_seconds: f64,
+    /// Clock mode, as on the command line (`lockstep`, `realtime:2`).
+    pub clock: String,
+}
+
+/// The cyclic-strategy reference (see [`crate::bound`]): one tour, one bound per team.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Reference {
+    pub tour: Tour,
+    pub bounds: Vec<CyclicBound>,
+}
+
+/// Wall-clock facts of the whole run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunWallClock {
+    /// Wall-clock seconds the whole run took.
+    pub wall_seconds: f64,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub schema_version: u32,
+    pub patrolbench_version: String,
+    pub scenario: ScenarioInfo,
+    /// The command line that produced the run (deterministic; no host or time).
+    pub created_by: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Reference>,
+    pub trials: Vec<TrialSummary>,
+    #[serde(default)]
+    pub wall_clock: RunWallClock,
+}
+
+impl Summary {
+    /// The whole summary, pretty-printed, with a final newline.
+    pub fn full_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    /// The summary without anything that depends on the wall clock (`wall_seconds` and the
+    /// `wall_clock` sections): equal bytes for equal scenario and seed in lockstep.
+    pub fn deterministic_json(&self) -> String {
+        let mut v = serde_json::to_value(self).unwrap_or_default();
+        if let Some(top) = v.as_object_mut() {
+            top.remove("wall_clock");
+            if let Some(trials) = top.get_mut("trials").and_then(|t| t.as_array_mut()) {
+                for t in trials.iter_mut().filter_map(|t| t.as_object_mut()) {
+                    t.remove("wall_seconds");
+                    t.remove("wall_clock");
+                }
+            }
+        }
+        let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    /// Team sizes present, ascending.
+    pub fn team_sizes(&self) -> Vec<u32> {
+        let mut v: Vec<u32> = self.trials.iter().map(|t| t.agents).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// The reference bound for a team size, if one was computed.
+    pub fn bound_for(&self, agents: u32) -> Option<&CyclicBound> {
+        self.reference.as_ref()?.bounds.iter().find(|b| b.agents == agents as usize)
+    }
+}
