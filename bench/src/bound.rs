@@ -64,15 +64,15 @@ pub fn all_pairs_metres(graph: &PatrolGraph) -> Vec<Vec<f64>> {
         }
     }
     for k in 0..n {
-        for i in 0..n {
-            let dik = d[i][k];
+        let via_k = d[k].clone();
+        for row in d.iter_mut() {
+            let dik = row[k];
             if dik.is_infinite() {
                 continue;
             }
-            for j in 0..n {
-                let via = dik + d[k][j];
-                if via < d[i][j] {
-                    d[i][j] = via;
+            for (dij, dkj) in row.iter_mut().zip(&via_k) {
+                if dik + dkj < *dij {
+                    *dij = dik + dkj;
                 }
             }
         }

@@ -32,6 +32,9 @@ fn fe<E: std::fmt::Display>(e: E) -> FigureError {
     FigureError(e.to_string())
 }
 
+/// A bar of the bar graph: its legend name and how to read it from a method's result.
+type Metric = (&'static str, fn(&MethodResult) -> f64);
+
 const WIDTH: u32 = 900;
 const HEIGHT: u32 = 520;
 /// Most scatter points drawn per method (keeps SVGs of long runs to a few MB).
@@ -130,7 +133,7 @@ pub fn bar_chart(team: &TeamResult) -> Result<String, FigureError> {
             .y_desc("waiting time (s)")
             .draw()
             .map_err(fe)?;
-        let metrics: [(&str, fn(&MethodResult) -> f64); 3] =
+        let metrics: [Metric; 3] =
             [("Mean", |m| m.table.mean), ("std dev", |m| m.table.std), ("Max", |m| m.table.max)];
         for (k, (name, get)) in metrics.iter().enumerate() {
             let colour = METRIC_COLOURS[k];

@@ -14,6 +14,9 @@ pub use table::table3_text;
 use crate::results::{self, ResultsError, RunData, Summary, csv};
 use std::path::{Path, PathBuf};
 
+/// A figure drawer.
+type Draw = fn(&TeamResult) -> Result<String, figures::FigureError>;
+
 /// What [`build_report`] wrote.
 #[derive(Debug, Clone)]
 pub struct Report {
@@ -53,8 +56,7 @@ fn write_report(run: RunData) -> Result<Report, ResultsError> {
     std::fs::create_dir_all(&fig_dir).map_err(|e| ResultsError::io(&fig_dir, &e))?;
     let mut written = Vec::new();
     for team in &teams {
-        let draw: [fn(&TeamResult) -> Result<String, figures::FigureError>; 4] =
-            [figures::bar_chart, figures::histogram, figures::scatter, figures::cd_diagram];
+        let draw: [Draw; 4] = [figures::bar_chart, figures::histogram, figures::scatter, figures::cd_diagram];
         for ((file, _), draw) in html::figure_names(team.agents).iter().zip(draw) {
             let path = run.dir.join(file);
             let svg =

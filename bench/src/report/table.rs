@@ -5,6 +5,9 @@ use super::analysis::{Pooled, display_name, methods_of, paper_team, table_entry}
 use crate::results::Summary;
 use std::fmt::Write;
 
+/// A row of the table: its label and how to read it from pooled statistics.
+type Row = (&'static str, fn(&Pooled) -> f64);
+
 /// Formats a waiting time (s) with one decimal as the paper does; `-` when there is none.
 pub fn secs(v: f64) -> String {
     if v.is_finite() { format!("{v:.1}") } else { "-".to_string() }
@@ -53,8 +56,7 @@ pub fn table3_text(summary: &Summary) -> String {
             let _ = write!(out, "{:>14}", "cyclic bound");
         }
         out.push('\n');
-        let rows: [(&str, fn(&Pooled) -> f64); 3] =
-            [("Mean", |p| p.mean), ("std dev", |p| p.std), ("Max", |p| p.max)];
+        let rows: [Row; 3] = [("Mean", |p| p.mean), ("std dev", |p| p.std), ("Max", |p| p.max)];
         for (i, (label, get)) in rows.iter().enumerate() {
             let _ = write!(out, "{label:<10}");
             for (_, _, p) in &entries {
