@@ -4,3 +4,5 @@ pub mod stats;
 pub mod supervise;
 pub mod bound;
 pub mod plan;
+pub mod results;
+pub mod report;
