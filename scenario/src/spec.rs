@@ -376,17 +376,7 @@ struct Validator<'a> {
 
 impl Validator<'_> {
     fn err(&self, field: &str, message: impl Into<String>) -> ScenarioError {
-        // best effort: the line of the field's key (the first `key =` that matches its last part)
-        let key = field.rsplit('.').next().unwrap_or(field);
-        let key = key.split('[').next().unwrap_or(key);
-        let line = self
-            .text
-            .lines()
-            .position(|l| {
-                let t = l.trim_start();
-                t.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
-            })
-            .map_or(0, |i| i + 1);
+        let line = locate_field(self.text, field);
         ScenarioError {
             file: self.file.to_path_buf(),
             line,
@@ -699,6 +689,47 @@ impl Validator<'_> {
     }
 }
 
+/// Best-effort 1-based line of a field path such as `duration`, `sensors.laser.beams` or
+/// `robots[2].max_velocity` (the i-th `[[robots]]` table); 0 when not found.
+fn locate_field(text: &str, field: &str) -> usize {
+    let strip = |s: &str| s.split('[').next().unwrap_or(s).to_string();
+    let index_of = |s: &str| {
+        s.split_once('[').and_then(|(_, r)| r.trim_end_matches(']').split(']').next()?.parse::<usize>().ok())
+    };
+    let parts: Vec<&str> = field.split('.').collect();
+    let key = strip(parts[parts.len() - 1]);
+    let lines: Vec<&str> = text.lines().collect();
+    let is_key =
+        |l: &str| l.trim_start().strip_prefix(key.as_str()).is_some_and(|r| r.trim_start().starts_with('='));
+    let (start, header) = if parts.len() == 1 {
+        (0, None)
+    } else {
+        let table = parts[..parts.len() - 1].iter().map(|p| strip(p)).collect::<Vec<_>>().join(".");
+        let found = match index_of(parts[parts.len() - 2]) {
+            Some(i) => lines
+                .iter()
+                .enumerate()
+                .filter(|(_, l)| l.trim() == format!("[[{table}]]"))
+                .nth(i)
+                .map(|(n, _)| n),
+            None => lines.iter().position(|l| l.trim() == format!("[{table}]")),
+        };
+        match found {
+            Some(n) => (n + 1, Some(n)),
+            None => return 0,
+        }
+    };
+    for (n, l) in lines.iter().enumerate().skip(start) {
+        if l.trim_start().starts_with('[') {
+            break;
+        }
+        if is_key(l) {
+            return n + 1;
+        }
+    }
+    header.map_or(0, |h| h + 1)
+}
+
 fn read_graph(source: &dyn FileSource, path: &Path) -> Result<PatrolGraph, ScenarioError> {
     let e = |message: String| ScenarioError { file: path.to_path_buf(), line: 0, field: None, message };
     let bytes = source.read(path).map_err(|err| e(format!("cannot read patrol graph: {err}")))?;
@@ -736,6 +767,16 @@ mod tests {
         assert_eq!(g.graph.vertex_count(), 25);
         assert_eq!(g.robots[1].sensor, SensorKind::Depth);
         assert_eq!(g.robots[1].start, g.graph.vertices[24].position_m);
+    }
+
+    #[test]
+    fn field_errors_point_at_the_right_table() {
+        let e = parse_grid(&grid_text().replace("start_vertex = 24", "start_vertex = 99")).unwrap_err();
+        let line = grid_text().lines().position(|l| l.contains("start_vertex = 24")).unwrap() + 1;
+        assert_eq!(e.line, line, "{e}");
+        let e = parse_grid(&grid_text().replace("speed = 0.7", "speed = -0.7")).unwrap_err();
+        let line = grid_text().lines().position(|l| l.contains("speed = 0.7")).unwrap() + 1;
+        assert_eq!((e.line, e.field.as_deref()), (line, Some("people.speed")), "{e}");
     }
 
     #[test]
@@ -786,6 +827,7 @@ mod tests {
         ];
         for (text, file, needle) in cases {
             let e = parse_grid(&text).expect_err(needle).to_string();
+            eprintln!("{e}");
             assert!(e.contains(file) && e.contains(needle), "expected '{file}' and '{needle}' in: {e}");
         }
     }

@@ -89,3 +89,40 @@ fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     (a + PI).rem_euclid(TAU) - PI
 }
+
+/// Run a whole scenario in-process with the scripted driver: commands are recomputed at every
+/// control tick (and held in between), every due scan is taken, the clock is lockstep with no
+/// agents. Returns the finished world (call [`World::write_results`] on it).
+pub fn run_in_process(
+    scenario: &scenario::spec::Scenario,
+    team_size: usize,
+    seed: u64,
+    duration: Option<scenario::time::SimDuration>,
+) -> Result<World, crate::world::WorldError> {
+    use crate::clock::{Clock, ClockMode};
+    let mut world = World::new(scenario, team_size, seed)?;
+    let mut driver = ScriptedDriver::new(&world, &scenario.graph, seed);
+    let mut clock = Clock::new(
+        ClockMode::Lockstep,
+        scenario.rates.physics_dt(),
+        scenario.rates.control_period(),
+        std::time::Duration::from_secs(3600),
+    );
+    let end = scenario::SimTime::ZERO + duration.unwrap_or(scenario.duration);
+    let mut commands = Vec::with_capacity(team_size);
+    let max_beams = scenario.laser.beams.max(scenario.depth.beams) as usize;
+    let mut buffer = vec![0.0f32; max_beams];
+    while world.time() < end {
+        if clock.is_control_tick() {
+            driver.commands(&world, &mut commands);
+        }
+        world.step_physics(&commands);
+        clock.advance();
+        for r in 0..team_size {
+            if world.scan_due(r) {
+                world.scan(r, &mut buffer);
+            }
+        }
+    }
+    Ok(world)
+}
