@@ -11,13 +11,14 @@ fn main() {
     for n in [2usize, 6] {
         for method in Method::ALL {
             let mut cfg = SimConfig::new(method, sim::paper_virtual_team(&graph, n).unwrap(), 1);
+            if let Ok(w) = std::env::var("UW") { cfg.saude.utility_cost_weight = w.parse().unwrap(); }
             cfg.duration = SimDuration::from_secs(1800);
             if dyn_on {
                 cfg.dynamics = Some(Dynamics { period: SimDuration::from_secs(600), edges: 4, factor: 3.0 });
             }
             let r = sim::run(&graph, &cfg).unwrap();
             let w = r.monitor.waiting();
-            println!("{n} {method}: visits {} mean {:.0} std {:.0} max {:.0} events {:?} unresolved {}", r.monitor.visits().len(), w.mean, w.std, w.max, r.events, r.unresolved_duplicates);
+            println!("{n} {method}: visits {} mean {:.0} std {:.0} max {:.0} unresolved {} idle {:.2?} dist {:.0?}\n   {:?}", r.monitor.visits().len(), w.mean, w.std, w.max, r.unresolved_duplicates, r.idle_fraction, r.distance_m, r.events);
         }
     }
 }

@@ -5,6 +5,7 @@
 
 pub mod capability;
 pub mod dtag;
+pub mod experiment;
 pub mod graph;
 pub mod heap;
 pub mod idleness;

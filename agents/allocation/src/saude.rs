@@ -56,6 +56,8 @@ pub struct SaudeConfig {
     pub capability_weight_s: f64,
     pub takeover_factor: f64,
     pub takeover_grace: SimDuration,
+    /// Weight of the travel time in the Eq. 10 utility (1 = the paper's plain difference).
+    pub utility_cost_weight: f64,
 }
 
 impl Default for SaudeConfig {
@@ -71,6 +73,7 @@ impl Default for SaudeConfig {
             capability_weight_s: 1.0,
             takeover_factor: 3.0,
             takeover_grace: SimDuration::from_secs(30),
+            utility_cost_weight: 1.0,
         }
     }
 }
@@ -80,6 +83,8 @@ struct Commit {
     task: u32,
     since: SimTime,
     expected_s: f64,
+    /// Won in another agent's negotiation: others hold a claim for us, so it is never replaced.
+    promised: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -249,7 +254,9 @@ impl Saude {
         self.cfg.capability_weight_s * capability_term(self.score, w)
     }
 
-    /// Eq. 4 offer for `task`, seconds: capability term + psi (finish commitment) + psi' (go on).
+    /// Eq. 4 offer for `task`, seconds: capability term + psi_n (finish the commitment before
+    /// it) + psi_n' (go on to it). A task outside the plan is priced as the next task after the
+    /// current one (it would replace a planned next task).
     pub fn offer_for(&mut self, task: u32) -> f64 {
         let cap = self.capability_s();
         let mut end = self.at;
@@ -262,15 +269,22 @@ impl Saude {
                 return cap + cost;
             }
         }
-        let d = self.dist(end, task);
-        cap + cost + self.seconds(d)
+        let (from, before) = match self.current {
+            Some(c) => {
+                let d = self.dist(self.at, c.task);
+                (c.task, self.seconds(d))
+            }
+            None => (self.at, 0.0),
+        };
+        let d = self.dist(from, task);
+        cap + before + self.seconds(d)
     }
 
     /// Eq. 10 utility of `task` for this agent now, seconds.
     pub fn utility(&mut self, task: u32, now: SimTime) -> f64 {
         let (end, _) = self.commitment();
         let d = self.dist(end, task);
-        self.waiting_s(task, now) - self.seconds(d)
+        self.waiting_s(task, now) - self.cfg.utility_cost_weight * self.seconds(d)
     }
 
     fn claim_blocks(&self, v: u32, now: SimTime) -> bool {
@@ -306,7 +320,7 @@ impl Saude {
                 {
                     continue;
                 }
-                let r = self.waiting_s(v, now) - self.seconds(self.fwd.dist(v));
+                let r = self.waiting_s(v, now) - self.cfg.utility_cost_weight * self.seconds(self.fwd.dist(v));
                 if best.is_none_or(|(br, _)| r > br) {
                     best = Some((r, v));
                 }
@@ -343,7 +357,7 @@ impl Saude {
         out.event(ProtocolEvent::NegotiationStarted { task });
         if self.n_agents <= 1 {
             out.event(ProtocolEvent::NegotiationDecided { task, outcome: Outcome::SelfAllocated });
-            self.allocate(task, now, out);
+            self.allocate(task, now, false, out);
             return;
         }
         self.round = self.round.wrapping_add(1);
@@ -353,9 +367,13 @@ impl Saude {
     }
 
     /// Put `task` into the plan (current slot first, else next).
-    fn allocate(&mut self, task: u32, now: SimTime, out: &mut Outbox) {
-        if self.in_plan(task) || (self.current.is_some() && self.next.is_some()) {
+    fn allocate(&mut self, task: u32, now: SimTime, via_reply: bool, out: &mut Outbox) {
+        let replaceable = via_reply && self.next.is_some_and(|c| !c.promised);
+        if self.in_plan(task) || (self.current.is_some() && self.next.is_some() && !replaceable) {
             return;
+        }
+        if self.current.is_some() && self.next.is_some() {
+            self.assigned = self.assigned.saturating_sub(1); // the replaced next task
         }
         self.assigned += 1;
         self.excluded.fill(false);
@@ -363,12 +381,12 @@ impl Saude {
         out.event(ProtocolEvent::Allocated { task });
         if self.current.is_none() {
             let d = self.dist(self.at, task);
-            self.current = Some(Commit { task, since: now, expected_s: self.seconds(d) });
+            self.current = Some(Commit { task, since: now, expected_s: self.seconds(d), promised: via_reply });
             self.set_goal(out);
         } else {
             let from = self.current.map_or(self.at, |c| c.task);
             let d = self.dist(from, task);
-            self.next = Some(Commit { task, since: now, expected_s: self.seconds(d) });
+            self.next = Some(Commit { task, since: now, expected_s: self.seconds(d), promised: via_reply });
         }
         self.select(now, out);
     }
@@ -387,7 +405,7 @@ impl Saude {
     fn advance_plan(&mut self, now: SimTime, out: &mut Outbox) {
         self.current = self.next.take().map(|c| {
             let d = self.dist(self.at, c.task);
-            Commit { task: c.task, since: now, expected_s: self.seconds(d) }
+            Commit { since: now, expected_s: self.seconds(d), ..c }
         });
         self.set_goal(out);
     }
@@ -396,6 +414,8 @@ impl Saude {
     fn abandon_current(&mut self, now: SimTime, out: &mut Outbox) {
         if let Some(c) = self.current {
             self.excluded[c.task as usize] = true;
+            // Eq. 7 counts tasks still to do: a task given up is no longer assigned.
+            self.assigned = self.assigned.saturating_sub(1);
         }
         self.interrupted = true;
         self.advance_plan(now, out);
@@ -408,6 +428,7 @@ impl Saude {
             self.abandon_current(now, out);
         } else if self.next.is_some_and(|c| c.task == task) {
             self.next = None;
+            self.assigned = self.assigned.saturating_sub(1);
             self.select(now, out);
         }
     }
@@ -448,7 +469,7 @@ impl Saude {
         match n.best {
             None => {
                 out.event(ProtocolEvent::NegotiationDecided { task: n.task, outcome: Outcome::SelfAllocated });
-                self.allocate(n.task, now, out);
+                self.allocate(n.task, now, false, out);
             }
             Some((offer, winner)) => {
                 out.event(ProtocolEvent::NegotiationDecided { task: n.task, outcome: Outcome::Awarded { winner } });
@@ -479,7 +500,9 @@ impl Saude {
         }
         let in_plan = self.in_plan(task);
         let already = self.pending.iter().any(|p| p.announcer == from && p.round == round);
-        let free = self.next.is_none() && self.nego.is_none() && !self.pending.iter().any(|p| !p.in_plan);
+        // One outstanding reply at a time; a full plan may still answer when its next task
+        // is its own choice (the announced task would replace it; nobody else relies on it).
+        let free = !self.pending.iter().any(|p| !p.in_plan) && self.next.is_none_or(|c| !c.promised);
         if !(in_plan || free || already) {
             return;
         }
@@ -569,7 +592,7 @@ impl Strategy for Saude {
                 if let Some(i) = i {
                     let p = self.pending.swap_remove(i);
                     if !p.in_plan {
-                        self.allocate(task, now, out);
+                        self.allocate(task, now, true, out);
                     }
                 }
             }
@@ -607,7 +630,7 @@ impl Strategy for Saude {
                 if !p.in_plan {
                     // Found ourselves better, heard nothing: the ack was lost (Sect. 4.1).
                     out.event(ProtocolEvent::SelfAllocatedAfterLostAck { task: p.task, announcer: p.announcer });
-                    self.allocate(p.task, now, out);
+                    self.allocate(p.task, now, true, out);
                 }
                 continue;
             }

@@ -131,6 +131,10 @@ pub struct SimResult {
     pub faults: FaultCounters,
     /// Visits after which another robot kept heading for the same target (see `duplicate_grace`).
     pub unresolved_duplicates: usize,
+    /// Per robot: fraction of ticks it had no goal.
+    pub idle_fraction: Vec<f64>,
+    /// Per robot: metres driven.
+    pub distance_m: Vec<f64>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -251,6 +255,9 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
     let mut recent: std::collections::VecDeque<(SimTime, usize, u32)> = Default::default();
     let mut unresolved = 0;
     let mut out = Outbox::new();
+    let mut idle_ticks = vec![0u64; n];
+    let mut driven = vec![0u64; n];
+    let mut ticks = 0u64;
     let mut now = SimTime::ZERO;
     for (i, a) in agents.iter_mut().enumerate() {
         a.start(now, &mut out);
@@ -292,8 +299,12 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
             a.on_tick(now, &mut out);
             bus.route(i, now, &mut out);
         }
+        ticks += 1;
         for i in 0..n {
             let a = &mut agents[i];
+            if a.goal().is_none() {
+                idle_ticks[i] += 1;
+            }
             let mut budget = (cfg.robots[i].velocity * cfg.tick.as_secs_f64() * 1e6) as Cost;
             for _ in 0..64 {
                 match places[i] {
@@ -325,8 +336,10 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
                     Place::OnArc { from, to, left, len } => {
                         if left > budget {
                             places[i] = Place::OnArc { from, to, left: left - budget, len };
+                            driven[i] += budget;
                             break;
                         }
+                        driven[i] += left;
                         budget -= left;
                         places[i] = Place::At(to);
                         a.on_arc_observed(ArcObservation { from, to, length: len });
@@ -350,7 +363,15 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
     for inj in &bus.injectors {
         faults.merge(inj.counters());
     }
-    Ok(SimResult { method: cfg.method, monitor, events: bus.events, faults, unresolved_duplicates: unresolved })
+    Ok(SimResult {
+        method: cfg.method,
+        monitor,
+        events: bus.events,
+        faults,
+        unresolved_duplicates: unresolved,
+        idle_fraction: idle_ticks.iter().map(|&t| t as f64 / ticks.max(1) as f64).collect(),
+        distance_m: driven.iter().map(|&d| crate::graph::cost_to_metres(d)).collect(),
+    })
 }
 
 /// The paper's Table 2 virtual robots (velocity m/s, mass), in robot order.

@@ -1,0 +1,188 @@
+//! SAUDE negotiation scenarios driven message by message.
+
+use allocation::capability::{self, CapabilityModel};
+use allocation::graph::{CsrGraph, EdgeSpec};
+use allocation::message::{ArcUpdate, MAX_ARCS, Outcome, TaskComplete};
+use allocation::ontology::{PATROLLING_OWL, parse_task};
+use allocation::saude::{Saude, SaudeConfig};
+use allocation::{Body, Message, Outbox, ProtocolEvent, Recipient, Strategy};
+use scenario::time::SimTime;
+
+const M: u64 = 1_000_000; // one metre in cost units
+
+/// Line 0 - 1 - 2 - 3 - 4, 10 m per edge.
+fn line() -> CsrGraph {
+    let e = |a| EdgeSpec { a, b: a + 1, cost_ab: 10 * M, cost_ba: 10 * M };
+    CsrGraph::from_edges((0..5).map(|i| [i as f64 * 10.0, 0.0]).collect(), &[e(0), e(1), e(2), e(3)]).unwrap()
+}
+
+fn agent(id: u32, start: u32, velocity: f64, mass: f64) -> Saude {
+    let task = parse_task(PATROLLING_OWL, "patrolling.owl", "Patrolling").unwrap();
+    let score = capability::score(&task, &CapabilityModel::virtual_robot(velocity, mass));
+    // Three agents: the third (id 2) only tells everyone that all targets but 2 were just served.
+    Saude::new(id, 3, line(), start, velocity, score, SaudeConfig::default())
+}
+
+fn served_except(task: u32, now: SimTime) -> Vec<Message> {
+    (0..5)
+        .filter(|&v| v != task)
+        .map(|v| Message {
+            sender: 2,
+            to: Recipient::All,
+            body: Body::TaskComplete(TaskComplete {
+                task: v,
+                visited_at: now,
+                waiting_s: 0.0,
+                arc_count: 0,
+                arcs: [ArcUpdate::default(); MAX_ARCS],
+            }),
+        })
+        .collect()
+}
+
+fn t(s: f64) -> SimTime {
+    SimTime::from_secs_f64(s)
+}
+
+fn take(out: &mut Outbox) -> (Vec<Message>, Vec<ProtocolEvent>) {
+    let r = (out.messages.clone(), out.events.clone());
+    out.clear();
+    r
+}
+
+fn inform(a: &mut Saude, msgs: &[Message], now: SimTime) {
+    let mut out = Outbox::new();
+    for m in msgs {
+        a.on_message(now, m, &mut out);
+    }
+}
+
+/// A and B stand 20 m from target 2 (A at 0, B at 4), same speed; only the mass differs.
+fn contest(a_mass: f64, b_mass: f64) -> (Saude, Saude, Vec<Message>) {
+    let mut a = agent(0, 0, 0.4, a_mass);
+    let mut b = agent(1, 4, 0.4, b_mass);
+    let served = served_except(2, t(0.0));
+    inform(&mut a, &served, t(0.0));
+    inform(&mut b, &served, t(0.0));
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    let (msgs, events) = take(&mut out);
+    assert!(events.contains(&ProtocolEvent::NegotiationStarted { task: 2 }), "{events:?}");
+    (a, b, msgs)
+}
+
+#[test]
+fn the_more_capable_robot_wins_a_contested_task() {
+    let (mut a, mut b, announce) = contest(0.20, 0.01);
+    let Body::TaskRequest { offer: a_offer, .. } = announce[0].body else { panic!("{announce:?}") };
+    // Eq. 4 by hand: A: sigma_n 40 % / sigma_p 40 % = 1.0, plus 20 m / 0.4 m/s = 50 s.
+    assert!((a_offer - 51.0).abs() < 1e-9, "{a_offer}");
+    let mut out = Outbox::new();
+    b.on_message(t(0.1), &announce[0], &mut out);
+    let (reply, _) = take(&mut out);
+    let Body::Offer { offer: b_offer, .. } = reply[0].body else { panic!("{reply:?}") };
+    assert!((b_offer - 50.05).abs() < 1e-9, "{b_offer}"); // 2 % / 40 % = 0.05, + 50 s
+    a.on_message(t(0.2), &reply[0], &mut out);
+    a.on_tick(t(2.0), &mut out);
+    let (msgs, events) = take(&mut out);
+    assert!(events.contains(&ProtocolEvent::NegotiationDecided { task: 2, outcome: Outcome::Awarded { winner: 1 } }));
+    let ack = msgs.iter().find(|m| matches!(m.body, Body::Ack { task: 2, .. })).expect("ack sent");
+    assert_eq!(ack.to, Recipient::One(1));
+    b.on_message(t(2.1), ack, &mut out);
+    assert_eq!(b.goal(), Some(2));
+    assert_ne!(a.goal(), Some(2));
+}
+
+#[test]
+fn a_less_capable_robot_does_not_answer_and_the_announcer_keeps_the_task() {
+    let (mut a, mut b, announce) = contest(0.01, 0.20);
+    let mut out = Outbox::new();
+    b.on_message(t(0.1), &announce[0], &mut out);
+    assert!(out.messages.is_empty(), "B is worse and must stay silent: {:?}", out.messages);
+    a.on_tick(t(2.0), &mut out);
+    let (_, events) = take(&mut out);
+    assert!(events.contains(&ProtocolEvent::NegotiationDecided { task: 2, outcome: Outcome::SelfAllocated }));
+    assert_eq!(a.goal(), Some(2));
+}
+
+#[test]
+fn an_unreachable_announcer_leads_to_self_allocation() {
+    let (_a, mut b, announce) = contest(0.20, 0.01);
+    let mut out = Outbox::new();
+    b.on_message(t(0.1), &announce[0], &mut out);
+    assert!(matches!(out.messages[0].body, Body::Offer { .. }));
+    out.clear();
+    // The announcer never answers (its ack and "not you" are lost).
+    b.on_tick(t(1.0), &mut out);
+    assert_eq!(b.goal(), None, "still waiting for the ack");
+    b.on_tick(t(3.2), &mut out);
+    let (_, events) = take(&mut out);
+    assert!(events.contains(&ProtocolEvent::SelfAllocatedAfterLostAck { task: 2, announcer: 0 }), "{events:?}");
+    assert_eq!(b.goal(), Some(2));
+}
+
+#[test]
+fn an_announcer_nobody_hears_takes_the_task_itself() {
+    let (mut a, _b, _announce) = contest(0.20, 0.01);
+    let mut out = Outbox::new();
+    a.on_tick(t(0.5), &mut out);
+    let (msgs, events) = take(&mut out);
+    assert!(msgs.iter().any(|m| matches!(m.body, Body::TaskRequest { task: 2, .. })), "announce repeated");
+    assert!(events.iter().any(|e| matches!(e, ProtocolEvent::Retransmission { .. })));
+    a.on_tick(t(1.6), &mut out);
+    let (_, events) = take(&mut out);
+    assert!(events.contains(&ProtocolEvent::NegotiationDecided { task: 2, outcome: Outcome::SelfAllocated }));
+    assert_eq!(a.goal(), Some(2));
+}
+
+#[test]
+fn completion_carries_the_observed_costs_and_others_adopt_them() {
+    let (mut a, mut b, _) = contest(0.01, 0.20);
+    let mut out = Outbox::new();
+    a.on_tick(t(2.0), &mut out);
+    assert_eq!(a.goal(), Some(2));
+    // A drives 0 -> 1 -> 2 and finds 1 -> 2 twice as long as the map says.
+    a.on_arc_observed(allocation::ArcObservation { from: 0, to: 1, length: 10 * M });
+    a.on_arc_observed(allocation::ArcObservation { from: 1, to: 2, length: 20 * M });
+    out.clear();
+    a.on_arrived(t(60.0), 2, &mut out);
+    let tc = out.messages.iter().find_map(|m| match m.body {
+        Body::TaskComplete(tc) => Some((*m, tc)),
+        _ => None,
+    });
+    let (msg, tc) = tc.expect("task complete broadcast");
+    assert_eq!(tc.task, 2);
+    let arc12 = a.graph().arc_between(1, 2).unwrap();
+    let u = tc.arcs().iter().find(|u| u.arc == arc12).expect("arc 1->2 reported");
+    // Fig. 5 / Eq. 3: L(10 m, 20 m) -> 0.1 * 10 + 0.9 * 20 = 19 m.
+    assert_eq!((u.a, u.b, u.last, u.phi), (10 * M, 20 * M, 20 * M, 19 * M));
+    assert_eq!(a.graph().cost(arc12), 19 * M);
+    b.on_message(t(60.1), &msg, &mut out);
+    assert_eq!(b.graph().cost(arc12), 19 * M);
+    assert_eq!(b.costs().belief(arc12), a.costs().belief(arc12));
+}
+
+#[test]
+fn observations_after_an_interruption_are_discarded() {
+    let (mut a, _b, _) = contest(0.01, 0.20);
+    let mut out = Outbox::new();
+    a.on_tick(t(2.0), &mut out);
+    assert_eq!(a.goal(), Some(2));
+    a.on_interrupted(t(3.0), &mut out);
+    assert!(out.events.iter().any(|e| matches!(e, ProtocolEvent::Interrupted { task: 2 })));
+    // Let it pick and reach some other task; the arcs it drove must not be learned.
+    for s in 4..40 {
+        a.on_tick(t(s as f64), &mut out);
+    }
+    let goal = a.goal().expect("a new task after the interruption");
+    let before = a.graph().costs().to_vec();
+    a.on_arc_observed(allocation::ArcObservation { from: 0, to: 1, length: 50 * M });
+    out.clear();
+    a.on_arrived(t(100.0), goal, &mut out);
+    assert_eq!(a.graph().costs(), before.as_slice());
+    let tc = out.messages.iter().find_map(|m| match m.body {
+        Body::TaskComplete(tc) => Some(tc),
+        _ => None,
+    });
+    assert_eq!(tc.expect("completion still announced").arc_count, 0);
+}
