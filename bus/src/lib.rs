@@ -1,1 +1,69 @@
-//! The bus: everything that crosses a process boundary.
+//! The bus: everything that crosses a process boundary in patrolbench, over iceoryx2 zero-copy
+//! shared memory.
+//!
+//! - [`wire`]: the fixed-size `#[repr(C)]` message types ([`wire::Envelope`] = header + payload).
+//! - [`services`]: service names (`patrolbench/<run_id>/<name>`), the one place that builds
+//!   services with explicit limits for 64 agents + world + harness, and the overflow policy.
+//! - [`endpoint`]: one [`BusNode`] per process; typed [`Publisher`]s (headers stamped, faults
+//!   injected by `send_with_faults`), [`Subscriber`]s and [`Inbox`]es (hold messages until their
+//!   delivery time, release them in a deterministic order).
+//! - [`waiter`]: block on wake-ups with a timeout; SIGINT/SIGTERM become a clean `Shutdown`.
+//! - [`cleanup`]: remove what dead processes left behind; list a run's leftovers.
+//! - [`raw`]: plain iceoryx2 ping-pong and fan-out, the transport baseline.
+//! - The fault model itself is pure and lives in [`scenario::faults`] (re-exported as
+//!   [`faults`]), so in-process simulations use the very same code.
+//!
+//! # How a process uses it
+//! ```no_run
+//! use bus::{BusNode, WaitOutcome, wire::*, faults::*};
+//! use scenario::time::{SimTime, SimDuration};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let (run_id, me, seed) = (42, 3, 7);
+//! bus::cleanup::cleanup_dead_nodes(run_id)?;          // harness: before starting a run
+//! let bus = BusNode::open(run_id, me)?;                // one node per process
+//! let mut clock = bus.subscriber::<ClockTick>()?;      // world -> agents
+//! let mut done = bus.publisher::<TickDone>()?;         // agents -> world
+//! let mut coord_out = bus.publisher::<Coordination>()?;
+//! let mut coord_in = bus.inbox::<Coordination>()?;     // only samples addressed to `me`
+//! let mut waiter = bus.waiter(false)?;                 // blocks; `true` = spin (latency runs)
+//! let mut wakers = bus.wakers();
+//! let model = FaultConfig::from_options(None, Some(0.3), None)?.validate()?;
+//! let mut faults = FaultInjector::new(&model, seed, me);
+//! loop {
+//!     match waiter.wait(std::time::Duration::from_secs(1))? {
+//!         WaitOutcome::Shutdown => break,              // SIGTERM/SIGINT: exit cleanly
+//!         WaitOutcome::Timeout => continue,
+//!         WaitOutcome::Woken => {}
+//!     }
+//!     while let Some(tick) = clock.receive()? {
+//!         let now = SimTime(tick.payload().payload.sim_time_us);
+//!         let next_tick = now + SimDuration::from_millis(100);
+//!         coord_in.drain_ready(now, |msg| { let _ = (msg.header.sender, msg.payload); })?;
+//!         let offer = Coordination::Offer { task: 5, to: 0, round: 1, offer: 12.5 };
+//!         // Delivered at the next tick plus injected latency, never in the same tick.
+//!         let sent = coord_out.send_with_faults(&mut faults, &offer, agent_bit(0), now, next_tick)?;
+//!         let t = tick.payload().payload.tick;
+//!         done.send(&TickDone { agent: me, tick: t }, 0, now, now)?;
+//!         wakers.wake(&bus, WORLD)?;                    // one wake-up per batch
+//!         let _ = sent.delivered_to;                    // wake these if they wait on events
+//!     }
+//! }
+//! println!("{:?}", faults.counters());
+//! # Ok(()) }
+//! ```
+//! The world does the same with the other direction: publish `ClockTick` (then wake every
+//! agent once), read `TickDone`/`VelocityCommand` with subscribers, publish `RobotPoses`, and
+//! fill laser scans in place: `bus.scan_publisher(agent)?.loan(agent_bit(agent), now, now)?`,
+//! write into `loan.payload_mut().ranges`, then `loan.send()`.
+
+pub mod cleanup;
+pub mod endpoint;
+pub mod raw;
+pub mod services;
+pub mod waiter;
+pub mod wire;
+
+pub use endpoint::{BusCounters, BusNode, Inbox, Loan, Publisher, Received, SendReport, Subscriber, Wakers};
+pub use scenario::faults;
+pub use services::BusError;
+pub use waiter::{WaitOutcome, Waiter};

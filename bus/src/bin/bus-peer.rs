@@ -1,0 +1,178 @@
+//! A small agent-like child process for the bus's multi-process tests and the raw baseline.
+//!
+//! Roles:
+//! - `bus-peer agent --run R --me ID [--team N]`: lockstep agent opening every endpoint an agent
+//!   process has: on every clock tick it drains its coordination inbox at the tick's sim time,
+//!   reads the newest pose and its scan, (with `--team N`) broadcasts one announce to the
+//!   other N-1 agents, replies tick-done and wakes the world; on the final tick (or SIGTERM) it
+//!   prints one `stats ...` line and exits 0.
+//! - `bus-peer pong --run R [--spin]`: the raw ping-pong echo peer.
+//! - `bus-peer fanout-leaf --run R --leaves N [--spin]`: one raw fan-out leaf.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use bus::faults::{FaultInjector, FaultModel, MessageKind};
+use bus::raw::{RawOptions, run_fanout_leaf, run_pong};
+use bus::wire::{
+    ALL_AGENTS, ClockTick, Coordination, IdlenessBroadcast, Payload, RobotPoses, TickDone, VelocityCommand,
+    WORLD, agent_bit,
+};
+use bus::{BusError, BusNode, WaitOutcome};
+use scenario::time::SimTime;
+
+const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin]";
+
+struct Args {
+    role: String,
+    run: u64,
+    me: u32,
+    leaves: usize,
+    team: u32,
+    spin: bool,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut it = std::env::args().skip(1);
+    let role = it.next().ok_or(USAGE)?;
+    let mut args = Args { role, run: 0, me: 0, leaves: 1, team: 0, spin: false };
+    let mut run = None;
+    while let Some(flag) = it.next() {
+        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
+        match flag.as_str() {
+            "--run" => run = Some(value("--run")?.parse().map_err(|_| "--run: not a number")?),
+            "--me" => args.me = value("--me")?.parse().map_err(|_| "--me: not a number")?,
+            "--leaves" => args.leaves = value("--leaves")?.parse().map_err(|_| "--leaves: not a number")?,
+            "--team" => args.team = value("--team")?.parse().map_err(|_| "--team: not a number")?,
+            "--spin" => args.spin = true,
+            other => return Err(format!("unknown option '{other}'\n{USAGE}")),
+        }
+    }
+    args.run = run.ok_or(format!("--run is required\n{USAGE}"))?;
+    Ok(args)
+}
+
+#[derive(Default)]
+struct Stats {
+    per_kind: [u64; MessageKind::COUNT],
+    received: u64,
+    early: u64,
+    min_lag_us: u64,
+    max_late_us: u64,
+    ticks: u64,
+    poses: u64,
+    scans: u64,
+}
+
+impl Stats {
+    fn line(&self, why: &str) -> String {
+        let kinds: Vec<String> = MessageKind::ALL
+            .iter()
+            .filter(|k| self.per_kind[k.index()] > 0)
+            .map(|k| format!("{}:{}", k.name(), self.per_kind[k.index()]))
+            .collect();
+        format!(
+            "stats end={why} received={} early={} min_lag_us={} max_late_us={} ticks={} poses={} scans={} kinds={}",
+            self.received,
+            self.early,
+            if self.received == 0 { 0 } else { self.min_lag_us },
+            self.max_late_us,
+            self.ticks,
+            self.poses,
+            self.scans,
+            kinds.join(",")
+        )
+    }
+}
+
+fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
+    let bus = BusNode::open(run, me)?;
+    let mut clock = bus.subscriber::<ClockTick>()?;
+    let mut done = bus.publisher::<TickDone>()?;
+    let mut inbox = bus.inbox::<Coordination>()?;
+    let mut coord_out = bus.publisher::<Coordination>()?;
+    let mut poses = bus.subscriber::<RobotPoses>()?;
+    let mut scan = bus.scan_subscriber(me)?;
+    let _commands = bus.publisher::<VelocityCommand>()?;
+    let _idleness_out = bus.publisher::<IdlenessBroadcast>()?;
+    let _idleness_in = bus.inbox::<IdlenessBroadcast>()?;
+    let mut injector = FaultInjector::new(&FaultModel::none(), 1, me);
+    let team_mask = if team >= 64 { ALL_AGENTS } else { (1u64 << team) - 1 };
+    let others = team_mask & !agent_bit(me);
+    let mut waiter = bus.waiter(false)?;
+    let mut wakers = bus.wakers();
+    let mut stats = Stats { min_lag_us: u64::MAX, ..Stats::default() };
+    println!("ready");
+    loop {
+        match waiter.wait(Duration::from_secs(20))? {
+            WaitOutcome::Shutdown => {
+                println!("{}", stats.line("shutdown"));
+                return Ok(());
+            }
+            WaitOutcome::Timeout => {
+                println!("{}", stats.line("timeout"));
+                return Err(BusError::new("agent", "no clock tick for 20 s"));
+            }
+            WaitOutcome::Woken => {}
+        }
+        while let Some(sample) = clock.receive()? {
+            let tick = sample.payload().payload;
+            let now = SimTime(tick.sim_time_us);
+            inbox.drain_ready(now, |m| {
+                stats.received += 1;
+                stats.per_kind[m.payload.kind().index()] += 1;
+                let h = &m.header;
+                if h.deliver_at_us > now.micros() {
+                    stats.early += 1;
+                }
+                stats.min_lag_us = stats.min_lag_us.min(now.micros().saturating_sub(h.sent_at_us));
+                stats.max_late_us = stats.max_late_us.max(now.micros().saturating_sub(h.deliver_at_us));
+            })?;
+            stats.ticks += 1;
+            if poses.latest()?.is_some() {
+                stats.poses += 1;
+            }
+            if scan.latest()?.is_some_and(|s| s.payload().payload.agent == me) {
+                stats.scans += 1;
+            }
+            if others != 0 && !tick.is_final {
+                let announce = Coordination::Announce { task: me, attempt: tick.tick as u32, offer: 1.0 };
+                let next = SimTime(now.micros() + 1);
+                coord_out.send_with_faults(&mut injector, &announce, others, now, next)?;
+            }
+            done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
+            wakers.wake(&bus, WORLD)?;
+            if tick.is_final {
+                println!("{}", stats.line("final"));
+                return Ok(());
+            }
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let args = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("bus-peer: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let options = RawOptions { run_id: args.run, iterations: 0, warmup: 0, spin: args.spin };
+    let result = match args.role.as_str() {
+        "agent" => agent(args.run, args.me, args.team),
+        "pong" => run_pong(&options),
+        "fanout-leaf" => run_fanout_leaf(&options, args.leaves),
+        other => {
+            eprintln!("bus-peer: unknown role '{other}'\n{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bus-peer: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,211 @@
+//! Cleaning up after processes: remove what dead nodes (crashed or SIGKILLed processes) left in
+//! shared memory, and list what a run still has in `/dev/shm` and `/tmp/iceoryx2`.
+//!
+//! Each run has its own iceoryx2 file prefix (`pb<run_id>_`, see [`crate::services`]), so a
+//! run's entries can be found by name. Entries are only ever removed through iceoryx2's
+//! dead-node cleanup: deleting files by hand (e.g. only `/tmp/iceoryx2`) leaks shared-memory
+//! segments for good.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::node::{DeadNodeView, Node, NodeCleanupFailure, NodeDetails, NodeState, NodeView};
+use iceoryx2::prelude::{CallbackProgression, ipc};
+
+use crate::services::{BusError, node_name, run_config, run_prefix};
+use crate::wire::ParticipantId;
+
+/// What one cleanup pass found.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct CleanupReport {
+    /// Live nodes of the run (left alone).
+    pub alive: usize,
+    /// Dead nodes whose resources were removed.
+    pub cleaned: usize,
+    /// Dead nodes that could not be removed (e.g. permissions).
+    pub failed: usize,
+    /// Why each failed node failed.
+    pub failures: Vec<String>,
+}
+
+/// Remove the stale resources of every dead node of run `run_id`. Live nodes are untouched, so
+/// this is safe to call while the run's other processes are alive.
+pub fn cleanup_dead_nodes(run_id: u64) -> Result<CleanupReport, BusError> {
+    let config = run_config(run_id)?;
+    let mut report = CleanupReport::default();
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) => report.alive += 1,
+            NodeState::Dead(view) => dead.push(view),
+            NodeState::Inaccessible(id) => {
+                report.failed += 1;
+                report.failures.push(format!("node {id:?}: inaccessible"));
+            }
+            NodeState::Undefined(id) => {
+                report.failed += 1;
+                report.failures.push(format!("node {id:?}: undefined state"));
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| BusError::new(format!("list nodes of run {run_id}"), e))?;
+    for view in dead {
+        // iceoryx2 lets one thread per process clean at a time: retry briefly if another thread
+        // (or process) is cleaning the same node right now.
+        let mut attempts = 0;
+        let result = loop {
+            let r = if view.details().is_some() {
+                view.clone().try_remove_stale_resources()
+            } else {
+                // iceoryx2 quirk (0.10.0): a live process that meets a dead peer removes part of
+                // its resources on its own, including the node details; the dead node then still
+                // lists as Dead, but iceoryx2 would clean it with the *global* config (wrong file
+                // prefix), report "already cleaned up" and leave it there for good. Clean it with
+                // the run's config instead.
+                let details = NodeDetails::__internal_new(&None, &config);
+                DeadNodeView::<ipc::Service>::__internal_try_remove_stale_resources(*view.id(), details)
+            };
+            match r {
+                Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) if attempts < 50 => {
+                    attempts += 1;
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                r => break r,
+            }
+        };
+        match result {
+            // Another process (iceoryx2 cleans up on its own too) may have been faster.
+            Ok(()) | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => report.cleaned += 1,
+            Err(e) => {
+                report.failed += 1;
+                report.failures.push(format!("dead node: {e:?}"));
+            }
+        }
+    }
+    Ok(report)
+}
+
+/// How many nodes of run `run_id` are alive and how many are dead (not cleaned up yet).
+pub fn node_counts(run_id: u64) -> Result<(usize, usize), BusError> {
+    let config = run_config(run_id)?;
+    let (mut alive, mut dead) = (0, 0);
+    Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(_) => dead += 1,
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| BusError::new(format!("list nodes of run {run_id}"), e))?;
+    Ok((alive, dead))
+}
+
+/// Run ids that have entries in `/dev/shm` or the iceoryx2 root (any state).
+pub fn runs_with_leftovers() -> BTreeSet<u64> {
+    let mut runs = BTreeSet::new();
+    for path in all_entries() {
+        if let Some(name) = path.file_name().and_then(|n| n.to_str())
+            && let Some(rest) = name.strip_prefix("pb")
+            && let Some((digits, _)) = rest.split_once('_')
+            && let Ok(run) = digits.parse::<u64>()
+        {
+            runs.insert(run);
+        }
+    }
+    runs
+}
+
+/// Clean the dead nodes of every run found on this machine, and remove what is left of runs
+/// with no live node (start-up hygiene for the harness; runs still alive are left alone).
+pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
+    let mut total = CleanupReport::default();
+    for run in runs_with_leftovers() {
+        let r = cleanup_dead_nodes(run)?;
+        if r.alive == 0 && r.failed == 0 {
+            remove_management_segment(run)?;
+        }
+        total.alive += r.alive;
+        total.cleaned += r.cleaned;
+        total.failed += r.failed;
+        total.failures.extend(r.failures);
+    }
+    Ok(total)
+}
+
+/// Every entry of run `run_id` still present in `/dev/shm` and the iceoryx2 root
+/// (`/tmp/iceoryx2`). Empty after a run whose processes all exited or were cleaned up.
+pub fn run_leftovers(run_id: u64) -> Vec<PathBuf> {
+    let prefix = run_prefix(run_id);
+    all_entries()
+        .into_iter()
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with(&prefix)))
+        .collect()
+}
+
+/// [`run_leftovers`] as strings (for reports).
+pub fn leftovers(run_id: u64) -> Result<Vec<String>, BusError> {
+    Ok(run_leftovers(run_id).into_iter().map(|p| p.display().to_string()).collect())
+}
+
+/// Whether participant `who` of run `run_id` has a live node (e.g. an agent checking that the
+/// world is still there after a long silence).
+pub fn participant_alive(run_id: u64, who: ParticipantId) -> bool {
+    let Ok(config) = run_config(run_id) else { return false };
+    let wanted = node_name(run_id, who);
+    let mut alive = false;
+    let _ = Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = &state
+            && view.details().as_ref().is_some_and(|d| d.name().as_str() == wanted)
+        {
+            alive = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// Clean the dead nodes of `run_id`; when no node of the run is left, also remove the run's
+/// iceoryx2 management segment (a persistent node counter iceoryx2 keeps per file prefix, which
+/// would otherwise stay in `/dev/shm` after every run). Returns what is still left of the run:
+/// nothing, once every process of the run has exited or died. Call it only after the run's
+/// processes have finished (the harness does, after its children exited).
+pub fn remove_run(run_id: u64) -> Result<Vec<PathBuf>, BusError> {
+    let report = cleanup_dead_nodes(run_id)?;
+    if report.alive == 0 && report.failed == 0 {
+        remove_management_segment(run_id)?;
+    }
+    Ok(run_leftovers(run_id))
+}
+
+fn remove_management_segment(run_id: u64) -> Result<(), BusError> {
+    let config = run_config(run_id)?;
+    // SAFETY: iceoryx2 requires that no process uses this domain (the run's prefix): the node
+    // list just showed none alive, and a run's processes are not restarted after it ended.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
+        .map(|_| ())
+        .map_err(|e| BusError::new(format!("remove management segment of run {run_id}"), e))
+}
+
+fn all_entries() -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let root = iceoryx2::config::Config::global_config().global.root_path().to_string();
+    for dir in ["/dev/shm".to_string(), root] {
+        walk(Path::new(&dir), 4, &mut out);
+    }
+    out.sort();
+    out
+}
+
+fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if depth > 0 && entry.file_type().is_ok_and(|t| t.is_dir()) {
+            walk(&path, depth - 1, out);
+        }
+        out.push(path);
+    }
+}

@@ -1,0 +1,492 @@
+//! Typed endpoints of one process: the [`BusNode`] (one iceoryx2 node per process), publishers
+//! that stamp headers and apply injected faults, subscribers for latest-value streams, and the
+//! [`Inbox`] that holds faulted messages until their delivery time.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
+use std::time::Duration;
+
+use iceoryx2::node::{Node, NodeBuilder, NodeWaitFailure};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as RawPublisher;
+use iceoryx2::port::subscriber::Subscriber as RawSubscriber;
+use iceoryx2::prelude::{NodeName, ipc};
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
+use scenario::faults::{Delivery, FaultInjector, MessageKind};
+use scenario::time::SimTime;
+
+use crate::services::{self, BusError, Channel, EventService, PubSubService, run_config};
+use crate::waiter::Waiter;
+use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload};
+
+/// Latched once a SIGINT/SIGTERM was seen by any part of the bus in this process.
+static SHUTDOWN: AtomicBool = AtomicBool::new(false);
+
+pub(crate) fn latch_shutdown() {
+    SHUTDOWN.store(true, AtomicOrdering::SeqCst);
+}
+
+pub(crate) fn shutdown_latched() -> bool {
+    SHUTDOWN.load(AtomicOrdering::SeqCst)
+}
+
+/// Per-kind message counts of one process's endpoints.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct BusCounters {
+    /// Messages handed to a publisher (one per call, whatever the receiver count).
+    pub sent: [u64; MessageKind::COUNT],
+    /// Samples actually published (one per distinct delivery time and copy).
+    pub samples: [u64; MessageKind::COUNT],
+    /// Messages accepted by this process's inboxes and subscribers.
+    pub received: [u64; MessageKind::COUNT],
+}
+
+impl BusCounters {
+    pub fn sent(&self, kind: MessageKind) -> u64 {
+        self.sent[kind.index()]
+    }
+    pub fn samples(&self, kind: MessageKind) -> u64 {
+        self.samples[kind.index()]
+    }
+    pub fn received(&self, kind: MessageKind) -> u64 {
+        self.received[kind.index()]
+    }
+}
+
+/// One process's presence on the bus of one run.
+pub struct BusNode {
+    node: Node<ipc::Service>,
+    run_id: u64,
+    me: ParticipantId,
+}
+
+impl BusNode {
+    /// Create this process's node for run `run_id` as participant `me`, and install the
+    /// SIGINT/SIGTERM handling right away (iceoryx2 installs it lazily; without this a process
+    /// killed by SIGTERM before its first wait would leave a dead node behind).
+    pub fn open(run_id: u64, me: ParticipantId) -> Result<BusNode, BusError> {
+        let config = run_config(run_id)?;
+        let name = services::node_name(run_id, me);
+        let node_name = NodeName::new(&name).map_err(|e| BusError::new(format!("node name {name}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| BusError::new(format!("create node {name}"), e))?;
+        let bus = BusNode { node, run_id, me };
+        let _ = bus.shutdown_requested();
+        Ok(bus)
+    }
+
+    pub fn run_id(&self) -> u64 {
+        self.run_id
+    }
+    pub fn me(&self) -> ParticipantId {
+        self.me
+    }
+    /// The underlying iceoryx2 node (for services the bus does not wrap).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// True once SIGINT or SIGTERM was received by this process (latched).
+    pub fn shutdown_requested(&self) -> bool {
+        if SHUTDOWN.load(AtomicOrdering::SeqCst) {
+            return true;
+        }
+        match self.node.wait(Duration::ZERO) {
+            Ok(()) => false,
+            Err(NodeWaitFailure::TerminationRequest | NodeWaitFailure::Interrupt) => {
+                latch_shutdown();
+                true
+            }
+        }
+    }
+
+    /// A publisher on the service of `P` (see [`Channel`]).
+    pub fn publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
+        self.publisher_on(P::SPEC.name)
+    }
+
+    /// A subscriber on the service of `P`.
+    pub fn subscriber<P: Channel>(&self) -> Result<Subscriber<P>, BusError> {
+        self.subscriber_on(P::SPEC.name)
+    }
+
+    /// The world's publisher of `agent`'s laser scans (`scan/<agent>`).
+    pub fn scan_publisher(&self, agent: ParticipantId) -> Result<Publisher<LaserScan>, BusError> {
+        self.publisher_on(&format!("scan/{agent}"))
+    }
+
+    /// An agent's subscriber to its own laser scans.
+    pub fn scan_subscriber(&self, agent: ParticipantId) -> Result<Subscriber<LaserScan>, BusError> {
+        self.subscriber_on(&format!("scan/{agent}"))
+    }
+
+    /// An inbox for faulted messages of `P`, accepting samples addressed to this participant.
+    pub fn inbox<P: Channel>(&self) -> Result<Inbox<P>, BusError> {
+        Ok(Inbox::new(self.subscriber::<P>()?, self.me))
+    }
+
+    /// This process's waiter: blocks until some participant wakes it, a timeout passes, or a
+    /// termination signal arrives. `spin` polls instead of blocking (latency runs only).
+    pub fn waiter(&self, spin: bool) -> Result<Waiter, BusError> {
+        Waiter::new(self, spin)
+    }
+
+    /// Notifiers to other participants' wake-up services, opened on first use.
+    pub fn wakers(&self) -> Wakers {
+        Wakers { run_id: self.run_id, targets: (0..MAX_PARTICIPANTS).map(|_| None).collect() }
+    }
+
+    fn publisher_on<P: Channel>(&self, name: &str) -> Result<Publisher<P>, BusError> {
+        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, &P::SPEC)?;
+        let port = service
+            .publisher_builder()
+            .max_loaned_samples(4)
+            .create()
+            .map_err(|e| BusError::new(format!("publisher on '{name}'"), e))?;
+        Ok(Publisher {
+            _service: service,
+            port,
+            run_id: self.run_id,
+            sender: self.me,
+            seq: 0,
+            counters: BusCounters::default(),
+            plan: Vec::with_capacity(2 * MAX_AGENTS),
+        })
+    }
+
+    fn subscriber_on<P: Channel>(&self, name: &str) -> Result<Subscriber<P>, BusError> {
+        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, &P::SPEC)?;
+        let port = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::new(format!("subscriber on '{name}'"), e))?;
+        Ok(Subscriber { _service: service, port, run_id: self.run_id, counters: BusCounters::default() })
+    }
+}
+
+/// What one send published.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SendReport {
+    /// Samples published (0 when every receiver's copy was dropped).
+    pub samples: usize,
+    /// Agents that will receive at least one copy (wake these).
+    pub delivered_to: u64,
+}
+
+/// A loaned, zero-initialised sample with its header stamped; fill the payload in place, then
+/// [`Loan::send`].
+pub struct Loan<'a, P: Payload> {
+    sample: SampleMut<ipc::Service, Envelope<P>, ()>,
+    counters: &'a mut BusCounters,
+}
+
+impl<P: Payload> Loan<'_, P> {
+    pub fn payload_mut(&mut self) -> &mut P {
+        &mut self.sample.payload_mut().payload
+    }
+    pub fn header(&self) -> &Header {
+        &self.sample.payload().header
+    }
+    pub fn send(mut self) -> Result<(), BusError> {
+        let kind = self.sample.payload().payload.kind();
+        self.sample.payload_mut().header.kind = kind as u16;
+        self.sample.send().map_err(|e| BusError::new("send loaned sample", e))?;
+        self.counters.sent[kind.index()] += 1;
+        self.counters.samples[kind.index()] += 1;
+        Ok(())
+    }
+}
+
+/// A typed publisher stamping run id, sender, sequence number and times.
+pub struct Publisher<P: Payload> {
+    _service: PubSubService<P>,
+    port: RawPublisher<ipc::Service, Envelope<P>, ()>,
+    run_id: u64,
+    sender: ParticipantId,
+    seq: u64,
+    counters: BusCounters,
+    /// Reused per send: (deliver_at, copy, receiver mask).
+    plan: Vec<(u64, u8, u64)>,
+}
+
+impl<P: Payload> Publisher<P> {
+    fn header(
+        &mut self,
+        kind: MessageKind,
+        receivers: u64,
+        sent_at: SimTime,
+        deliver_at: u64,
+        copy: u8,
+    ) -> Header {
+        self.seq += 1;
+        Header {
+            run_id: self.run_id,
+            seq: self.seq,
+            sent_at_us: sent_at.micros(),
+            deliver_at_us: deliver_at,
+            receivers,
+            sender: self.sender,
+            kind: kind as u16,
+            copy,
+            _reserved: 0,
+        }
+    }
+
+    fn publish(&mut self, header: Header, payload: &P) -> Result<(), BusError> {
+        let sample = self.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
+        sample
+            .write_payload(Envelope { header, payload: *payload })
+            .send()
+            .map_err(|e| BusError::new("send", e))?;
+        self.counters.samples[payload.kind().index()] += 1;
+        Ok(())
+    }
+
+    /// Publish one sample to `receivers` (agent mask; world/harness services ignore it), visible
+    /// from `deliver_at`. No faults.
+    pub fn send(
+        &mut self,
+        payload: &P,
+        receivers: u64,
+        now: SimTime,
+        deliver_at: SimTime,
+    ) -> Result<(), BusError> {
+        let kind = payload.kind();
+        let header = self.header(kind, receivers, now, deliver_at.micros(), 0);
+        self.publish(header, payload)?;
+        self.counters.sent[kind.index()] += 1;
+        Ok(())
+    }
+
+    /// Loan a zeroed sample to fill in place (laser scans): no copy of the payload.
+    pub fn loan(
+        &mut self,
+        receivers: u64,
+        now: SimTime,
+        deliver_at: SimTime,
+    ) -> Result<Loan<'_, P>, BusError> {
+        // The kind is taken from the filled payload when the loan is sent.
+        let header = self.header(MessageKind::Clock, receivers, now, deliver_at.micros(), 0);
+        let mut sample = self.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
+        let sample = unsafe {
+            // SAFETY: `Payload` guarantees the all-zero bit pattern is a valid value.
+            sample.payload_mut().as_mut_ptr().write_bytes(0, 1);
+            let mut sample = sample.assume_init();
+            sample.payload_mut().header = header;
+            sample
+        };
+        Ok(Loan { sample, counters: &mut self.counters })
+    }
+
+    /// Send `payload` to every agent in `receivers` through the fault injector: each receiver
+    /// (ascending id, for determinism) gets a planned fate; one sample is published per distinct
+    /// (delivery time, copy) with the mask of its receivers, so a fault-free broadcast is ONE
+    /// sample. Delivery time = `earliest` + injected delay (`earliest` is normally the next
+    /// tick, so nothing sent during a tick is seen in the same tick).
+    pub fn send_with_faults(
+        &mut self,
+        injector: &mut FaultInjector,
+        payload: &P,
+        receivers: u64,
+        now: SimTime,
+        earliest: SimTime,
+    ) -> Result<SendReport, BusError> {
+        let kind = payload.kind();
+        self.plan.clear();
+        let mut delivered_to = 0u64;
+        let mut mask = receivers;
+        while mask != 0 {
+            let receiver = mask.trailing_zeros();
+            mask &= mask - 1;
+            if let Delivery::Deliver { extra_delay, copies } = injector.plan(kind, receiver, now) {
+                delivered_to |= 1 << receiver;
+                let at = earliest.micros() + extra_delay.micros();
+                for copy in 0..copies {
+                    match self.plan.iter_mut().find(|(t, c, _)| *t == at && *c == copy) {
+                        Some(entry) => entry.2 |= 1 << receiver,
+                        None => self.plan.push((at, copy, 1 << receiver)),
+                    }
+                }
+            }
+        }
+        self.plan.sort_unstable();
+        self.counters.sent[kind.index()] += 1;
+        let samples = self.plan.len();
+        for i in 0..samples {
+            let (at, copy, receivers) = self.plan[i];
+            let header = self.header(kind, receivers, now, at, copy);
+            self.publish(header, payload)?;
+        }
+        Ok(SendReport { samples, delivered_to })
+    }
+
+    pub fn counters(&self) -> &BusCounters {
+        &self.counters
+    }
+}
+
+/// The iceoryx2 sample a subscriber hands out (borrowed shared memory, no copy).
+pub type Received<P> = Sample<ipc::Service, Envelope<P>, ()>;
+
+/// A typed subscriber for streams read directly (poses, scans, clock, tick-done, commands).
+pub struct Subscriber<P: Payload> {
+    _service: PubSubService<P>,
+    port: RawSubscriber<ipc::Service, Envelope<P>, ()>,
+    run_id: u64,
+    counters: BusCounters,
+}
+
+impl<P: Payload> Subscriber<P> {
+    /// The next sample of this run, if any.
+    pub fn receive(&mut self) -> Result<Option<Received<P>>, BusError> {
+        loop {
+            match self.port.receive().map_err(|e| BusError::new("receive", e))? {
+                None => return Ok(None),
+                Some(s) if s.payload().header.run_id != self.run_id => continue,
+                Some(s) => {
+                    self.counters.received[s.payload().payload.kind().index()] += 1;
+                    return Ok(Some(s));
+                }
+            }
+        }
+    }
+
+    /// The newest sample, dropping older ones (latest-value streams).
+    pub fn latest(&mut self) -> Result<Option<Received<P>>, BusError> {
+        let mut newest = None;
+        while let Some(s) = self.receive()? {
+            newest = Some(s);
+        }
+        Ok(newest)
+    }
+
+    pub fn counters(&self) -> &BusCounters {
+        &self.counters
+    }
+}
+
+/// A message waiting in an inbox; ordered by (deliver_at, sender, seq, copy).
+struct Pending<P: Payload>(Envelope<P>);
+
+impl<P: Payload> Pending<P> {
+    fn key(&self) -> (u64, u32, u64, u8) {
+        let h = &self.0.header;
+        (h.deliver_at_us, h.sender, h.seq, h.copy)
+    }
+}
+impl<P: Payload> PartialEq for Pending<P> {
+    fn eq(&self, other: &Self) -> bool {
+        self.key() == other.key()
+    }
+}
+impl<P: Payload> Eq for Pending<P> {}
+impl<P: Payload> PartialOrd for Pending<P> {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl<P: Payload> Ord for Pending<P> {
+    // Reversed: BinaryHeap is a max-heap and we want the earliest first.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.key().cmp(&self.key())
+    }
+}
+
+/// Receives messages addressed to one participant and releases them at their delivery time in
+/// a deterministic order (delivery time, then sender, then sequence number).
+pub struct Inbox<P: Payload> {
+    subscriber: Subscriber<P>,
+    me: ParticipantId,
+    heap: BinaryHeap<Pending<P>>,
+}
+
+impl<P: Payload> Inbox<P> {
+    pub fn new(subscriber: Subscriber<P>, me: ParticipantId) -> Self {
+        Inbox { subscriber, me, heap: BinaryHeap::with_capacity(1024) }
+    }
+
+    /// Move every arrived sample addressed to us from shared memory into the inbox (copies the
+    /// payload; the shared-memory queue is free again). Returns how many were accepted.
+    pub fn poll(&mut self) -> Result<usize, BusError> {
+        let mut accepted = 0;
+        while let Some(sample) = self.subscriber.port.receive().map_err(|e| BusError::new("receive", e))? {
+            let envelope = *sample.payload();
+            if envelope.header.run_id != self.subscriber.run_id || !envelope.header.is_for(self.me) {
+                continue;
+            }
+            self.subscriber.counters.received[envelope.payload.kind().index()] += 1;
+            self.heap.push(Pending(envelope));
+            accepted += 1;
+        }
+        Ok(accepted)
+    }
+
+    /// Poll, then hand every message with `deliver_at <= now` to `f`, earliest first.
+    pub fn drain_ready(&mut self, now: SimTime, mut f: impl FnMut(&Envelope<P>)) -> Result<usize, BusError> {
+        self.poll()?;
+        let mut released = 0;
+        while self.heap.peek().is_some_and(|p| p.0.header.deliver_at_us <= now.micros()) {
+            if let Some(p) = self.heap.pop() {
+                f(&p.0);
+                released += 1;
+            }
+        }
+        Ok(released)
+    }
+
+    /// The delivery time of the earliest held message.
+    pub fn next_delivery(&self) -> Option<SimTime> {
+        self.heap.peek().map(|p| SimTime(p.0.header.deliver_at_us))
+    }
+
+    /// Messages held back (accepted, not yet released).
+    pub fn pending(&self) -> usize {
+        self.heap.len()
+    }
+
+    pub fn counters(&self) -> &BusCounters {
+        &self.subscriber.counters
+    }
+}
+
+/// Notifiers to other participants' wake-up services, opened lazily so a process only holds
+/// ports to the participants it actually talks to. One notification serves a whole batch:
+/// publish every sample of a tick first, then wake each receiver once.
+pub struct Wakers {
+    run_id: u64,
+    targets: Vec<Option<(EventService, Notifier<ipc::Service>)>>,
+}
+
+impl Wakers {
+    /// Wake participant `who` (opens its wake-up service on first use).
+    pub fn wake(&mut self, bus: &BusNode, who: ParticipantId) -> Result<(), BusError> {
+        let slot = self
+            .targets
+            .get_mut(who as usize)
+            .ok_or_else(|| BusError::new(format!("wake participant {who}"), "id out of range"))?;
+        if slot.is_none() {
+            let service = services::open_wake_service(bus.node(), self.run_id, who)?;
+            let notifier = services::notifier(&service, &format!("wake/{who}"))?;
+            *slot = Some((service, notifier));
+        }
+        if let Some((_, notifier)) = slot {
+            notifier.notify().map_err(|e| BusError::new(format!("notify wake/{who}"), e))?;
+        }
+        Ok(())
+    }
+
+    /// Wake every agent in `mask`, ascending.
+    pub fn wake_mask(&mut self, bus: &BusNode, mut mask: u64) -> Result<(), BusError> {
+        while mask != 0 {
+            let who = mask.trailing_zeros();
+            mask &= mask - 1;
+            self.wake(bus, who)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,206 @@
+//! Service naming and limits: every iceoryx2 service of a run is built here, through one
+//! function per messaging pattern, so that every process asks for exactly the same limits (the
+//! creator's values win and an opener asking for more fails).
+//!
+//! Names are `patrolbench/<run_id>/<name>`. Each run also uses its own iceoryx2 file prefix
+//! (`pb<run_id>_`), so everything a run leaves in `/dev/shm` and `/tmp/iceoryx2` can be found
+//! (and tested for) by that prefix, and runs never see each other.
+//!
+//! Overflow policy: every publish-subscribe service uses iceoryx2's *safe overflow* (a full
+//! receiver queue drops its oldest sample). A sender therefore never blocks, not even on a
+//! subscriber whose process died (measured: with safe overflow off, `send()` blocked until the
+//! dead subscriber was cleaned up). The queues are sized so that live receivers, which drain
+//! them every wake-up, never overflow in normal use:
+//! - latest-value streams (poses, scans, clock) keep a short queue: only the newest matters;
+//! - one-per-agent-per-tick streams (tick-done, commands) hold several ticks of a full team;
+//! - coordination holds 256 samples per receiver: a negotiation round of 64 agents puts at
+//!   most one announce, one offer and one award per agent in a receiver's queue per tick.
+
+use core::fmt;
+
+use iceoryx2::config::Config;
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::{FileName, SemanticString, ServiceName, ipc};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use crate::wire::{
+    ClockTick, Coordination, Envelope, IdlenessBroadcast, LaserScan, MAX_PARTICIPANTS, ParticipantId,
+    Payload, RobotPoses, TickDone, VelocityCommand,
+};
+
+/// Most nodes (processes) that may open one service: every participant plus a few helpers
+/// (a cleanup tool, a monitor).
+pub const MAX_NODES: usize = MAX_PARTICIPANTS + 6;
+
+/// Why a service or port could not be opened.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BusError {
+    pub what: String,
+    pub cause: String,
+}
+
+impl BusError {
+    pub fn new(what: impl Into<String>, cause: impl fmt::Debug) -> Self {
+        BusError { what: what.into(), cause: format!("{cause:?}") }
+    }
+}
+
+impl fmt::Display for BusError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "bus: {}: {}", self.what, self.cause)
+    }
+}
+
+impl std::error::Error for BusError {}
+
+/// The iceoryx2 configuration of one run: the global config with the run's file prefix.
+pub fn run_config(run_id: u64) -> Result<Config, BusError> {
+    quiet_logs();
+    let mut config = Config::global_config().clone();
+    let prefix = run_prefix(run_id);
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| BusError::new(format!("file prefix '{prefix}'"), e))?;
+    Ok(config)
+}
+
+/// iceoryx2 logs warnings (e.g. "no config file was loaded") on stderr of every process; keep
+/// only errors unless `IOX2_LOG_LEVEL` asks for more.
+fn quiet_logs() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error));
+}
+
+/// The file prefix of a run's shared-memory and `/tmp/iceoryx2` entries.
+pub fn run_prefix(run_id: u64) -> String {
+    format!("pb{run_id}_")
+}
+
+/// The iceoryx2 node name of participant `who` in run `run_id`.
+pub fn node_name(run_id: u64, who: ParticipantId) -> String {
+    format!("patrolbench-{run_id}-{who}")
+}
+
+/// The full service name of `name` in run `run_id`.
+pub fn service_name(run_id: u64, name: &str) -> Result<ServiceName, BusError> {
+    let full = format!("patrolbench/{run_id}/{name}");
+    ServiceName::new(&full).map_err(|e| BusError::new(format!("service name '{full}'"), e))
+}
+
+/// The limits of one publish-subscribe service.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PubSubSpec {
+    pub name: &'static str,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub buffer_size: usize,
+}
+
+/// Clock ticks: world -> every agent and the harness; short queue, newest wins.
+pub const CLOCK: PubSubSpec =
+    PubSubSpec { name: "clock", max_publishers: 2, max_subscribers: MAX_PARTICIPANTS, buffer_size: 16 };
+/// Tick-done: every agent -> world (and harness); room for four ticks of a full team.
+pub const TICK_DONE: PubSubSpec =
+    PubSubSpec { name: "tick-done", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
+/// Poses: world -> everyone; only the newest matters.
+pub const POSES: PubSubSpec =
+    PubSubSpec { name: "poses", max_publishers: 2, max_subscribers: MAX_PARTICIPANTS, buffer_size: 2 };
+/// Velocity commands: every agent -> world.
+pub const COMMANDS: PubSubSpec =
+    PubSubSpec { name: "commands", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
+/// Coordination: every agent -> every agent.
+pub const COORDINATION: PubSubSpec = PubSubSpec {
+    name: "coordination",
+    max_publishers: MAX_PARTICIPANTS,
+    max_subscribers: MAX_PARTICIPANTS,
+    buffer_size: 256,
+};
+/// Idleness broadcasts (baselines): every agent -> every agent, one per agent per tick at most.
+pub const IDLENESS: PubSubSpec = PubSubSpec {
+    name: "idleness",
+    max_publishers: MAX_PARTICIPANTS,
+    max_subscribers: MAX_PARTICIPANTS,
+    buffer_size: 128,
+};
+
+/// Binds a payload type to its service's limits.
+pub trait Channel: Payload {
+    const SPEC: PubSubSpec;
+}
+
+impl Channel for ClockTick {
+    const SPEC: PubSubSpec = CLOCK;
+}
+impl Channel for TickDone {
+    const SPEC: PubSubSpec = TICK_DONE;
+}
+impl Channel for RobotPoses {
+    const SPEC: PubSubSpec = POSES;
+}
+impl Channel for VelocityCommand {
+    const SPEC: PubSubSpec = COMMANDS;
+}
+impl Channel for Coordination {
+    const SPEC: PubSubSpec = COORDINATION;
+}
+impl Channel for IdlenessBroadcast {
+    const SPEC: PubSubSpec = IDLENESS;
+}
+/// Laser scans: one service per agent, `scan/<agent>`: world -> that agent (and a monitor).
+impl Channel for LaserScan {
+    const SPEC: PubSubSpec =
+        PubSubSpec { name: "scan", max_publishers: 2, max_subscribers: 4, buffer_size: 2 };
+}
+
+/// A publish-subscribe service handle.
+pub type PubSubService<P> = publish_subscribe::PortFactory<ipc::Service, Envelope<P>, ()>;
+
+/// Open (or create) the publish-subscribe service `name` of run `run_id` with the limits `spec`.
+/// The only place where pub-sub services are built.
+pub fn open_pubsub<P: Payload>(
+    node: &Node<ipc::Service>,
+    run_id: u64,
+    name: &str,
+    spec: &PubSubSpec,
+) -> Result<PubSubService<P>, BusError> {
+    node.service_builder(&service_name(run_id, name)?)
+        .publish_subscribe::<Envelope<P>>()
+        .enable_safe_overflow(true)
+        .max_publishers(spec.max_publishers)
+        .max_subscribers(spec.max_subscribers)
+        .max_nodes(MAX_NODES)
+        .subscriber_max_buffer_size(spec.buffer_size)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| BusError::new(format!("open service '{name}'"), e))
+}
+
+/// An event service handle.
+pub type EventService = event::PortFactory<ipc::Service>;
+
+/// The wake-up service of one receiving process: `wake/<participant>`. Any participant may
+/// notify it; only its owner listens.
+pub fn open_wake_service(
+    node: &Node<ipc::Service>,
+    run_id: u64,
+    owner: ParticipantId,
+) -> Result<EventService, BusError> {
+    let name = format!("wake/{owner}");
+    node.service_builder(&service_name(run_id, &name)?)
+        .event()
+        .max_listeners(2)
+        .max_notifiers(MAX_PARTICIPANTS + 2)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| BusError::new(format!("open event service '{name}'"), e))
+}
+
+pub(crate) fn listener(service: &EventService, what: &str) -> Result<Listener<ipc::Service>, BusError> {
+    service.listener_builder().create().map_err(|e| BusError::new(format!("listener on {what}"), e))
+}
+
+pub(crate) fn notifier(service: &EventService, what: &str) -> Result<Notifier<ipc::Service>, BusError> {
+    service.notifier_builder().create().map_err(|e| BusError::new(format!("notifier on {what}"), e))
+}

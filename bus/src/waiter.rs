@@ -1,0 +1,124 @@
+//! Blocking until something happens: a [`Waiter`] listens on its process's wake-up event
+//! service (`wake/<participant>`) through an iceoryx2 WaitSet, with a timeout, and turns
+//! SIGINT/SIGTERM into a clean [`WaitOutcome::Shutdown`].
+//!
+//! Senders publish all samples of a batch first and then notify each receiver once
+//! ([`crate::endpoint::Wakers`]): `notify()` costs about 6 us per listener here, so one event
+//! per message would not scale to a team. Every wake-up drains the listener (`try_wait`),
+//! otherwise the WaitSet would report it again at once and spin.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetBuilder, WaitSetGuard, ipc};
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::endpoint::{BusNode, latch_shutdown, shutdown_latched};
+use crate::services::{self, BusError, EventService};
+
+/// Why [`Waiter::wait`] returned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WaitOutcome {
+    /// Someone notified this process (poll your inboxes and subscribers).
+    Woken,
+    /// The timeout passed without a notification.
+    Timeout,
+    /// SIGINT or SIGTERM: finish up and exit cleanly.
+    Shutdown,
+}
+
+/// Waits for wake-ups of one participant. One per process.
+pub struct Waiter {
+    // Field order is drop order: the guard borrows `waitset` and `listener` (both boxed so their
+    // addresses never move) and must go first.
+    guard: WaitSetGuard<'static, 'static, ipc::Service>,
+    waitset: Box<WaitSet<ipc::Service>>,
+    listener: Box<Listener<ipc::Service>>,
+    _service: EventService,
+    spin: bool,
+}
+
+impl Waiter {
+    pub(crate) fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
+        let service = services::open_wake_service(bus.node(), bus.run_id(), bus.me())?;
+        let listener = Box::new(services::listener(&service, "own wake-up service")?);
+        let waitset = Box::new(
+            WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| BusError::new("create WaitSet", e))?,
+        );
+        let guard = waitset
+            .attach_notification(listener.as_ref())
+            .map_err(|e| BusError::new("attach listener to WaitSet", e))?;
+        // SAFETY: the guard refers to the boxed waitset and listener, which live at stable heap
+        // addresses as long as `self`, are never moved out or replaced, and are dropped after the
+        // guard (declaration order above).
+        let guard = unsafe {
+            core::mem::transmute::<
+                WaitSetGuard<'_, '_, ipc::Service>,
+                WaitSetGuard<'static, 'static, ipc::Service>,
+            >(guard)
+        };
+        Ok(Waiter { guard, waitset, listener, _service: service, spin })
+    }
+
+    /// Whether this waiter polls instead of blocking.
+    pub fn is_spinning(&self) -> bool {
+        self.spin
+    }
+
+    /// Block until woken, `timeout` passes, or a termination signal arrives. In spin mode it
+    /// polls the listener without sleeping (latency measurements only: it burns a core).
+    pub fn wait(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
+        if shutdown_latched() {
+            return Ok(WaitOutcome::Shutdown);
+        }
+        if self.spin {
+            let start = Instant::now();
+            loop {
+                match self.wait_once(Duration::ZERO)? {
+                    WaitOutcome::Timeout if start.elapsed() < timeout => core::hint::spin_loop(),
+                    outcome => return Ok(outcome),
+                }
+            }
+        }
+        self.wait_once(timeout)
+    }
+
+    fn wait_once(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
+        let mut woken = false;
+        let mut listener_error = None;
+        let guard = &self.guard;
+        let listener = &self.listener;
+        let on_event = |id: iceoryx2::prelude::WaitSetAttachmentId<ipc::Service>| {
+            if id.has_event_from(guard) {
+                // Drain every pending notification: one wake-up may stand for many.
+                if let Err(e) = listener.try_wait(|_| woken = true) {
+                    listener_error = Some(e);
+                }
+            }
+            CallbackProgression::Continue
+        };
+        let mut result = self
+            .waitset
+            .wait_and_process_once_with_timeout(on_event, timeout)
+            .map_err(|e| BusError::new("wait on WaitSet", e))?;
+        if result == WaitSetRunResult::Interrupt {
+            // EINTR from some signal: ask again without waiting; a SIGINT/SIGTERM shows up now as
+            // a termination request, any other signal as nothing.
+            result = self
+                .waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)
+                .map_err(|e| BusError::new("wait on WaitSet", e))?;
+        }
+        if let Some(e) = listener_error {
+            return Err(BusError::new("drain wake-up listener", e));
+        }
+        match result {
+            WaitSetRunResult::TerminationRequest => {
+                latch_shutdown();
+                Ok(WaitOutcome::Shutdown)
+            }
+            _ if woken => Ok(WaitOutcome::Woken),
+            _ => Ok(WaitOutcome::Timeout),
+        }
+    }
+}

@@ -1,0 +1,374 @@
+//! Wire types: the fixed-size `#[repr(C)]` values that cross process boundaries through iceoryx2
+//! shared memory (no serialisation, no heap).
+//!
+//! Every sample is an [`Envelope`]: a [`Header`] (run id, sender, sequence number, sim times,
+//! receiver mask, kind) followed by one payload type. Payloads:
+//! - [`ClockTick`], [`TickDone`]: the lockstep clock (world -> agents, agents -> world);
+//! - [`RobotPoses`]: every robot's pose and twist in one array (world -> everyone);
+//! - [`LaserScan`]: one robot's scan, filled in place in loaned shared memory (world -> agent);
+//! - [`VelocityCommand`]: agent -> world;
+//! - [`Coordination`]: every agent-to-agent message of the paper's Fig. 6 plus the baselines'
+//!   bids, heartbeats, target-reached and interference notices;
+//! - [`IdlenessBroadcast`]: the baselines' idleness table (agent -> agents).
+//!
+//! Choice: coordination messages share ONE `#[repr(C)]` enum and one service, so a team of 64
+//! agents needs 64 publishers and 64 subscribers on one service instead of one service per
+//! message kind (fewer shared-memory segments, one queue per receiver, and the receiver drains
+//! messages in delivery order across kinds). The idleness table (2 KiB) has its own service so the
+//! common coordination sample stays small (about 1.3 KiB, most of it the 32 arc updates of a
+//! task-complete message).
+//!
+//! Invariant of every payload: the all-zero bit pattern is a valid value ([`Payload`] is an
+//! `unsafe trait` for that reason), so a loaned sample can be zeroed in place and filled.
+
+use core::fmt::Debug;
+
+use iceoryx2::prelude::ZeroCopySend;
+use scenario::faults::MessageKind;
+
+/// A process's id on the bus: agents are `0..MAX_AGENTS`, then the world and the harness.
+pub type ParticipantId = u32;
+
+/// Largest team the bus is sized for (the receiver mask is a `u64`).
+pub const MAX_AGENTS: usize = 64;
+/// The world process's participant id.
+pub const WORLD: ParticipantId = MAX_AGENTS as u32;
+/// The harness's participant id.
+pub const HARNESS: ParticipantId = MAX_AGENTS as u32 + 1;
+/// Every participant that can exist in one run (agents + world + harness).
+pub const MAX_PARTICIPANTS: usize = MAX_AGENTS + 2;
+
+/// Receiver mask meaning "every agent".
+pub const ALL_AGENTS: u64 = u64::MAX;
+
+/// Value of a `to` field meaning "addressed to everyone" (a broadcast).
+pub const ALL_PARTICIPANTS: ParticipantId = u32::MAX;
+
+/// The receiver-mask bit of one agent; participants outside `0..64` (world, harness) have no bit:
+/// they read services that only they subscribe to and accept every sample.
+pub const fn agent_bit(agent: ParticipantId) -> u64 {
+    if (agent as usize) < MAX_AGENTS { 1u64 << agent } else { 0 }
+}
+
+/// Most robots in one [`RobotPoses`] sample.
+pub const MAX_ROBOTS: usize = MAX_AGENTS;
+/// Most rays in one [`LaserScan`].
+pub const MAX_SCAN_RANGES: usize = 1024;
+/// Most arc observations in one task-complete message (the allocation core's `MAX_ARCS`).
+pub const MAX_ARC_OBSERVATIONS: usize = 32;
+/// Most vertices in one idleness broadcast.
+pub const MAX_IDLENESS_VERTICES: usize = 512;
+
+/// Metadata in front of every payload.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct Header {
+    pub run_id: u64,
+    /// Per-publisher sequence number, starting at 1.
+    pub seq: u64,
+    /// Sim time (us) at which the sender sent it.
+    pub sent_at_us: u64,
+    /// Sim time (us) before which the receiver must not see it.
+    pub deliver_at_us: u64,
+    /// Agents that must accept it (bit i = agent i); see [`agent_bit`].
+    pub receivers: u64,
+    pub sender: ParticipantId,
+    /// [`MessageKind`] discriminant.
+    pub kind: u16,
+    /// 0 for the original, 1 for an injected duplicate.
+    pub copy: u8,
+    pub _reserved: u8,
+}
+
+impl Header {
+    pub fn message_kind(&self) -> Option<MessageKind> {
+        MessageKind::from_u16(self.kind)
+    }
+    /// Whether `me` must accept this sample.
+    pub fn is_for(&self, me: ParticipantId) -> bool {
+        (me as usize) >= MAX_AGENTS || self.receivers & agent_bit(me) != 0
+    }
+}
+
+/// One sample: header plus payload.
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[repr(C)]
+pub struct Envelope<P: Payload> {
+    pub header: Header,
+    pub payload: P,
+}
+
+/// A payload type of the bus.
+///
+/// # Safety
+/// The type must be `#[repr(C)]`, contain no pointers, and the all-zero bit pattern must be a
+/// valid value of it (the bus zeroes loaned samples in place before handing them out).
+pub unsafe trait Payload: ZeroCopySend + Copy + Debug + Send + 'static {
+    /// The fault-filter kind of this value.
+    fn kind(&self) -> MessageKind;
+}
+
+/// One tick of the world clock.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ClockTick {
+    pub tick: u64,
+    pub sim_time_us: u64,
+    /// True on control ticks (agents act only on these).
+    pub is_control_tick: bool,
+    /// True on the last tick of a run: agents finish and exit.
+    pub is_final: bool,
+}
+
+/// An agent finished a tick (lockstep).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct TickDone {
+    pub agent: ParticipantId,
+    pub tick: u64,
+}
+
+/// One robot's pose and twist in the world frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct RobotPose {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub omega: f64,
+    pub alive: bool,
+}
+
+/// Every robot's pose at one tick (index = agent id).
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[repr(C)]
+pub struct RobotPoses {
+    pub tick: u64,
+    pub count: u32,
+    pub poses: [RobotPose; MAX_ROBOTS],
+}
+
+impl Default for RobotPoses {
+    fn default() -> Self {
+        RobotPoses { tick: 0, count: 0, poses: [RobotPose::default(); MAX_ROBOTS] }
+    }
+}
+
+impl RobotPoses {
+    pub fn as_slice(&self) -> &[RobotPose] {
+        &self.poses[..(self.count as usize).min(MAX_ROBOTS)]
+    }
+}
+
+/// A 2D laser scan of one robot, written by the world straight into shared memory.
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[repr(C)]
+pub struct LaserScan {
+    pub tick: u64,
+    pub agent: ParticipantId,
+    /// Number of valid entries in `ranges`.
+    pub count: u32,
+    pub angle_min: f32,
+    pub angle_increment: f32,
+    pub range_max: f32,
+    /// Sensor pose in the world frame when the scan was taken.
+    pub sensor_x: f64,
+    pub sensor_y: f64,
+    pub sensor_theta: f64,
+    pub ranges: [f32; MAX_SCAN_RANGES],
+}
+
+impl Default for LaserScan {
+    fn default() -> Self {
+        LaserScan {
+            tick: 0,
+            agent: 0,
+            count: 0,
+            angle_min: 0.0,
+            angle_increment: 0.0,
+            range_max: 0.0,
+            sensor_x: 0.0,
+            sensor_y: 0.0,
+            sensor_theta: 0.0,
+            ranges: [0.0; MAX_SCAN_RANGES],
+        }
+    }
+}
+
+impl LaserScan {
+    pub fn ranges(&self) -> &[f32] {
+        &self.ranges[..(self.count as usize).min(MAX_SCAN_RANGES)]
+    }
+}
+
+/// Velocity command in the robot frame: `vx` forward, `vy` lateral (holonomic drives only; a
+/// differential drive ignores it), `omega` yaw rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct VelocityCommand {
+    pub agent: ParticipantId,
+    pub vx: f64,
+    pub vy: f64,
+    pub omega: f64,
+}
+
+/// The updated cost distribution of one arc (paper Fig. 5: bounds a, b, the last observed
+/// cost and the Phi^-1(alpha) cost), in the allocation core's integer cost unit, so the mapping
+/// between the core's messages and the wire is lossless.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct WireArc {
+    pub arc: u32,
+    pub a: u64,
+    pub b: u64,
+    pub last: u64,
+    pub phi: u64,
+}
+
+/// Every agent-to-agent message (paper Fig. 6 plus the baselines'), one `#[repr(C)]` tagged
+/// union. Task ids are patrol-graph vertex ids; offers and bids are costs (lower is better)
+/// as the method defines them; `round`/`attempt` identify one negotiation at its announcer;
+/// a `to` of [`ALL_PARTICIPANTS`] means everyone.
+// A fixed-size wire type: every sample has the size of the largest variant by design.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub enum Coordination {
+    /// Liveness beacon.
+    Heartbeat { tick: u64 },
+    /// Task request: the announcer asks for offers and includes its own.
+    Announce { task: u32, attempt: u32, offer: f64 },
+    /// Offer for an announced task, to the announcer.
+    Offer { task: u32, to: ParticipantId, round: u32, offer: f64 },
+    /// Acknowledgement / award to the winner.
+    Ack { task: u32, to: ParticipantId, round: u32 },
+    /// "Not you": tells the others who won, with the winning offer.
+    NotYou { task: u32, winner: ParticipantId, round: u32, winner_offer: f64 },
+    /// Task complete: when the target was visited, its waiting time (s), and the updated arc
+    /// cost distributions (`count` of `arcs` are valid).
+    Complete {
+        task: u32,
+        count: u32,
+        visited_at_us: u64,
+        waiting_time: f64,
+        arcs: [WireArc; MAX_ARC_OBSERVATIONS],
+    },
+    /// Baseline task request with the requester's bid (counted as an announce by fault filters).
+    BidRequest { task: u32, bid: f64 },
+    /// Baseline bid.
+    Bid { task: u32, value: f64 },
+    /// The sender reached a vertex.
+    TargetReached { vertex: u32 },
+    /// The sender interferes with `other` near `vertex`.
+    Interference { other: ParticipantId, vertex: u32 },
+}
+
+impl Coordination {
+    /// A task-complete message from a slice of observations (at most
+    /// [`MAX_ARC_OBSERVATIONS`]; extra ones are left out, and `count` says how many are kept).
+    pub fn complete(task: u32, visited_at_us: u64, waiting_time: f64, observations: &[WireArc]) -> Self {
+        let mut arcs = [WireArc::default(); MAX_ARC_OBSERVATIONS];
+        let n = observations.len().min(MAX_ARC_OBSERVATIONS);
+        arcs[..n].copy_from_slice(&observations[..n]);
+        Coordination::Complete { task, count: n as u32, visited_at_us, waiting_time, arcs }
+    }
+}
+
+unsafe impl Payload for Coordination {
+    fn kind(&self) -> MessageKind {
+        match self {
+            Coordination::Heartbeat { .. } => MessageKind::Heartbeat,
+            Coordination::Announce { .. } => MessageKind::TaskRequest,
+            Coordination::Offer { .. } => MessageKind::Offer,
+            Coordination::Ack { .. } => MessageKind::Ack,
+            Coordination::NotYou { .. } => MessageKind::NotYou,
+            Coordination::Complete { .. } => MessageKind::TaskComplete,
+            Coordination::BidRequest { .. } => MessageKind::TaskRequest,
+            Coordination::Bid { .. } => MessageKind::Bid,
+            Coordination::TargetReached { .. } => MessageKind::TargetReached,
+            Coordination::Interference { .. } => MessageKind::Interference,
+        }
+    }
+}
+
+/// The baselines' idleness broadcast: the sender's next vertex and its view of every vertex's
+/// idleness, in integer milliseconds of sim time (lossless for the allocation core).
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[repr(C)]
+pub struct IdlenessBroadcast {
+    pub next: u32,
+    pub count: u32,
+    pub idleness_ms: [u32; MAX_IDLENESS_VERTICES],
+}
+
+impl Default for IdlenessBroadcast {
+    fn default() -> Self {
+        IdlenessBroadcast { next: 0, count: 0, idleness_ms: [0; MAX_IDLENESS_VERTICES] }
+    }
+}
+
+impl IdlenessBroadcast {
+    pub fn idleness_ms(&self) -> &[u32] {
+        &self.idleness_ms[..(self.count as usize).min(MAX_IDLENESS_VERTICES)]
+    }
+}
+
+macro_rules! payload_kind {
+    ($t:ty, $k:expr) => {
+        // SAFETY: repr(C), no pointers, and all-zero is a valid value (numbers and `false`).
+        unsafe impl Payload for $t {
+            fn kind(&self) -> MessageKind {
+                $k
+            }
+        }
+    };
+}
+
+payload_kind!(ClockTick, MessageKind::Clock);
+payload_kind!(TickDone, MessageKind::TickDone);
+payload_kind!(RobotPoses, MessageKind::Pose);
+payload_kind!(LaserScan, MessageKind::Scan);
+payload_kind!(VelocityCommand, MessageKind::Command);
+payload_kind!(IdlenessBroadcast, MessageKind::Idleness);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn zeroed<P: Payload>() -> P {
+        // SAFETY: the Payload contract says all-zero is valid.
+        unsafe { core::mem::zeroed() }
+    }
+
+    #[test]
+    fn zeroed_payloads_are_valid_values() {
+        assert_eq!(zeroed::<Coordination>(), Coordination::Heartbeat { tick: 0 });
+        assert_eq!(zeroed::<ClockTick>(), ClockTick::default());
+        assert_eq!(zeroed::<LaserScan>().ranges().len(), 0);
+    }
+
+    #[test]
+    fn sizes_stay_small_enough_for_64_agent_queues() {
+        assert!(core::mem::size_of::<Envelope<Coordination>>() <= 1400);
+        assert!(core::mem::size_of::<Envelope<LaserScan>>() <= 4 * 1024 + 128);
+    }
+
+    #[test]
+    fn receiver_mask_selects_agents_and_world_accepts_all() {
+        let h = Header { receivers: agent_bit(3) | agent_bit(63), ..Header::default() };
+        assert!(h.is_for(3) && h.is_for(63) && !h.is_for(4));
+        assert!(h.is_for(WORLD) && h.is_for(HARNESS));
+    }
+
+    #[test]
+    fn complete_keeps_at_most_max_observations() {
+        let obs = vec![WireArc { arc: 1, a: 1, b: 2, last: 2, phi: 2 }; 40];
+        let Coordination::Complete { count, arcs, .. } = Coordination::complete(5, 9, 3.0, &obs) else {
+            panic!()
+        };
+        assert_eq!(count as usize, MAX_ARC_OBSERVATIONS);
+        assert_eq!(arcs[MAX_ARC_OBSERVATIONS - 1].arc, 1);
+    }
+}

@@ -1,0 +1,461 @@
+//! Acceptance tests of the bus with real child processes (`bus-peer agent`): injected loss,
+//! latency, the acknowledgement-only filter, crash cleanup, SIGTERM, a 64-agent team, and the
+//! raw ping-pong baseline. Every test uses its own run id (pid + counter), so tests running in
+//! parallel, and other users of the machine, never see each other.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use bus::cleanup::{cleanup_dead_nodes, node_counts, remove_run, run_leftovers};
+use bus::faults::{FaultConfig, FaultInjector, FaultModel, MessageKind};
+use bus::wire::*;
+use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
+use scenario::time::SimTime;
+
+const TICK_US: u64 = 100_000;
+const PEER: &str = env!("CARGO_BIN_EXE_bus-peer");
+
+fn unique_run() -> u64 {
+    static COUNTER: AtomicU64 = AtomicU64::new(1);
+    (u64::from(std::process::id()) << 12) | COUNTER.fetch_add(1, Ordering::Relaxed)
+}
+
+/// A `bus-peer agent` child process.
+struct Agent {
+    child: Child,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl Agent {
+    fn spawn(run: u64, me: u32) -> Agent {
+        let mut child = Command::new(PEER)
+            .args(["agent", "--run", &run.to_string(), "--me", &me.to_string()])
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("spawn bus-peer");
+        let mut stdout = BufReader::new(child.stdout.take().expect("stdout"));
+        let mut line = String::new();
+        stdout.read_line(&mut line).expect("read ready line");
+        assert_eq!(line.trim(), "ready", "agent {me} did not start");
+        Agent { child, stdout }
+    }
+
+    /// Wait for the agent to exit and parse its `stats` line.
+    fn finish(mut self) -> Stats {
+        let mut stats = None;
+        for line in (&mut self.stdout).lines() {
+            let line = line.expect("read agent output");
+            if line.starts_with("stats ") {
+                stats = Some(Stats::parse(&line));
+            }
+        }
+        let status = self.child.wait().expect("wait agent");
+        assert!(status.success(), "agent exited with {status}");
+        stats.expect("agent printed no stats line")
+    }
+}
+
+#[derive(Debug)]
+struct Stats {
+    end: String,
+    received: u64,
+    early: u64,
+    min_lag_us: u64,
+    max_late_us: u64,
+    poses: u64,
+    scans: u64,
+    kinds: BTreeMap<String, u64>,
+}
+
+impl Stats {
+    fn parse(line: &str) -> Stats {
+        let fields: BTreeMap<&str, &str> =
+            line.split_whitespace().skip(1).filter_map(|kv| kv.split_once('=')).collect();
+        let num = |k: &str| fields[k].parse::<u64>().unwrap_or_else(|_| panic!("field {k} in {line}"));
+        let kinds = fields["kinds"]
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(|kv| {
+                let (k, v) = kv.split_once(':').expect("kind:count");
+                (k.to_string(), v.parse().expect("count"))
+            })
+            .collect();
+        Stats {
+            end: fields["end"].to_string(),
+            received: num("received"),
+            early: num("early"),
+            min_lag_us: num("min_lag_us"),
+            max_late_us: num("max_late_us"),
+            poses: num("poses"),
+            scans: num("scans"),
+            kinds,
+        }
+    }
+}
+
+/// The test process plays the world: it owns the clock and waits for every agent's tick-done.
+struct World {
+    bus: BusNode,
+    clock: Publisher<ClockTick>,
+    done: Subscriber<TickDone>,
+    coord: Publisher<Coordination>,
+    waiter: Waiter,
+    wakers: Wakers,
+    tick: u64,
+}
+
+impl World {
+    fn new(run: u64) -> World {
+        let bus = BusNode::open(run, WORLD).expect("world node");
+        World {
+            clock: bus.publisher().expect("clock"),
+            done: bus.subscriber().expect("tick-done"),
+            coord: bus.publisher().expect("coordination"),
+            waiter: bus.waiter(false).expect("waiter"),
+            wakers: bus.wakers(),
+            bus,
+            tick: 0,
+        }
+    }
+
+    fn now(&self) -> SimTime {
+        SimTime(self.tick * TICK_US)
+    }
+
+    fn next(&self) -> SimTime {
+        SimTime((self.tick + 1) * TICK_US)
+    }
+
+    /// Publish the next tick, wake the agents once each, and wait until all finished it.
+    fn step(&mut self, agents: &[u32], is_final: bool) {
+        self.tick += 1;
+        let now = self.now();
+        let tick = ClockTick { tick: self.tick, sim_time_us: now.micros(), is_control_tick: true, is_final };
+        self.clock.send(&tick, ALL_AGENTS, now, now).expect("send tick");
+        for &a in agents {
+            self.wakers.wake(&self.bus, a).expect("wake agent");
+        }
+        let mut missing: Vec<u32> = agents.to_vec();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            while let Some(s) = self.done.receive().expect("receive tick-done") {
+                let d = s.payload().payload;
+                if d.tick == self.tick {
+                    missing.retain(|&a| a != d.agent);
+                }
+            }
+            if missing.is_empty() {
+                return;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            assert!(!left.is_zero(), "agents {missing:?} never finished tick {}", self.tick);
+            assert_ne!(self.waiter.wait(left).expect("wait"), WaitOutcome::Shutdown);
+        }
+    }
+
+    fn send(&mut self, injector: &mut FaultInjector, msg: &Coordination, to: u64) {
+        let (now, next) = (self.now(), self.next());
+        self.coord.send_with_faults(injector, msg, to, now, next).expect("send with faults");
+    }
+}
+
+fn model(config: FaultConfig) -> FaultModel {
+    config.validate().expect("valid fault config")
+}
+
+fn assert_run_left_nothing(run: u64) {
+    let left = remove_run(run).expect("remove run");
+    assert!(left.is_empty(), "run {run} left {left:?}");
+}
+
+#[test]
+fn ten_thousand_messages_with_30_percent_loss_arrive_exactly_as_counted() {
+    let run = unique_run();
+    let agent = Agent::spawn(run, 1);
+    let mut world = World::new(run);
+    world.step(&[1], false);
+    let mut injector =
+        FaultInjector::new(&model(FaultConfig::from_options(Some(0.3), None, None).unwrap()), 11, WORLD);
+    for batch in 0..100u32 {
+        for i in 0..100u32 {
+            let offer = Coordination::Offer { task: batch * 100 + i, to: 1, round: 0, offer: f64::from(i) };
+            world.send(&mut injector, &offer, agent_bit(1));
+        }
+        world.step(&[1], false);
+    }
+    world.step(&[1], true);
+    let stats = agent.finish();
+
+    let c = injector.counters().total;
+    assert_eq!(c.sent, 10_000);
+    assert!((2_700..3_300).contains(&c.dropped), "dropped {}", c.dropped);
+    assert_eq!(stats.received, c.sent - c.dropped, "receiver count must be sent - dropped");
+    assert_eq!(stats.kinds["offer"], c.sent - c.dropped);
+    assert_eq!(injector.counters().kind(MessageKind::Offer).dropped, c.dropped);
+    assert_eq!(world.coord.counters().sent(MessageKind::Offer), 10_000);
+    assert_eq!(world.coord.counters().samples(MessageKind::Offer), c.sent - c.dropped);
+    assert_eq!(stats.early, 0);
+    drop(world);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn injected_latency_holds_every_message_until_its_delivery_time() {
+    let run = unique_run();
+    let agent = Agent::spawn(run, 2);
+    let mut world = World::new(run);
+    world.step(&[2], false);
+    let config = FaultConfig::from_options(None, None, Some("250ms:50ms")).unwrap();
+    let mut injector = FaultInjector::new(&model(config), 5, WORLD);
+    for t in 0..40u32 {
+        for i in 0..20u32 {
+            world.send(&mut injector, &Coordination::Bid { task: t * 20 + i, value: 1.0 }, agent_bit(2));
+        }
+        world.step(&[2], false);
+    }
+    for _ in 0..5 {
+        world.step(&[2], false); // flush: the longest delay is 300 ms = 3 ticks
+    }
+    world.step(&[2], true);
+    let stats = agent.finish();
+
+    assert_eq!(stats.received, 800, "no loss configured: everything arrives");
+    assert_eq!(injector.counters().total.delayed, 800);
+    assert_eq!(stats.early, 0, "a message was released before its delivery time");
+    // Sent at tick t, earliest at t+1 (100 ms), plus at least 250 - 50 ms of injected latency.
+    assert!(stats.min_lag_us >= 300_000, "min lag {} us", stats.min_lag_us);
+    // And released at the first tick at or after its delivery time, not later.
+    assert!(stats.max_late_us < TICK_US, "max late {} us", stats.max_late_us);
+    drop(world);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn ack_only_loss_drops_acknowledgements_and_nothing_else() {
+    let run = unique_run();
+    let agent = Agent::spawn(run, 3);
+    let mut world = World::new(run);
+    world.step(&[3], false);
+    let config = FaultConfig::from_options(None, Some(1.0), None).unwrap();
+    let mut injector = FaultInjector::new(&model(config), 3, WORLD);
+    let messages = [
+        Coordination::Announce { task: 1, attempt: 0, offer: 3.0 },
+        Coordination::Offer { task: 1, to: 3, round: 0, offer: 2.0 },
+        Coordination::Ack { task: 1, to: 3, round: 0 },
+        Coordination::NotYou { task: 1, winner: 0, round: 0, winner_offer: 2.0 },
+        Coordination::complete(1, 5, 12.0, &[WireArc { arc: 4, a: 1, b: 2, last: 2, phi: 2 }]),
+    ];
+    for _ in 0..10 {
+        for m in &messages {
+            for _ in 0..20 {
+                world.send(&mut injector, m, agent_bit(3));
+            }
+        }
+        world.step(&[3], false);
+    }
+    world.step(&[3], true);
+    let stats = agent.finish();
+
+    assert_eq!(stats.kinds.get("ack"), None, "acknowledgements must all be lost");
+    for kind in ["announce", "offer", "not-you", "complete"] {
+        assert_eq!(stats.kinds.get(kind), Some(&200), "{kind}");
+    }
+    assert_eq!(injector.counters().kind(MessageKind::Ack).dropped, 200);
+    assert_eq!(injector.counters().total.dropped, 200);
+    drop(world);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn a_sigkilled_child_never_blocks_a_sender_and_the_run_restarts_cleanly_after_cleanup() {
+    let run = unique_run();
+    let mut agent = Agent::spawn(run, 4);
+    let mut world = World::new(run);
+    world.step(&[4], false);
+    agent.child.kill().expect("SIGKILL the agent");
+    agent.child.wait().expect("reap");
+    assert_eq!(node_counts(run).expect("list nodes"), (1, 1), "the world alive, the agent dead");
+    assert!(bus::cleanup::participant_alive(run, WORLD));
+    assert!(!bus::cleanup::participant_alive(run, 4));
+
+    // The dead subscriber's queue fills up: safe overflow means the sender still never blocks.
+    let mut injector = FaultInjector::new(&FaultModel::none(), 1, WORLD);
+    let start = Instant::now();
+    for i in 0..5_000u32 {
+        world.send(&mut injector, &Coordination::TargetReached { vertex: i }, agent_bit(4));
+    }
+    assert!(start.elapsed() < Duration::from_secs(5), "sending to a dead subscriber blocked");
+    drop(world);
+
+    // iceoryx2 may already have removed the dead subscriber while we sent; either way, after
+    // cleanup nothing of the crashed process is left.
+    let report = cleanup_dead_nodes(run).expect("cleanup");
+    assert_eq!((report.alive, report.failed), (0, 0), "{report:?}");
+    assert_eq!(node_counts(run).expect("list nodes"), (0, 0), "no node, dead or alive, is left");
+
+    // Same run id, same agent id: a fresh start works.
+    let agent = Agent::spawn(run, 4);
+    let mut world = World::new(run);
+    let mut injector = FaultInjector::new(&FaultModel::none(), 1, WORLD);
+    world.step(&[4], false);
+    for i in 0..50u32 {
+        world.send(&mut injector, &Coordination::TargetReached { vertex: i }, agent_bit(4));
+    }
+    world.step(&[4], false);
+    world.step(&[4], true);
+    let stats = agent.finish();
+    assert_eq!(stats.received, 50, "nothing of the crashed run may leak into the new one");
+    drop(world);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn sigterm_makes_a_child_exit_cleanly_without_leaving_a_dead_node() {
+    let run = unique_run();
+    let agent = Agent::spawn(run, 5);
+    let mut world = World::new(run);
+    world.step(&[5], false);
+    let pid = agent.child.id() as libc::pid_t;
+    // SAFETY: plain kill(2) on our own child.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+    let stats = agent.finish();
+    assert_eq!(stats.end, "shutdown");
+    let report = cleanup_dead_nodes(run).expect("cleanup");
+    assert_eq!(report.cleaned, 0, "a SIGTERMed agent must not leave a dead node");
+    drop(world);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn a_64_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
+    let run = unique_run();
+    let team: Vec<u32> = (0..MAX_AGENTS as u32).collect();
+    let mut world = World::new(run);
+    let mut poses = world.bus.publisher::<RobotPoses>().expect("poses");
+    let commands = world.bus.subscriber::<VelocityCommand>().expect("commands");
+    let mut scans: Vec<Publisher<LaserScan>> =
+        team.iter().map(|&a| world.bus.scan_publisher(a).expect("scan publisher")).collect();
+    let start = Instant::now();
+    let agents: Vec<Agent> = team
+        .iter()
+        .map(|&me| {
+            let mut child = Command::new(PEER)
+                .args(["agent", "--run", &run.to_string(), "--me", &me.to_string(), "--team", "64"])
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("spawn bus-peer");
+            let stdout = BufReader::new(child.stdout.take().expect("stdout"));
+            Agent { child, stdout }
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .map(|mut a| {
+            let mut line = String::new();
+            a.stdout.read_line(&mut line).expect("ready line");
+            assert_eq!(line.trim(), "ready", "an agent could not open its endpoints");
+            a
+        })
+        .collect();
+    eprintln!("64 agent processes opened their endpoints in {:?}", start.elapsed());
+
+    for t in 0..3 {
+        let now = world.next();
+        poses.send(&RobotPoses { count: 64, ..RobotPoses::default() }, ALL_AGENTS, now, now).expect("poses");
+        for (a, scan) in scans.iter_mut().enumerate() {
+            // The world fills each scan in place in loaned shared memory.
+            let mut loan = scan.loan(agent_bit(a as u32), now, now).expect("loan scan");
+            let s = loan.payload_mut();
+            s.agent = a as u32;
+            s.count = 360;
+            s.ranges[..360].fill(a as f32);
+            loan.send().expect("send scan");
+        }
+        world.step(&team, t == 2);
+    }
+    for (me, agent) in agents.into_iter().enumerate() {
+        let stats = agent.finish();
+        // Ticks 1 and 2 broadcast one announce each to the 63 others; ticks 2 and 3 drain them.
+        assert_eq!(stats.kinds.get("announce"), Some(&126), "agent {me}: {stats:?}");
+        assert_eq!(stats.received, 126);
+        assert_eq!((stats.poses, stats.scans), (3, 3), "agent {me}");
+    }
+    drop((poses, scans, commands));
+    drop(world);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn duplicates_are_second_samples_and_release_order_is_deterministic() {
+    let run = unique_run();
+    let a = BusNode::open(run, 0).expect("a");
+    let b = BusNode::open(run, 1).expect("b");
+    let mut out_a = a.publisher::<Coordination>().expect("out a");
+    let mut out_b = b.publisher::<Coordination>().expect("out b");
+    let mut inbox = b.inbox::<Coordination>().expect("inbox b");
+    let dup: FaultConfig = toml::from_str("[[rules]]\nduplicate = 1.0\n").expect("toml");
+    let mut inj_a = FaultInjector::new(&model(dup), 1, 0);
+    let mut inj_b = FaultInjector::new(&FaultModel::none(), 1, 1);
+    let t0 = SimTime(0);
+    let t1 = SimTime(TICK_US);
+    // b sends to itself first, then a; release order must still be (time, sender, seq, copy).
+    out_b
+        .send_with_faults(&mut inj_b, &Coordination::Bid { task: 9, value: 0.0 }, agent_bit(1), t0, t1)
+        .unwrap();
+    let r =
+        out_a.send_with_faults(&mut inj_a, &Coordination::Bid { task: 7, value: 0.0 }, agent_bit(1), t0, t1);
+    assert_eq!(r.unwrap().samples, 2, "a duplicate is a second sample");
+    out_a
+        .send_with_faults(&mut inj_a, &Coordination::Bid { task: 8, value: 0.0 }, agent_bit(1), t0, t1)
+        .unwrap();
+    let mut order = Vec::new();
+    inbox
+        .drain_ready(t1, |m| {
+            if let Coordination::Bid { task, .. } = m.payload {
+                order.push((m.header.sender, task, m.header.copy));
+            }
+        })
+        .unwrap();
+    assert_eq!(order, vec![(0, 7, 0), (0, 7, 1), (0, 8, 0), (0, 8, 1), (1, 9, 0)]);
+    assert_eq!(inj_a.counters().total.duplicated, 2);
+    drop((out_a, out_b, inbox, a, b));
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn raw_ping_pong_measures_round_trips_between_two_processes() {
+    let run = unique_run();
+    let mut peer = Command::new(PEER).args(["pong", "--run", &run.to_string()]).spawn().expect("spawn pong");
+    let options = bus::raw::RawOptions { run_id: run, iterations: 300, warmup: 20, spin: false };
+    let histogram = bus::raw::run_ping(&options).expect("ping");
+    assert!(peer.wait().expect("wait pong").success());
+    let p = bus::raw::Percentiles::from_nanos(&histogram);
+    assert_eq!(p.count, 300);
+    assert!(p.p50_us > 0.0 && p.p50_us <= p.p99_us && p.p99_us <= p.max_us);
+    assert!(p.table().contains("p99.9"));
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn the_peer_binary_rejects_bad_arguments_with_a_message() {
+    let out = Command::new(PEER).args(["agent", "--me", "x", "--run", "1"]).output().expect("run bus-peer");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--me: not a number"));
+    let out = Command::new(PEER).args(["agent"]).output().expect("run bus-peer");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--run is required"));
+}
+
+#[test]
+fn nothing_of_a_finished_run_is_left_in_shared_memory() {
+    let run = unique_run();
+    {
+        let a = BusNode::open(run, 0).expect("node");
+        let _p = a.publisher::<Coordination>().expect("pub");
+        let _i = a.inbox::<Coordination>().expect("inbox");
+        let _w = a.waiter(false).expect("waiter");
+        assert!(!run_leftovers(run).is_empty(), "a live run has entries under its prefix");
+    }
+    assert_run_left_nothing(run);
+}
