@@ -1,4 +1,10 @@
-//! The agent process library: one OS process per robot. Navigation along the patrol graph, the
-//! bridge between the bus wire types and the allocation core's messages, and the process loop.
+//! The agent process library: one OS process per robot. Navigation along the patrol graph
+//! ([`nav`]), the lossless mapping between the bus's wire types and the allocation core's
+//! messages ([`wire_map`]), the process loop ([`process`]), its measurements ([`metrics`]) and
+//! its command line ([`cli`]).
 
+pub mod cli;
+pub mod metrics;
 pub mod nav;
+pub mod process;
+pub mod wire_map;

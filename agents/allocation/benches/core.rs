@@ -1,2 +1,168 @@
-//! Criterion benchmarks of the allocation core (filled in below).
-fn main() {}
+//! Criterion benchmarks of the allocation core: full Dijkstra (ours beside petgraph, same run) on
+//! Cumberland and on 1k / 10k / 100k-vertex grids, one incremental update (increase and
+//! decrease) on the same graphs, and one SAUDE negotiation step (task request in, offer out).
+//! Before the criterion groups it prints per-update latency percentiles of the incremental
+//! update (criterion reports means of batches, the target is a p50).
+//!
+//! Run: `cargo bench -p allocation --bench core -- --warm-up-time 1 --measurement-time 3`.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use allocation::capability::CapabilityScore;
+use allocation::graph::{CsrGraph, grid_graph};
+use allocation::paths::ShortestPaths;
+use allocation::saude::{Saude, SaudeConfig};
+use allocation::{Body, Message, Outbox, Recipient, Strategy};
+use criterion::{BenchmarkId, Criterion};
+use petgraph::graph::{DiGraph, NodeIndex};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scenario::time::SimTime;
+
+fn cumberland() -> CsrGraph {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let p = [root.join("../../scenario/maps"), root.join("../../../shared/maps")]
+        .into_iter()
+        .map(|b| b.join("cumberland/cumberland.graph"))
+        .find(|p| p.exists())
+        .expect("cumberland.graph under scenario/maps or ../shared/maps");
+    CsrGraph::from_patrol_graph(&scenario::graph::load(&p).expect("cumberland parses"))
+}
+
+fn graphs() -> Vec<(&'static str, CsrGraph)> {
+    vec![
+        ("cumberland", cumberland()),
+        ("grid_1k", grid_graph(32, 32, 1.0, 1)),
+        ("grid_10k", grid_graph(100, 100, 1.0, 2)),
+        ("grid_100k", grid_graph(316, 316, 1.0, 3)),
+    ]
+}
+
+fn to_petgraph(g: &CsrGraph) -> (DiGraph<(), u64>, Vec<NodeIndex>) {
+    let mut pg = DiGraph::<(), u64>::with_capacity(g.vertex_count(), g.arc_count());
+    let nodes: Vec<NodeIndex> = (0..g.vertex_count()).map(|_| pg.add_node(())).collect();
+    for a in 0..g.arc_count() as u32 {
+        pg.add_edge(nodes[g.arc_from(a) as usize], nodes[g.arc_to(a) as usize], g.cost(a));
+    }
+    (pg, nodes)
+}
+
+fn dijkstra(c: &mut Criterion) {
+    let mut group = c.benchmark_group("dijkstra");
+    for (name, g) in graphs() {
+        let source = g.vertex_count() as u32 / 2;
+        let mut sp = ShortestPaths::new(g.vertex_count());
+        group.bench_function(BenchmarkId::new("ours", name), |b| {
+            b.iter(|| {
+                sp.compute(&g, black_box(source));
+                black_box(sp.dist(0))
+            })
+        });
+        let (pg, nodes) = to_petgraph(&g);
+        group.bench_function(BenchmarkId::new("petgraph", name), |b| {
+            b.iter(|| black_box(petgraph::algo::dijkstra(&pg, nodes[source as usize], None, |e| *e.weight()).len()))
+        });
+    }
+    group.finish();
+}
+
+/// Random arcs and the state to update them from a centre source.
+struct Incremental {
+    g: CsrGraph,
+    sp: ShortestPaths,
+    arcs: Vec<u32>,
+    next: usize,
+}
+
+impl Incremental {
+    fn new(g: CsrGraph, seed: u64) -> Self {
+        let mut sp = ShortestPaths::new(g.vertex_count());
+        sp.compute(&g, g.vertex_count() as u32 / 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let arcs = (0..4096).map(|_| rng.random_range(0..g.arc_count() as u32)).collect();
+        Incremental { g, sp, arcs, next: 0 }
+    }
+
+    /// Change one arc by `factor` (timed), then put it back (untimed). Returns the timed part.
+    fn step(&mut self, factor: f64) -> Duration {
+        let a = self.arcs[self.next % self.arcs.len()];
+        self.next += 1;
+        let base = self.g.cost(a);
+        let changed = ((base as f64 * factor) as u64).max(1);
+        let old = self.g.set_cost(a, changed);
+        let t = Instant::now();
+        self.sp.update_arc(&self.g, a, old);
+        let dt = t.elapsed();
+        let old = self.g.set_cost(a, base);
+        self.sp.update_arc(&self.g, a, old);
+        dt
+    }
+}
+
+fn incremental(c: &mut Criterion) {
+    let mut group = c.benchmark_group("incremental");
+    for (name, g) in graphs() {
+        for (kind, factor) in [("increase", 2.0), ("decrease", 0.5)] {
+            let mut inc = Incremental::new(g.clone(), 7);
+            group.bench_function(BenchmarkId::new(kind, name), |b| {
+                b.iter_custom(|iters| (0..iters).map(|_| inc.step(factor)).sum())
+            });
+        }
+    }
+    group.finish();
+}
+
+fn negotiation(c: &mut Criterion) {
+    let g = cumberland();
+    let score = CapabilityScore { sigma_p: 40.0, sigma_n: 2.0 };
+    let mut b_agent = Saude::new(1, 4, g, 17, 0.4, score, SaudeConfig::default());
+    let mut out = Outbox::new();
+    b_agent.start(SimTime::ZERO, &mut out);
+    out.clear();
+    // The announcer's offer is hopeless, so the agent always computes and sends its own.
+    let request = Message { sender: 0, to: Recipient::All, body: Body::TaskRequest { round: 1, task: 33, offer: f64::INFINITY } };
+    let now = SimTime::from_secs_f64(1.0);
+    c.bench_function("negotiation/task_request_to_offer", |b| {
+        b.iter(|| {
+            b_agent.on_message(now, black_box(&request), &mut out);
+            let n = out.messages.len();
+            out.clear();
+            black_box(n)
+        })
+    });
+}
+
+/// Per-update latency percentiles of the incremental update on the 100k grid.
+fn percentiles() {
+    let g = grid_graph(316, 316, 1.0, 3);
+    for (kind, factor) in [("increase", 2.0), ("decrease", 0.5)] {
+        let mut inc = Incremental::new(g.clone(), 11);
+        for _ in 0..2000 {
+            inc.step(factor);
+        }
+        let mut ns: Vec<u128> = (0..20_000).map(|_| inc.step(factor).as_nanos()).collect();
+        ns.sort_unstable();
+        let p = |q: f64| ns[((ns.len() - 1) as f64 * q) as usize];
+        println!(
+            "incremental {kind} on grid_100k, per update: p50 {} ns, p90 {} ns, p99 {} ns, max {} ns",
+            p(0.5),
+            p(0.9),
+            p(0.99),
+            ns[ns.len() - 1]
+        );
+    }
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    let filtered = std::env::args().skip(1).any(|a| !a.starts_with('-'));
+    if !filtered {
+        percentiles();
+    }
+    dijkstra(&mut c);
+    incremental(&mut c);
+    negotiation(&mut c);
+    c.final_summary();
+}

@@ -1,0 +1,92 @@
+//! The `agent` command line (also reached as `patrolbench agent ...`).
+
+use std::ffi::OsString;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use crate::process::{AgentOptions, ClockMode};
+
+/// One robot's agent process: runs its allocation method, drives its robot through the world
+/// process, and takes part in the world's clock over the run's iceoryx2 services.
+#[derive(Parser, Debug)]
+#[command(name = "agent", version, about, long_about = None)]
+pub struct AgentArgs {
+    /// Scenario file (TOML) of the run.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// The run id that namespaces the run's services.
+    #[arg(long)]
+    pub run_id: u64,
+    /// This agent's id (0-based; robot `agent` of the scenario's team).
+    #[arg(long)]
+    pub agent: u32,
+    /// Team size of the run.
+    #[arg(long)]
+    pub agents: u32,
+    /// Allocation method: saude, dtag, dtap or dtas.
+    #[arg(long, value_parser = parse_method)]
+    pub method: allocation::Method,
+    /// Seed of the trial (fault injection draws come from it).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// lockstep, realtime or realtime:FACTOR (must match the world's).
+    #[arg(long, default_value = "lockstep", value_parser = ClockMode::parse)]
+    pub clock: ClockMode,
+    /// Folder for agent-<id>.json.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    /// TOML file with a [faults] table replacing the scenario's fault model.
+    #[arg(long)]
+    pub faults: Option<PathBuf>,
+    /// OWL task description (RDF/XML) replacing the shipped patrolling description.
+    #[arg(long)]
+    pub task: Option<PathBuf>,
+    /// This process replaces one that crashed.
+    #[arg(long)]
+    pub restarted: bool,
+    /// Busy-poll instead of blocking on events (latency measurements only).
+    #[arg(long)]
+    pub spin: bool,
+}
+
+fn parse_method(s: &str) -> Result<allocation::Method, String> {
+    s.parse().map_err(|e: allocation::method::UnknownMethod| e.to_string())
+}
+
+/// Parse `args` (program name first) and run the agent; errors go to stderr, exit code 2.
+pub fn main_with_args<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let args = match AgentArgs::try_parse_from(args) {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let opts = AgentOptions {
+        scenario: args.scenario,
+        run_id: args.run_id,
+        agent: args.agent,
+        team_size: args.agents,
+        method: args.method,
+        seed: args.seed,
+        clock: args.clock,
+        out: args.out,
+        faults: args.faults,
+        task: args.task,
+        restarted: args.restarted,
+        spin: args.spin,
+    };
+    match crate::process::run(&opts) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("agent {}: error: {e}", opts.agent);
+            ExitCode::from(2)
+        }
+    }
+}

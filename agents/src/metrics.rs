@@ -1,0 +1,144 @@
+//! Measurements inside one agent process, written to `agent-<id>.json` at the end of a run:
+//! negotiation round trips (wall clock and sim time), shortest-path update latency, message
+//! counts and protocol events.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use allocation::ProtocolEvent;
+use allocation::message::Outcome;
+use hdrhistogram::Histogram;
+use scenario::time::SimTime;
+use serde::{Deserialize, Serialize};
+
+/// Percentiles of one histogram, in microseconds.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Percentiles {
+    pub count: u64,
+    pub p50_us: u64,
+    pub p90_us: u64,
+    pub p99_us: u64,
+    pub p999_us: u64,
+    pub max_us: u64,
+    pub mean_us: f64,
+}
+
+impl Percentiles {
+    pub fn of(h: &Histogram<u64>) -> Self {
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        Percentiles {
+            count: h.len(),
+            p50_us: h.value_at_quantile(0.5),
+            p90_us: h.value_at_quantile(0.9),
+            p99_us: h.value_at_quantile(0.99),
+            p999_us: h.value_at_quantile(0.999),
+            max_us: h.max(),
+            mean_us: h.mean(),
+        }
+    }
+}
+
+fn histogram() -> Histogram<u64> {
+    // 1 us .. 1 h, 3 significant digits
+    Histogram::new_with_bounds(1, 3_600_000_000, 3).expect("static histogram bounds are valid")
+}
+
+/// Protocol counters of one agent.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct TaskCounts {
+    pub negotiations: u64,
+    pub won: u64,
+    pub lost: u64,
+    pub allocated: u64,
+    pub self_allocated_after_lost_ack: u64,
+    pub taken_over: u64,
+    pub duplicates_detected: u64,
+    pub interrupted: u64,
+    pub retransmissions: u64,
+    pub targets_reached: u64,
+    pub blocked_arcs: u64,
+}
+
+/// Everything an agent measures.
+pub struct AgentMetrics {
+    open_negotiations: BTreeMap<u32, (Instant, SimTime)>,
+    pub negotiation_wall: Histogram<u64>,
+    pub negotiation_sim: Histogram<u64>,
+    pub path_update: Histogram<u64>,
+    pub tasks: TaskCounts,
+}
+
+impl Default for AgentMetrics {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl AgentMetrics {
+    pub fn new() -> Self {
+        AgentMetrics {
+            open_negotiations: BTreeMap::new(),
+            negotiation_wall: histogram(),
+            negotiation_sim: histogram(),
+            path_update: histogram(),
+            tasks: TaskCounts::default(),
+        }
+    }
+
+    /// Record one protocol event at wall time `wall` and sim time `now`.
+    pub fn record(&mut self, event: &ProtocolEvent, wall: Instant, now: SimTime) {
+        match *event {
+            ProtocolEvent::NegotiationStarted { task } => {
+                self.tasks.negotiations += 1;
+                self.open_negotiations.insert(task, (wall, now));
+            }
+            ProtocolEvent::NegotiationDecided { task, outcome } => {
+                if let Some((w0, s0)) = self.open_negotiations.remove(&task) {
+                    let _ = self.negotiation_wall.record(wall.duration_since(w0).as_micros().max(1) as u64);
+                    let _ = self.negotiation_sim.record(now.saturating_since(s0).micros().max(1));
+                }
+                match outcome {
+                    Outcome::SelfAllocated => self.tasks.won += 1,
+                    Outcome::Awarded { .. } => self.tasks.lost += 1,
+                }
+            }
+            ProtocolEvent::Allocated { .. } => self.tasks.allocated += 1,
+            ProtocolEvent::SelfAllocatedAfterLostAck { .. } => self.tasks.self_allocated_after_lost_ack += 1,
+            ProtocolEvent::TakenOver { .. } => self.tasks.taken_over += 1,
+            ProtocolEvent::Retransmission { .. } => self.tasks.retransmissions += 1,
+            ProtocolEvent::DuplicateDetected { .. } => self.tasks.duplicates_detected += 1,
+            ProtocolEvent::Interrupted { .. } => self.tasks.interrupted += 1,
+        }
+    }
+
+    pub fn record_path_update(&mut self, micros: u64) {
+        let _ = self.path_update.record(micros.max(1));
+    }
+}
+
+/// Message counts per kind name.
+pub type KindCounts = BTreeMap<String, u64>;
+
+/// The JSON report of one agent (`agent-<id>.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AgentReport {
+    pub agent: u32,
+    pub method: String,
+    pub robot: String,
+    pub restarted: bool,
+    pub sim_seconds: f64,
+    pub wall_seconds: f64,
+    pub ticks: u64,
+    pub tasks: TaskCounts,
+    pub messages_sent: KindCounts,
+    pub messages_received: KindCounts,
+    /// Faults injected on this agent's sends: sent, dropped, delayed, duplicated (per kind too).
+    pub faults: serde_json::Value,
+    pub negotiation_wall: Percentiles,
+    pub negotiation_sim: Percentiles,
+    pub path_update: Percentiles,
+    /// Why the agent stopped: "final tick", "world gone", "shutdown signal".
+    pub exit_reason: String,
+}

@@ -1,0 +1,467 @@
+//! The agent process: one OS process per robot.
+//!
+//! It loads the scenario, builds its own capability model (its URDF and declared capabilities,
+//! scored against the task description of an OWL file), runs its allocation strategy, drives its
+//! robot along the patrol graph with [`crate::nav`], and takes part in the world's clock:
+//!
+//! - lockstep: it wakes once per control tick (one wake-up carries everything the tick
+//!   delivers), handles the coordination messages due by then, acts, publishes its velocity
+//!   command and coordination messages (delivered one control tick later plus injected latency),
+//!   and reports "tick done";
+//! - realtime: the same per tick, and coordination messages are delivered as soon as they are due
+//!   (the sender wakes its receivers), with sim time between ticks extrapolated from the wall
+//!   clock.
+//!
+//! It exits 0 on the world's final tick, on SIGTERM/SIGINT, or when the world has gone away,
+//! writing `agent-<id>.json` (see [`crate::metrics`]) into the trial folder first.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use allocation::capability::{CapabilityModel, score};
+use allocation::graph::{CsrGraph, metres_to_cost};
+use allocation::message::ArcObservation;
+use allocation::{AgentSetup, GoalUpdate, Method, Outbox, Strategy};
+use bus::faults::{FaultConfig, FaultInjector, FaultModel};
+use bus::wire::{self, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPoses, TickDone, VelocityCommand};
+use bus::{BusNode, WaitOutcome};
+use glam::DVec2;
+use scenario::spec::Scenario;
+use scenario::time::{SimDuration, SimTime};
+
+use crate::metrics::{AgentMetrics, AgentReport, Percentiles};
+use crate::nav::{Limits, NavEvent, NavParams, Navigator, Pose, ScanView};
+use crate::wire_map;
+
+/// How the world's clock runs, as the agent sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClockMode {
+    Lockstep,
+    Realtime(f64),
+}
+
+impl ClockMode {
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "lockstep" => Ok(ClockMode::Lockstep),
+            "realtime" => Ok(ClockMode::Realtime(1.0)),
+            t => match t.strip_prefix("realtime:").map(str::parse::<f64>) {
+                Some(Ok(f)) if f.is_finite() && f > 0.0 => Ok(ClockMode::Realtime(f)),
+                _ => Err(format!("--clock: '{t}' is not lockstep, realtime or realtime:FACTOR (FACTOR > 0)")),
+            },
+        }
+    }
+}
+
+/// What the agent process is told to do (its command line, parsed).
+#[derive(Clone, Debug)]
+pub struct AgentOptions {
+    pub scenario: PathBuf,
+    pub run_id: u64,
+    pub agent: u32,
+    pub team_size: u32,
+    pub method: Method,
+    pub seed: u64,
+    pub clock: ClockMode,
+    pub out: PathBuf,
+    /// A TOML file holding a `[faults]` table that replaces the scenario's.
+    pub faults: Option<PathBuf>,
+    /// An OWL task description replacing the shipped patrolling one.
+    pub task: Option<PathBuf>,
+    /// Restarted after a crash: starts from the nearest vertex with no memory.
+    pub restarted: bool,
+    /// Busy-poll instead of blocking (latency measurements only).
+    pub spin: bool,
+}
+
+/// Why an agent could not run.
+#[derive(Debug)]
+pub struct AgentError(pub String);
+
+impl fmt::Display for AgentError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for AgentError {}
+
+macro_rules! fail {
+    ($($t:tt)*) => { AgentError(format!($($t)*)) };
+}
+
+/// Read a `[faults]` table from a TOML file.
+pub fn load_faults_file(path: &Path) -> Result<FaultConfig, AgentError> {
+    #[derive(serde::Deserialize)]
+    struct FaultsFile {
+        #[serde(default)]
+        faults: Option<FaultConfig>,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| fail!("{}: cannot read fault file: {e}", path.display()))?;
+    let parsed: FaultsFile = toml::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))?;
+    Ok(parsed.faults.unwrap_or_default())
+}
+
+/// The strategy and everything it was built from.
+pub struct Brain {
+    pub strategy: Box<dyn Strategy>,
+    pub graph: CsrGraph,
+    pub limits: Limits,
+}
+
+/// Build this agent's strategy from the scenario (pure apart from reading the task file).
+pub fn build_brain(scenario: &Scenario, opts: &AgentOptions, start: [f64; 2]) -> Result<Brain, AgentError> {
+    let robot = scenario
+        .robots
+        .get(opts.agent as usize)
+        .ok_or_else(|| fail!("--agent {}: the scenario has only {} robots", opts.agent, scenario.robots.len()))?;
+    let graph = CsrGraph::from_patrol_graph(&scenario.graph);
+    let task_text = match &opts.task {
+        Some(p) => std::fs::read_to_string(p).map_err(|e| fail!("{}: cannot read task description: {e}", p.display()))?,
+        None => allocation::ontology::PATROLLING_OWL.to_string(),
+    };
+    let task_source = opts.task.as_ref().map_or("patrolling.owl (shipped)".to_string(), |p| p.display().to_string());
+    let task = allocation::ontology::parse_task(&task_text, &task_source, "Patrolling").map_err(|e| fail!("{e}"))?;
+    let model = CapabilityModel::new()
+        .with("velocity", robot.capabilities.max_velocity)
+        .with("acceleration", robot.capabilities.max_acceleration)
+        .with("mass", robot.capabilities.mass);
+    let start_vertex = graph
+        .nearest_vertex(start)
+        .ok_or_else(|| fail!("{}: the patrol graph has no vertices", scenario.graph_file.display()))?;
+    let setup = AgentSetup {
+        id: opts.agent,
+        n_agents: opts.team_size,
+        graph: graph.clone(),
+        start: start_vertex,
+        velocity: robot.capabilities.max_velocity,
+        score: score(&task, &model),
+        saude: Default::default(),
+        dtag: Default::default(),
+        ssi: Default::default(),
+    };
+    let strategy = allocation::build(opts.method, setup).map_err(|e| fail!("{e}"))?;
+    let limits = Limits {
+        max_velocity: robot.capabilities.max_velocity,
+        max_acceleration: robot.capabilities.max_acceleration,
+        max_turn_rate: 2.0,
+        radius: robot.description.radius_m,
+    };
+    Ok(Brain { strategy, graph, limits })
+}
+
+/// Tracks the arc being driven and measures its length by integrating the pose.
+#[derive(Default)]
+struct ArcMeter {
+    from: Option<u32>,
+    travelled: f64,
+    last: Option<DVec2>,
+}
+
+impl ArcMeter {
+    fn advance(&mut self, p: DVec2) {
+        if let Some(l) = self.last {
+            self.travelled += (p - l).length();
+        }
+        self.last = Some(p);
+    }
+    /// Arrived at `vertex`: the observation of the arc just driven, if it was a graph arc.
+    fn arrive(&mut self, vertex: u32, graph: &CsrGraph) -> Option<ArcObservation> {
+        let obs = self.from.filter(|&f| f != vertex && graph.arc_between(f, vertex).is_some()).map(|from| {
+            ArcObservation { from, to: vertex, length: metres_to_cost(self.travelled) }
+        });
+        self.from = Some(vertex);
+        self.travelled = 0.0;
+        obs
+    }
+}
+
+/// Cost reported for an arc found blocked: long enough that any detour wins.
+const BLOCKED_ARC_METRES: f64 = 1_000.0;
+
+/// Run the agent until the world's final tick, a stop signal, or the world's disappearance.
+pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
+    let wall_start = Instant::now();
+    let scenario = scenario::spec::load(&opts.scenario).map_err(|e| fail!("{e}"))?;
+    if opts.team_size as usize > scenario.robots.len() {
+        return Err(fail!(
+            "--agents {}: the scenario {} defines only {} robots",
+            opts.team_size,
+            opts.scenario.display(),
+            scenario.robots.len()
+        ));
+    }
+    if opts.agent >= opts.team_size {
+        return Err(fail!("--agent {} must be below --agents {}", opts.agent, opts.team_size));
+    }
+    let fault_config = match &opts.faults {
+        Some(p) => load_faults_file(p)?,
+        None => scenario.faults.clone().unwrap_or_default(),
+    };
+    let fault_model: FaultModel = fault_config.validate().map_err(|e| fail!("{e}"))?;
+    let mut injector = FaultInjector::new(&fault_model, opts.seed, opts.agent);
+    let robot = &scenario.robots[opts.agent as usize];
+    let control_period = scenario.rates.control_period();
+    let dt = control_period.as_secs_f64();
+
+    let bus = BusNode::open(opts.run_id, opts.agent).map_err(|e| fail!("bus: {e}"))?;
+    let mut clock = bus.subscriber::<ClockTick>().map_err(|e| fail!("bus: {e}"))?;
+    let mut poses = bus.subscriber::<RobotPoses>().map_err(|e| fail!("bus: {e}"))?;
+    let mut scans = bus.scan_subscriber(opts.agent).map_err(|e| fail!("bus: {e}"))?;
+    let mut commands = bus.publisher::<VelocityCommand>().map_err(|e| fail!("bus: {e}"))?;
+    let mut done = bus.publisher::<TickDone>().map_err(|e| fail!("bus: {e}"))?;
+    let mut coord_out = bus.publisher::<Coordination>().map_err(|e| fail!("bus: {e}"))?;
+    let mut coord_in = bus.inbox::<Coordination>().map_err(|e| fail!("bus: {e}"))?;
+    let mut idle_out = bus.publisher::<IdlenessBroadcast>().map_err(|e| fail!("bus: {e}"))?;
+    let mut idle_in = bus.inbox::<IdlenessBroadcast>().map_err(|e| fail!("bus: {e}"))?;
+    let mut waiter = bus.waiter(opts.spin).map_err(|e| fail!("bus: {e}"))?;
+    let mut wakers = bus.wakers();
+
+    let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
+    let others_mask = team_mask & !wire::agent_bit(opts.agent);
+    let realtime = matches!(opts.clock, ClockMode::Realtime(_));
+
+    let mut brain: Option<Brain> = None;
+    let mut nav: Option<Navigator> = None;
+    let mut meter = ArcMeter::default();
+    let mut route_goal: Option<u32> = None;
+    let mut out = Outbox::new();
+    let mut metrics = AgentMetrics::new();
+    let mut received = crate::metrics::KindCounts::new();
+    let mut ticks = 0u64;
+    let mut now = SimTime::ZERO;
+    let mut last_tick_wall = Instant::now();
+    let exit_reason: &str;
+    let mut route_buf: Vec<u32> = Vec::with_capacity(64);
+
+    'run: loop {
+        let timeout = if realtime { Duration::from_millis(50) } else { Duration::from_secs(1) };
+        match waiter.wait(timeout).map_err(|e| fail!("bus: {e}"))? {
+            WaitOutcome::Shutdown => {
+                exit_reason = "shutdown signal";
+                break 'run;
+            }
+            WaitOutcome::Timeout | WaitOutcome::Woken => {}
+        }
+        let mut got_tick = false;
+        while let Some(sample) = clock.receive().map_err(|e| fail!("bus: {e}"))? {
+            let tick: ClockTick = sample.payload().payload;
+            got_tick = true;
+            last_tick_wall = Instant::now();
+            if !tick.is_control_tick && !tick.is_final {
+                continue;
+            }
+            now = SimTime(tick.sim_time_us);
+            ticks += 1;
+            let Some(me) = poses.latest().map_err(|e| fail!("bus: {e}"))? else {
+                // no pose yet: take part in the clock but do nothing else
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+                wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+                continue;
+            };
+            let pose_w = me.payload().payload.as_slice().get(opts.agent as usize).copied().unwrap_or_default();
+            let pose = Pose { position: DVec2::new(pose_w.x, pose_w.y), heading: pose_w.theta };
+
+            if brain.is_none() {
+                let b = build_brain(&scenario, opts, [pose_w.x, pose_w.y])?;
+                nav = Some(Navigator::new(b.limits, NavParams::default()));
+                meter.from = Some(b.strategy.position());
+                brain = Some(b);
+                out.clear();
+                let b = brain.as_mut().expect("just built");
+                b.strategy.start(now, &mut out);
+            }
+            let b = brain.as_mut().expect("built above");
+            let nav = nav.as_mut().expect("built with the brain");
+
+            // coordination due by now
+            let wall = Instant::now();
+            coord_in
+                .drain_ready(now, |env| {
+                    if let Some(msg) = wire_map::from_wire(env) {
+                        *received.entry(msg.body.kind().name().to_string()).or_default() += 1;
+                        let t0 = Instant::now();
+                        let carries_costs = wire_map::carries_costs(&msg);
+                        b.strategy.on_message(now, &msg, &mut out);
+                        if carries_costs {
+                            metrics.record_path_update(t0.elapsed().as_micros() as u64);
+                        }
+                    }
+                })
+                .map_err(|e| fail!("bus: {e}"))?;
+            idle_in
+                .drain_ready(now, |env| {
+                    let msg = wire_map::idleness_from_wire(env);
+                    *received.entry("idleness".to_string()).or_default() += 1;
+                    b.strategy.on_message(now, &msg, &mut out);
+                })
+                .map_err(|e| fail!("bus: {e}"))?;
+            b.strategy.on_tick(now, &mut out);
+
+            // navigation
+            meter.advance(pose.position);
+            let scan_sample = scans.latest().map_err(|e| fail!("bus: {e}"))?;
+            let scan_payload: Option<&LaserScan> = scan_sample.as_ref().map(|s| &s.payload().payload);
+            let scan_view = scan_payload.filter(|s| s.count > 0).map(|s| ScanView {
+                ranges: s.ranges(),
+                angle_min: s.angle_min,
+                angle_increment: s.angle_increment,
+                range_max: s.range_max,
+            });
+            apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position);
+            let (command, event) = nav.step(pose, scan_view, dt);
+            match event {
+                NavEvent::Reached(i) => {
+                    let vertex = route_buf.get(i).copied();
+                    if let Some(v) = vertex {
+                        if let Some(obs) = meter.arrive(v, &b.graph) {
+                            b.strategy.on_arc_observed(obs);
+                        }
+                        if Some(v) == route_goal && nav.is_idle() {
+                            metrics.tasks.targets_reached += 1;
+                            route_goal = None;
+                            b.strategy.on_arrived(now, v, &mut out);
+                        }
+                    }
+                }
+                NavEvent::Blocked(i) => {
+                    metrics.tasks.blocked_arcs += 1;
+                    if let (Some(from), Some(&to)) = (meter.from, route_buf.get(i)) {
+                        b.strategy.on_arc_observed(ArcObservation { from, to, length: metres_to_cost(BLOCKED_ARC_METRES) });
+                    }
+                    route_goal = None;
+                    b.strategy.on_interrupted(now, &mut out);
+                }
+                NavEvent::None => {}
+            }
+            apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position);
+
+            // protocol events and messages
+            for e in &out.events {
+                metrics.record(e, wall, now);
+            }
+            let deliver_at = if realtime { now } else { now + control_period };
+            for msg in &out.messages {
+                let receivers = match msg.to {
+                    allocation::Recipient::All => others_mask,
+                    allocation::Recipient::One(j) => wire::agent_bit(j) & team_mask,
+                };
+                let report = match wire_map::to_wire(msg) {
+                    wire_map::Wire::Coordination(c) => coord_out.send_with_faults(&mut injector, &c, receivers, now, deliver_at),
+                    wire_map::Wire::Idleness(i) => idle_out.send_with_faults(&mut injector, &i, receivers, now, deliver_at),
+                }
+                .map_err(|e| fail!("bus: {e}"))?;
+                if realtime {
+                    wakers.wake_mask(&bus, report.delivered_to).map_err(|e| fail!("bus: {e}"))?;
+                }
+            }
+            out.clear();
+
+            commands
+                .send(&VelocityCommand { agent: opts.agent, vx: command.velocity, vy: 0.0, omega: command.turn_rate }, 0, now, now)
+                .map_err(|e| fail!("bus: {e}"))?;
+            done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+            wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+            if tick.is_final {
+                exit_reason = "final tick";
+                break 'run;
+            }
+        }
+        if !got_tick && last_tick_wall.elapsed() > Duration::from_secs(2) && !bus::cleanup::participant_alive(opts.run_id, wire::WORLD) {
+            exit_reason = "world gone (no clock for 2 s)";
+            break 'run;
+        }
+    }
+
+    let faults = serde_json::to_value(injector.counters()).unwrap_or(serde_json::Value::Null);
+    let mut sent = crate::metrics::KindCounts::new();
+    for kind in bus::faults::MessageKind::ALL {
+        let n = coord_out.counters().sent(kind) + idle_out.counters().sent(kind);
+        if n > 0 {
+            sent.insert(kind.name().to_string(), n);
+        }
+    }
+    let report = AgentReport {
+        agent: opts.agent,
+        method: opts.method.name().to_string(),
+        robot: robot.name.clone(),
+        restarted: opts.restarted,
+        sim_seconds: now.as_secs_f64(),
+        wall_seconds: wall_start.elapsed().as_secs_f64(),
+        ticks,
+        tasks: metrics.tasks.clone(),
+        messages_sent: sent,
+        messages_received: received,
+        faults,
+        negotiation_wall: Percentiles::of(&metrics.negotiation_wall),
+        negotiation_sim: Percentiles::of(&metrics.negotiation_sim),
+        path_update: Percentiles::of(&metrics.path_update),
+        exit_reason: exit_reason.to_string(),
+    };
+    let suffix = if opts.restarted { "-restarted" } else { "" };
+    let file = opts.out.join(format!("agent-{}{suffix}.json", opts.agent));
+    std::fs::create_dir_all(&opts.out).map_err(|e| fail!("{}: {e}", opts.out.display()))?;
+    let json = serde_json::to_string_pretty(&report).map_err(|e| fail!("{e}"))?;
+    std::fs::write(&file, json).map_err(|e| fail!("{}: cannot write report: {e}", file.display()))?;
+    Ok(report)
+}
+
+/// Turn a strategy's goal decision into a route for the navigator.
+fn apply_goal(
+    out: &mut Outbox,
+    b: &mut Brain,
+    nav: &mut Navigator,
+    route_goal: &mut Option<u32>,
+    route: &mut Vec<u32>,
+    position: DVec2,
+) {
+    let goal = match std::mem::take(&mut out.goal) {
+        GoalUpdate::Unchanged => return,
+        GoalUpdate::Stop => {
+            *route_goal = None;
+            route.clear();
+            nav.set_route(std::iter::empty());
+            return;
+        }
+        GoalUpdate::Go(g) => g,
+    };
+    if *route_goal == Some(goal) && !nav.is_idle() {
+        return;
+    }
+    // Route from the vertex nearest to the robot (it may be between two vertices).
+    let from = b.graph.nearest_vertex([position.x, position.y]).unwrap_or(b.strategy.position());
+    route.clear();
+    if from != goal {
+        route.push(from);
+        let mut v = from;
+        while v != goal && route.len() <= b.graph.vertex_count() {
+            match b.strategy.path_next_hop(v, goal) {
+                Some(n) => {
+                    route.push(n);
+                    v = n;
+                }
+                None => break,
+            }
+        }
+    } else {
+        route.push(goal);
+    }
+    *route_goal = Some(goal);
+    let graph = &b.graph;
+    nav.set_route(route.iter().map(|&v| {
+        let p = graph.position(v);
+        DVec2::new(p[0], p[1])
+    }));
+}
+
+/// Sim time per control period of this scenario, for callers sizing timeouts.
+pub fn control_period(scenario: &Scenario) -> SimDuration {
+    scenario.rates.control_period()
+}
+
+impl Percentiles {
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+}
