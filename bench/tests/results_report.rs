@@ -163,9 +163,16 @@ fn report_has_index_and_every_figure_well_formed_and_reproducible() {
     assert!(first[3].contains("ANOVA with Tukey, 2 robots: F(1, 38)"), "cd diagram caption");
     // No external resources.
     assert!(!index.contains("http://") && !index.contains("https://") && !index.contains("<script"));
-    for needle in
-        ["Mean", "std dev", "Max", "cyclic bound", "LS mean %", "agent-1: signal 9 at 600.0 s", "p adj"]
-    {
+    for needle in [
+        "Mean",
+        "std dev",
+        "Max",
+        "cyclic bound",
+        "LS mean %",
+        "agent-1: signal 9 at 600.0 s",
+        "p adj",
+        "announce_to_decision_sim",
+    ] {
         assert!(index.contains(needle), "index.html lacks {needle:?}");
     }
 
@@ -262,4 +269,19 @@ fn bound_tour_on_cumberland_is_deterministic_and_plausible() {
         (0..40).map(|i| (0..40).filter(|&j| j != i).map(|j| d[i][j]).fold(f64::INFINITY, f64::min)).sum();
     let edges: f64 = graph.undirected_edges().iter().map(|e| e.cost_ab_px as f64 * graph.resolution).sum();
     assert!(a.length_m >= nearest - 1e-9 && a.length_m <= 2.0 * edges, "{}", a.length_m);
+}
+
+#[test]
+fn report_of_a_single_method_says_why_there_is_no_anova() {
+    let run = synthetic_run("single");
+    let mut summary = read_summary(&run.join("summary.json")).unwrap();
+    summary.trials.retain(|t| t.method == "saude");
+    let report = patrolbench::report::build(&run, &summary).unwrap();
+    assert!(report.teams.iter().all(|t| t.tukey.is_err()));
+    let index = std::fs::read_to_string(&report.index).unwrap();
+    assert!(index.contains("ANOVA / Tukey not computed: ANOVA needs at least 2 groups, got 1"), "{index}");
+    let cd = std::fs::read_to_string(run.join("figures/cd-2r.svg")).unwrap();
+    assert_well_formed(&cd, "cd-2r.svg");
+    assert!(cd.contains("not computed"));
+    std::fs::remove_dir_all(&run).unwrap();
 }

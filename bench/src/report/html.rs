@@ -235,6 +235,37 @@ fn trials_table(out: &mut String, summary: &Summary) {
     out.push_str("</table>\n");
 }
 
+fn latency_table(out: &mut String, summary: &Summary) {
+    let rows: Vec<(&crate::results::TrialSummary, &str, &crate::results::LatencyPercentiles)> = summary
+        .trials
+        .iter()
+        .flat_map(|t| {
+            let sim = t.latency.iter().map(move |l| (t, "simulated", l));
+            sim.chain(t.wall_clock.latency.iter().map(move |l| (t, "wall", l)))
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    out.push_str("<h2>Latency per trial (microseconds)</h2>\n<table><tr><th class=\"l\">method</th><th>robots</th><th>trial</th><th class=\"l\">clock</th><th class=\"l\">metric</th><th>count</th><th>p50</th><th>p99</th><th>p99.9</th><th>max</th></tr>\n");
+    for (t, clock, l) in rows {
+        let _ = writeln!(
+            out,
+            "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td class=\"l\">{clock}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&display_name(&t.method)),
+            t.agents,
+            t.trial,
+            esc(&l.metric),
+            l.count,
+            num(l.p50_us, 0),
+            num(l.p99_us, 0),
+            num(l.p999_us, 0),
+            num(l.max_us, 0)
+        );
+    }
+    out.push_str("</table>\n");
+}
+
 /// The whole page.
 pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
     let mut out = String::new();
@@ -281,6 +312,7 @@ pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
     }
     out.push_str("<h2>Trials: waiting time, faults, processes, protocol</h2>\n");
     trials_table(&mut out, summary);
+    latency_table(&mut out, summary);
     let _ = writeln!(
         out,
         "<p>Total wall-clock time {} s.</p>\n</body></html>",

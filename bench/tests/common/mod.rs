@@ -5,7 +5,8 @@
 #![allow(dead_code)]
 
 use patrolbench::results::{
-    FaultCounters, ProcessCounters, ProcessDeath, RunInfo, ScenarioInfo, TrialRecord, trial_dir,
+    FaultCounters, LatencyPercentiles, ProcessCounters, ProcessDeath, RunInfo, ScenarioInfo, TrialRecord,
+    trial_dir,
 };
 use patrolbench::stats::Descriptive;
 use scenario::graph::PatrolGraph;
@@ -171,6 +172,14 @@ pub fn record(method: &str, agents: u32, trial: u32, wall: f64) -> TrialRecord {
                 Vec::new()
             },
         },
+        sim_latency: vec![LatencyPercentiles {
+            metric: "announce_to_decision_sim".into(),
+            count: 40,
+            p50_us: 200_000.0,
+            p99_us: 400_000.0,
+            p999_us: 400_000.0,
+            max_us: 400_000.0,
+        }],
         wall_seconds: wall,
         ..Default::default()
     }
