@@ -62,7 +62,9 @@ fn dijkstra(c: &mut Criterion) {
         });
         let (pg, nodes) = to_petgraph(&g);
         group.bench_function(BenchmarkId::new("petgraph", name), |b| {
-            b.iter(|| black_box(petgraph::algo::dijkstra(&pg, nodes[source as usize], None, |e| *e.weight()).len()))
+            b.iter(|| {
+                black_box(petgraph::algo::dijkstra(&pg, nodes[source as usize], None, |e| *e.weight()).len())
+            })
         });
     }
     group.finish();
@@ -120,10 +122,21 @@ fn negotiation(c: &mut Criterion) {
     let mut b_agent = Saude::new(1, 4, g, 17, 0.4, score, SaudeConfig::default());
     let mut out = Outbox::new();
     b_agent.start(SimTime::ZERO, &mut out);
+    // Nobody answers its own first announce: it takes that task and starts planning the next,
+    // so an offer needs paths from two different sources (the cache cannot serve both).
+    b_agent.on_tick(SimTime::from_secs_f64(2.0), &mut out);
+    let first = b_agent.goal().expect("a first task");
+    b_agent.on_arrived(SimTime::from_secs_f64(2.1), first, &mut out);
+    b_agent.on_tick(SimTime::from_secs_f64(4.0), &mut out);
+    assert!(b_agent.goal().is_some_and(|g| g != b_agent.position()), "a task away from where it stands");
     out.clear();
     // The announcer's offer is hopeless, so the agent always computes and sends its own.
-    let request = Message { sender: 0, to: Recipient::All, body: Body::TaskRequest { round: 1, task: 33, offer: f64::INFINITY } };
-    let now = SimTime::from_secs_f64(1.0);
+    let request = Message {
+        sender: 0,
+        to: Recipient::All,
+        body: Body::TaskRequest { round: 1, task: 33, offer: f64::INFINITY },
+    };
+    let now = SimTime::from_secs_f64(4.5);
     c.bench_function("negotiation/task_request_to_offer", |b| {
         b.iter(|| {
             b_agent.on_message(now, black_box(&request), &mut out);
@@ -157,8 +170,7 @@ fn percentiles() {
 
 fn main() {
     let mut c = Criterion::default().configure_from_args();
-    let filtered = std::env::args().skip(1).any(|a| !a.starts_with('-'));
-    if !filtered {
+    if !std::env::args().any(|a| a == "--list") {
         percentiles();
     }
     dijkstra(&mut c);

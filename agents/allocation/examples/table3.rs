@@ -26,17 +26,24 @@ fn map_path() -> PathBuf {
 fn arg(args: &[String], name: &str, default: u64) -> Result<u64, String> {
     match args.iter().position(|a| a == name) {
         None => Ok(default),
-        Some(i) => args.get(i + 1).and_then(|v| v.parse().ok()).ok_or_else(|| format!("{name} needs a non-negative integer")),
+        Some(i) => args
+            .get(i + 1)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| format!("{name} needs a non-negative integer")),
     }
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    if let Some(bad) = args.iter().step_by(2).find(|a| !["--trials", "--minutes", "--seed"].contains(&a.as_str())) {
+    if let Some(bad) =
+        args.iter().step_by(2).find(|a| !["--trials", "--minutes", "--seed"].contains(&a.as_str()))
+    {
         eprintln!("table3: unknown option '{bad}' (use --trials K, --minutes M, --seed S)");
         std::process::exit(2);
     }
-    let parsed = (|| Ok::<_, String>((arg(&args, "--trials", 3)?, arg(&args, "--minutes", 30)?, arg(&args, "--seed", 1)?)))();
+    let parsed = (|| {
+        Ok::<_, String>((arg(&args, "--trials", 3)?, arg(&args, "--minutes", 30)?, arg(&args, "--seed", 1)?))
+    })();
     let (trials, minutes, seed) = match parsed {
         Ok(v) => v,
         Err(e) => {
@@ -51,7 +58,14 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let cells = match paper_virtual(&graph, &[2, 4, 6], &Method::ALL, trials, SimDuration::from_secs(minutes * 60), seed) {
+    let cells = match paper_virtual(
+        &graph,
+        &[2, 4, 6],
+        &Method::ALL,
+        trials,
+        SimDuration::from_secs(minutes * 60),
+        seed,
+    ) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("table3: {e}");

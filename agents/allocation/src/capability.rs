@@ -98,7 +98,10 @@ pub fn score(task: &TaskDescription, model: &CapabilityModel) -> CapabilityScore
             .collect();
         (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64)
     };
-    CapabilityScore { sigma_p: mean(Polarity::Positive).unwrap_or(100.0), sigma_n: mean(Polarity::Negative).unwrap_or(0.0) }
+    CapabilityScore {
+        sigma_p: mean(Polarity::Positive).unwrap_or(100.0),
+        sigma_n: mean(Polarity::Negative).unwrap_or(0.0),
+    }
 }
 
 /// Eq. 7 with the clamp described in the module doc.
@@ -127,7 +130,13 @@ mod tests {
     use super::*;
 
     fn patrolling() -> TaskDescription {
-        let spec = |name: &str, polarity, min, max| CapabilitySpec { name: name.into(), polarity, min, max, unit: String::new() };
+        let spec = |name: &str, polarity, min, max| CapabilitySpec {
+            name: name.into(),
+            polarity,
+            min,
+            max,
+            unit: String::new(),
+        };
         TaskDescription {
             task: "Patrolling".into(),
             capabilities: vec![

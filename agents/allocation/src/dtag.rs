@@ -34,7 +34,11 @@ pub struct TooManyVertices {
 
 impl std::fmt::Display for TooManyVertices {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "the baselines support graphs of up to {MAX_VERTICES} vertices; this one has {}", self.vertices)
+        write!(
+            f,
+            "the baselines support graphs of up to {MAX_VERTICES} vertices; this one has {}",
+            self.vertices
+        )
     }
 }
 

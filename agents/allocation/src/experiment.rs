@@ -50,7 +50,13 @@ pub fn paper_virtual(
             }
             never.sort_unstable();
             never.dedup();
-            cells.push(Cell { robots: n, method, waiting: Summary::of(&intervals), never_visited: never, visits });
+            cells.push(Cell {
+                robots: n,
+                method,
+                waiting: Summary::of(&intervals),
+                never_visited: never,
+                visits,
+            });
         }
     }
     Ok(cells)

@@ -70,7 +70,9 @@ impl std::fmt::Display for GraphBuildError {
             GraphBuildError::VertexOutOfRange { edge, vertex, vertex_count } => {
                 write!(f, "edge {edge} names vertex {vertex}, but the graph has {vertex_count} vertices")
             }
-            GraphBuildError::SelfLoop { edge, vertex } => write!(f, "edge {edge} joins vertex {vertex} to itself"),
+            GraphBuildError::SelfLoop { edge, vertex } => {
+                write!(f, "edge {edge} joins vertex {vertex} to itself")
+            }
             GraphBuildError::TooLarge => write!(f, "graph too large for 32-bit vertex indices"),
         }
     }
@@ -172,7 +174,16 @@ impl CsrGraph {
             fill[t as usize] += 1;
         }
         let edge_arcs = self.edge_arcs.iter().map(|[x, y]| [map[*x as usize], map[*y as usize]]).collect();
-        let g = CsrGraph { out_start, arc_to, arc_from, cost, in_start, in_arcs, edge_arcs, positions: self.positions.clone() };
+        let g = CsrGraph {
+            out_start,
+            arc_to,
+            arc_from,
+            cost,
+            in_start,
+            in_arcs,
+            edge_arcs,
+            positions: self.positions.clone(),
+        };
         (g, map)
     }
 
@@ -302,7 +313,10 @@ mod tests {
     fn csr_holds_both_directions_and_edge_map() {
         let g = CsrGraph::from_edges(
             vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
-            &[EdgeSpec { a: 0, b: 1, cost_ab: 5, cost_ba: 7 }, EdgeSpec { a: 1, b: 2, cost_ab: 3, cost_ba: 3 }],
+            &[
+                EdgeSpec { a: 0, b: 1, cost_ab: 5, cost_ba: 7 },
+                EdgeSpec { a: 1, b: 2, cost_ab: 3, cost_ba: 3 },
+            ],
         )
         .unwrap();
         assert_eq!(g.arc_count(), 4);

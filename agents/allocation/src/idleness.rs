@@ -45,9 +45,14 @@ impl Gii {
 
     /// The broadcast form, with `next` reported as 0 idleness.
     pub fn to_message(&self, next: u32) -> Idleness {
-        let mut m = Idleness { next, vertex_count: self.values.len().min(MAX_VERTICES) as u16, idleness_ms: [0; MAX_VERTICES] };
+        let mut m = Idleness {
+            next,
+            vertex_count: self.values.len().min(MAX_VERTICES) as u16,
+            idleness_ms: [0; MAX_VERTICES],
+        };
         for (i, v) in self.values.iter().take(MAX_VERTICES).enumerate() {
-            m.idleness_ms[i] = if i as u32 == next { 0 } else { (v * 1e3).round().clamp(0.0, u32::MAX as f64) as u32 };
+            m.idleness_ms[i] =
+                if i as u32 == next { 0 } else { (v * 1e3).round().clamp(0.0, u32::MAX as f64) as u32 };
         }
         m
     }

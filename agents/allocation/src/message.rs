@@ -92,22 +92,46 @@ impl Idleness {
 pub enum Body {
     /// SAUDE announce: the task and the announcer's own offer (Eq. 4, seconds). `round`
     /// identifies this negotiation at the announcer.
-    TaskRequest { round: u32, task: u32, offer: f64 },
+    TaskRequest {
+        round: u32,
+        task: u32,
+        offer: f64,
+    },
     /// SAUDE reply from an agent better than the announcer.
-    Offer { round: u32, task: u32, offer: f64 },
+    Offer {
+        round: u32,
+        task: u32,
+        offer: f64,
+    },
     /// SAUDE award to the best agent.
-    Ack { round: u32, task: u32 },
+    Ack {
+        round: u32,
+        task: u32,
+    },
     /// SAUDE "not you": the task went to `winner`, whose offer was `winner_offer` seconds.
-    NotYou { round: u32, task: u32, winner: AgentId, winner_offer: f64 },
+    NotYou {
+        round: u32,
+        task: u32,
+        winner: AgentId,
+        winner_offer: f64,
+    },
     TaskComplete(TaskComplete),
     /// Baselines type 40.
     Idleness(Idleness),
     /// Baselines type 41: task request with the requester's bid (metres of path).
-    BidRequest { task: u32, bid: f64 },
+    BidRequest {
+        task: u32,
+        bid: f64,
+    },
     /// Baselines type 42.
-    Bid { task: u32, bid: f64 },
+    Bid {
+        task: u32,
+        bid: f64,
+    },
     /// Baselines type 11.
-    TargetReached { vertex: u32 },
+    TargetReached {
+        vertex: u32,
+    },
     /// Baselines type 12.
     Interference,
 }
@@ -142,20 +166,40 @@ pub enum Outcome {
 /// Protocol events for metrics: the process timestamps them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ProtocolEvent {
-    NegotiationStarted { task: u32 },
-    NegotiationDecided { task: u32, outcome: Outcome },
+    NegotiationStarted {
+        task: u32,
+    },
+    NegotiationDecided {
+        task: u32,
+        outcome: Outcome,
+    },
     /// A task was added to this agent's plan (by its own negotiation, an ack, or a timeout).
-    Allocated { task: u32 },
+    Allocated {
+        task: u32,
+    },
     /// Found itself better, got no ack in time: assumed it was lost and took the task.
-    SelfAllocatedAfterLostAck { task: u32, announcer: AgentId },
+    SelfAllocatedAfterLostAck {
+        task: u32,
+        announcer: AgentId,
+    },
     /// This agent gave up `task` to `by` (interruption by a better, available agent).
-    TakenOver { task: u32, by: AgentId },
+    TakenOver {
+        task: u32,
+        by: AgentId,
+    },
     /// A message without an answer was sent again.
-    Retransmission { kind: MessageKind },
+    Retransmission {
+        kind: MessageKind,
+    },
     /// Two agents held the same target; this one dropped it.
-    DuplicateDetected { task: u32, other: AgentId },
+    DuplicateDetected {
+        task: u32,
+        other: AgentId,
+    },
     /// The goal was abandoned (unreachable or blocked): Fig. 6 C.
-    Interrupted { task: u32 },
+    Interrupted {
+        task: u32,
+    },
 }
 
 /// What the agent wants its body to do.
@@ -178,7 +222,11 @@ pub struct Outbox {
 
 impl Outbox {
     pub fn new() -> Self {
-        Outbox { messages: Vec::with_capacity(64), goal: GoalUpdate::Unchanged, events: Vec::with_capacity(16) }
+        Outbox {
+            messages: Vec::with_capacity(64),
+            goal: GoalUpdate::Unchanged,
+            events: Vec::with_capacity(16),
+        }
     }
     pub fn clear(&mut self) {
         self.messages.clear();

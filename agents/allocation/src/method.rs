@@ -54,7 +54,10 @@ impl std::error::Error for UnknownMethod {}
 impl FromStr for Method {
     type Err = UnknownMethod;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Method::ALL.into_iter().find(|m| m.name() == s.trim().to_ascii_lowercase()).ok_or_else(|| UnknownMethod(s.to_string()))
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s.trim().to_ascii_lowercase())
+            .ok_or_else(|| UnknownMethod(s.to_string()))
     }
 }
 
@@ -78,7 +81,9 @@ pub struct AgentSetup {
 /// Build `method` for one agent.
 pub fn build(method: Method, s: AgentSetup) -> Result<Box<dyn Strategy>, TooManyVertices> {
     Ok(match method {
-        Method::Saude => Box::new(Saude::new(s.id, s.n_agents, s.graph, s.start, s.velocity, s.score, s.saude)),
+        Method::Saude => {
+            Box::new(Saude::new(s.id, s.n_agents, s.graph, s.start, s.velocity, s.score, s.saude))
+        }
         Method::Dtag => Box::new(Dtag::new(s.id, s.graph, s.start, s.dtag)?),
         Method::Dtap => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Partition, s.ssi)?),
         Method::Dtas => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Tour, s.ssi)?),

@@ -84,7 +84,9 @@ pub fn parse_task(text: &str, source: &str, task: &str) -> Result<TaskDescriptio
     let Some(t) = individuals.get(task) else {
         let tasks: Vec<&str> = individuals
             .iter()
-            .filter(|(_, i)| i.properties.iter().any(|(p, ..)| p.starts_with("has") && p.ends_with("Capability")))
+            .filter(|(_, i)| {
+                i.properties.iter().any(|(p, ..)| p.starts_with("has") && p.ends_with("Capability"))
+            })
             .map(|(k, _)| k.as_str())
             .collect();
         return Err(err(0, format!("no task individual '{task}' (tasks found: {})", tasks.join(", "))));
@@ -109,7 +111,8 @@ pub fn parse_task(text: &str, source: &str, task: &str) -> Result<TaskDescriptio
             })
         };
         let number = |name: &str| -> Result<f64, OntologyError> {
-            let (s, l) = literal(name).ok_or_else(|| err(c.line, format!("capability '{cap}' has no {name}")))?;
+            let (s, l) =
+                literal(name).ok_or_else(|| err(c.line, format!("capability '{cap}' has no {name}")))?;
             match s.parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(v),
                 _ => Err(err(l, format!("capability '{cap}': {name} '{s}' is not a number"))),
@@ -117,7 +120,10 @@ pub fn parse_task(text: &str, source: &str, task: &str) -> Result<TaskDescriptio
         };
         let (min, max) = (number("referenceMinimum")?, number("referenceMaximum")?);
         if max <= min {
-            return Err(err(c.line, format!("capability '{cap}': referenceMaximum {max} must exceed referenceMinimum {min}")));
+            return Err(err(
+                c.line,
+                format!("capability '{cap}': referenceMaximum {max} must exceed referenceMinimum {min}"),
+            ));
         }
         capabilities.push(CapabilitySpec {
             name: literal("capabilityName").map_or_else(|| cap.to_lowercase(), |(s, _)| s),
@@ -128,13 +134,18 @@ pub fn parse_task(text: &str, source: &str, task: &str) -> Result<TaskDescriptio
         });
     }
     if capabilities.is_empty() {
-        return Err(err(t.line, format!("task '{task}' lists no hasPositiveCapability or hasNegativeCapability")));
+        return Err(err(
+            t.line,
+            format!("task '{task}' lists no hasPositiveCapability or hasNegativeCapability"),
+        ));
     }
     Ok(TaskDescription { task: task.to_string(), capabilities })
 }
 
 fn parse_individuals(text: &str, source: &str) -> Result<BTreeMap<String, Individual>, OntologyError> {
-    let line_at = |pos: u64| text.as_bytes()[..(pos as usize).min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_at = |pos: u64| {
+        text.as_bytes()[..(pos as usize).min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+    };
     let mut reader = Reader::from_str(text);
     let mut out: BTreeMap<String, Individual> = BTreeMap::new();
     // depth 1 = rdf:RDF, 2 = node elements, 3 = property elements.
@@ -183,7 +194,11 @@ fn parse_individuals(text: &str, source: &str) -> Result<BTreeMap<String, Indivi
                     && let (Some(s), Some(r)) = (&subject, attr(&e, "resource"))
                 {
                     let ind = out.entry(s.clone()).or_default();
-                    ind.properties.push((local(e.name().as_ref()), Value::Resource(fragment(&r).to_string()), line_at(pos)));
+                    ind.properties.push((
+                        local(e.name().as_ref()),
+                        Value::Resource(fragment(&r).to_string()),
+                        line_at(pos),
+                    ));
                 }
             }
             Event::Text(t) => {
@@ -212,7 +227,11 @@ fn parse_individuals(text: &str, source: &str) -> Result<BTreeMap<String, Indivi
         }
     }
     if !saw_root {
-        return Err(OntologyError { source: source.to_string(), line: 0, message: "empty ontology file".into() });
+        return Err(OntologyError {
+            source: source.to_string(),
+            line: 0,
+            message: "empty ontology file".into(),
+        });
     }
     Ok(out)
 }
@@ -238,7 +257,11 @@ mod tests {
         let names: Vec<_> = t.capabilities.iter().map(|c| (c.name.as_str(), c.polarity)).collect();
         assert_eq!(
             names,
-            vec![("velocity", Polarity::Positive), ("acceleration", Polarity::Positive), ("mass", Polarity::Negative)]
+            vec![
+                ("velocity", Polarity::Positive),
+                ("acceleration", Polarity::Positive),
+                ("mass", Polarity::Negative)
+            ]
         );
         assert_eq!(t.capabilities[0].unit, "m/s");
         assert!(t.capabilities.iter().all(|c| c.max > c.min));
@@ -249,7 +272,11 @@ mod tests {
         let e = parse_task(PATROLLING_OWL, "p.owl", "Cleaning").unwrap_err();
         assert!(e.to_string().contains("no task individual 'Cleaning'"), "{e}");
         assert!(e.message.contains("Patrolling"), "{e}");
-        let bad = PATROLLING_OWL.replacen("<pb:referenceMaximum rdf:datatype=\"http://www.w3.org/2001/XMLSchema#double\">1.0", "<pb:referenceMaximum>fast", 1);
+        let bad = PATROLLING_OWL.replacen(
+            "<pb:referenceMaximum rdf:datatype=\"http://www.w3.org/2001/XMLSchema#double\">1.0",
+            "<pb:referenceMaximum>fast",
+            1,
+        );
         let e = parse_task(&bad, "p.owl", "Patrolling").unwrap_err();
         assert!(e.message.contains("'fast' is not a number"), "{e}");
         assert!(e.line > 1, "{e}");

@@ -121,7 +121,8 @@ impl ShortestPaths {
         let mut alt = NONE;
         for &a in g.in_arcs(v) {
             let p = g.arc_from(a);
-            if a != arc && p < alt && self.dist[p as usize] != INF && self.dist[p as usize] + g.cost(a) == dv {
+            if a != arc && p < alt && self.dist[p as usize] != INF && self.dist[p as usize] + g.cost(a) == dv
+            {
                 alt = p;
             }
         }
@@ -239,7 +240,12 @@ impl PairTable {
     pub fn full(g: &CsrGraph) -> Self {
         let n = g.vertex_count();
         let mut sp = ShortestPaths::new(n);
-        let mut t = PairTable { n, dist: Vec::with_capacity(n * n), hops: Vec::with_capacity(n * n), first_hop: Vec::with_capacity(n * n) };
+        let mut t = PairTable {
+            n,
+            dist: Vec::with_capacity(n * n),
+            hops: Vec::with_capacity(n * n),
+            first_hop: Vec::with_capacity(n * n),
+        };
         for s in 0..n as u32 {
             sp.compute(g, s);
             t.dist.extend_from_slice(sp.distances());

@@ -30,7 +30,8 @@ use scenario::time::{SimDuration, SimTime};
 use crate::capability::{CapabilityScore, capability_term, workload};
 use crate::graph::{ArcId, Cost, CsrGraph, INF, NONE};
 use crate::message::{
-    AgentId, ArcObservation, ArcUpdate, Body, MAX_ARCS, Message, Outbox, Outcome, ProtocolEvent, Recipient, TaskComplete,
+    AgentId, ArcObservation, ArcUpdate, Body, MAX_ARCS, Message, Outbox, Outcome, ProtocolEvent, Recipient,
+    TaskComplete,
 };
 use crate::paths::ShortestPaths;
 use crate::strategy::Strategy;
@@ -320,7 +321,8 @@ impl Saude {
                 {
                     continue;
                 }
-                let r = self.waiting_s(v, now) - self.cfg.utility_cost_weight * self.seconds(self.fwd.dist(v));
+                let r =
+                    self.waiting_s(v, now) - self.cfg.utility_cost_weight * self.seconds(self.fwd.dist(v));
                 if best.is_none_or(|(br, _)| r > br) {
                     best = Some((r, v));
                 }
@@ -361,7 +363,8 @@ impl Saude {
             return;
         }
         self.round = self.round.wrapping_add(1);
-        self.nego = Some(Negotiation { round: self.round, task, deadline: now + self.cfg.window, best: None });
+        self.nego =
+            Some(Negotiation { round: self.round, task, deadline: now + self.cfg.window, best: None });
         self.repliers.clear();
         self.send_repeated(now, Recipient::All, Body::TaskRequest { round: self.round, task, offer }, out);
     }
@@ -381,7 +384,8 @@ impl Saude {
         out.event(ProtocolEvent::Allocated { task });
         if self.current.is_none() {
             let d = self.dist(self.at, task);
-            self.current = Some(Commit { task, since: now, expected_s: self.seconds(d), promised: via_reply });
+            self.current =
+                Some(Commit { task, since: now, expected_s: self.seconds(d), promised: via_reply });
             self.set_goal(out);
         } else {
             let from = self.current.map_or(self.at, |c| c.task);
@@ -468,12 +472,23 @@ impl Saude {
         let Some(n) = self.nego.take() else { return };
         match n.best {
             None => {
-                out.event(ProtocolEvent::NegotiationDecided { task: n.task, outcome: Outcome::SelfAllocated });
+                out.event(ProtocolEvent::NegotiationDecided {
+                    task: n.task,
+                    outcome: Outcome::SelfAllocated,
+                });
                 self.allocate(n.task, now, false, out);
             }
             Some((offer, winner)) => {
-                out.event(ProtocolEvent::NegotiationDecided { task: n.task, outcome: Outcome::Awarded { winner } });
-                self.send_repeated(now, Recipient::One(winner), Body::Ack { round: n.round, task: n.task }, out);
+                out.event(ProtocolEvent::NegotiationDecided {
+                    task: n.task,
+                    outcome: Outcome::Awarded { winner },
+                });
+                self.send_repeated(
+                    now,
+                    Recipient::One(winner),
+                    Body::Ack { round: n.round, task: n.task },
+                    out,
+                );
                 for i in 0..self.repliers.len() {
                     let r = self.repliers[i];
                     if r != winner {
@@ -488,7 +503,15 @@ impl Saude {
         }
     }
 
-    fn on_task_request(&mut self, now: SimTime, from: AgentId, round: u32, task: u32, their: f64, out: &mut Outbox) {
+    fn on_task_request(
+        &mut self,
+        now: SimTime,
+        from: AgentId,
+        round: u32,
+        task: u32,
+        their: f64,
+        out: &mut Outbox,
+    ) {
         if let Some(c) = self.current
             && c.task == task
             && self.overdue(&c, now)
@@ -538,7 +561,8 @@ impl Saude {
         if self.claims[v].is_some_and(|c| c.agent == from) {
             self.claims[v] = None;
         }
-        let held_since = [self.current, self.next].into_iter().flatten().find(|c| c.task == tc.task).map(|c| c.since);
+        let held_since =
+            [self.current, self.next].into_iter().flatten().find(|c| c.task == tc.task).map(|c| c.since);
         if let Some(since) = held_since
             && since <= tc.visited_at
         {
@@ -547,7 +571,15 @@ impl Saude {
         }
     }
 
-    fn on_not_you(&mut self, now: SimTime, from: AgentId, round: u32, task: u32, winner: AgentId, offer: f64, out: &mut Outbox) {
+    /// "Not you" from `from` for its negotiation `round`: `task` went to `winner` at `offer`.
+    fn on_not_you(
+        &mut self,
+        now: SimTime,
+        from: AgentId,
+        (round, task): (u32, u32),
+        (winner, offer): (AgentId, f64),
+        out: &mut Outbox,
+    ) {
         self.pending.retain(|p| !(p.announcer == from && p.round == round));
         if winner == self.id {
             return;
@@ -573,7 +605,9 @@ impl Strategy for Saude {
         }
         let from = msg.sender;
         match msg.body {
-            Body::TaskRequest { round, task, offer } => self.on_task_request(now, from, round, task, offer, out),
+            Body::TaskRequest { round, task, offer } => {
+                self.on_task_request(now, from, round, task, offer, out)
+            }
             Body::Offer { round, task, offer } => {
                 if let Some(n) = &mut self.nego
                     && n.round == round
@@ -597,7 +631,7 @@ impl Strategy for Saude {
                 }
             }
             Body::NotYou { round, task, winner, winner_offer } => {
-                self.on_not_you(now, from, round, task, winner, winner_offer, out)
+                self.on_not_you(now, from, (round, task), (winner, winner_offer), out)
             }
             Body::TaskComplete(tc) => self.on_task_complete(now, from, &tc, out),
             _ => {}
@@ -629,7 +663,10 @@ impl Strategy for Saude {
                 let p = self.pending.swap_remove(i);
                 if !p.in_plan {
                     // Found ourselves better, heard nothing: the ack was lost (Sect. 4.1).
-                    out.event(ProtocolEvent::SelfAllocatedAfterLostAck { task: p.task, announcer: p.announcer });
+                    out.event(ProtocolEvent::SelfAllocatedAfterLostAck {
+                        task: p.task,
+                        announcer: p.announcer,
+                    });
                     self.allocate(p.task, now, true, out);
                 }
                 continue;

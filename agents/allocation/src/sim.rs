@@ -21,7 +21,9 @@ use scenario::time::{SimDuration, SimTime};
 use crate::capability::{self, CapabilityModel, TaskDescription};
 use crate::dtag::{DtagConfig, TooManyVertices};
 use crate::graph::{Cost, CsrGraph};
-use crate::message::{AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, ProtocolEvent, Recipient};
+use crate::message::{
+    AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, ProtocolEvent, Recipient,
+};
 use crate::method::{AgentSetup, Method, build};
 use crate::monitor::Monitor;
 use crate::saude::SaudeConfig;
@@ -68,8 +70,9 @@ pub struct SimConfig {
 impl SimConfig {
     /// Defaults: 100 ms ticks, no faults, the shipped patrolling task, 30 simulated minutes.
     pub fn new(method: Method, robots: Vec<RobotSpec>, seed: u64) -> Self {
-        let task = crate::ontology::parse_task(crate::ontology::PATROLLING_OWL, "patrolling.owl", "Patrolling")
-            .expect("shipped ontology parses");
+        let task =
+            crate::ontology::parse_task(crate::ontology::PATROLLING_OWL, "patrolling.owl", "Patrolling")
+                .expect("shipped ontology parses");
         SimConfig {
             method,
             robots,
@@ -100,8 +103,12 @@ impl std::fmt::Display for SimError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             SimError::NoRobots => write!(f, "no robots to simulate"),
-            SimError::BadStart { robot, vertex } => write!(f, "robot {robot}: start vertex {vertex} is not in the graph"),
-            SimError::BadVelocity { robot, velocity } => write!(f, "robot {robot}: velocity {velocity} m/s must be positive"),
+            SimError::BadStart { robot, vertex } => {
+                write!(f, "robot {robot}: start vertex {vertex} is not in the graph")
+            }
+            SimError::BadVelocity { robot, velocity } => {
+                write!(f, "robot {robot}: velocity {velocity} m/s must be positive")
+            }
             SimError::Graph(e) => write!(f, "{e}"),
         }
     }
@@ -190,7 +197,9 @@ impl Bus {
             let c = &mut self.events;
             match e {
                 ProtocolEvent::NegotiationStarted { .. } => c.negotiations += 1,
-                ProtocolEvent::NegotiationDecided { outcome: Outcome::SelfAllocated, .. } => c.self_allocated += 1,
+                ProtocolEvent::NegotiationDecided { outcome: Outcome::SelfAllocated, .. } => {
+                    c.self_allocated += 1
+                }
                 ProtocolEvent::NegotiationDecided { outcome: Outcome::Awarded { .. }, .. } => c.awarded += 1,
                 ProtocolEvent::SelfAllocatedAfterLostAck { .. } => c.lost_ack_self_allocations += 1,
                 ProtocolEvent::TakenOver { .. } => c.takeovers += 1,
@@ -280,7 +289,8 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
                 let e = rng.random_range(0..graph.edge_count());
                 changed.push(e);
                 for a in graph.edge_arcs(e) {
-                    truth[a as usize] = crate::graph::metres_to_cost(crate::graph::cost_to_metres(graph.cost(a)) * d.factor);
+                    truth[a as usize] =
+                        crate::graph::metres_to_cost(crate::graph::cost_to_metres(graph.cost(a)) * d.factor);
                 }
             }
             next_dynamics = Some(t + d.period);
@@ -375,14 +385,16 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
 }
 
 /// The paper's Table 2 virtual robots (velocity m/s, mass), in robot order.
-pub const TABLE2_VIRTUAL: [(f64, f64); 6] = [(0.4, 0.10), (0.15, 0.01), (0.4, 0.01), (0.1, 0.20), (0.4, 0.10), (0.15, 0.01)];
+pub const TABLE2_VIRTUAL: [(f64, f64); 6] =
+    [(0.4, 0.10), (0.15, 0.01), (0.4, 0.01), (0.1, 0.20), (0.4, 0.10), (0.15, 0.01)];
 
 /// Start poses (m) of the patrolling simulator on Cumberland for 2, 4 and 6 robots
 /// (shared/maps/initial_poses.txt).
 pub fn cumberland_start_poses(n: usize) -> Option<&'static [[f64; 2]]> {
     const P2: [[f64; 2]; 2] = [[22.8, 21.975], [2.325, 21.675]];
     const P4: [[f64; 2]; 4] = [[49.875, 11.325], [2.325, 21.675], [22.8, 21.975], [26.25, 18.525]];
-    const P6: [[f64; 2]; 6] = [[38.625, 16.5], [26.25, 18.525], [46.0, 24.5], [2.325, 21.675], [21.525, 25.05], [23.1, 12.0]];
+    const P6: [[f64; 2]; 6] =
+        [[38.625, 16.5], [26.25, 18.525], [46.0, 24.5], [2.325, 21.675], [21.525, 25.05], [23.1, 12.0]];
     match n {
         2 => Some(&P2),
         4 => Some(&P4),
@@ -399,7 +411,11 @@ pub fn paper_virtual_team(graph: &CsrGraph, n: usize) -> Option<Vec<RobotSpec>> 
         poses
             .iter()
             .zip(TABLE2_VIRTUAL)
-            .map(|(p, (velocity, mass))| RobotSpec { velocity, mass, start: graph.nearest_vertex(*p).unwrap_or(0) })
+            .map(|(p, (velocity, mass))| RobotSpec {
+                velocity,
+                mass,
+                start: graph.nearest_vertex(*p).unwrap_or(0),
+            })
             .collect(),
     )
 }

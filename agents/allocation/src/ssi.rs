@@ -71,7 +71,13 @@ pub struct Ssi {
 }
 
 impl Ssi {
-    pub fn new(id: AgentId, graph: CsrGraph, start: u32, rule: BidRule, cfg: SsiConfig) -> Result<Self, TooManyVertices> {
+    pub fn new(
+        id: AgentId,
+        graph: CsrGraph,
+        start: u32,
+        rule: BidRule,
+        cfg: SsiConfig,
+    ) -> Result<Self, TooManyVertices> {
         let n = graph.vertex_count();
         if n > MAX_VERTICES {
             return Err(TooManyVertices { vertices: n });
@@ -209,7 +215,8 @@ impl Ssi {
         self.bids[m as usize] = (b, Some(self.id));
         out.send(self.id, Recipient::All, Body::BidRequest { task: m, bid: b });
         let wait = self.cfg.timeout.as_secs_f64().min(1.0 + 0.1 * self.active_tasks() as f64);
-        self.choosing = Some(Choosing { from: c, candidate: m, deadline: now + SimDuration::from_secs_f64(wait) });
+        self.choosing =
+            Some(Choosing { from: c, candidate: m, deadline: now + SimDuration::from_secs_f64(wait) });
     }
 
     fn finish_choose(&mut self, m: u32, out: &mut Outbox, now: SimTime) {

@@ -135,7 +135,10 @@ mod tests {
         )
         .unwrap();
         let mut u = UncertainCosts::from_graph(&g, DEFAULT_ALPHA_PPM);
-        assert_eq!(u.belief(0), ArcBelief { a: 10_000_000, b: 10_000_000, last: 10_000_000, phi: 10_000_000 });
+        assert_eq!(
+            u.belief(0),
+            ArcBelief { a: 10_000_000, b: 10_000_000, last: 10_000_000, phi: 10_000_000 }
+        );
         // New observation 20 m: L(10, 20) -> 19 m.
         assert_eq!(u.observe(0, 20_000_000).phi, 19_000_000);
         // Next observation 12 m: L(12, 20) (the 10 m one is forgotten) -> 1.2 + 18 = 19.2 m.

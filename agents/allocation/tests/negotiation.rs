@@ -85,7 +85,12 @@ fn the_more_capable_robot_wins_a_contested_task() {
     a.on_message(t(0.2), &reply[0], &mut out);
     a.on_tick(t(2.0), &mut out);
     let (msgs, events) = take(&mut out);
-    assert!(events.contains(&ProtocolEvent::NegotiationDecided { task: 2, outcome: Outcome::Awarded { winner: 1 } }));
+    assert!(
+        events.contains(&ProtocolEvent::NegotiationDecided {
+            task: 2,
+            outcome: Outcome::Awarded { winner: 1 }
+        })
+    );
     let ack = msgs.iter().find(|m| matches!(m.body, Body::Ack { task: 2, .. })).expect("ack sent");
     assert_eq!(ack.to, Recipient::One(1));
     b.on_message(t(2.1), ack, &mut out);
@@ -117,7 +122,10 @@ fn an_unreachable_announcer_leads_to_self_allocation() {
     assert_eq!(b.goal(), None, "still waiting for the ack");
     b.on_tick(t(3.2), &mut out);
     let (_, events) = take(&mut out);
-    assert!(events.contains(&ProtocolEvent::SelfAllocatedAfterLostAck { task: 2, announcer: 0 }), "{events:?}");
+    assert!(
+        events.contains(&ProtocolEvent::SelfAllocatedAfterLostAck { task: 2, announcer: 0 }),
+        "{events:?}"
+    );
     assert_eq!(b.goal(), Some(2));
 }
 

@@ -21,7 +21,8 @@ fn oracle(g: &CsrGraph, source: u32) -> Vec<u64> {
 fn random_graph(n: u32, extra: &[(u32, u32, u64, u64)]) -> CsrGraph {
     // A spanning path keeps most of it connected; extra edges add alternatives (and, when they
     // land on the same pair twice, parallel arcs).
-    let mut edges: Vec<EdgeSpec> = (1..n).map(|v| EdgeSpec { a: v - 1, b: v, cost_ab: 7 * v as u64 % 13 + 1, cost_ba: 5 }).collect();
+    let mut edges: Vec<EdgeSpec> =
+        (1..n).map(|v| EdgeSpec { a: v - 1, b: v, cost_ab: 7 * v as u64 % 13 + 1, cost_ba: 5 }).collect();
     for &(a, b, c1, c2) in extra {
         let (a, b) = (a % n, b % n);
         if a != b {

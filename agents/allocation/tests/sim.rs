@@ -17,11 +17,32 @@ fn every_method_visits_all_40_targets_with_2_4_and_6_robots_and_the_table_prints
     let table = format_table3(&cells);
     println!("{table}");
     for c in &cells {
-        assert!(c.never_visited.is_empty(), "{} with {} robots never visited {:?}", c.method, c.robots, c.never_visited);
-        assert!(c.waiting.count >= 10, "{} with {} robots: only {} waiting samples", c.method, c.robots, c.waiting.count);
+        assert!(
+            c.never_visited.is_empty(),
+            "{} with {} robots never visited {:?}",
+            c.method,
+            c.robots,
+            c.never_visited
+        );
+        assert!(
+            c.waiting.count >= 10,
+            "{} with {} robots: only {} waiting samples",
+            c.method,
+            c.robots,
+            c.waiting.count
+        );
         assert!(c.waiting.mean > 0.0 && c.waiting.max >= c.waiting.mean && c.waiting.max <= 1800.0);
     }
-    for header in ["SAUDE", "DTAP", "DTAS", "DTAG", "2 virtual robots", "4 virtual robots", "6 virtual robots", "std dev"] {
+    for header in [
+        "SAUDE",
+        "DTAP",
+        "DTAS",
+        "DTAG",
+        "2 virtual robots",
+        "4 virtual robots",
+        "6 virtual robots",
+        "std dev",
+    ] {
         assert!(table.contains(header), "missing {header}:\n{table}");
     }
     // More robots serve targets more often, whatever the method.
@@ -72,7 +93,8 @@ fn the_same_seed_gives_the_same_run() {
     for method in Method::ALL {
         let mut cfg = SimConfig::new(method, sim::paper_virtual_team(&g, 4).unwrap(), 11);
         cfg.duration = SimDuration::from_secs(600);
-        cfg.faults = FaultConfig::from_options(Some(0.2), None, Some("100ms:50ms")).unwrap().validate().unwrap();
+        cfg.faults =
+            FaultConfig::from_options(Some(0.2), None, Some("100ms:50ms")).unwrap().validate().unwrap();
         let (a, b) = (sim::run(&g, &cfg).unwrap(), sim::run(&g, &cfg).unwrap());
         assert_eq!(a.monitor.visits(), b.monitor.visits(), "{method}");
         assert_eq!(a.events, b.events, "{method}");
@@ -83,7 +105,10 @@ fn the_same_seed_gives_the_same_run() {
 fn bad_configurations_are_typed_errors() {
     let g = common::load_map("cumberland");
     let bad_start = vec![sim::RobotSpec { velocity: 0.4, mass: 0.1, start: 99 }];
-    assert!(matches!(sim::run(&g, &SimConfig::new(Method::Dtag, bad_start, 1)), Err(sim::SimError::BadStart { .. })));
+    assert!(matches!(
+        sim::run(&g, &SimConfig::new(Method::Dtag, bad_start, 1)),
+        Err(sim::SimError::BadStart { .. })
+    ));
     let bad_speed = vec![sim::RobotSpec { velocity: 0.0, mass: 0.1, start: 0 }];
     let e = sim::run(&g, &SimConfig::new(Method::Saude, bad_speed, 1)).unwrap_err();
     assert!(e.to_string().contains("velocity"), "{e}");
