@@ -70,6 +70,8 @@ pub struct Sample {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TeamResult {
     pub agents: u32,
+    /// Number of targets of the graph (from the trials' world summaries).
+    pub targets: u32,
     /// In the paper's method order.
     pub methods: Vec<MethodResult>,
     pub bound: Option<CyclicBound>,
@@ -193,6 +195,7 @@ pub fn analyse(run: &RunData) -> Vec<TeamResult> {
             let tukey = tukey_hsd(&groups, ALPHA).map_err(|e| e.to_string());
             TeamResult {
                 agents,
+                targets: summary.trials.iter().find(|t| t.agents == agents).map_or(0, |t| t.targets),
                 methods,
                 bound: summary.bound_for(agents).cloned(),
                 tukey,

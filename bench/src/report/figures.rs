@@ -257,7 +257,7 @@ pub fn scatter(team: &TeamResult) -> Result<String, FigureError> {
     let m = team.methods.len().max(1);
     let all = || team.methods.iter().flat_map(|m| m.samples.iter());
     let y_top = axis_top(all().map(|s| s.waiting_s).fold(0.0, f64::max));
-    let max_target = all().map(|s| s.target).max().unwrap_or(0) as f64;
+    let max_target = all().map(|s| s.target).max().unwrap_or(0).max(team.targets.saturating_sub(1)) as f64;
     let t_max = axis_top(all().map(|s| s.time_s / 60.0).fold(0.0, f64::max));
     render((WIDTH, HEIGHT * 2 - 80), |root| {
         let (upper, lower) = root.split_vertically(HEIGHT);

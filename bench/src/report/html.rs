@@ -96,7 +96,7 @@ fn table3(out: &mut String, team: &TeamResult) {
         let speeds: Vec<String> = b.speeds.iter().map(|v| format!("{v}")).collect();
         let _ = writeln!(
             out,
-            "<p>Cyclic bound: tour of {:.1} m over the metric closure, team speeds [{}] m/s, L / sum(v) = {:.1} s (every target waits this long when the team circulates evenly on the tour).</p>",
+            "<p>Cyclic bound: tour of {:.1} m over the metric closure, team speeds [{}] m/s, L / sum(v) = {:.1} s: every target waits exactly this long when the team circulates evenly on the tour (Chevaleyre 2004), so it is the reference for the Max row (worst idleness). A method's per-visit Mean can fall below it, because often-visited targets contribute more intervals than neglected ones.</p>",
             b.tour_length_m,
             esc(&speeds.join(", ")),
             b.worst_idleness_s

@@ -68,6 +68,14 @@ pub fn table3_text(summary: &Summary) -> String {
             }
             out.push('\n');
         }
+        if let Some(b) = bound {
+            let _ = writeln!(
+                out,
+                "cyclic bound: L / sum(v) = {:.1} m / {:.2} m/s, the cyclic strategy's wait at every target (compare with Max)",
+                b.tour_length_m,
+                b.speeds.iter().sum::<f64>()
+            );
+        }
         if let Some(paper) = paper_team(summary, agents) {
             let _ = writeln!(out, "paper, Table 3 ({} virtual robots, Cumberland):", agents);
             let _ = write!(out, "{:<10}", "");
