@@ -362,8 +362,12 @@ pub fn cd_diagram(team: &TeamResult) -> Result<String, FigureError> {
         let pad = ((hi - lo) * 0.15).max(1.0);
         let n_groups = t.groups.len() as f64;
         let caption = format!(
-            "ANOVA with Tukey, {} robots: F({}, {}) = {:.2}, p = {:.3e}",
-            team.agents, t.anova.df_between, t.anova.df_within, t.anova.f, t.anova.p
+            "ANOVA with Tukey, {} robots: F({}, {}) = {:.2}, p = {}",
+            team.agents,
+            t.anova.df_between,
+            t.anova.df_within,
+            t.anova.f,
+            super::html::p_value(t.anova.p)
         );
         let mut chart = ChartBuilder::on(root)
             .caption(caption, ("sans-serif", 20))

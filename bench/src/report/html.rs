@@ -28,6 +28,17 @@ fn num(v: f64, decimals: usize) -> String {
     if v.is_finite() { format!("{v:.decimals$}") } else { "-".into() }
 }
 
+/// A p value: 4 decimals, or scientific notation below 0.001.
+pub fn p_value(p: f64) -> String {
+    if !p.is_finite() {
+        "-".into()
+    } else if p >= 1e-3 {
+        format!("{p:.4}")
+    } else {
+        format!("{p:.2e}")
+    }
+}
+
 fn opt(v: Option<u64>) -> String {
     v.map_or_else(|| "-".into(), |v| v.to_string())
 }
@@ -91,6 +102,8 @@ fn table3(out: &mut String, team: &TeamResult) {
     for m in &team.methods {
         let _ = write!(out, "<td>{}</td>", m.table.count);
     }
+    let blanks = usize::from(team.bound.is_some()) + team.paper.map_or(0, |p| p.columns.len());
+    out.push_str(&"<td></td>".repeat(blanks));
     out.push_str("</tr></table>\n");
     if let Some(b) = &team.bound {
         let speeds: Vec<String> = b.speeds.iter().map(|v| format!("{v}")).collect();
@@ -127,12 +140,12 @@ fn tukey_tables(out: &mut String, team: &TeamResult) {
     );
     let _ = writeln!(
         out,
-        "<tr><td class=\"l\">method</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3e}</td></tr>",
+        "<tr><td class=\"l\">method</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
         a.df_between,
         num(a.ss_between, 1),
         num(a.ms_between, 1),
         num(a.f, 3),
-        a.p
+        p_value(a.p)
     );
     let _ = writeln!(
         out,
@@ -157,7 +170,8 @@ fn tukey_tables(out: &mut String, team: &TeamResult) {
     out.push_str("</table>\n");
     let _ = writeln!(
         out,
-        "<p>Critical value q(0.95; {}, {}) = {}.</p>",
+        "<p>Critical value q({}; {}, {}) = {}.</p>",
+        1.0 - t.alpha,
         a.groups,
         a.df_within,
         num(t.q_critical, 3)
@@ -166,14 +180,14 @@ fn tukey_tables(out: &mut String, team: &TeamResult) {
     for p in &t.pairs {
         let _ = writeln!(
             out,
-            "<tr><td class=\"l\">{} - {}</td><td>{}</td><td>[{}, {}]</td><td>{}</td><td>{:.4}</td><td class=\"l\">{}</td></tr>",
+            "<tr><td class=\"l\">{} - {}</td><td>{}</td><td>[{}, {}]</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
             esc(&display_name(&p.a)),
             esc(&display_name(&p.b)),
             num(p.diff, 1),
             num(p.ci_low, 1),
             num(p.ci_high, 1),
             num(p.q, 3),
-            p.p_adj,
+            p_value(p.p_adj),
             if p.significant { "yes" } else { "no" }
         );
     }
