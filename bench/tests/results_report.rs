@@ -234,6 +234,9 @@ fn table3_text_shows_methods_bound_and_pooled_stats() {
     let text = table3_text(&cumberland);
     assert!(text.contains("paper, Table 3 (2 virtual robots, Cumberland)"), "{text}");
     assert!(text.contains("270.5") && text.contains("565.9"), "{text}");
+    // Only SAUDE and DTAG are shared; the paper has SAUDE 270.5 < DTAG 351.4 for the mean.
+    assert!(text.contains("Mean: ours SAUDE < DTAG; paper SAUDE < DTAG (same order)"), "{text}");
+    assert!(text.contains("Max: ours SAUDE < DTAG; paper DTAG < SAUDE (different order)"), "{text}");
     std::fs::remove_dir_all(&run).unwrap();
 }
 

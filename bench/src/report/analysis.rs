@@ -209,3 +209,35 @@ pub fn analyse(run: &RunData) -> Vec<TeamResult> {
 pub fn display_name(method: &str) -> String {
     method.to_ascii_uppercase()
 }
+
+/// A Table-3 row: label, how to read it from our statistics, index in the paper's triple.
+type StatRow = (&'static str, fn(&Pooled) -> f64, usize);
+
+/// Methods ordered by a value, lowest first, joined as "SAUDE < DTAS < DTAG" (ties by name;
+/// methods without a value are left out).
+pub fn order_by<'a>(values: impl IntoIterator<Item = (&'a str, f64)>) -> String {
+    let mut v: Vec<(&str, f64)> = values.into_iter().filter(|(_, x)| x.is_finite()).collect();
+    v.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(b.0)));
+    v.iter().map(|(m, _)| display_name(m)).collect::<Vec<_>>().join(" < ")
+}
+
+/// "Mean: ours SAUDE < DTAG ..., paper SAUDE < DTAS ..." lines comparing the method order of
+/// each Table-3 row with the paper's, for the methods both have.
+pub fn paper_order_lines(team_methods: &[(String, Pooled)], paper: &PaperTeam) -> Vec<String> {
+    let shared = |m: &str| team_methods.iter().any(|(t, _)| t == m);
+    let rows: [StatRow; 3] = [("Mean", |p| p.mean, 0), ("std dev", |p| p.std, 1), ("Max", |p| p.max, 2)];
+    rows.iter()
+        .map(|(label, get, i)| {
+            let ours = order_by(
+                team_methods
+                    .iter()
+                    .filter(|(m, _)| paper.columns.iter().any(|c| c.0 == m))
+                    .map(|(m, p)| (m.as_str(), get(p))),
+            );
+            let theirs =
+                order_by(paper.columns.iter().filter(|c| shared(c.0)).map(|c| (c.0, [c.1, c.2, c.3][*i])));
+            let verdict = if ours == theirs { "same order" } else { "different order" };
+            format!("{label}: ours {ours}; paper {theirs} ({verdict})")
+        })
+        .collect()
+}

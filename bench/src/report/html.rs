@@ -121,6 +121,13 @@ fn table3(out: &mut String, team: &TeamResult) {
             "<p class=\"paper\">Paper columns: Elgibreen et al. 2019, Table 3, {} virtual robots on the Cumberland map (their most significant trial).</p>",
             p.agents
         );
+        let ours: Vec<(String, super::analysis::Pooled)> =
+            team.methods.iter().map(|m| (m.method.clone(), m.table)).collect();
+        out.push_str("<ul>");
+        for line in super::analysis::paper_order_lines(&ours, p) {
+            let _ = write!(out, "<li>{}</li>", esc(&line));
+        }
+        out.push_str("</ul>\n");
     }
 }
 

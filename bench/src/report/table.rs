@@ -1,7 +1,7 @@
 //! The Table-3-shaped table (rows Mean / std dev / Max, one column per method, plus the cyclic
 //! reference bound, plus the paper's values for the Cumberland experiment), as terminal text.
 
-use super::analysis::{Pooled, display_name, methods_of, paper_team, table_entry};
+use super::analysis::{Pooled, display_name, methods_of, paper_order_lines, paper_team, table_entry};
 use crate::results::Summary;
 use std::fmt::Write;
 
@@ -89,6 +89,10 @@ pub fn table3_text(summary: &Summary) -> String {
                     let _ = write!(out, "{:>10}", secs([*mean, *std, *max][i]));
                 }
                 out.push('\n');
+            }
+            let ours: Vec<(String, Pooled)> = entries.iter().map(|(m, _, p)| (m.clone(), *p)).collect();
+            for line in paper_order_lines(&ours, paper) {
+                let _ = writeln!(out, "  {line}");
             }
         }
         out.push('\n');
