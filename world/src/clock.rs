@@ -64,7 +64,7 @@ pub enum Gate {
 
 #[derive(Clone, Debug)]
 struct AgentState {
-    /// Last control tick index the agent reported done.
+    /// Last (physics) tick number the agent reported done.
     done: Option<u64>,
     last_heard: Instant,
 }
@@ -123,10 +123,10 @@ impl Clock {
         self.agents.insert(agent, AgentState { done: None, last_heard: wall });
     }
 
-    /// The agent finished control tick `index`.
-    pub fn tick_done(&mut self, agent: u32, index: u64, wall: Instant) {
+    /// The agent finished the control tick with (physics) tick number `tick`.
+    pub fn tick_done(&mut self, agent: u32, tick: u64, wall: Instant) {
         if let Some(a) = self.agents.get_mut(&agent) {
-            a.done = Some(a.done.map_or(index, |d| d.max(index)));
+            a.done = Some(a.done.map_or(tick, |d| d.max(tick)));
             a.last_heard = wall;
         }
     }
@@ -143,6 +143,11 @@ impl Clock {
         if self.agents.remove(&agent).is_some() {
             self.dropped.push(agent);
         }
+    }
+
+    /// Physics ticks per control tick.
+    pub fn ticks_per_control(&self) -> u64 {
+        self.ticks_per_control
     }
 
     /// Agents dropped since the last call (exited or timed out), in the order noticed.
@@ -171,7 +176,7 @@ impl Clock {
                 if !self.is_control_tick() {
                     return Gate::Go;
                 }
-                let k = self.control_index();
+                let k = self.tick;
                 let missing: Vec<u32> = self
                     .agents
                     .iter()
@@ -229,6 +234,9 @@ mod tests {
         c.advance();
         assert!(c.is_control_tick());
         assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0, 1]));
+        c.tick_done(0, 5, t0);
+        c.tick_done(1, 5, t0);
+        assert_eq!(c.gate(t0), Gate::Go);
         assert_eq!(c.now(), SimTime(100_000));
     }
 

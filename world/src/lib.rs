@@ -6,6 +6,7 @@ pub mod clock;
 pub mod monitor;
 pub mod people;
 pub mod physics;
+pub mod process;
 pub mod scan;
 pub mod scripted;
 pub mod sightlines;

@@ -33,7 +33,7 @@ struct Args {
     embedded: Option<String>,
     /// Run id: namespaces the bus services of this run.
     #[arg(long, default_value_t = 0)]
-    run_id: u32,
+    run_id: u64,
     /// Team size (the first N robots of the scenario; the list repeats beyond its length).
     #[arg(long, default_value_t = 0, value_name = "N")]
     agents: usize,
@@ -52,6 +52,9 @@ struct Args {
     /// Drive the robots with the built-in scripted graph walker instead of agent processes.
     #[arg(long)]
     scripted: bool,
+    /// Drop an agent after this much wall time without a sign of life (e.g. 10s).
+    #[arg(long, default_value = "10s", value_parser = parse_duration)]
+    heartbeat_timeout: scenario::time::SimDuration,
 }
 
 fn parse_clock(s: &str) -> Result<ClockMode, String> {
@@ -98,14 +101,7 @@ fn run(args: &Args) -> Result<(), String> {
     let team = if args.agents == 0 { scenario.robots.len() } else { args.agents };
     let seed = args.seed.unwrap_or(scenario.seed);
     if !args.scripted {
-        return Err(
-            "running with agent processes needs the bus process loop, which is not wired in this build; \
-             use --scripted to drive the robots in-process"
-                .into(),
-        );
-    }
-    if args.clock != ClockMode::Lockstep {
-        return Err(format!("--clock {}: the scripted mode runs lockstep only", args.clock));
+        return run_with_agents(args, &scenario, team, seed);
     }
     let started = std::time::Instant::now();
     let world =
@@ -122,5 +118,36 @@ fn run(args: &Args) -> Result<(), String> {
         world.monitor().visits().len(),
         args.out.display()
     );
+    Ok(())
+}
+
+fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> Result<(), String> {
+    let opts = world::process::RunOptions {
+        run_id: args.run_id,
+        team,
+        seed,
+        clock: args.clock,
+        duration: args.duration,
+        heartbeat_timeout: std::time::Duration::from_micros(args.heartbeat_timeout.micros()),
+    };
+    let started = std::time::Instant::now();
+    let (world, outcome) = world::process::run_with_agents(scenario, &opts)?;
+    world
+        .write_results(&args.out)
+        .map_err(|e| format!("{}: cannot write results: {e}", args.out.display()))?;
+    println!(
+        "world: scenario '{}', {team} agents, seed {seed}, run {}, {}: {:.0} s simulated in {:.2} s; {} visits; {} agents dropped; results in {}",
+        scenario.name,
+        args.run_id,
+        args.clock,
+        world.time().as_secs_f64(),
+        started.elapsed().as_secs_f64(),
+        world.monitor().visits().len(),
+        outcome.dropped.len(),
+        args.out.display()
+    );
+    if outcome.interrupted {
+        return Err(format!("interrupted at {}: partial results written", world.time()));
+    }
     Ok(())
 }

@@ -1,0 +1,233 @@
+//! The world's process loop over the bus: the lockstep / realtime clock protocol with the agent
+//! processes.
+//!
+//! Protocol (agent ids `0..team`; the world is [`bus::wire::WORLD`]):
+//! - at every physics tick the scans due at that tick (staggered over the robots) are written
+//!   straight into loaned shared memory on `scan/<agent>`;
+//! - at every control tick the world publishes [`RobotPoses`] (true poses and twists: the
+//!   agents' localisation) and a [`ClockTick`] with `is_control_tick = true`, then wakes every
+//!   live agent once;
+//! - lockstep: the world waits until every live agent has sent [`TickDone`] with that tick
+//!   number (agents wake the world after sending it), then applies the newest
+//!   [`VelocityCommand`] of each agent to the following physics ticks; realtime: it paces ticks
+//!   by the wall clock and applies commands as they come;
+//! - an agent is dropped (its robot stops, stays as an obstacle and leaves the monitor) when its
+//!   node is gone after it was heard from, or when nothing came from it for the heartbeat
+//!   timeout (wall time);
+//! - while it waits, it publishes the same tick again every 200 ms (wall time) and wakes the
+//!   missing agents, so an agent that started late or missed a wake-up still gets it: agents
+//!   must ignore a tick number they already answered;
+//! - at the end the world publishes a final [`ClockTick`] (`is_final = true`), wakes everyone
+//!   and writes its result files.
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use bus::wire::{
+    ALL_AGENTS, ClockTick, MAX_ROBOTS, MAX_SCAN_RANGES, RobotPose, RobotPoses, TickDone,
+    VelocityCommand as WireCommand, WORLD, agent_bit,
+};
+use bus::{BusNode, WaitOutcome};
+use scenario::spec::Scenario;
+
+use crate::clock::{Clock, ClockMode, Gate};
+use crate::world::{VelocityCommand, World};
+
+/// While waiting for agents at a control tick, publish the tick again this often (wall time).
+const REPUBLISH_AFTER: Duration = Duration::from_millis(200);
+
+/// Options of a bus-driven run.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub run_id: u64,
+    pub team: usize,
+    pub seed: u64,
+    pub clock: ClockMode,
+    pub duration: Option<scenario::time::SimDuration>,
+    /// Wall time without any sign of life after which an agent is dropped.
+    pub heartbeat_timeout: Duration,
+}
+
+/// How a bus-driven run ended.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunOutcome {
+    /// SIGINT/SIGTERM stopped the run before its end.
+    pub interrupted: bool,
+    /// Agents dropped during the run, with the sim time (us) they were dropped at.
+    pub dropped: Vec<(u32, u64)>,
+}
+
+/// Run `scenario` with agent processes over the bus; returns the world (for its results).
+pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World, RunOutcome), String> {
+    if opts.team > MAX_ROBOTS {
+        return Err(format!("--agents {}: the bus carries at most {MAX_ROBOTS} robots", opts.team));
+    }
+    let mut world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
+    let bus = BusNode::open(opts.run_id, WORLD).map_err(err("open the world's bus node"))?;
+    let mut clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
+    let mut poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
+    let mut scan_pubs = (0..opts.team as u32)
+        .map(|a| bus.scan_publisher(a))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(err("scan publishers"))?;
+    let mut done_sub = bus.subscriber::<TickDone>().map_err(err("tick-done subscriber"))?;
+    let mut cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
+    let mut waiter = bus.waiter(false).map_err(err("waiter"))?;
+    let mut wakers = bus.wakers();
+
+    let mut clock = Clock::new(
+        opts.clock,
+        scenario.rates.physics_dt(),
+        scenario.rates.control_period(),
+        opts.heartbeat_timeout,
+    );
+    let start = Instant::now();
+    for a in 0..opts.team as u32 {
+        clock.register(a, start);
+    }
+    let end = scenario::SimTime::ZERO + opts.duration.unwrap_or(scenario.duration);
+    let mut commands = vec![VelocityCommand::default(); opts.team];
+    let mut heard: BTreeSet<u32> = BTreeSet::new();
+    let mut outcome = RunOutcome { interrupted: false, dropped: Vec::new() };
+    let mut poses = Box::<RobotPoses>::default();
+    let mut last_liveness_check = Instant::now();
+
+    while world.time() < end {
+        let now = world.time();
+        // scans due at this tick, straight into shared memory
+        for r in 0..opts.team {
+            if world.robots()[r].alive && world.scan_due(r) {
+                let mut loan =
+                    scan_pubs[r].loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;
+                let p = loan.payload_mut();
+                let beams = (world.sensor_spec(r).beams as usize).min(MAX_SCAN_RANGES);
+                let info = world.scan(r, &mut p.ranges[..beams]);
+                p.tick = world.tick();
+                p.agent = r as u32;
+                p.count = beams as u32;
+                p.angle_min = info.angle_min;
+                p.angle_increment = info.angle_step;
+                p.range_max = info.range_max;
+                p.sensor_x = info.pose.x;
+                p.sensor_y = info.pose.y;
+                p.sensor_theta = info.pose.theta;
+                loan.send().map_err(err("send a scan"))?;
+            }
+        }
+        let control = clock.is_control_tick();
+        let tick = ClockTick {
+            tick: world.tick(),
+            sim_time_us: now.micros(),
+            is_control_tick: true,
+            is_final: false,
+        };
+        if control {
+            fill_poses(&world, &mut poses);
+            poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+            clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+            for a in clock.live_agents().collect::<Vec<_>>() {
+                wakers.wake(&bus, a).map_err(err("wake an agent"))?;
+            }
+        }
+        let mut last_publish = Instant::now();
+        // wait until the tick may go on, collecting tick-done and commands meanwhile
+        loop {
+            let wall = Instant::now();
+            while let Some(s) = done_sub.receive().map_err(err("receive tick-done"))? {
+                let d = s.payload().payload;
+                heard.insert(d.agent);
+                clock.tick_done(d.agent, d.tick, wall);
+            }
+            while let Some(s) = cmd_sub.receive().map_err(err("receive a command"))? {
+                let c = s.payload().payload;
+                if let Some(slot) = commands.get_mut(c.agent as usize) {
+                    *slot = VelocityCommand { linear: c.vx, angular: c.omega };
+                    heard.insert(c.agent);
+                    clock.heard_from(c.agent, wall);
+                }
+            }
+            let gate = clock.gate(wall);
+            if let Gate::WaitForAgents(missing) = &gate {
+                // An agent that started late (or missed its wake-up) gets the tick again; agents
+                // ignore a tick number they already answered.
+                if wall.duration_since(last_publish) > REPUBLISH_AFTER {
+                    last_publish = wall;
+                    poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+                    clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+                    for &a in missing {
+                        wakers.wake(&bus, a).map_err(err("wake an agent"))?;
+                    }
+                }
+            }
+            if matches!(gate, Gate::WaitForAgents(_))
+                && wall.duration_since(last_liveness_check) > Duration::from_millis(250)
+            {
+                last_liveness_check = wall;
+                if let Gate::WaitForAgents(missing) = &gate {
+                    for &a in missing {
+                        if heard.contains(&a) && !bus::cleanup::participant_alive(opts.run_id, a) {
+                            clock.exited(a);
+                        }
+                    }
+                }
+            }
+            for a in clock.take_dropped() {
+                world.set_robot_alive(a as usize, false);
+                outcome.dropped.push((a, world.time().micros()));
+                eprintln!(
+                    "world: agent {a} is gone at {}: its robot stops; the run goes on without it",
+                    world.time()
+                );
+            }
+            let timeout = match clock.gate(Instant::now()) {
+                Gate::Go => break,
+                Gate::WaitForAgents(_) => Duration::from_millis(100),
+                Gate::WaitUntil(t) => t.saturating_duration_since(Instant::now()),
+            };
+            match waiter.wait(timeout).map_err(err("wait"))? {
+                WaitOutcome::Shutdown => {
+                    outcome.interrupted = true;
+                    break;
+                }
+                WaitOutcome::Woken | WaitOutcome::Timeout => {}
+            }
+        }
+        if outcome.interrupted {
+            break;
+        }
+        world.step_physics(&commands);
+        clock.advance();
+    }
+    let now = world.time();
+    let tick =
+        ClockTick { tick: world.tick(), sim_time_us: now.micros(), is_control_tick: true, is_final: true };
+    clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
+    for a in clock.live_agents().collect::<Vec<_>>() {
+        let _ = wakers.wake(&bus, a);
+    }
+    Ok((world, outcome))
+}
+
+/// Turn a bus error into a message saying what the world was doing.
+fn err(what: &'static str) -> impl Fn(bus::BusError) -> String {
+    move |e| format!("{what}: {e}")
+}
+
+fn fill_poses(world: &World, poses: &mut RobotPoses) {
+    let n = world.robots().len().min(MAX_ROBOTS);
+    poses.tick = world.tick();
+    poses.count = n as u32;
+    for (r, slot) in poses.poses.iter_mut().enumerate().take(n) {
+        let p = world.robot_pose(r);
+        let (v, w) = world.physics().velocity(world.physics().robots[r]);
+        *slot = RobotPose {
+            x: p.x,
+            y: p.y,
+            theta: p.theta,
+            vx: v[0],
+            vy: v[1],
+            omega: w,
+            alive: world.robots()[r].alive,
+        };
+    }
+}

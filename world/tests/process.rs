@@ -1,0 +1,150 @@
+//! The world binary over the bus with stand-in agents (threads of this test, one bus node each):
+//! the lockstep protocol runs to the end, scans and poses arrive, a dead agent is dropped and
+//! the world goes on, and two runs with the same seed write identical results.
+
+use std::path::Path;
+use std::process::Command;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::thread;
+use std::time::Duration;
+
+use bus::wire::{ClockTick, LaserScan, RobotPoses, TickDone, VelocityCommand, WORLD};
+use bus::{BusNode, WaitOutcome};
+use scenario::SimTime;
+
+fn unique_run() -> u64 {
+    static COUNTER: AtomicU64 = AtomicU64::new(1);
+    (u64::from(std::process::id()) << 12) | 0x800 | COUNTER.fetch_add(1, Ordering::Relaxed)
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct AgentReport {
+    control_ticks: u64,
+    scans: u64,
+    saw_final: bool,
+    poses_seen: u64,
+}
+
+/// A stand-in agent: answers every control tick with a command (steer away from what the
+/// front beams see) and a tick-done; quits (dropping its node) at `die_at_s` if given.
+fn agent(run: u64, me: u32, die_at_s: Option<f64>) -> AgentReport {
+    let bus = BusNode::open(run, me).unwrap();
+    let mut clock = bus.subscriber::<ClockTick>().unwrap();
+    let mut poses = bus.subscriber::<RobotPoses>().unwrap();
+    let mut scans = bus.scan_subscriber(me).unwrap();
+    let mut done = bus.publisher::<TickDone>().unwrap();
+    let mut cmd = bus.publisher::<VelocityCommand>().unwrap();
+    let mut waiter = bus.waiter(false).unwrap();
+    let mut wakers = bus.wakers();
+    let mut report = AgentReport::default();
+    let mut front = 10.0f32;
+    let mut last_tick = None;
+    loop {
+        match waiter.wait(Duration::from_secs(5)).unwrap() {
+            WaitOutcome::Shutdown => return report,
+            WaitOutcome::Timeout => {
+                if !bus::cleanup::participant_alive(run, WORLD) {
+                    return report;
+                }
+            }
+            WaitOutcome::Woken => {}
+        }
+        while let Some(s) = scans.receive().unwrap() {
+            let scan = &s.payload().payload;
+            let r = scan.ranges();
+            let mid = r.len() / 2;
+            front =
+                r[mid.saturating_sub(20)..(mid + 20).min(r.len())].iter().copied().fold(f32::MAX, f32::min);
+            assert_eq!(scan.agent, me);
+            report.scans += 1;
+        }
+        if poses.latest().unwrap().is_some() {
+            report.poses_seen += 1;
+        }
+        while let Some(t) = clock.receive().unwrap() {
+            let tick = t.payload().payload;
+            let now = SimTime(tick.sim_time_us);
+            if last_tick.is_some_and(|l| tick.tick <= l) && !tick.is_final {
+                continue; // a repeat of a tick already answered
+            }
+            last_tick = Some(tick.tick);
+            if tick.is_final {
+                report.saw_final = true;
+                return report;
+            }
+            if die_at_s.is_some_and(|d| now.as_secs_f64() >= d) {
+                return report; // dropping `bus` removes this agent's node
+            }
+            report.control_ticks += 1;
+            let turn = if front < 1.0 { 1.5 } else { 0.0 };
+            cmd.send(&VelocityCommand { agent: me, vx: 0.4, vy: 0.0, omega: turn }, 0, now, now).unwrap();
+            done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
+            wakers.wake(&bus, WORLD).unwrap();
+        }
+    }
+}
+
+fn run_world(out: &Path, die: Option<f64>) -> (String, Vec<AgentReport>) {
+    let run = unique_run();
+    let mut world = Command::new(env!("CARGO_BIN_EXE_world"))
+        .args([
+            "--embedded",
+            "grid-test",
+            "--agents",
+            "2",
+            "--duration",
+            "30s",
+            "--heartbeat-timeout",
+            "20s",
+            "--run-id",
+        ])
+        .arg(run.to_string())
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let a0 = thread::spawn(move || agent(run, 0, None));
+    let a1 = thread::spawn(move || agent(run, 1, die));
+    let status = world.wait().unwrap();
+    let mut stdout = String::new();
+    use std::io::Read;
+    world.stdout.take().unwrap().read_to_string(&mut stdout).unwrap();
+    let reports = vec![a0.join().unwrap(), a1.join().unwrap()];
+    assert!(status.success(), "world exited with {status}: {stdout}");
+    let left = bus::cleanup::remove_run(run).unwrap();
+    assert!(left.is_empty(), "run {run} left {left:?}");
+    (stdout, reports)
+}
+
+#[test]
+fn lockstep_run_with_agents_then_a_dead_agent_is_dropped_deterministically() {
+    let base = std::env::temp_dir().join(format!("world-process-{}", std::process::id()));
+    let (out, reports) = run_world(&base.join("a"), None);
+    assert!(out.contains("0 agents dropped"), "{out}");
+    for r in &reports {
+        assert!(r.saw_final, "{r:?}");
+        assert_eq!(r.control_ticks, 300, "30 s at 10 Hz: {r:?}");
+        assert!(r.scans >= 250, "10 Hz scans: {r:?}");
+        assert!(r.poses_seen > 0);
+    }
+    // agent 1 quits at 10 s: the world drops it and finishes the run
+    let (out_b, rb) = run_world(&base.join("b"), Some(10.0));
+    assert!(out_b.contains("1 agents dropped"), "{out_b}");
+    assert!(rb[0].saw_final && rb[0].control_ticks == 300, "{rb:?}");
+    assert_eq!(rb[1].control_ticks, 100);
+    let (_, _) = run_world(&base.join("c"), Some(10.0));
+    for f in ["visits.csv", "timeseries.csv", "world.json"] {
+        let b = std::fs::read_to_string(base.join("b").join(f)).unwrap();
+        let c = std::fs::read_to_string(base.join("c").join(f)).unwrap();
+        assert_eq!(b, c, "{f} differs between two lockstep runs with the same seed");
+    }
+    std::fs::remove_dir_all(base).unwrap();
+}
+
+#[test]
+fn scan_sample_fits_the_wire() {
+    // the largest configured scan must fit the wire's fixed array
+    let s = scenario::embedded::find("cumberland").unwrap().load().unwrap();
+    assert!((s.laser.beams as usize) <= LaserScan::default().ranges.len());
+}
