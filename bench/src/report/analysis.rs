@@ -241,3 +241,34 @@ pub fn paper_order_lines(team_methods: &[(String, Pooled)], paper: &PaperTeam) -
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::Descriptive;
+
+    fn stats(v: &[f64]) -> WaitingStats {
+        let d = Descriptive::of(v).unwrap();
+        WaitingStats {
+            mean: d.mean,
+            std: d.std,
+            max: d.max,
+            min: d.min,
+            count: d.count as u64,
+            median: d.median,
+        }
+    }
+
+    #[test]
+    fn pooling_trials_equals_pooling_their_intervals() {
+        let a = [10.0, 20.0, 30.0];
+        let b = [100.0, 5.0];
+        let pooled = pool(&[&stats(&a), &stats(&b)]);
+        let all = Descriptive::of(&[10.0, 20.0, 30.0, 100.0, 5.0]).unwrap();
+        assert_eq!(pooled.count, 5);
+        assert!((pooled.mean - all.mean).abs() < 1e-12);
+        assert!((pooled.std - all.std).abs() < 1e-12);
+        assert_eq!(pooled.max, 100.0);
+        assert!(pool(&[]).mean.is_nan());
+    }
+}

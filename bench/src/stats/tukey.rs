@@ -198,3 +198,40 @@ fn letter_groups(order: &[usize], differs: &[Vec<bool>]) -> Vec<Vec<usize>> {
     });
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `differs` from a list of significantly different pairs.
+    fn differs(n: usize, pairs: &[(usize, usize)]) -> Vec<Vec<bool>> {
+        let mut d = vec![vec![false; n]; n];
+        for &(a, b) in pairs {
+            d[a][b] = true;
+            d[b][a] = true;
+        }
+        d
+    }
+
+    #[test]
+    fn overlapping_groups_get_chained_letters() {
+        // 0-2, 0-3 and 1-3 differ: groups {0,1}, {1,2}, {2,3}.
+        let g = letter_groups(&[0, 1, 2, 3], &differs(4, &[(0, 2), (0, 3), (1, 3)]));
+        assert_eq!(g, vec![vec![0, 1], vec![1, 2], vec![2, 3]]);
+    }
+
+    #[test]
+    fn no_difference_is_one_group_and_all_different_is_one_each() {
+        assert_eq!(letter_groups(&[2, 0, 1], &differs(3, &[])), vec![vec![2, 0, 1]]);
+        let all = differs(3, &[(0, 1), (0, 2), (1, 2)]);
+        assert_eq!(letter_groups(&[2, 0, 1], &all), vec![vec![2], vec![0], vec![1]]);
+    }
+
+    #[test]
+    fn letters_run_past_z() {
+        assert_eq!(letter_of(0), "A");
+        assert_eq!(letter_of(25), "Z");
+        assert_eq!(letter_of(26), "a");
+        assert_eq!(letter_of(52), "A53");
+    }
+}
