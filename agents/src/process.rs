@@ -234,6 +234,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let mut last_tick_wall = Instant::now();
     let exit_reason: &str;
     let mut route_buf: Vec<u32> = Vec::with_capacity(64);
+    let mut last_answered: Option<u64> = None;
 
     'run: loop {
         let timeout = if realtime { Duration::from_millis(50) } else { Duration::from_secs(1) };
@@ -252,6 +253,14 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             if !tick.is_control_tick && !tick.is_final {
                 continue;
             }
+            // The world republishes a tick while it waits for slow agents: answer it again,
+            // act only once.
+            if last_answered.is_some_and(|t| tick.tick <= t) {
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+                wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+                continue;
+            }
+            last_answered = Some(tick.tick);
             now = SimTime(tick.sim_time_us);
             ticks += 1;
             let Some(me) = poses.latest().map_err(|e| fail!("bus: {e}"))? else {
