@@ -132,6 +132,9 @@ pub struct Saude {
     rev_arc: Vec<ArcId>,
     costs: UncertainCosts,
     fwd: ShortestPaths,
+    /// Second cached source: offers need paths from where the agent stands and from its current
+    /// task; two trees keep both warm (repaired incrementally like `fwd`).
+    aux: ShortestPaths,
     rev: ShortestPaths,
     last_visit: Vec<Option<SimTime>>,
     at: u32,
@@ -176,6 +179,7 @@ impl Saude {
             rev_arc,
             costs,
             fwd: ShortestPaths::new(n),
+            aux: ShortestPaths::new(n),
             rev: ShortestPaths::new(n),
             last_visit: vec![None; n],
             at: start,
@@ -221,10 +225,27 @@ impl Saude {
     }
 
     fn dist(&mut self, from: u32, to: u32) -> Cost {
+        if self.fwd.source() == from {
+            return self.fwd.dist(to);
+        }
+        if self.aux.source() != from {
+            // Keep the most recent source in `fwd`, the one before in `aux`.
+            std::mem::swap(&mut self.fwd, &mut self.aux);
+            self.fwd.compute(&self.graph, from);
+            return self.fwd.dist(to);
+        }
+        self.aux.dist(to)
+    }
+
+    /// Make `fwd` the tree from `from` (swapping with `aux` if that holds it).
+    fn tree_from(&mut self, from: u32) {
+        if self.fwd.source() == from {
+            return;
+        }
+        std::mem::swap(&mut self.fwd, &mut self.aux);
         if self.fwd.source() != from {
             self.fwd.compute(&self.graph, from);
         }
-        self.fwd.dist(to)
     }
 
     fn waiting_s(&self, v: u32, now: SimTime) -> f64 {
@@ -307,9 +328,7 @@ impl Saude {
     /// Task_with_Max_utility over the selectable tasks (ties toward the lowest index).
     fn best_task(&mut self, now: SimTime) -> Option<u32> {
         let (end, _) = self.commitment();
-        if self.fwd.source() != end {
-            self.fwd.compute(&self.graph, end);
-        }
+        self.tree_from(end);
         for pass in 0..2 {
             let mut best: Option<(f64, u32)> = None;
             for v in 0..self.graph.vertex_count() as u32 {
@@ -446,6 +465,9 @@ impl Saude {
         self.rgraph.set_cost(ra, phi);
         if self.fwd.source() != NONE {
             self.fwd.update_arc(&self.graph, arc, old);
+        }
+        if self.aux.source() != NONE {
+            self.aux.update_arc(&self.graph, arc, old);
         }
         if self.rev.source() != NONE {
             self.rev.update_arc(&self.rgraph, ra, old);
