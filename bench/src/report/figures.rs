@@ -115,7 +115,8 @@ pub fn bar_chart(team: &TeamResult) -> Result<String, FigureError> {
             .margin(15)
             .x_label_area_size(40)
             .y_label_area_size(70)
-            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0f64..axis_top(top))
+            // Extra headroom keeps the legend clear of the tallest bar.
+            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0f64..axis_top(top) * 1.2)
             .map_err(fe)?;
         let label = |x: &f64| {
             let i = x.round();
