@@ -145,6 +145,23 @@ fn negotiation(c: &mut Criterion) {
             black_box(n)
         })
     });
+    // Cold: the agent moved since the last offer, so one of the two path trees is recomputed
+    // (one full Dijkstra on Cumberland) before the offer can be priced.
+    let here = b_agent.position();
+    let g = b_agent.graph().clone();
+    let there = g.arc_to(g.out_arcs(here).start);
+    let mut flip = false;
+    c.bench_function("negotiation/task_request_to_offer_after_moving", |b| {
+        b.iter(|| {
+            flip = !flip;
+            let (from, to) = if flip { (here, there) } else { (there, here) };
+            b_agent.on_arc_observed(allocation::ArcObservation { from, to, length: 1_000_000 });
+            b_agent.on_message(now, black_box(&request), &mut out);
+            let n = out.messages.len();
+            out.clear();
+            black_box(n)
+        })
+    });
 }
 
 /// Per-update latency percentiles of the incremental update on the 100k grid.
