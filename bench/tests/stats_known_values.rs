@@ -145,3 +145,20 @@ fn descriptive_uses_population_std() {
     assert_eq!(d.std, 1.0);
     assert_eq!(d.median, 2.0);
 }
+
+#[test]
+fn tukey_kramer_with_two_unequal_groups_is_the_pooled_t_test() {
+    // With k = 2 the Tukey-Kramer p value must equal the two-sided pooled-variance t test's.
+    let a = Group { name: "a".into(), values: vec![12.0, 15.0, 11.0, 14.0, 13.0, 16.0, 12.5] };
+    let b = Group { name: "b".into(), values: vec![15.5, 17.0, 14.0, 18.5] };
+    let t = tukey_hsd(&[a.clone(), b.clone()], 0.05).unwrap();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (ma, mb) = (mean(&a.values), mean(&b.values));
+    let ss = |v: &[f64], m: f64| v.iter().map(|x| (x - m) * (x - m)).sum::<f64>();
+    let df = (a.values.len() + b.values.len() - 2) as f64;
+    let sp2 = (ss(&a.values, ma) + ss(&b.values, mb)) / df;
+    let tstat = (ma - mb).abs() / (sp2 * (1.0 / 7.0 + 1.0 / 4.0)).sqrt();
+    let p = 2.0 * (1.0 - StudentsT::new(0.0, 1.0, df).unwrap().cdf(tstat));
+    assert!((t.pairs[0].p_adj - p).abs() < 1e-8, "{} vs {p}", t.pairs[0].p_adj);
+    assert!((t.pairs[0].q - tstat * 2f64.sqrt()).abs() < 1e-9);
+}
