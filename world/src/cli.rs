@@ -10,11 +10,11 @@ use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use crate::clock::ClockMode;
 use clap::Parser;
 use scenario::embedded;
 use scenario::spec::{self, Scenario};
 use scenario::time::parse_duration;
-use crate::clock::ClockMode;
 
 #[derive(Parser, Debug)]
 #[command(

@@ -127,7 +127,7 @@ impl Monitor {
         while self.next_row <= now {
             let t = self.next_row;
             self.push_row(t);
-            self.next_row = self.next_row + self.period;
+            self.next_row += self.period;
         }
         self.last_observed = now;
         let n = self.targets.len();

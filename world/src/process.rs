@@ -95,10 +95,10 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     while world.time() < end {
         let now = world.time();
         // scans due at this tick, straight into shared memory
-        for r in 0..opts.team {
+        for (r, publisher) in scan_pubs.iter_mut().enumerate() {
             if world.robots()[r].alive && world.scan_due(r) {
                 let mut loan =
-                    scan_pubs[r].loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;
+                    publisher.loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;
                 let p = loan.payload_mut();
                 let beams = (world.sensor_spec(r).beams as usize).min(MAX_SCAN_RANGES);
                 let info = world.scan(r, &mut p.ranges[..beams]);

@@ -196,12 +196,12 @@ pub fn scan(
                     continue;
                 }
                 *slot = epoch;
-                rect_beams(&ctx, &index.rects[id as usize], &scratch.dirs, &scratch.inv, out);
+                rect_beams(&ctx, &index.rects[id as usize], &scratch.inv, out);
             }
         }
     }
     for r in dynamic.rects {
-        rect_beams(&ctx, r, &scratch.dirs, &scratch.inv, out);
+        rect_beams(&ctx, r, &scratch.inv, out);
     }
     for (k, d) in dynamic.discs.iter().enumerate() {
         if Some(k) != skip_disc {
@@ -258,7 +258,7 @@ fn for_beams_in_span(ctx: &Ctx<'_>, lo: f32, hi: f32, mut f: impl FnMut(usize)) 
     }
 }
 
-fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dirs: &[[f32; 2]], inv: &[[f32; 2]], out: &mut [f32]) {
+fn rect_beams(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], out: &mut [f32]) {
     let p = ctx.origin;
     let dist = r.distance(p);
     if dist >= ctx.beams.range {
@@ -283,7 +283,6 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dirs: &[[f32; 2]], inv: &[[f32; 2]], out:
     }
     for_beams_in_span(ctx, psi + lo - SPAN_PAD, psi + hi + SPAN_PAD, |i| {
         let [ix, iy] = inv[i];
-        let _ = dirs;
         let tx1 = (r.min[0] - p[0]) * ix;
         let tx2 = (r.max[0] - p[0]) * ix;
         let ty1 = (r.min[1] - p[1]) * iy;
@@ -343,7 +342,7 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     }
     let a = ax.min(ay) / mx;
     let s = a * a;
-    let mut r = ((-0.046_496_474_9 * s + 0.159_314_22) * s - 0.327_622_764) * s * a + a;
+    let mut r = ((-0.046_496_473 * s + 0.159_314_22) * s - 0.327_622_77) * s * a + a;
     if ay > ax {
         r = FRAC_PI_2 - r;
     }

@@ -82,7 +82,7 @@ fn malformed_files_name_file_and_line_or_field() {
             graph.replacen("\n2\n1\nS\n76\n", "\n2\n31\nS\n76\n", 1).into_bytes(),
             &["neighbour.graph:", "neighbour 31"],
         ),
-        ("short.graph", graph[..graph.len() / 2].as_bytes().to_vec(), &["short.graph:", "file ends"]),
+        ("short.graph", graph.as_bytes()[..graph.len() / 2].to_vec(), &["short.graph:", "file ends"]),
         ("size.pgm", b"P5\n4 4\n255\n\x00\x00\x00".to_vec(), &["size.pgm:", "needs 16"]),
         ("magic.pgm", b"P6\n4 4\n255\n".to_vec(), &["magic.pgm:1", "magic number"]),
         ("ascii.pgm", b"P2\n2 2\n255\n0 255\nx 0\n".to_vec(), &["ascii.pgm:5", "pixel value"]),
