@@ -11,6 +11,12 @@ use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbo
 use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
+/// How long a baseline robot waits after reporting interference (baselines.md: 3 s).
+pub const INTERFERENCE_WAIT: scenario::time::SimDuration = scenario::time::SimDuration::from_secs(3);
+/// Interference distance (m) and the least time between two checks (baselines.md).
+pub const INTERFERENCE_DISTANCE_M: f64 = 2.0;
+pub const INTERFERENCE_CHECK: scenario::time::SimDuration = scenario::time::SimDuration::from_secs(10);
+
 /// DTAG weights (profile "default").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DtagConfig {
@@ -55,6 +61,8 @@ pub struct Dtag {
     current: u32,
     goal: Option<u32>,
     at: u32,
+    /// Waiting after an interference until this time (goal withheld).
+    paused_until: Option<SimTime>,
 }
 
 impl Dtag {
@@ -73,6 +81,7 @@ impl Dtag {
             current: start,
             goal: None,
             at: start,
+            paused_until: None,
         })
     }
 
@@ -126,7 +135,12 @@ impl Strategy for Dtag {
         }
     }
 
-    fn on_tick(&mut self, _now: SimTime, _out: &mut Outbox) {}
+    fn on_tick(&mut self, now: SimTime, out: &mut Outbox) {
+        if self.paused_until.is_some_and(|t| t <= now) {
+            self.paused_until = None;
+            out.go(self.goal);
+        }
+    }
 
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
         self.at = vertex;
@@ -150,7 +164,16 @@ impl Strategy for Dtag {
     }
 
     fn goal(&self) -> Option<u32> {
+        if self.paused_until.is_some() {
+            return None;
+        }
         self.goal
+    }
+
+    fn on_interference(&mut self, now: SimTime, out: &mut Outbox) {
+        out.send(self.id, Recipient::All, Body::Interference);
+        self.paused_until = Some(now + INTERFERENCE_WAIT);
+        out.go(None);
     }
 
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32> {

@@ -19,7 +19,7 @@ use scenario::faults::{Delivery, FaultCounters, FaultInjector, FaultModel};
 use scenario::time::{SimDuration, SimTime};
 
 use crate::capability::{self, CapabilityModel, TaskDescription};
-use crate::dtag::{DtagConfig, TooManyVertices};
+use crate::dtag::{DtagConfig, INTERFERENCE_CHECK, INTERFERENCE_DISTANCE_M, TooManyVertices};
 use crate::graph::{Cost, CsrGraph};
 use crate::message::{
     AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, ProtocolEvent, Recipient,
@@ -127,6 +127,8 @@ pub struct EventCounts {
     pub retransmissions: u64,
     pub duplicates_detected: u64,
     pub interruptions: u64,
+    /// Interference reports (baselines).
+    pub interferences: u64,
     pub messages_sent: u64,
 }
 
@@ -166,6 +168,9 @@ impl Bus {
     fn route(&mut self, from: usize, now: SimTime, out: &mut Outbox) {
         for msg in &out.messages {
             self.events.messages_sent += 1;
+            if matches!(msg.body, crate::message::Body::Interference) {
+                self.events.interferences += 1;
+            }
             let kind = msg.body.kind();
             let (lo, hi) = match msg.to {
                 Recipient::All => (0, self.n),
@@ -267,6 +272,7 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
     let mut idle_ticks = vec![0u64; n];
     let mut driven = vec![0u64; n];
     let mut ticks = 0u64;
+    let mut last_check = vec![SimTime::ZERO; n];
     let mut now = SimTime::ZERO;
     for (i, a) in agents.iter_mut().enumerate() {
         a.start(now, &mut out);
@@ -357,6 +363,23 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
                 }
             }
         }
+        // Baselines' interference (baselines.md): a robot with a lower id within 2 m, checked at
+        // most every 10 s per robot.
+        for i in 1..n {
+            if now.saturating_since(last_check[i]) < INTERFERENCE_CHECK {
+                continue;
+            }
+            last_check[i] = now;
+            let p = place_xy(graph, places[i]);
+            let close = (0..i).any(|j| {
+                let q = place_xy(graph, places[j]);
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() < INTERFERENCE_DISTANCE_M
+            });
+            if close {
+                agents[i].on_interference(now, &mut out);
+                bus.route(i, now, &mut out);
+            }
+        }
         while let Some(&(t, robot, v)) = recent.front() {
             if t + cfg.duplicate_grace > now {
                 break;
@@ -382,6 +405,18 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
         idle_fraction: idle_ticks.iter().map(|&t| t as f64 / ticks.max(1) as f64).collect(),
         distance_m: driven.iter().map(|&d| crate::graph::cost_to_metres(d)).collect(),
     })
+}
+
+/// Where a robot is, metres (interpolated along the arc it drives).
+fn place_xy(graph: &CsrGraph, p: Place) -> [f64; 2] {
+    match p {
+        Place::At(v) => graph.position(v),
+        Place::OnArc { from, to, left, len } => {
+            let (a, b) = (graph.position(from), graph.position(to));
+            let f = 1.0 - left as f64 / len.max(1) as f64;
+            [a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f]
+        }
+    }
 }
 
 /// The paper's Table 2 virtual robots (velocity m/s, mass), in robot order.

@@ -14,7 +14,7 @@
 
 use scenario::time::{SimDuration, SimTime};
 
-use crate::dtag::TooManyVertices;
+use crate::dtag::{INTERFERENCE_WAIT, TooManyVertices};
 use crate::graph::{CsrGraph, INF, cost_to_metres};
 use crate::idleness::Gii;
 use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Recipient};
@@ -68,6 +68,8 @@ pub struct Ssi {
     excluded: Vec<bool>,
     scratch: Vec<u32>,
     at: u32,
+    /// Waiting after an interference until this time (goal withheld).
+    paused_until: Option<SimTime>,
 }
 
 impl Ssi {
@@ -96,6 +98,7 @@ impl Ssi {
             excluded: vec![false; n],
             scratch: Vec::with_capacity(n),
             at: start,
+            paused_until: None,
             graph,
         })
     }
@@ -277,6 +280,10 @@ impl Strategy for Ssi {
     }
 
     fn on_tick(&mut self, now: SimTime, out: &mut Outbox) {
+        if self.paused_until.is_some_and(|t| t <= now) {
+            self.paused_until = None;
+            out.go(self.next);
+        }
         let Some(ch) = self.choosing else { return };
         if now < ch.deadline {
             return;
@@ -328,7 +335,16 @@ impl Strategy for Ssi {
     }
 
     fn goal(&self) -> Option<u32> {
+        if self.paused_until.is_some() {
+            return None;
+        }
         self.next
+    }
+
+    fn on_interference(&mut self, now: SimTime, out: &mut Outbox) {
+        out.send(self.id, Recipient::All, Body::Interference);
+        self.paused_until = Some(now + INTERFERENCE_WAIT);
+        out.go(None);
     }
 
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32> {

@@ -21,6 +21,9 @@ pub trait Strategy {
     fn on_arc_observed(&mut self, arc: ArcObservation);
     /// The current goal is unreachable or the agent is blocked.
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox);
+    /// A robot with a lower id is within the interference distance (shared/docs/baselines.md):
+    /// the baselines report it, cancel their goal, wait and resume. SAUDE ignores it (default).
+    fn on_interference(&mut self, _now: SimTime, _out: &mut Outbox) {}
     /// The vertex the agent is driving to.
     fn goal(&self) -> Option<u32>;
     /// Next vertex on the way from `from` to `goal`, by this strategy's own arc costs.

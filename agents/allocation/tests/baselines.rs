@@ -109,3 +109,25 @@ fn ssi_auction_round_the_lowest_bid_wins() {
     s.on_message(t(2.5), &msg(1, Body::BidRequest { task: 2, bid: 1000.0 }), &mut out);
     assert_eq!(out.messages[0].body, Body::Bid { task: 2, bid: 30.0 });
 }
+
+#[test]
+fn interference_reports_cancels_the_goal_waits_three_seconds_and_resumes() {
+    let mut a = Dtag::new(0, line(), 0, DtagConfig::default()).unwrap();
+    let mut s = Ssi::new(1, line(), 4, BidRule::Tour, SsiConfig::default()).unwrap();
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    s.start(t(0.0), &mut out);
+    s.on_tick(t(1.0), &mut out);
+    let (ga, gs) = (a.goal(), s.goal());
+    assert!(ga.is_some() && gs.is_some());
+    for robot in [&mut a as &mut dyn Strategy, &mut s] {
+        out.clear();
+        robot.on_interference(t(10.0), &mut out);
+        assert!(out.messages.iter().any(|m| m.body == Body::Interference));
+        assert_eq!(robot.goal(), None);
+        robot.on_tick(t(12.9), &mut out);
+        assert_eq!(robot.goal(), None);
+        robot.on_tick(t(13.0), &mut out);
+    }
+    assert_eq!((a.goal(), s.goal()), (ga, gs));
+}
