@@ -235,6 +235,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let exit_reason: &str;
     let mut route_buf: Vec<u32> = Vec::with_capacity(64);
     let mut last_answered: Option<u64> = None;
+    let mut latest_pose: Option<wire::RobotPose> = None;
 
     'run: loop {
         let timeout = if realtime { Duration::from_millis(50) } else { Duration::from_secs(1) };
@@ -253,6 +254,13 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             if !tick.is_control_tick && !tick.is_final {
                 continue;
             }
+            if tick.is_final {
+                now = SimTime(tick.sim_time_us);
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+                wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+                exit_reason = "final tick";
+                break 'run;
+            }
             // The world republishes a tick while it waits for slow agents: answer it again,
             // act only once.
             if last_answered.is_some_and(|t| tick.tick <= t) {
@@ -263,13 +271,15 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             last_answered = Some(tick.tick);
             now = SimTime(tick.sim_time_us);
             ticks += 1;
-            let Some(me) = poses.latest().map_err(|e| fail!("bus: {e}"))? else {
+            if let Some(sample) = poses.latest().map_err(|e| fail!("bus: {e}"))? {
+                latest_pose = sample.payload().payload.as_slice().get(opts.agent as usize).copied();
+            }
+            let Some(pose_w) = latest_pose else {
                 // no pose yet: take part in the clock but do nothing else
                 done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
                 wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
                 continue;
             };
-            let pose_w = me.payload().payload.as_slice().get(opts.agent as usize).copied().unwrap_or_default();
             let pose = Pose { position: DVec2::new(pose_w.x, pose_w.y), heading: pose_w.theta };
 
             if brain.is_none() {
@@ -372,10 +382,6 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 .map_err(|e| fail!("bus: {e}"))?;
             done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
             wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
-            if tick.is_final {
-                exit_reason = "final tick";
-                break 'run;
-            }
         }
         if !got_tick && last_tick_wall.elapsed() > Duration::from_secs(2) && !bus::cleanup::participant_alive(opts.run_id, wire::WORLD) {
             exit_reason = "world gone (no clock for 2 s)";

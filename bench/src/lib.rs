@@ -1,8 +1,15 @@
-//! The patrolbench harness library.
+//! The patrolbench harness library: the experiment plan ([`plan`]), presets ([`presets`]), the
+//! trial runner that starts and supervises the world and agent processes ([`trial`],
+//! [`supervise`]), whole runs ([`run`]), results files ([`results`]), statistics ([`stats`]),
+//! the reference bound ([`bound`]), reports ([`report`]) and the command line ([`cli`]).
 
+pub mod bound;
+pub mod cli;
+pub mod plan;
+pub mod presets;
+pub mod report;
+pub mod results;
+pub mod run;
 pub mod stats;
 pub mod supervise;
-pub mod bound;
-pub mod plan;
-pub mod results;
-pub mod report;
+pub mod trial;

@@ -35,6 +35,8 @@ use crate::world::{VelocityCommand, World};
 
 /// While waiting for agents at a control tick, publish the tick again this often (wall time).
 const REPUBLISH_AFTER: Duration = Duration::from_millis(200);
+/// How long the world waits for the agents to see its final tick before it exits (wall time).
+const FINAL_TICK_GRACE: Duration = Duration::from_secs(3);
 
 /// Options of a bus-driven run.
 #[derive(Clone, Debug)]
@@ -202,8 +204,24 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     let tick =
         ClockTick { tick: world.tick(), sim_time_us: now.micros(), is_control_tick: true, is_final: true };
     clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
-    for a in clock.live_agents().collect::<Vec<_>>() {
+    let mut waiting_for: BTreeSet<u32> = clock.live_agents().collect();
+    for &a in &waiting_for {
         let _ = wakers.wake(&bus, a);
+    }
+    // Stay until every live agent has seen the final tick (it answers with a tick-done): a
+    // publisher that goes away takes its undelivered samples with it.
+    let deadline = Instant::now() + FINAL_TICK_GRACE;
+    while !waiting_for.is_empty() && Instant::now() < deadline && !outcome.interrupted {
+        while let Some(s) = done_sub.receive().map_err(err("receive tick-done"))? {
+            let d = s.payload().payload;
+            if d.tick >= tick.tick {
+                waiting_for.remove(&d.agent);
+            }
+        }
+        waiting_for.retain(|&a| bus::cleanup::participant_alive(opts.run_id, a));
+        if let WaitOutcome::Shutdown = waiter.wait(Duration::from_millis(50)).map_err(err("wait"))? {
+            break;
+        }
     }
     Ok((world, outcome))
 }

@@ -1,0 +1,336 @@
+//! The `patrolbench` command line: parse, validate (every bad value named by its option), and
+//! dispatch to the library. Also the hidden `world` and `agent` roles the harness re-executes
+//! itself in, so one binary carries every process of a run.
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use scenario::faults::FaultConfig;
+use scenario::time::{SimDuration, parse_duration};
+
+use crate::plan::{self, Method};
+use crate::presets::{self, Experiment};
+use crate::run::{self, RunConfig, RunError};
+use crate::trial::{ClockMode, KillSpec};
+
+#[derive(Parser)]
+#[command(name = "patrolbench", version, about = "Multi-robot dynamic task allocation bench: SAUDE vs DTAG, DTAP, DTAS")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run an experiment: the world process and one process per agent, per trial.
+    Run(RunArgs),
+    /// List the presets (or write one out as an editable scenario folder).
+    Presets {
+        /// Write the named preset's scenario files into DIR.
+        #[arg(long, num_args = 2, value_names = ["NAME", "DIR"])]
+        write: Option<Vec<String>>,
+    },
+    /// Rebuild the figures (figures/*.svg) and index.html of a run folder from its raw files
+    /// (summary.json, visits.csv, timeseries.csv) and print the Table-3 table.
+    Report {
+        /// The run folder.
+        dir: PathBuf,
+    },
+    /// The world process (started by `run`; runnable by hand, see `patrolbench world --help`).
+    #[command(hide = true, disable_help_flag = true)]
+    World {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
+    /// An agent process (started by `run`; see `patrolbench agent --help`).
+    #[command(hide = true, disable_help_flag = true)]
+    Agent {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// A preset (see `patrolbench presets`); default: the embedded default.
+    #[arg(long, conflicts_with = "scenario")]
+    preset: Option<String>,
+    /// A scenario file (TOML); its [experiment] table gives the defaults of the options below.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Methods, comma-separated: saude,dtap,dtas,dtag.
+    #[arg(long)]
+    methods: Option<String>,
+    /// Team size(s), comma-separated, e.g. 2,4,6.
+    #[arg(long)]
+    agents: Option<String>,
+    /// Trials per method and team size.
+    #[arg(long)]
+    trials: Option<u32>,
+    /// Simulated duration of each trial (s, m, h suffixes).
+    #[arg(long)]
+    duration: Option<String>,
+    /// Run seed (trial seeds derive from it).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// lockstep (default), realtime or realtime:FACTOR.
+    #[arg(long)]
+    clock: Option<String>,
+    /// Loss probability of every coordination message.
+    #[arg(long)]
+    loss: Option<f64>,
+    /// Loss probability of acknowledgements only.
+    #[arg(long)]
+    ack_loss: Option<f64>,
+    /// Latency of coordination messages: DUR[:JITTER] (sim time), e.g. 200ms:100ms.
+    #[arg(long)]
+    latency: Option<String>,
+    /// SIGKILL an agent at a sim time, optionally restarting it: AGENT@TIME[:RESTART_AT].
+    #[arg(long)]
+    kill: Vec<String>,
+    /// Output folder (default: a new folder under runs/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Trials run at the same time (default: 2 on machines with 2 or more cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// A command-line problem: one message naming the option, exit code 2.
+struct UsageError(String);
+
+fn usage(msg: impl Into<String>) -> UsageError {
+    UsageError(msg.into())
+}
+
+/// Entry point of the `patrolbench` binary.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    match cli.command {
+        Command::World { args } => world_role(prefixed("world", args)),
+        Command::Agent { args } => agents::cli::main_with_args(prefixed("agent", args)),
+        Command::Presets { write } => presets_command(write),
+        Command::Report { dir } => report_command(&dir),
+        Command::Run(args) => match resolve_run(&args) {
+            Err(UsageError(msg)) => {
+                eprintln!("patrolbench run: {msg}");
+                ExitCode::from(2)
+            }
+            Ok(cfg) => run_command(&cfg),
+        },
+    }
+}
+
+fn prefixed(name: &str, args: Vec<OsString>) -> Vec<OsString> {
+    std::iter::once(OsString::from(name)).chain(args).collect()
+}
+
+fn presets_command(write: Option<Vec<String>>) -> ExitCode {
+    if let Some(w) = write {
+        let (name, dir) = (&w[0], Path::new(&w[1]));
+        let Some(p) = presets::find(name) else {
+            eprintln!("patrolbench presets: unknown preset '{name}' (see `patrolbench presets`)");
+            return ExitCode::from(2);
+        };
+        return match scenario::embedded::write_scenario(p.scenario, dir) {
+            Some(Ok(path)) => {
+                println!("wrote {}", path.display());
+                ExitCode::SUCCESS
+            }
+            Some(Err(e)) => {
+                eprintln!("patrolbench presets: {}: {e}", dir.display());
+                ExitCode::FAILURE
+            }
+            None => {
+                eprintln!("patrolbench presets: preset '{name}' has no embedded scenario");
+                ExitCode::FAILURE
+            }
+        };
+    }
+    println!("{:<16} summary", "preset");
+    for p in presets::PRESETS {
+        println!("{:<16} {}", p.name, p.summary);
+    }
+    println!("\n`patrolbench presets --write NAME DIR` writes a preset's scenario files to edit and run with --scenario.");
+    ExitCode::SUCCESS
+}
+
+fn report_command(dir: &Path) -> ExitCode {
+    match crate::report::build_report(dir) {
+        Ok(report) => {
+            print!("{}", crate::report::table3_text(&report.summary));
+            println!("report: {}", report.index.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("patrolbench report: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_command(cfg: &RunConfig) -> ExitCode {
+    eprintln!(
+        "patrolbench: {} trial(s) of {} simulated, {} -> {}",
+        cfg.methods.len() * cfg.team_sizes.len() * cfg.trials as usize,
+        format_duration(cfg.duration),
+        cfg.scenario.name,
+        cfg.out.display()
+    );
+    match run::run(cfg) {
+        Ok(result) => {
+            print!("{}", crate::report::table3_text(&result.summary));
+            for o in &result.outcomes {
+                for d in &o.deaths {
+                    let tag = if d.injected { "injected" } else { "DIED" };
+                    println!("{tag}: trial {}: {}", o.spec.dir.display(), d.description);
+                }
+            }
+            println!("results: {}", cfg.out.display());
+            println!("report:  {}", cfg.out.join("index.html").display());
+            let failed = result.outcomes.iter().any(|o| !o.world_ok);
+            if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS }
+        }
+        Err(e @ RunError::Interrupted { .. }) => {
+            eprintln!("patrolbench run: {e}; results: {}", cfg.out.display());
+            ExitCode::from(130)
+        }
+        Err(e) => {
+            eprintln!("patrolbench run: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn format_duration(d: SimDuration) -> String {
+    let s = d.as_secs_f64();
+    if s >= 60.0 && (s / 60.0).fract() == 0.0 { format!("{} min", s / 60.0) } else { format!("{s} s") }
+}
+
+/// A fresh folder under `runs/`, named by local time and a counter.
+fn default_out() -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let base = PathBuf::from("runs");
+    for i in 0.. {
+        let p = base.join(format!("run-{secs}-{i}"));
+        if !p.exists() {
+            return p;
+        }
+    }
+    unreachable!("an unbounded counter always finds a free folder name")
+}
+
+fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
+    let out = a.out.clone().unwrap_or_else(default_out);
+    if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        return Err(usage(format!("--out {}: the folder exists and is not empty (choose a new one)", out.display())));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+
+    // The scenario: a user file, or an embedded preset written into the run folder.
+    let (scenario_file, toml_text) = match (&a.scenario, &a.preset) {
+        (Some(file), _) => {
+            let text = std::fs::read_to_string(file).map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
+            (file.clone(), text)
+        }
+        (None, preset) => {
+            let name = preset.as_deref().unwrap_or("default");
+            let p = presets::find(name)
+                .ok_or_else(|| usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)")))?;
+            let embedded = scenario::embedded::find(p.scenario)
+                .ok_or_else(|| usage(format!("--preset {name}: its scenario '{}' is not built in", p.scenario)))?;
+            let path = embedded.write_to(&out.join("scenario")).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+            let text = std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+            (path, text)
+        }
+    };
+    let scenario = scenario::spec::load(&scenario_file).map_err(|e| usage(e.to_string()))?;
+    let exp: Experiment = presets::experiment_of(&toml_text, &scenario_file.display().to_string()).map_err(usage)?;
+
+    let methods = match (&a.methods, &exp.methods) {
+        (Some(m), _) => plan::parse_methods(m).map_err(|e| usage(format!("--methods: {e}")))?,
+        (None, Some(list)) => plan::parse_methods(&list.join(","))
+            .map_err(|e| usage(format!("{}: [experiment] methods: {e}", scenario_file.display())))?,
+        (None, None) => Method::ALL.to_vec(),
+    };
+    let max_team = scenario.robots.len().min(bus::wire::MAX_AGENTS);
+    let team_sizes = match (&a.agents, &exp.agents) {
+        (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len())))?,
+        (None, Some(list)) => {
+            let text = list.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(",");
+            plan::parse_team_sizes(&text, max_team)
+                .map_err(|e| usage(format!("{}: [experiment] agents: {e}", scenario_file.display())))?
+        }
+        (None, None) => vec![max_team.min(4)],
+    };
+    let trials = a.trials.or(exp.trials).unwrap_or(1);
+    if trials == 0 || trials > 1000 {
+        return Err(usage(format!("--trials {trials}: must be between 1 and 1000")));
+    }
+    let duration = match (&a.duration, &exp.duration) {
+        (Some(d), _) => parse_duration(d).map_err(|e| usage(format!("--duration: {e}")))?,
+        (None, Some(d)) => parse_duration(d).map_err(|e| usage(format!("{}: [experiment] duration: {e}", scenario_file.display())))?,
+        (None, None) => scenario.duration,
+    };
+    if duration < SimDuration::from_secs(1) {
+        return Err(usage("--duration: a trial must last at least 1 s of sim time"));
+    }
+    let clock_text = a.clock.clone().or(exp.clock.clone()).unwrap_or_else(|| "lockstep".into());
+    let clock = ClockMode::parse(&clock_text).map_err(|e| usage(format!("--clock: {e}")))?;
+    let options = FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref()).map_err(|e| usage(e.to_string()))?;
+    let faults = presets::merge_faults(scenario.faults.as_ref(), options);
+    faults.validate().map_err(|e| usage(e.to_string()))?;
+    let kill_texts: Vec<String> = if a.kill.is_empty() { exp.kill.clone().unwrap_or_default() } else { a.kill.clone() };
+    let mut kills = Vec::new();
+    for k in &kill_texts {
+        let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
+        let smallest = team_sizes.iter().copied().min().unwrap_or(0);
+        if spec.agent >= smallest {
+            return Err(usage(format!("--kill {k}: agent {} does not exist in a team of {smallest}", spec.agent)));
+        }
+        if spec.at >= duration {
+            return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));
+        }
+        kills.push(spec);
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = a.jobs.unwrap_or(if cores >= 2 { 2 } else { 1 });
+    if jobs == 0 || jobs > 16 {
+        return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
+    }
+    let program = std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
+    let seed = a.seed.unwrap_or(scenario.seed);
+    Ok(RunConfig {
+        scenario_file,
+        scenario,
+        methods,
+        team_sizes,
+        trials,
+        seed,
+        duration,
+        clock,
+        faults,
+        kills,
+        out,
+        jobs,
+        progress: !a.quiet,
+        created_by: std::iter::once("patrolbench".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" "),
+        program,
+    })
+}
+
+/// The world role: the world binary's entry point, run inside this executable.
+fn world_role(args: Vec<OsString>) -> ExitCode {
+    world::cli::main_with_args(args)
+}

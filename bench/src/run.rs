@@ -1,0 +1,327 @@
+//! `patrolbench run`: an experiment of many trials, run one or two at a time, with a progress
+//! bar, then the run folder's results files and report.
+//!
+//! Results are never lost: a trial that fails (a child died, the world timed out) is recorded as
+//! such, and Ctrl-C stops the current trials cleanly and still writes the results of every trial
+//! that finished.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use scenario::faults::FaultConfig;
+use scenario::spec::Scenario;
+use scenario::time::SimDuration;
+
+use crate::plan::{self, Method, TrialSpec};
+use crate::results::{self, RunInfo, TrialRecord};
+use crate::results::model::{FaultCounters, LatencyPercentiles, ProcessCounters, ProcessDeath, ProtocolCounters, Summary};
+use crate::supervise;
+use crate::trial::{self, ClockMode, KillSpec, TrialOutcome, TrialSetup};
+
+/// Everything `patrolbench run` was asked to do, validated.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    /// The scenario file the world and agents load (inside the run folder for embedded ones).
+    pub scenario_file: PathBuf,
+    pub scenario: Scenario,
+    pub methods: Vec<Method>,
+    pub team_sizes: Vec<usize>,
+    pub trials: u32,
+    pub seed: u64,
+    pub duration: SimDuration,
+    pub clock: ClockMode,
+    pub faults: FaultConfig,
+    pub kills: Vec<KillSpec>,
+    pub out: PathBuf,
+    /// Trials run at the same time (1 or 2 on this machine's 2 cores).
+    pub jobs: usize,
+    pub progress: bool,
+    /// The command line, recorded in summary.json.
+    pub created_by: String,
+    /// The program run in the world and agent roles (normally this executable).
+    pub program: PathBuf,
+}
+
+/// Why a run could not complete.
+#[derive(Debug)]
+pub enum RunError {
+    Io(PathBuf, std::io::Error),
+    Results(results::ResultsError),
+    /// Ctrl-C: results of the finished trials were written.
+    Interrupted { finished: usize, planned: usize },
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Io(p, e) => write!(f, "{}: {e}", p.display()),
+            RunError::Results(e) => write!(f, "{e}"),
+            RunError::Interrupted { finished, planned } => {
+                write!(f, "interrupted: {finished} of {planned} trials finished; their results were written")
+            }
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+/// The outcome of a whole run.
+pub struct RunResult {
+    pub summary: Summary,
+    pub outcomes: Vec<TrialOutcome>,
+}
+
+fn faults_file(cfg: &RunConfig) -> Result<Option<PathBuf>, RunError> {
+    if cfg.faults.rules.is_empty() {
+        return Ok(None);
+    }
+    #[derive(serde::Serialize)]
+    struct FaultsFile<'a> {
+        faults: &'a FaultConfig,
+    }
+    let path = cfg.out.join("faults.toml");
+    let text = toml::to_string(&FaultsFile { faults: &cfg.faults })
+        .map_err(|e| RunError::Io(path.clone(), std::io::Error::other(e.to_string())))?;
+    std::fs::write(&path, text).map_err(|e| RunError::Io(path.clone(), e))?;
+    Ok(Some(path))
+}
+
+/// Run every trial of `cfg` and write the run folder.
+pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
+    std::fs::create_dir_all(&cfg.out).map_err(|e| RunError::Io(cfg.out.clone(), e))?;
+    supervise::install_stop_handler();
+    let started = Instant::now();
+    let trials = plan::plan(&cfg.out, &cfg.methods, &cfg.team_sizes, cfg.trials, cfg.seed);
+    let setup = TrialSetup {
+        program: cfg.program.clone(),
+        world_role: vec!["world".into()],
+        agent_role: vec!["agent".into()],
+        scenario_file: cfg.scenario_file.clone(),
+        duration: cfg.duration,
+        clock: cfg.clock,
+        faults_file: faults_file(cfg)?,
+        kills: cfg.kills.clone(),
+        wall_timeout: wall_timeout(cfg),
+        spin: false,
+    };
+
+    let total_us = cfg.duration.micros() * trials.len() as u64;
+    let bar = if cfg.progress { ProgressBar::new(total_us) } else { ProgressBar::hidden() };
+    if cfg.progress {
+        bar.set_draw_target(ProgressDrawTarget::stderr_with_hz(4));
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+    }
+    let done_us = AtomicU64::new(0);
+    let in_flight: Vec<AtomicU64> = (0..cfg.jobs.max(1)).map(|_| AtomicU64::new(0)).collect();
+    let finished = AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let outcomes: Mutex<Vec<TrialOutcome>> = Mutex::new(Vec::new());
+    let errors: Mutex<Vec<RunError>> = Mutex::new(Vec::new());
+
+    let update = |slot: usize, sim_us: u64, label: &str| {
+        in_flight[slot].store(sim_us.min(cfg.duration.micros()), Ordering::Relaxed);
+        let live: u64 = in_flight.iter().map(|a| a.load(Ordering::Relaxed)).sum();
+        let pos = done_us.load(Ordering::Relaxed) + live;
+        bar.set_position(pos);
+        let wall = started.elapsed().as_secs_f64().max(1e-3);
+        bar.set_message(format!(
+            "{label} | sim {:.0}/{:.0} s | {:.1}x real time | trials {}/{}",
+            pos as f64 * 1e-6,
+            total_us as f64 * 1e-6,
+            pos as f64 * 1e-6 / wall,
+            finished.load(Ordering::Relaxed),
+            trials.len()
+        ));
+    };
+
+    std::thread::scope(|scope| {
+        for slot in 0..cfg.jobs.max(1) {
+            let (trials, setup, update) = (&trials, &setup, &update);
+            let (next, outcomes, errors, finished, done_us, in_flight) =
+                (&next, &outcomes, &errors, &finished, &done_us, &in_flight);
+            scope.spawn(move || {
+                loop {
+                    if supervise::stop_requested() {
+                        return;
+                    }
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(spec) = trials.get(i) else { return };
+                    let label = TrialSpec::folder_name(spec.method, spec.agents, spec.trial);
+                    match trial::run_trial(setup, spec, |now| update(slot, now.micros(), &label)) {
+                        Ok(outcome) => {
+                            let interrupted = outcome.interrupted;
+                            outcomes.lock().expect("outcomes lock").push(outcome);
+                            if !interrupted {
+                                finished.fetch_add(1, Ordering::SeqCst);
+                                done_us.fetch_add(setup.duration.micros(), Ordering::Relaxed);
+                            }
+                        }
+                        Err(e) => errors.lock().expect("errors lock").push(RunError::Io(spec.dir.clone(), e)),
+                    }
+                    in_flight[slot].store(0, Ordering::Relaxed);
+                    update(slot, 0, &label);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    if let Some(e) = errors.into_inner().expect("errors lock").into_iter().next() {
+        return Err(e);
+    }
+    let mut outcomes = outcomes.into_inner().expect("outcomes lock");
+    outcomes.sort_by_key(|o| (o.spec.agents, o.spec.trial, o.spec.method));
+    let complete: Vec<&TrialOutcome> = outcomes.iter().filter(|o| !o.interrupted && o.spec.dir.join("world.json").is_file()).collect();
+    let records: Vec<TrialRecord> = complete.iter().map(|o| trial_record(cfg, o)).collect();
+    let info = RunInfo {
+        scenario: results::model::ScenarioInfo {
+            name: cfg.scenario.name.clone(),
+            file: cfg.scenario_file.display().to_string(),
+            duration_seconds: cfg.duration.as_secs_f64(),
+            clock: cfg.clock.arg(),
+        },
+        created_by: cfg.created_by.clone(),
+        graph: Some(&cfg.scenario.graph),
+        wall_clock: results::model::RunWallClock { wall_seconds: started.elapsed().as_secs_f64() },
+    };
+    let summary = results::write_run(&cfg.out, &info, &records).map_err(RunError::Results)?;
+    crate::report::build(&cfg.out, &summary).map_err(RunError::Results)?;
+    if supervise::stop_requested() {
+        return Err(RunError::Interrupted { finished: records.len(), planned: trials.len() });
+    }
+    Ok(RunResult { summary, outcomes })
+}
+
+/// A generous wall-clock limit per trial, so a hung child never hangs the harness.
+fn wall_timeout(cfg: &RunConfig) -> Duration {
+    let sim = cfg.duration.as_secs_f64();
+    let secs = match cfg.clock {
+        ClockMode::Lockstep => 120.0 + sim * 2.0,
+        ClockMode::Realtime(f) => 120.0 + sim / f * 2.0,
+    };
+    Duration::from_secs_f64(secs)
+}
+
+/// Read the agents' reports of one trial.
+fn agent_reports(dir: &Path) -> Vec<agents::metrics::AgentReport> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else { return out };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json") && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("agent-")))
+        .collect();
+    paths.sort();
+    for p in paths {
+        if let Ok(text) = std::fs::read_to_string(&p) {
+            if let Ok(r) = serde_json::from_str::<agents::metrics::AgentReport>(&text) {
+                out.push(r);
+            }
+        }
+    }
+    out
+}
+
+fn sum_fault_counters(reports: &[agents::metrics::AgentReport]) -> FaultCounters {
+    let mut c = FaultCounters::default();
+    let get = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_u64()).unwrap_or(0);
+    let (mut reordered, mut partitioned) = (0, 0);
+    for r in reports {
+        let total = r.faults.get("total").unwrap_or(&r.faults);
+        c.sent += get(total, "sent");
+        c.dropped += get(total, "dropped");
+        c.delayed += get(total, "delayed");
+        c.duplicated += get(total, "duplicated");
+        reordered += get(total, "reordered");
+        partitioned += get(total, "partitioned");
+    }
+    c.reordered = Some(reordered);
+    c.partitioned = Some(partitioned);
+    c
+}
+
+fn latency(metric: &str, p: &agents::metrics::Percentiles) -> LatencyPercentiles {
+    LatencyPercentiles {
+        metric: metric.into(),
+        count: p.count,
+        p50_us: p.p50_us as f64,
+        p99_us: p.p99_us as f64,
+        p999_us: p.p999_us as f64,
+        max_us: p.max_us as f64,
+    }
+}
+
+/// Pool per-agent percentiles conservatively: counts add, each percentile is the team's worst.
+fn pooled(metric: &str, ps: impl Iterator<Item = agents::metrics::Percentiles>) -> Option<LatencyPercentiles> {
+    let mut out: Option<LatencyPercentiles> = None;
+    for p in ps.filter(|p| p.count > 0) {
+        let l = latency(metric, &p);
+        out = Some(match out {
+            None => l,
+            Some(o) => LatencyPercentiles {
+                metric: o.metric,
+                count: o.count + l.count,
+                p50_us: o.p50_us.max(l.p50_us),
+                p99_us: o.p99_us.max(l.p99_us),
+                p999_us: o.p999_us.max(l.p999_us),
+                max_us: o.max_us.max(l.max_us),
+            },
+        });
+    }
+    out
+}
+
+fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
+    let reports = agent_reports(&o.spec.dir);
+    let sum = |f: fn(&agents::metrics::TaskCounts) -> u64| Some(reports.iter().map(|r| f(&r.tasks)).sum::<u64>());
+    let protocol = ProtocolCounters {
+        negotiations: sum(|t| t.negotiations),
+        offers: None,
+        acknowledgements: None,
+        duplicate_allocations: sum(|t| t.duplicates_detected),
+        retransmissions: sum(|t| t.retransmissions),
+        self_allocations: sum(|t| t.self_allocated_after_lost_ack),
+        takeovers: sum(|t| t.taken_over),
+    };
+    let mut faults = sum_fault_counters(&reports);
+    let crashes = cfg.kills.iter().filter(|k| k.agent < o.spec.agents).count() as u64;
+    if crashes > 0 {
+        faults.crashes = Some(crashes);
+    }
+    let deaths = o
+        .deaths
+        .iter()
+        .map(|d| ProcessDeath { name: d.process.clone(), how: d.description.clone(), sim_seconds: None, injected: d.injected })
+        .collect();
+    let sim_latency: Vec<LatencyPercentiles> =
+        pooled("announce_to_decision_sim", reports.iter().map(|r| r.negotiation_sim.clone())).into_iter().collect();
+    let wall_latency: Vec<LatencyPercentiles> = [
+        pooled("announce_to_decision", reports.iter().map(|r| r.negotiation_wall.clone())),
+        pooled("path_update", reports.iter().map(|r| r.path_update.clone())),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    TrialRecord {
+        method: o.spec.method.name().to_string(),
+        agents: o.spec.agents as u32,
+        trial: o.spec.trial,
+        seed: o.spec.seed,
+        robot_speeds: cfg.scenario.robots.iter().take(o.spec.agents).map(|r| r.capabilities.max_velocity).collect(),
+        faults,
+        processes: ProcessCounters {
+            started: o.processes.started,
+            exited_ok: o.processes.exited_ok,
+            died: o.processes.died,
+            deaths,
+        },
+        protocol,
+        sim_latency,
+        wall_seconds: o.wall_seconds,
+        wall_latency,
+    }
+}

@@ -1,0 +1,368 @@
+//! Running one trial: the world process and one process per agent, supervised until the world
+//! finishes, with scheduled crashes (`--kill`), Ctrl-C handling and shared-memory cleanup.
+//!
+//! The harness re-executes its own binary in the `world` and `agent` roles (hidden subcommands
+//! that call the same library entry points as the stand-alone `world` and `agent` binaries), so a
+//! single `cargo run -p patrolbench` builds everything a run needs and never starts a stale binary.
+
+use std::ffi::OsString;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use scenario::time::{SimDuration, SimTime};
+
+use crate::plan::TrialSpec;
+use crate::supervise::{self, Exit, ProcessCounts, Supervisor};
+
+/// How the world's clock runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClockMode {
+    Lockstep,
+    /// Paced at `factor` times the wall clock.
+    Realtime(f64),
+}
+
+impl ClockMode {
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "lockstep" => Ok(ClockMode::Lockstep),
+            "realtime" => Ok(ClockMode::Realtime(1.0)),
+            t => match t.strip_prefix("realtime:") {
+                Some(f) => match f.parse::<f64>() {
+                    Ok(x) if x.is_finite() && x > 0.0 => Ok(ClockMode::Realtime(x)),
+                    _ => Err(format!("'{t}': the realtime factor must be a positive number")),
+                },
+                None => Err(format!("'{t}' is not a clock mode (lockstep, realtime or realtime:FACTOR)")),
+            },
+        }
+    }
+
+    pub fn arg(&self) -> String {
+        match self {
+            ClockMode::Lockstep => "lockstep".into(),
+            ClockMode::Realtime(f) => format!("realtime:{f}"),
+        }
+    }
+}
+
+/// `--kill AGENT@TIME[:RESTART_AT]`: SIGKILL an agent at a sim time, optionally restart it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KillSpec {
+    pub agent: usize,
+    pub at: SimDuration,
+    pub restart_at: Option<SimDuration>,
+}
+
+impl KillSpec {
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (agent, times) =
+            text.split_once('@').ok_or_else(|| format!("'{text}': expected AGENT@TIME[:RESTART_AT], e.g. 2@10m"))?;
+        let agent: usize =
+            agent.trim().parse().map_err(|_| format!("'{text}': '{agent}' is not an agent number"))?;
+        let (at, restart) = match times.split_once(':') {
+            Some((a, r)) => (a, Some(r)),
+            None => (times, None),
+        };
+        let at = scenario::time::parse_duration(at).map_err(|e| format!("'{text}': {e}"))?;
+        let restart_at = restart.map(scenario::time::parse_duration).transpose().map_err(|e| format!("'{text}': {e}"))?;
+        if let Some(r) = restart_at {
+            if r <= at {
+                return Err(format!("'{text}': the restart time must come after the kill time"));
+            }
+        }
+        Ok(KillSpec { agent, at, restart_at })
+    }
+}
+
+/// Everything a trial needs besides its [`TrialSpec`].
+#[derive(Clone, Debug)]
+pub struct TrialSetup {
+    /// The program to run in the world/agent roles (normally the harness's own executable).
+    pub program: PathBuf,
+    /// Arguments that select the role before the role's own options, e.g. `["world"]`.
+    pub world_role: Vec<OsString>,
+    pub agent_role: Vec<OsString>,
+    pub scenario_file: PathBuf,
+    pub duration: SimDuration,
+    pub clock: ClockMode,
+    /// A TOML file with the effective fault model, if any.
+    pub faults_file: Option<PathBuf>,
+    pub kills: Vec<KillSpec>,
+    /// Wall-clock limit for the whole trial (a hung child must not hang the harness).
+    pub wall_timeout: Duration,
+    pub spin: bool,
+}
+
+/// One process death or abnormal exit, as recorded in the trial's results.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Death {
+    pub process: String,
+    pub description: String,
+    /// True when the harness killed it on purpose (`--kill`).
+    pub injected: bool,
+    pub wall_seconds: f64,
+}
+
+/// What the harness itself observed of a trial (the world and agents write their own files).
+#[derive(Clone, Debug)]
+pub struct TrialOutcome {
+    pub spec: TrialSpec,
+    pub run_id: u64,
+    pub wall_seconds: f64,
+    pub processes: ProcessCounts,
+    pub deaths: Vec<Death>,
+    /// The world finished its run (exit 0).
+    pub world_ok: bool,
+    /// Ctrl-C / SIGTERM stopped the trial.
+    pub interrupted: bool,
+    /// Shared-memory entries of the run still present after cleanup (should be empty).
+    pub leftovers: Vec<String>,
+}
+
+/// A run id unique on this machine: pid, time and a counter, so two runs never share services.
+pub fn fresh_run_id() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    crate::plan::mix_seed(nanos ^ ((std::process::id() as u64) << 40) ^ n) & 0x0000_FFFF_FFFF_FFFF
+}
+
+fn world_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64) -> Command {
+    let mut c = Command::new(&setup.program);
+    c.args(&setup.world_role)
+        .arg("--scenario")
+        .arg(&setup.scenario_file)
+        .arg("--run-id")
+        .arg(run_id.to_string())
+        .arg("--agents")
+        .arg(spec.agents.to_string())
+        .arg("--seed")
+        .arg(spec.seed.to_string())
+        .arg("--duration")
+        .arg(format!("{}s", setup.duration.as_secs_f64()))
+        .arg("--clock")
+        .arg(setup.clock.arg())
+        .arg("--out")
+        .arg(&spec.dir);
+    c
+}
+
+fn agent_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64, agent: usize, restarted: bool) -> Command {
+    let mut c = Command::new(&setup.program);
+    c.args(&setup.agent_role)
+        .arg("--scenario")
+        .arg(&setup.scenario_file)
+        .arg("--run-id")
+        .arg(run_id.to_string())
+        .arg("--agent")
+        .arg(agent.to_string())
+        .arg("--agents")
+        .arg(spec.agents.to_string())
+        .arg("--method")
+        .arg(spec.method.name())
+        .arg("--seed")
+        .arg(spec.seed.to_string())
+        .arg("--clock")
+        .arg(setup.clock.arg())
+        .arg("--out")
+        .arg(&spec.dir);
+    if let Some(f) = &setup.faults_file {
+        c.arg("--faults").arg(f);
+    }
+    if restarted {
+        c.arg("--restarted");
+    }
+    if setup.spin {
+        c.arg("--spin");
+    }
+    c
+}
+
+fn log_file(dir: &Path, name: &str) -> std::io::Result<Stdio> {
+    Ok(Stdio::from(fs::File::create(dir.join(format!("{name}.log")))?))
+}
+
+/// Sim time the world has reached, read from its clock service (for progress and `--kill`).
+pub struct ClockWatch {
+    _bus: bus::BusNode,
+    clock: bus::Subscriber<bus::wire::ClockTick>,
+    last: SimTime,
+}
+
+impl ClockWatch {
+    pub fn open(run_id: u64) -> Result<Self, bus::BusError> {
+        let node = bus::BusNode::open(run_id, bus::wire::HARNESS)?;
+        let clock = node.subscriber::<bus::wire::ClockTick>()?;
+        Ok(ClockWatch { _bus: node, clock, last: SimTime::ZERO })
+    }
+
+    pub fn now(&mut self) -> SimTime {
+        if let Ok(Some(tick)) = self.clock.latest() {
+            self.last = SimTime(tick.payload().payload.sim_time_us);
+        }
+        self.last
+    }
+}
+
+/// Run one trial to its end. `on_progress(sim_now)` is called about five times a second.
+pub fn run_trial(setup: &TrialSetup, spec: &TrialSpec, mut on_progress: impl FnMut(SimTime)) -> std::io::Result<TrialOutcome> {
+    fs::create_dir_all(&spec.dir)?;
+    let run_id = fresh_run_id();
+    let started = Instant::now();
+    let _ = bus::cleanup::cleanup_dead_nodes(run_id);
+
+    let mut sup = Supervisor::new();
+    let mut deaths = Vec::new();
+    let mut world = world_command(setup, spec, run_id);
+    world.stdin(Stdio::null()).stdout(log_file(&spec.dir, "world")?).stderr(log_file(&spec.dir, "world.err")?);
+    sup.spawn("world", &mut world)?;
+    for agent in 0..spec.agents {
+        let mut c = agent_command(setup, spec, run_id, agent, false);
+        let name = format!("agent-{agent}");
+        c.stdin(Stdio::null()).stdout(log_file(&spec.dir, &name)?).stderr(log_file(&spec.dir, &format!("{name}.err"))?);
+        sup.spawn(&name, &mut c)?;
+    }
+
+    let mut watch = ClockWatch::open(run_id).ok();
+    let mut pending_kills: Vec<KillSpec> = setup.kills.clone();
+    let mut pending_restarts: Vec<(usize, SimDuration)> = Vec::new();
+    let mut world_ok = false;
+    let mut interrupted = false;
+    let deadline = started + setup.wall_timeout;
+    loop {
+        if supervise::stop_requested() {
+            interrupted = true;
+            break;
+        }
+        if Instant::now() >= deadline {
+            deaths.push(Death {
+                process: "harness".into(),
+                description: format!("trial exceeded its wall-clock limit of {:?}; stopped", setup.wall_timeout),
+                injected: false,
+                wall_seconds: started.elapsed().as_secs_f64(),
+            });
+            break;
+        }
+        let now = watch.as_mut().map_or(SimTime::ZERO, |w| w.now());
+        on_progress(now);
+        // scheduled crashes and restarts (sim time)
+        let elapsed = SimDuration(now.0);
+        pending_kills.retain(|k| {
+            if elapsed >= k.at {
+                sup.signal(&format!("agent-{}", k.agent), libc::SIGKILL, true);
+                if let Some(r) = k.restart_at {
+                    pending_restarts.push((k.agent, r));
+                }
+                false
+            } else {
+                true
+            }
+        });
+        let mut restart_now = Vec::new();
+        pending_restarts.retain(|&(agent, at)| {
+            if elapsed >= at && !sup.is_running(&format!("agent-{agent}")) {
+                restart_now.push(agent);
+                false
+            } else {
+                true
+            }
+        });
+        for agent in restart_now {
+            let name = format!("agent-{agent}");
+            let mut c = agent_command(setup, spec, run_id, agent, true);
+            c.stdin(Stdio::null())
+                .stdout(log_file(&spec.dir, &format!("{name}-restart"))?)
+                .stderr(log_file(&spec.dir, &format!("{name}-restart.err"))?);
+            sup.spawn(&name, &mut c)?;
+        }
+
+        let Some(event) = sup.next_exit(Duration::from_millis(200)) else { continue };
+        let injected = sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
+        if !event.exit.is_ok() {
+            deaths.push(Death {
+                process: event.name.clone(),
+                description: format!("{} (pid {}) {}", event.name, event.pid, event.exit.describe()),
+                injected,
+                wall_seconds: event.after.as_secs_f64(),
+            });
+        }
+        if event.name == "world" {
+            world_ok = event.exit == Exit::Ok;
+            break;
+        }
+    }
+
+    // The world is done (or gone): agents finish on the final tick or notice the world left.
+    let grace = if world_ok { Duration::from_secs(10) } else { Duration::from_secs(3) };
+    let wait_until = Instant::now() + grace;
+    while sup.running().next().is_some() && Instant::now() < wait_until && !supervise::stop_requested() {
+        if let Some(event) = sup.next_exit(Duration::from_millis(100)) {
+            if !event.exit.is_ok() {
+                deaths.push(Death {
+                    process: event.name.clone(),
+                    description: format!("{} (pid {}) {}", event.name, event.pid, event.exit.describe()),
+                    injected: false,
+                    wall_seconds: event.after.as_secs_f64(),
+                });
+            }
+        }
+    }
+    for event in sup.shutdown(Duration::from_secs(2)) {
+        deaths.push(Death {
+            process: event.name.clone(),
+            description: format!("{} (pid {}) did not exit by itself and was stopped: {}", event.name, event.pid, event.exit.describe()),
+            injected: false,
+            wall_seconds: event.after.as_secs_f64(),
+        });
+    }
+    drop(watch);
+    let _ = bus::cleanup::cleanup_dead_nodes(run_id);
+    let _ = bus::cleanup::remove_run(run_id);
+    let leftovers = bus::cleanup::leftovers(run_id).unwrap_or_default();
+    Ok(TrialOutcome {
+        spec: spec.clone(),
+        run_id,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        processes: sup.counts(),
+        deaths,
+        world_ok,
+        interrupted,
+        leftovers,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clock_modes_parse() {
+        assert_eq!(ClockMode::parse("lockstep").unwrap(), ClockMode::Lockstep);
+        assert_eq!(ClockMode::parse("realtime").unwrap(), ClockMode::Realtime(1.0));
+        assert_eq!(ClockMode::parse("realtime:4").unwrap(), ClockMode::Realtime(4.0));
+        assert!(ClockMode::parse("realtime:-1").is_err());
+        assert!(ClockMode::parse("fast").unwrap_err().contains("not a clock mode"));
+    }
+
+    #[test]
+    fn kill_specs_parse() {
+        assert_eq!(
+            KillSpec::parse("2@10m").unwrap(),
+            KillSpec { agent: 2, at: SimDuration::from_secs(600), restart_at: None }
+        );
+        assert_eq!(KillSpec::parse("1@60s:120s").unwrap().restart_at, Some(SimDuration::from_secs(120)));
+        assert!(KillSpec::parse("1@60s:30s").unwrap_err().contains("after"));
+        assert!(KillSpec::parse("x@1m").is_err());
+        assert!(KillSpec::parse("3").unwrap_err().contains("AGENT@TIME"));
+    }
+
+    #[test]
+    fn run_ids_differ() {
+        let a = fresh_run_id();
+        let b = fresh_run_id();
+        assert_ne!(a, b);
+    }
+}
