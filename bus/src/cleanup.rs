@@ -104,17 +104,33 @@ pub fn node_counts(run_id: u64) -> Result<(usize, usize), BusError> {
 
 /// Run ids that have entries in `/dev/shm` or the iceoryx2 root (any state).
 pub fn runs_with_leftovers() -> BTreeSet<u64> {
-    let mut runs = BTreeSet::new();
-    for path in all_entries() {
-        if let Some(name) = path.file_name().and_then(|n| n.to_str())
-            && let Some(rest) = name.strip_prefix("pb")
-            && let Some((digits, _)) = rest.split_once('_')
-            && let Ok(run) = digits.parse::<u64>()
-        {
-            runs.insert(run);
+    all_entries()
+        .iter()
+        .filter_map(|p| p.file_name().and_then(|n| n.to_str()).and_then(run_of_entry))
+        .collect()
+}
+
+/// The run id in an entry name `pb<run_id>_...`, if it is one of ours.
+fn run_of_entry(name: &str) -> Option<u64> {
+    let (digits, _) = name.strip_prefix("pb")?.split_once('_')?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    digits.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entry_names_map_to_their_run() {
+        assert_eq!(run_of_entry("pb42_9204dd_node.0_10_0.global_mgmt"), Some(42));
+        assert_eq!(run_of_entry(&format!("{}abc.service", run_prefix(7))), Some(7));
+        for other in ["iox2_123_x", "pb_1", "pbx1_2", "pb+1_2", "pb12", "xpb1_2"] {
+            assert_eq!(run_of_entry(other), None, "{other}");
         }
     }
-    runs
 }
 
 /// Clean the dead nodes of every run found on this machine, and remove what is left of runs
@@ -190,6 +206,7 @@ fn remove_management_segment(run_id: u64) -> Result<(), BusError> {
 }
 
 fn all_entries() -> Vec<PathBuf> {
+    crate::services::quiet_logs();
     let mut out = Vec::new();
     let root = iceoryx2::config::Config::global_config().global.root_path().to_string();
     for dir in ["/dev/shm".to_string(), root] {

@@ -463,8 +463,11 @@ pub struct Wakers {
 }
 
 impl Wakers {
-    /// Wake participant `who` (opens its wake-up service on first use).
-    pub fn wake(&mut self, bus: &BusNode, who: ParticipantId) -> Result<(), BusError> {
+    /// Open the notifier to `who` now rather than on first use. Do this at start-up for the
+    /// participants you will surely wake (agents: the world): a process SIGKILLed in the middle
+    /// of opening a service can leave a dead node iceoryx2 cannot fully remove, so keep service
+    /// opening out of the steady state.
+    pub fn prepare(&mut self, bus: &BusNode, who: ParticipantId) -> Result<(), BusError> {
         let slot = self
             .targets
             .get_mut(who as usize)
@@ -474,7 +477,13 @@ impl Wakers {
             let notifier = services::notifier(&service, &format!("wake/{who}"))?;
             *slot = Some((service, notifier));
         }
-        if let Some((_, notifier)) = slot {
+        Ok(())
+    }
+
+    /// Wake participant `who` (opens its wake-up service on first use).
+    pub fn wake(&mut self, bus: &BusNode, who: ParticipantId) -> Result<(), BusError> {
+        self.prepare(bus, who)?;
+        if let Some((_, notifier)) = self.targets.get(who as usize).and_then(Option::as_ref) {
             notifier.notify().map_err(|e| BusError::new(format!("notify wake/{who}"), e))?;
         }
         Ok(())

@@ -67,7 +67,7 @@ pub fn run_config(run_id: u64) -> Result<Config, BusError> {
 
 /// iceoryx2 logs warnings (e.g. "no config file was loaded") on stderr of every process; keep
 /// only errors unless `IOX2_LOG_LEVEL` asks for more.
-fn quiet_logs() {
+pub(crate) fn quiet_logs() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error));
 }

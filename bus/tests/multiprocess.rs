@@ -293,7 +293,7 @@ fn a_sigkilled_child_never_blocks_a_sender_and_the_run_restarts_cleanly_after_cl
     // iceoryx2 may already have removed the dead subscriber while we sent; either way, after
     // cleanup nothing of the crashed process is left.
     let report = cleanup_dead_nodes(run).expect("cleanup");
-    assert_eq!((report.alive, report.failed), (0, 0), "{report:?}");
+    assert_eq!((report.alive, report.failed), (0, 0), "{report:?} {:#?}", run_leftovers(run));
     assert_eq!(node_counts(run).expect("list nodes"), (0, 0), "no node, dead or alive, is left");
 
     // Same run id, same agent id: a fresh start works.
@@ -457,5 +457,28 @@ fn nothing_of_a_finished_run_is_left_in_shared_memory() {
         let _w = a.waiter(false).expect("waiter");
         assert!(!run_leftovers(run).is_empty(), "a live run has entries under its prefix");
     }
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn a_waiter_wakes_on_notification_times_out_otherwise_in_both_modes() {
+    let run = unique_run();
+    let sleeper = BusNode::open(run, 7).expect("node");
+    let waker = BusNode::open(run, 8).expect("node");
+    let mut wakers = waker.wakers();
+    for spin in [false, true] {
+        let mut waiter = sleeper.waiter(spin).expect("waiter");
+        assert_eq!(waiter.is_spinning(), spin);
+        let start = Instant::now();
+        assert_eq!(waiter.wait(Duration::from_millis(30)).expect("wait"), WaitOutcome::Timeout);
+        assert!(start.elapsed() >= Duration::from_millis(30));
+        // Several notifications before a wait are one wake-up (the listener is drained).
+        for _ in 0..3 {
+            wakers.wake(&waker, 7).expect("wake");
+        }
+        assert_eq!(waiter.wait(Duration::from_secs(5)).expect("wait"), WaitOutcome::Woken);
+        assert_eq!(waiter.wait(Duration::from_millis(10)).expect("wait"), WaitOutcome::Timeout);
+    }
+    drop((wakers, sleeper, waker));
     assert_run_left_nothing(run);
 }

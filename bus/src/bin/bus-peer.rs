@@ -8,6 +8,8 @@
 //!   prints one `stats ...` line and exits 0.
 //! - `bus-peer pong --run R [--spin]`: the raw ping-pong echo peer.
 //! - `bus-peer fanout-leaf --run R --leaves N [--spin]`: one raw fan-out leaf.
+//! - `bus-peer cleanup [--run R]`: remove what dead processes left of run R (or of every run
+//!   without a live process) and list what is left.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -21,11 +23,11 @@ use bus::wire::{
 use bus::{BusError, BusNode, WaitOutcome};
 use scenario::time::SimTime;
 
-const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin]";
+const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin] | cleanup [--run R]";
 
 struct Args {
     role: String,
-    run: u64,
+    run: Option<u64>,
     me: u32,
     leaves: usize,
     team: u32,
@@ -35,12 +37,11 @@ struct Args {
 fn parse() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
     let role = it.next().ok_or(USAGE)?;
-    let mut args = Args { role, run: 0, me: 0, leaves: 1, team: 0, spin: false };
-    let mut run = None;
+    let mut args = Args { role, run: None, me: 0, leaves: 1, team: 0, spin: false };
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match flag.as_str() {
-            "--run" => run = Some(value("--run")?.parse().map_err(|_| "--run: not a number")?),
+            "--run" => args.run = Some(value("--run")?.parse().map_err(|_| "--run: not a number")?),
             "--me" => args.me = value("--me")?.parse().map_err(|_| "--me: not a number")?,
             "--leaves" => args.leaves = value("--leaves")?.parse().map_err(|_| "--leaves: not a number")?,
             "--team" => args.team = value("--team")?.parse().map_err(|_| "--team: not a number")?,
@@ -48,7 +49,9 @@ fn parse() -> Result<Args, String> {
             other => return Err(format!("unknown option '{other}'\n{USAGE}")),
         }
     }
-    args.run = run.ok_or(format!("--run is required\n{USAGE}"))?;
+    if args.run.is_none() && args.role != "cleanup" {
+        return Err(format!("--run is required\n{USAGE}"));
+    }
     Ok(args)
 }
 
@@ -101,6 +104,7 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     let others = team_mask & !agent_bit(me);
     let mut waiter = bus.waiter(false)?;
     let mut wakers = bus.wakers();
+    wakers.prepare(&bus, WORLD)?;
     let mut stats = Stats { min_lag_us: u64::MAX, ..Stats::default() };
     println!("ready");
     loop {
@@ -150,6 +154,20 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     }
 }
 
+fn cleanup(run: Option<u64>) -> Result<(), BusError> {
+    match run {
+        Some(run) => {
+            let report = bus::cleanup::cleanup_dead_nodes(run)?;
+            println!("run {run}: {report:?}");
+            for path in bus::cleanup::remove_run(run)? {
+                println!("left: {}", path.display());
+            }
+        }
+        None => println!("{:?}", bus::cleanup::cleanup_stale_runs()?),
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let args = match parse() {
         Ok(a) => a,
@@ -158,9 +176,11 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let options = RawOptions { run_id: args.run, iterations: 0, warmup: 0, spin: args.spin };
+    let run = args.run.unwrap_or(0);
+    let options = RawOptions { run_id: run, iterations: 0, warmup: 0, spin: args.spin };
     let result = match args.role.as_str() {
-        "agent" => agent(args.run, args.me, args.team),
+        "agent" => agent(run, args.me, args.team),
+        "cleanup" => cleanup(args.run),
         "pong" => run_pong(&options),
         "fanout-leaf" => run_fanout_leaf(&options, args.leaves),
         other => {
