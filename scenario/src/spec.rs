@@ -677,6 +677,11 @@ impl Validator<'_> {
             toggle_at.push(d);
         }
         let move_time = self.duration(&f("move_time"), &w.move_time)?;
+        if toggle_at.windows(2).any(|p| p[1].micros() - p[0].micros() < move_time.micros()) {
+            return Err(
+                self.err(&f("toggle_at"), format!("toggles must be at least move_time ({move_time}) apart"))
+            );
+        }
         Ok(MovingWallSpec {
             name: w.name.clone(),
             size: w.size,

@@ -384,8 +384,11 @@ impl World {
             let r = &mut self.robots[i];
             let prev = r.last_true;
             let (dx, dy) = (p[0] - prev.x, p[1] - prev.y);
-            // forward displacement along the previous heading, and the turn
-            let trans = dx * prev.theta.cos() + dy * prev.theta.sin();
+            // the step's displacement in the robot's previous frame (rapier moves the body along
+            // the velocity set at the start of the step) and its turn
+            let (s0, c0) = prev.theta.sin_cos();
+            let trans = dx * c0 + dy * s0;
+            let lateral = -dx * s0 + dy * c0;
             let rot = wrap_pi(theta - prev.theta);
             let rng = &mut self.noise[i];
             let n1: f64 = StandardNormal.sample(rng);
@@ -393,9 +396,9 @@ impl World {
             let trans_m = trans + n1 * lin_noise * trans.abs();
             let rot_m = rot + n2 * ang_noise * rot.abs();
             let o = &mut r.odom;
-            let mid = o.pose.theta + rot_m / 2.0;
-            o.pose.x += trans_m * mid.cos();
-            o.pose.y += trans_m * mid.sin();
+            let (s, c) = o.pose.theta.sin_cos();
+            o.pose.x += trans_m * c - lateral * s;
+            o.pose.y += trans_m * s + lateral * c;
             o.pose.theta = wrap_pi(o.pose.theta + rot_m);
             o.linear = trans_m / dt;
             o.angular = rot_m / dt;
