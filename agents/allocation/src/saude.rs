@@ -21,6 +21,8 @@
 //!   `repeat_interval` apart. The ack goes to the winner, "not you" to every other replier.
 //! - Duplicates resolve when a task complete for a target in the plan arrives (the target was
 //!   just served) or a "not you" names another winner: the agent drops it.
+//! - An interruption (Fig. 6 C) applies the arcs measured so far to the agent's own costs only
+//!   (so it routes around a blocked arc); observations up to the next completion are discarded.
 //! - Takeover: a claim by another agent older than `takeover_factor` x its announced cost plus
 //!   `takeover_grace` is stale; an idle agent may then negotiate that task, and its owner, if it
 //!   is overdue by the same measure, concedes on the announce (Fig. 6 C with the task handed over).
@@ -440,6 +442,11 @@ impl Saude {
             // Eq. 7 counts tasks still to do: a task given up is no longer assigned.
             self.assigned = self.assigned.saturating_sub(1);
         }
+        // Arcs driven toward the abandoned task (a blocked arc among them) are real
+        // measurements: learn them for our own routing, but do not broadcast them. What is
+        // observed from here to the next completion is discarded (Sect. 4.3).
+        self.apply_own_observations();
+        self.updates.clear();
         self.interrupted = true;
         self.advance_plan(now, out);
         self.select(now, out);

@@ -194,3 +194,60 @@ fn observations_after_an_interruption_are_discarded() {
     });
     assert_eq!(tc.expect("completion still announced").arc_count, 0);
 }
+
+#[test]
+fn a_blocked_arc_reported_before_an_interruption_changes_the_route_but_is_not_broadcast() {
+    // Square 0 - 1 - 3 and 0 - 2 - 3 (10 m edges) plus a pendant 4 off 3, so two routes to 3.
+    let e = |a, b| EdgeSpec { a, b, cost_ab: 10 * M, cost_ba: 10 * M };
+    let g = CsrGraph::from_edges(vec![[0.0; 2]; 5], &[e(0, 1), e(1, 3), e(0, 2), e(2, 3), e(3, 4)]).unwrap();
+    let task = parse_task(PATROLLING_OWL, "patrolling.owl", "Patrolling").unwrap();
+    let score = capability::score(&task, &CapabilityModel::virtual_robot(0.4, 0.1));
+    let mut a = Saude::new(0, 1, g, 0, 0.4, score, SaudeConfig::default());
+    let mut out = Outbox::new();
+    // Single agent: decisions are immediate. Serve everything but 3 so 3 is the best task.
+    for v in [0, 1, 2, 4] {
+        let m = Message {
+            sender: 9,
+            to: Recipient::All,
+            body: Body::TaskComplete(TaskComplete {
+                task: v,
+                visited_at: t(0.0),
+                waiting_s: 0.0,
+                arc_count: 0,
+                arcs: [ArcUpdate::default(); MAX_ARCS],
+            }),
+        };
+        a.on_message(t(0.0), &m, &mut out);
+    }
+    a.start(t(0.0), &mut out);
+    assert_eq!(a.goal(), Some(3));
+    assert_eq!(a.path_next_hop(0, 3), Some(1), "ties toward the lowest index");
+    // Driving 0 -> 1, then 1 -> 3 turns out blocked (reported as a very long arc).
+    a.on_arc_observed(allocation::ArcObservation { from: 0, to: 1, length: 10 * M });
+    a.on_arc_observed(allocation::ArcObservation { from: 1, to: 3, length: 1_000 * M });
+    a.on_interrupted(t(30.0), &mut out);
+    let arc13 = a.graph().arc_between(1, 3).unwrap();
+    assert!(a.graph().cost(arc13) > 500 * M, "learned locally");
+    // The next completion after the interruption carries no arcs.
+    out.clear();
+    if let Some(goal) = a.goal() {
+        a.on_arrived(t(60.0), goal, &mut out);
+        let tc = out.messages.iter().find_map(|m| match m.body {
+            Body::TaskComplete(tc) => Some(tc),
+            _ => None,
+        });
+        assert_eq!(tc.expect("completion").arc_count, 0);
+    }
+    // Going to 3 again now avoids 1 -> 3: from 1 the route backs off through 0 and 2.
+    for s in 61..200 {
+        a.on_tick(t(s as f64), &mut out);
+        if a.goal() == Some(3) {
+            break;
+        }
+        if let Some(g) = a.goal() {
+            a.on_arrived(t(s as f64 + 0.5), g, &mut out);
+        }
+    }
+    assert_eq!(a.goal(), Some(3));
+    assert_eq!(a.path_next_hop(1, 3), Some(0));
+}
