@@ -119,20 +119,6 @@ fn run_of_entry(name: &str) -> Option<u64> {
     digits.parse().ok()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn entry_names_map_to_their_run() {
-        assert_eq!(run_of_entry("pb42_9204dd_node.0_10_0.global_mgmt"), Some(42));
-        assert_eq!(run_of_entry(&format!("{}abc.service", run_prefix(7))), Some(7));
-        for other in ["iox2_123_x", "pb_1", "pbx1_2", "pb+1_2", "pb12", "xpb1_2"] {
-            assert_eq!(run_of_entry(other), None, "{other}");
-        }
-    }
-}
-
 /// Clean the dead nodes of every run found on this machine, and remove what is left of runs
 /// with no live node (start-up hygiene for the harness; runs still alive are left alone).
 pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
@@ -224,5 +210,19 @@ fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
             walk(&path, depth - 1, out);
         }
         out.push(path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entry_names_map_to_their_run() {
+        assert_eq!(run_of_entry("pb42_9204dd_node.0_10_0.global_mgmt"), Some(42));
+        assert_eq!(run_of_entry(&format!("{}abc.service", run_prefix(7))), Some(7));
+        for other in ["iox2_123_x", "pb_1", "pbx1_2", "pb+1_2", "pb12", "xpb1_2"] {
+            assert_eq!(run_of_entry(other), None, "{other}");
+        }
     }
 }
