@@ -34,7 +34,7 @@ pub fn paper_virtual(
 ) -> Result<Vec<Cell>, SimError> {
     let mut cells = Vec::new();
     for &n in teams {
-        let team = sim::paper_virtual_team(graph, n).ok_or(SimError::NoRobots)?;
+        let team = sim::paper_virtual_team(graph, n).ok_or(SimError::UnsupportedTeam(n))?;
         for &method in methods {
             let mut intervals = Vec::new();
             let mut never = Vec::new();

@@ -94,8 +94,16 @@ impl SimConfig {
 #[derive(Clone, Debug, PartialEq)]
 pub enum SimError {
     NoRobots,
-    BadStart { robot: usize, vertex: u32 },
-    BadVelocity { robot: usize, velocity: f64 },
+    /// The paper's virtual experiment has teams of 2, 4 or 6 robots.
+    UnsupportedTeam(usize),
+    BadStart {
+        robot: usize,
+        vertex: u32,
+    },
+    BadVelocity {
+        robot: usize,
+        velocity: f64,
+    },
     Graph(TooManyVertices),
 }
 
@@ -103,6 +111,9 @@ impl std::fmt::Display for SimError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             SimError::NoRobots => write!(f, "no robots to simulate"),
+            SimError::UnsupportedTeam(n) => {
+                write!(f, "the paper's virtual teams have 2, 4 or 6 robots, not {n}")
+            }
             SimError::BadStart { robot, vertex } => {
                 write!(f, "robot {robot}: start vertex {vertex} is not in the graph")
             }

@@ -81,6 +81,29 @@ fn ties_go_to_the_lowest_vertex_index() {
     assert_eq!((sp.parent(3), sp.dist(3)), (1, 20));
 }
 
+#[test]
+fn incremental_equals_full_on_a_10k_grid_after_2000_changes() {
+    use rand::{RngExt, SeedableRng};
+    let mut g = grid_graph(100, 100, 1.0, 5);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut inc = ShortestPaths::new(g.vertex_count());
+    let mut full = ShortestPaths::new(g.vertex_count());
+    inc.compute(&g, 5050);
+    for i in 0..2000 {
+        let arc = rng.random_range(0..g.arc_count() as u32);
+        let factor = if rng.random_bool(0.5) { 0.3 } else { 3.0 };
+        let cost = ((g.cost(arc) as f64 * factor) as u64).max(1);
+        let old = g.set_cost(arc, cost);
+        inc.update_arc(&g, arc, old);
+        if i % 100 == 99 {
+            full.compute(&g, 5050);
+            assert_eq!(inc.distances(), full.distances(), "after {} changes", i + 1);
+            assert_eq!(inc.parents(), full.parents(), "after {} changes", i + 1);
+        }
+    }
+    assert_eq!(full.distances(), oracle(&g, 5050).as_slice());
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
