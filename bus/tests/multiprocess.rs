@@ -482,3 +482,24 @@ fn a_waiter_wakes_on_notification_times_out_otherwise_in_both_modes() {
     drop((wakers, sleeper, waker));
     assert_run_left_nothing(run);
 }
+
+#[test]
+fn raw_fan_out_waits_for_every_leaf_process() {
+    let run = unique_run();
+    let leaves = 3;
+    let mut children: Vec<Child> = (0..leaves)
+        .map(|_| {
+            Command::new(PEER)
+                .args(["fanout-leaf", "--run", &run.to_string(), "--leaves", &leaves.to_string()])
+                .spawn()
+                .expect("spawn leaf")
+        })
+        .collect();
+    let options = bus::raw::RawOptions { run_id: run, iterations: 100, warmup: 10, spin: false };
+    let histogram = bus::raw::run_fanout_root(&options, leaves).expect("fan-out");
+    for c in children.iter_mut() {
+        assert!(c.wait().expect("wait leaf").success());
+    }
+    assert_eq!(histogram.len(), 100);
+    assert_run_left_nothing(run);
+}
