@@ -83,8 +83,16 @@ fn deterministic_part_ignores_wall_clock() {
     let graph = square_graph();
     let (a, ra) = synthetic_trials("det-a", 10.0);
     let (b, rb) = synthetic_trials("det-b", 99.0);
-    let sa = write_run(&a, &run_info(&graph, "square test"), &ra).unwrap();
-    let sb = write_run(&b, &run_info(&graph, "square test"), &rb).unwrap();
+    // Each run names its own folder (a copied scenario, the --out option).
+    let mut info_a = run_info(&graph, "square test");
+    info_a.scenario.file = a.join("scenario/square.toml").display().to_string();
+    info_a.created_by = format!("patrolbench run --out {}", a.display());
+    let mut info_b = run_info(&graph, "square test");
+    info_b.scenario.file = b.join("scenario/square.toml").display().to_string();
+    info_b.created_by = format!("patrolbench run --out {}", b.display());
+    let sa = write_run(&a, &info_a, &ra).unwrap();
+    let sb = write_run(&b, &info_b, &rb).unwrap();
+    assert_eq!(sa.scenario.file, "scenario/square.toml");
     assert_ne!(sa.full_json(), sb.full_json());
     assert_eq!(sa.deterministic_json(), sb.deterministic_json());
     assert!(!sa.deterministic_json().contains("wall_"));

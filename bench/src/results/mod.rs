@@ -199,7 +199,7 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
     let summary = Summary {
         schema_version: SCHEMA_VERSION,
         patrolbench_version: env!("CARGO_PKG_VERSION").to_string(),
-        scenario: info.scenario.clone(),
+        scenario: ScenarioInfo { file: relative_to(run_dir, &info.scenario.file), ..info.scenario.clone() },
         created_by: info.created_by.clone(),
         reference,
         trials,
@@ -209,6 +209,14 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
     write_file(&run_dir.join("timeseries.csv"), &series_out)?;
     write_file(&run_dir.join("summary.json"), &summary.full_json())?;
     Ok(summary)
+}
+
+/// `file` relative to `dir` when it lies inside it, else unchanged.
+fn relative_to(dir: &Path, file: &str) -> String {
+    match Path::new(file).strip_prefix(dir) {
+        Ok(rel) if !rel.as_os_str().is_empty() => rel.display().to_string(),
+        _ => file.to_string(),
+    }
 }
 
 /// The tour and one bound per team size (speeds of that size's first trial).

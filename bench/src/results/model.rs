@@ -228,7 +228,8 @@ pub struct TrialSummary {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioInfo {
     pub name: String,
-    /// The scenario file (or the preset's name) as given.
+    /// The scenario file (or the preset's name) as given; relative to the run folder when it
+    /// lies inside it (a copied scenario), so that the summary does not name the output folder.
     pub file: String,
     /// Simulated length of each trial.
     pub duration_seconds: f64,
@@ -274,11 +275,13 @@ impl Summary {
     }
 
     /// The summary without anything that depends on the wall clock (`wall_seconds` and the
-    /// `wall_clock` sections): equal bytes for equal scenario and seed in lockstep.
+    /// `wall_clock` sections) or on where the run was written (`created_by`, whose command line
+    /// names the output folder): equal bytes for equal scenario and seed in lockstep.
     pub fn deterministic_json(&self) -> String {
         let mut v = serde_json::to_value(self).unwrap_or_default();
         if let Some(top) = v.as_object_mut() {
             top.remove("wall_clock");
+            top.remove("created_by");
             if let Some(trials) = top.get_mut("trials").and_then(|t| t.as_array_mut()) {
                 for t in trials.iter_mut().filter_map(|t| t.as_object_mut()) {
                     t.remove("wall_seconds");
