@@ -403,11 +403,20 @@ pub struct Inbox<P: Payload> {
     subscriber: Subscriber<P>,
     me: ParticipantId,
     heap: BinaryHeap<Pending<P>>,
+    /// Last sequence number seen per sender (0 = none yet).
+    last_seq: Vec<u64>,
+    overflowed: u64,
 }
 
 impl<P: Payload> Inbox<P> {
     pub fn new(subscriber: Subscriber<P>, me: ParticipantId) -> Self {
-        Inbox { subscriber, me, heap: BinaryHeap::with_capacity(1024) }
+        Inbox {
+            subscriber,
+            me,
+            heap: BinaryHeap::with_capacity(1024),
+            last_seq: vec![0; MAX_PARTICIPANTS],
+            overflowed: 0,
+        }
     }
 
     /// Move every arrived sample addressed to us from shared memory into the inbox (copies the
@@ -416,7 +425,18 @@ impl<P: Payload> Inbox<P> {
         let mut accepted = 0;
         while let Some(sample) = self.subscriber.port.receive().map_err(|e| BusError::new("receive", e))? {
             let envelope = *sample.payload();
-            if envelope.header.run_id != self.subscriber.run_id || !envelope.header.is_for(self.me) {
+            if envelope.header.run_id != self.subscriber.run_id {
+                continue;
+            }
+            // Every subscriber sees every sample of a publisher (the receiver mask is applied
+            // here), so a gap in a sender's sequence numbers is a sample the full queue dropped.
+            if let Some(last) = self.last_seq.get_mut(envelope.header.sender as usize) {
+                if *last != 0 && envelope.header.seq > *last + 1 {
+                    self.overflowed += envelope.header.seq - *last - 1;
+                }
+                *last = envelope.header.seq;
+            }
+            if !envelope.header.is_for(self.me) {
                 continue;
             }
             self.subscriber.counters.received[envelope.payload.kind().index()] += 1;
@@ -442,6 +462,13 @@ impl<P: Payload> Inbox<P> {
     /// The delivery time of the earliest held message.
     pub fn next_delivery(&self) -> Option<SimTime> {
         self.heap.peek().map(|p| SimTime(p.0.header.deliver_at_us))
+    }
+
+    /// Samples lost because this inbox's shared-memory queue overflowed before it was polled
+    /// (counted from gaps in each sender's sequence numbers; includes samples not addressed to
+    /// us). Zero in a healthy run: poll at least once per tick.
+    pub fn overflowed(&self) -> u64 {
+        self.overflowed
     }
 
     /// Messages held back (accepted, not yet released).

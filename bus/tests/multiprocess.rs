@@ -67,6 +67,7 @@ struct Stats {
     max_late_us: u64,
     poses: u64,
     scans: u64,
+    overflowed: u64,
     kinds: BTreeMap<String, u64>,
 }
 
@@ -91,6 +92,7 @@ impl Stats {
             max_late_us: num("max_late_us"),
             poses: num("poses"),
             scans: num("scans"),
+            overflowed: num("overflowed"),
             kinds,
         }
     }
@@ -198,6 +200,7 @@ fn ten_thousand_messages_with_30_percent_loss_arrive_exactly_as_counted() {
     assert_eq!(world.coord.counters().sent(MessageKind::Offer), 10_000);
     assert_eq!(world.coord.counters().samples(MessageKind::Offer), c.sent - c.dropped);
     assert_eq!(stats.early, 0);
+    assert_eq!(stats.overflowed, 0, "no sample may be lost to a full queue");
     drop(world);
     assert_run_left_nothing(run);
 }
@@ -381,6 +384,7 @@ fn a_64_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
         assert_eq!(stats.kinds.get("announce"), Some(&126), "agent {me}: {stats:?}");
         assert_eq!(stats.received, 126);
         assert_eq!((stats.poses, stats.scans), (3, 3), "agent {me}");
+        assert_eq!(stats.overflowed, 0, "agent {me}");
     }
     drop((poses, scans, commands));
     drop(world);
@@ -501,5 +505,25 @@ fn raw_fan_out_waits_for_every_leaf_process() {
         assert!(c.wait().expect("wait leaf").success());
     }
     assert_eq!(histogram.len(), 100);
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn an_inbox_counts_samples_lost_to_queue_overflow() {
+    let run = unique_run();
+    let a = BusNode::open(run, 0).expect("a");
+    let b = BusNode::open(run, 1).expect("b");
+    let mut out = a.publisher::<Coordination>().expect("out");
+    let mut inbox = b.inbox::<Coordination>().expect("inbox");
+    let t = SimTime(0);
+    out.send(&Coordination::Heartbeat { tick: 0 }, agent_bit(1), t, t).unwrap();
+    assert_eq!(inbox.poll().unwrap(), 1);
+    let queue = bus::services::COORDINATION.buffer_size as u64;
+    for i in 0..queue + 44 {
+        out.send(&Coordination::Heartbeat { tick: i }, agent_bit(1), t, t).unwrap();
+    }
+    assert_eq!(inbox.poll().unwrap() as u64, queue);
+    assert_eq!(inbox.overflowed(), 44, "the oldest samples beyond the queue size were dropped");
+    drop((out, inbox, a, b));
     assert_run_left_nothing(run);
 }

@@ -65,6 +65,7 @@ struct Stats {
     ticks: u64,
     poses: u64,
     scans: u64,
+    overflowed: u64,
 }
 
 impl Stats {
@@ -75,7 +76,7 @@ impl Stats {
             .map(|k| format!("{}:{}", k.name(), self.per_kind[k.index()]))
             .collect();
         format!(
-            "stats end={why} received={} early={} min_lag_us={} max_late_us={} ticks={} poses={} scans={} kinds={}",
+            "stats end={why} received={} early={} min_lag_us={} max_late_us={} ticks={} poses={} scans={} overflowed={} kinds={}",
             self.received,
             self.early,
             if self.received == 0 { 0 } else { self.min_lag_us },
@@ -83,6 +84,7 @@ impl Stats {
             self.ticks,
             self.poses,
             self.scans,
+            self.overflowed,
             kinds.join(",")
         )
     }
@@ -133,6 +135,7 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
                 stats.max_late_us = stats.max_late_us.max(now.micros().saturating_sub(h.deliver_at_us));
             })?;
             stats.ticks += 1;
+            stats.overflowed = inbox.overflowed();
             if poses.latest()?.is_some() {
                 stats.poses += 1;
             }
