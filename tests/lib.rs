@@ -1,1 +1,90 @@
-//! Helpers shared by the workspace integration tests.
+//! Helpers shared by the workspace integration tests: finding the `patrolbench` binary, running
+//! it in a fresh output folder, and reading what a run wrote.
+//!
+//! The tests drive real processes (the harness, the world, one process per agent) exactly as a
+//! user does; nothing here reaches into the libraries.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The workspace root (this package lives in `<root>/tests`).
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// The `patrolbench` executable of the current build profile, built on first use if the test
+/// runner did not build it already (e.g. `cargo test -p integration-tests` alone).
+pub fn patrolbench() -> PathBuf {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable path");
+        // target/<profile>/deps/<test> -> target/<profile>/patrolbench
+        let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
+        let bin = profile_dir.join("patrolbench");
+        let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_string();
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut build = Command::new(cargo);
+        build.current_dir(workspace_root()).args(["build", "-q", "-p", "patrolbench", "--bin", "patrolbench"]);
+        if profile == "release" {
+            build.arg("--release");
+        }
+        let status = build.status().expect("run cargo build for patrolbench");
+        assert!(status.success(), "building patrolbench failed");
+        assert!(bin.is_file(), "{} missing after build", bin.display());
+        bin
+    })
+    .clone()
+}
+
+/// A fresh, empty scratch folder for one test (under the target dir, removed at the start).
+pub fn scratch(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe.parent().expect("deps dir").join("scratch").join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create scratch dir");
+    dir
+}
+
+/// Run `patrolbench ARGS`, returning its output.
+pub fn run_patrolbench(args: &[&str]) -> Output {
+    Command::new(patrolbench()).args(args).output().expect("start patrolbench")
+}
+
+/// Format a failed command's output for an assertion message.
+pub fn describe(output: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    )
+}
+
+/// Read and parse a JSON file.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Entries of /dev/shm and /tmp/iceoryx2 whose name contains the hex run id (a run's
+/// leftovers in shared memory).
+pub fn shared_memory_entries_containing(needle: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![PathBuf::from(root)];
+        while let Some(dir) = stack.pop() {
+            let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+            for e in entries.flatten() {
+                let p = e.path();
+                if p.to_string_lossy().contains(needle) {
+                    out.push(p.clone());
+                }
+                if p.is_dir() {
+                    stack.push(p);
+                }
+            }
+        }
+    }
+    out
+}

@@ -4,6 +4,7 @@
 //! its command line ([`cli`]).
 
 pub mod cli;
+pub mod gridpath;
 pub mod metrics;
 pub mod nav;
 pub mod process;

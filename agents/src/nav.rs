@@ -86,6 +86,17 @@ pub struct Command {
     pub turn_rate: f64,
 }
 
+/// The nearest other robot in front of this one, as the navigator's traffic rules see it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Traffic {
+    /// Centre-to-centre distance (m).
+    pub distance: f64,
+    /// Its bearing in this robot's frame (rad).
+    pub bearing: f64,
+    /// True when it has right of way (the rule: the lower robot id goes first).
+    pub has_priority: bool,
+}
+
 /// What happened during one control step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NavEvent {
@@ -109,6 +120,10 @@ pub struct Navigator {
     /// Distance to the current waypoint at the start of the progress window, and the window's age.
     progress_ref: f64,
     progress_age: f64,
+    /// How long this robot has been giving way without interruption (s).
+    yielding_for: f64,
+    /// While positive, it ignores its duty to give way (breaks a standoff that lasted too long).
+    defiant_for: f64,
 }
 
 impl Navigator {
@@ -121,6 +136,8 @@ impl Navigator {
             velocity: 0.0,
             progress_ref: f64::MAX,
             progress_age: 0.0,
+            yielding_for: 0.0,
+            defiant_for: 0.0,
         }
     }
 
@@ -150,8 +167,25 @@ impl Navigator {
         self.progress_age = 0.0;
     }
 
-    /// One control step of `dt` seconds.
+    /// One control step of `dt` seconds with no other robot around.
     pub fn step(&mut self, pose: Pose, scan: Option<ScanView<'_>>, dt: f64) -> (Command, NavEvent) {
+        self.step_in_traffic(pose, scan, None, dt)
+    }
+
+    /// One control step of `dt` seconds; `traffic` is the nearest other robot ahead, if any.
+    ///
+    /// Traffic rules (robots meeting in a corridor would otherwise face each other forever):
+    /// every robot keeps to the right of an oncoming one; the one without right of way (the
+    /// higher id) stops when close and backs off when very close; a robot that has given way
+    /// for `MAX_YIELD_S` goes on regardless for a while. Waiting for a robot is never reported
+    /// as a blocked arc.
+    pub fn step_in_traffic(
+        &mut self,
+        pose: Pose,
+        scan: Option<ScanView<'_>>,
+        traffic: Option<Traffic>,
+        dt: f64,
+    ) -> (Command, NavEvent) {
         let Some(target) = self.route.get(self.next).copied() else {
             return (self.brake(dt), NavEvent::None);
         };
@@ -161,7 +195,7 @@ impl Navigator {
             let reached = self.next;
             self.next += 1;
             self.reset_progress();
-            let command = if self.is_idle() { self.brake(dt) } else { self.drive(pose, scan, dt) };
+            let command = if self.is_idle() { self.brake(dt) } else { self.drive(pose, scan, traffic, dt) };
             return (command, NavEvent::Reached(reached));
         }
 
@@ -172,7 +206,8 @@ impl Navigator {
         }
         self.progress_age += dt;
         let mut event = NavEvent::None;
-        if self.progress_ref - distance >= self.params.min_progress {
+        let robot_in_the_way = traffic.is_some_and(|t| t.distance < TRAFFIC_RANGE_M);
+        if self.progress_ref - distance >= self.params.min_progress || robot_in_the_way {
             self.progress_ref = distance;
             self.progress_age = 0.0;
         } else if self.progress_age >= self.params.stuck_after {
@@ -185,7 +220,7 @@ impl Navigator {
             self.progress_ref = distance;
             self.progress_age = 0.0;
         }
-        (self.drive(pose, scan, dt), event)
+        (self.drive(pose, scan, traffic, dt), event)
     }
 
     fn brake(&mut self, dt: f64) -> Command {
@@ -193,7 +228,13 @@ impl Navigator {
         Command { velocity: self.velocity, turn_rate: 0.0 }
     }
 
-    fn drive(&mut self, pose: Pose, scan: Option<ScanView<'_>>, dt: f64) -> Command {
+    fn drive(
+        &mut self,
+        pose: Pose,
+        scan: Option<ScanView<'_>>,
+        traffic: Option<Traffic>,
+        dt: f64,
+    ) -> Command {
         let target = self.route[self.next];
         let to_target = target - pose.position;
         let mut bearing = wrap_angle(to_target.y.atan2(to_target.x) - pose.heading);
@@ -222,7 +263,29 @@ impl Navigator {
         } else {
             1.0
         };
-        let desired = self.limits.max_velocity.min(stop_speed) * alignment * obstacle_factor;
+        let mut desired = self.limits.max_velocity.min(stop_speed) * alignment * obstacle_factor;
+
+        // Traffic rules: keep right of an oncoming robot; give way when it has priority.
+        self.defiant_for = (self.defiant_for - dt).max(0.0);
+        let mut yielding = false;
+        if let Some(t) = traffic.filter(|t| t.distance < TRAFFIC_RANGE_M) {
+            let closeness = 1.0 - t.distance / TRAFFIC_RANGE_M;
+            bearing = wrap_angle(bearing - KEEP_RIGHT_RAD * closeness);
+            if t.has_priority && self.defiant_for <= 0.0 && t.distance < GIVE_WAY_M {
+                yielding = true;
+                desired =
+                    if t.distance < BACK_OFF_M { -self.limits.max_velocity.min(BACK_OFF_SPEED) } else { 0.0 };
+            }
+        }
+        if yielding {
+            self.yielding_for += dt;
+            if self.yielding_for > MAX_YIELD_S {
+                self.defiant_for = DEFIANT_S;
+                self.yielding_for = 0.0;
+            }
+        } else {
+            self.yielding_for = 0.0;
+        }
         self.velocity = approach(self.velocity, desired, self.limits.max_acceleration * dt);
         let turn_rate =
             (self.params.turn_gain * bearing).clamp(-self.limits.max_turn_rate, self.limits.max_turn_rate);
@@ -240,6 +303,19 @@ impl Navigator {
         length
     }
 }
+
+/// Robots closer than this (centre to centre, m) ahead are traffic.
+const TRAFFIC_RANGE_M: f64 = 1.6;
+/// A robot without right of way stops within this distance of one that has it (m).
+const GIVE_WAY_M: f64 = 1.0;
+/// ... and backs off within this one (m).
+const BACK_OFF_M: f64 = 0.65;
+const BACK_OFF_SPEED: f64 = 0.08;
+/// Heading bias to the right when meeting a robot at distance 0 (rad).
+const KEEP_RIGHT_RAD: f64 = 0.6;
+/// Longest a robot gives way before it goes on regardless (s), and for how long it then does.
+const MAX_YIELD_S: f64 = 20.0;
+const DEFIANT_S: f64 = 8.0;
 
 /// Move `value` toward `goal` by at most `step`.
 fn approach(value: f64, goal: f64, step: f64) -> f64 {

@@ -15,6 +15,7 @@
 //! It exits 0 on the world's final tick, on SIGTERM/SIGINT, or when the world has gone away,
 //! writing `agent-<id>.json` (see [`crate::metrics`]) into the trial folder first.
 
+use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -24,14 +25,17 @@ use allocation::graph::{CsrGraph, metres_to_cost};
 use allocation::message::ArcObservation;
 use allocation::{AgentSetup, GoalUpdate, Method, Outbox, Strategy};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
-use bus::wire::{self, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPoses, TickDone, VelocityCommand};
+use bus::wire::{
+    self, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPoses, TickDone, VelocityCommand,
+};
 use bus::{BusNode, WaitOutcome};
 use glam::DVec2;
 use scenario::spec::Scenario;
 use scenario::time::{SimDuration, SimTime};
 
+use crate::gridpath::GridPlanner;
 use crate::metrics::{AgentMetrics, AgentReport, Percentiles};
-use crate::nav::{Limits, NavEvent, NavParams, Navigator, Pose, ScanView};
+use crate::nav::{Limits, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
 use crate::wire_map;
 
 /// How the world's clock runs, as the agent sees it.
@@ -98,7 +102,8 @@ pub fn load_faults_file(path: &Path) -> Result<FaultConfig, AgentError> {
         #[serde(default)]
         faults: Option<FaultConfig>,
     }
-    let text = std::fs::read_to_string(path).map_err(|e| fail!("{}: cannot read fault file: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| fail!("{}: cannot read fault file: {e}", path.display()))?;
     let parsed: FaultsFile = toml::from_str(&text).map_err(|e| fail!("{}: {e}", path.display()))?;
     Ok(parsed.faults.unwrap_or_default())
 }
@@ -108,21 +113,27 @@ pub struct Brain {
     pub strategy: Box<dyn Strategy>,
     pub graph: CsrGraph,
     pub limits: Limits,
+    /// Plans each leg on the static occupancy map (graph edges are not straight lines).
+    pub planner: GridPlanner,
+    /// Planned polylines of the arcs driven so far, by (from, to) vertex.
+    pub arc_paths: BTreeMap<(u32, u32), Vec<DVec2>>,
 }
 
 /// Build this agent's strategy from the scenario (pure apart from reading the task file).
 pub fn build_brain(scenario: &Scenario, opts: &AgentOptions, start: [f64; 2]) -> Result<Brain, AgentError> {
-    let robot = scenario
-        .robots
-        .get(opts.agent as usize)
-        .ok_or_else(|| fail!("--agent {}: the scenario has only {} robots", opts.agent, scenario.robots.len()))?;
+    let robot = scenario.robots.get(opts.agent as usize).ok_or_else(|| {
+        fail!("--agent {}: the scenario has only {} robots", opts.agent, scenario.robots.len())
+    })?;
     let graph = CsrGraph::from_patrol_graph(&scenario.graph);
     let task_text = match &opts.task {
-        Some(p) => std::fs::read_to_string(p).map_err(|e| fail!("{}: cannot read task description: {e}", p.display()))?,
+        Some(p) => std::fs::read_to_string(p)
+            .map_err(|e| fail!("{}: cannot read task description: {e}", p.display()))?,
         None => allocation::ontology::PATROLLING_OWL.to_string(),
     };
-    let task_source = opts.task.as_ref().map_or("patrolling.owl (shipped)".to_string(), |p| p.display().to_string());
-    let task = allocation::ontology::parse_task(&task_text, &task_source, "Patrolling").map_err(|e| fail!("{e}"))?;
+    let task_source =
+        opts.task.as_ref().map_or("patrolling.owl (shipped)".to_string(), |p| p.display().to_string());
+    let task =
+        allocation::ontology::parse_task(&task_text, &task_source, "Patrolling").map_err(|e| fail!("{e}"))?;
     let model = CapabilityModel::new()
         .with("velocity", robot.capabilities.max_velocity)
         .with("acceleration", robot.capabilities.max_acceleration)
@@ -148,7 +159,8 @@ pub fn build_brain(scenario: &Scenario, opts: &AgentOptions, start: [f64; 2]) ->
         max_turn_rate: 2.0,
         radius: robot.description.radius_m,
     };
-    Ok(Brain { strategy, graph, limits })
+    let planner = GridPlanner::new(&scenario.map, limits.radius, PLANNING_MARGIN_M);
+    Ok(Brain { strategy, graph, limits, planner, arc_paths: BTreeMap::new() })
 }
 
 /// Tracks the arc being driven and measures its length by integrating the pose.
@@ -168,14 +180,18 @@ impl ArcMeter {
     }
     /// Arrived at `vertex`: the observation of the arc just driven, if it was a graph arc.
     fn arrive(&mut self, vertex: u32, graph: &CsrGraph) -> Option<ArcObservation> {
-        let obs = self.from.filter(|&f| f != vertex && graph.arc_between(f, vertex).is_some()).map(|from| {
-            ArcObservation { from, to: vertex, length: metres_to_cost(self.travelled) }
-        });
+        let obs = self
+            .from
+            .filter(|&f| f != vertex && graph.arc_between(f, vertex).is_some())
+            .map(|from| ArcObservation { from, to: vertex, length: metres_to_cost(self.travelled) });
         self.from = Some(vertex);
         self.travelled = 0.0;
         obs
     }
 }
+
+/// Clearance kept from walls when planning, beyond the robot's radius (m).
+const PLANNING_MARGIN_M: f64 = 0.05;
 
 /// Cost reported for an arc found blocked: long enough that any detour wins.
 const BLOCKED_ARC_METRES: f64 = 1_000.0;
@@ -233,9 +249,11 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let mut now = SimTime::ZERO;
     let mut last_tick_wall = Instant::now();
     let exit_reason: &str;
-    let mut route_buf: Vec<u32> = Vec::with_capacity(64);
+    // For each navigator waypoint, the patrol-graph vertex it is (None for intermediate points).
+    let mut route_buf: Vec<Option<u32>> = Vec::with_capacity(256);
     let mut last_answered: Option<u64> = None;
     let mut latest_pose: Option<wire::RobotPose> = None;
+    let mut others: Vec<(u32, DVec2)> = Vec::with_capacity(wire::MAX_ROBOTS);
 
     'run: loop {
         let timeout = if realtime { Duration::from_millis(50) } else { Duration::from_secs(1) };
@@ -256,7 +274,8 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             }
             if tick.is_final {
                 now = SimTime(tick.sim_time_us);
-                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now)
+                    .map_err(|e| fail!("bus: {e}"))?;
                 wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
                 exit_reason = "final tick";
                 break 'run;
@@ -264,7 +283,8 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             // The world republishes a tick while it waits for slow agents: answer it again,
             // act only once.
             if last_answered.is_some_and(|t| tick.tick <= t) {
-                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now)
+                    .map_err(|e| fail!("bus: {e}"))?;
                 wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
                 continue;
             }
@@ -272,11 +292,21 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             now = SimTime(tick.sim_time_us);
             ticks += 1;
             if let Some(sample) = poses.latest().map_err(|e| fail!("bus: {e}"))? {
-                latest_pose = sample.payload().payload.as_slice().get(opts.agent as usize).copied();
+                let all = sample.payload().payload;
+                latest_pose = all.as_slice().get(opts.agent as usize).copied();
+                others.clear();
+                others.extend(
+                    all.as_slice()
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, p)| *i != opts.agent as usize && p.alive)
+                        .map(|(i, p)| (i as u32, DVec2::new(p.x, p.y))),
+                );
             }
             let Some(pose_w) = latest_pose else {
                 // no pose yet: take part in the clock but do nothing else
-                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now)
+                    .map_err(|e| fail!("bus: {e}"))?;
                 wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
                 continue;
             };
@@ -329,11 +359,11 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 range_max: s.range_max,
             });
             apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position);
-            let (command, event) = nav.step(pose, scan_view, dt);
+            let traffic = nearest_traffic(&others, opts.agent, pose);
+            let (command, event) = nav.step_in_traffic(pose, scan_view, traffic, dt);
             match event {
                 NavEvent::Reached(i) => {
-                    let vertex = route_buf.get(i).copied();
-                    if let Some(v) = vertex {
+                    if let Some(v) = route_buf.get(i).copied().flatten() {
                         if let Some(obs) = meter.arrive(v, &b.graph) {
                             b.strategy.on_arc_observed(obs);
                         }
@@ -341,13 +371,29 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                             metrics.tasks.targets_reached += 1;
                             route_goal = None;
                             b.strategy.on_arrived(now, v, &mut out);
+                        } else if nav.is_idle() && route_goal.is_some() {
+                            // the route ended short of the goal (no path in the agent's graph)
+                            route_goal = None;
+                            b.strategy.on_interrupted(now, &mut out);
                         }
                     }
                 }
                 NavEvent::Blocked(i) => {
                     metrics.tasks.blocked_arcs += 1;
-                    if let (Some(from), Some(&to)) = (meter.from, route_buf.get(i)) {
-                        b.strategy.on_arc_observed(ArcObservation { from, to, length: metres_to_cost(BLOCKED_ARC_METRES) });
+                    let next_vertex =
+                        route_buf.get(i..).and_then(|rest| rest.iter().flatten().next().copied());
+                    if let (Some(from), Some(to)) = (meter.from, next_vertex) {
+                        if from != to {
+                            eprintln!(
+                                "agent {}: arc {from} -> {to} blocked at t={now} near ({:.2}, {:.2}) heading {:.2}",
+                                opts.agent, pose.position.x, pose.position.y, pose.heading
+                            );
+                            b.strategy.on_arc_observed(ArcObservation {
+                                from,
+                                to,
+                                length: metres_to_cost(BLOCKED_ARC_METRES),
+                            });
+                        }
                     }
                     route_goal = None;
                     b.strategy.on_interrupted(now, &mut out);
@@ -367,8 +413,12 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                     allocation::Recipient::One(j) => wire::agent_bit(j) & team_mask,
                 };
                 let report = match wire_map::to_wire(msg) {
-                    wire_map::Wire::Coordination(c) => coord_out.send_with_faults(&mut injector, &c, receivers, now, deliver_at),
-                    wire_map::Wire::Idleness(i) => idle_out.send_with_faults(&mut injector, &i, receivers, now, deliver_at),
+                    wire_map::Wire::Coordination(c) => {
+                        coord_out.send_with_faults(&mut injector, &c, receivers, now, deliver_at)
+                    }
+                    wire_map::Wire::Idleness(i) => {
+                        idle_out.send_with_faults(&mut injector, &i, receivers, now, deliver_at)
+                    }
                 }
                 .map_err(|e| fail!("bus: {e}"))?;
                 if realtime {
@@ -378,12 +428,26 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             out.clear();
 
             commands
-                .send(&VelocityCommand { agent: opts.agent, vx: command.velocity, vy: 0.0, omega: command.turn_rate }, 0, now, now)
+                .send(
+                    &VelocityCommand {
+                        agent: opts.agent,
+                        vx: command.velocity,
+                        vy: 0.0,
+                        omega: command.turn_rate,
+                    },
+                    0,
+                    now,
+                    now,
+                )
                 .map_err(|e| fail!("bus: {e}"))?;
-            done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now).map_err(|e| fail!("bus: {e}"))?;
+            done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now)
+                .map_err(|e| fail!("bus: {e}"))?;
             wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
         }
-        if !got_tick && last_tick_wall.elapsed() > Duration::from_secs(2) && !bus::cleanup::participant_alive(opts.run_id, wire::WORLD) {
+        if !got_tick
+            && last_tick_wall.elapsed() > Duration::from_secs(2)
+            && !bus::cleanup::participant_alive(opts.run_id, wire::WORLD)
+        {
             exit_reason = "world gone (no clock for 2 s)";
             break 'run;
         }
@@ -422,13 +486,14 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     Ok(report)
 }
 
-/// Turn a strategy's goal decision into a route for the navigator.
+/// Turn a strategy's goal decision into a route for the navigator: the vertices of the
+/// strategy's shortest path, each leg planned on the occupancy map.
 fn apply_goal(
     out: &mut Outbox,
     b: &mut Brain,
     nav: &mut Navigator,
     route_goal: &mut Option<u32>,
-    route: &mut Vec<u32>,
+    route: &mut Vec<Option<u32>>,
     position: DVec2,
 ) {
     let goal = match std::mem::take(&mut out.goal) {
@@ -444,31 +509,76 @@ fn apply_goal(
     if *route_goal == Some(goal) && !nav.is_idle() {
         return;
     }
-    // Route from the vertex nearest to the robot (it may be between two vertices).
+    // The vertex sequence, from the vertex nearest to the robot (it may be between two).
     let from = b.graph.nearest_vertex([position.x, position.y]).unwrap_or(b.strategy.position());
-    route.clear();
-    if from != goal {
-        route.push(from);
-        let mut v = from;
-        while v != goal && route.len() <= b.graph.vertex_count() {
-            match b.strategy.path_next_hop(v, goal) {
-                Some(n) => {
-                    route.push(n);
-                    v = n;
-                }
-                None => break,
+    let mut vertices = vec![from];
+    let mut v = from;
+    while v != goal && vertices.len() <= b.graph.vertex_count() {
+        match b.strategy.path_next_hop(v, goal) {
+            Some(n) => {
+                vertices.push(n);
+                v = n;
             }
+            None => break,
         }
-    } else {
-        route.push(goal);
+    }
+    let vertex_pos = |g: &CsrGraph, v: u32| {
+        let p = g.position(v);
+        DVec2::new(p[0], p[1])
+    };
+    let mut points: Vec<DVec2> = Vec::with_capacity(64);
+    route.clear();
+    // first leg: from where the robot is to the first vertex
+    let mut leg = Vec::new();
+    let first = vertex_pos(&b.graph, from);
+    if b.planner.plan(position, first, &mut leg) {
+        for &p in &leg[..leg.len() - 1] {
+            points.push(p);
+            route.push(None);
+        }
+    }
+    points.push(first);
+    route.push(Some(from));
+    for pair in vertices.windows(2) {
+        let (u, w) = (pair[0], pair[1]);
+        let (pu, pw) = (vertex_pos(&b.graph, u), vertex_pos(&b.graph, w));
+        let planner = &mut b.planner;
+        let path = b.arc_paths.entry((u, w)).or_insert_with(|| {
+            let mut p = Vec::new();
+            if !planner.plan(pu, pw, &mut p) {
+                p = vec![pw]; // no way on the static map: drive straight, the sensor decides
+            }
+            p
+        });
+        for &p in &path[..path.len() - 1] {
+            points.push(p);
+            route.push(None);
+        }
+        points.push(pw);
+        route.push(Some(w));
     }
     *route_goal = Some(goal);
-    let graph = &b.graph;
-    nav.set_route(route.iter().map(|&v| {
-        let p = graph.position(v);
-        DVec2::new(p[0], p[1])
-    }));
+    nav.set_route(points);
 }
+
+/// The nearest other robot within the front half-plane's wide cone, for the traffic rules.
+fn nearest_traffic(others: &[(u32, DVec2)], me: u32, pose: Pose) -> Option<Traffic> {
+    others
+        .iter()
+        .filter_map(|&(id, p)| {
+            let rel = p - pose.position;
+            let bearing = crate::nav::wrap_angle(rel.y.atan2(rel.x) - pose.heading);
+            (bearing.abs() < TRAFFIC_CONE_RAD).then(|| Traffic {
+                distance: rel.length(),
+                bearing,
+                has_priority: id < me,
+            })
+        })
+        .min_by(|a, b| a.distance.total_cmp(&b.distance))
+}
+
+/// Half-width of the cone ahead in which another robot counts as traffic (rad, about 70 deg).
+const TRAFFIC_CONE_RAD: f64 = 1.22;
 
 /// Sim time per control period of this scenario, for callers sizing timeouts.
 pub fn control_period(scenario: &Scenario) -> SimDuration {

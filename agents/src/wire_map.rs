@@ -25,7 +25,9 @@ pub fn to_wire(msg: &Message) -> Wire {
         Body::TaskRequest { round, task, offer } => Coordination::Announce { task, attempt: round, offer },
         Body::Offer { round, task, offer } => Coordination::Offer { task, to, round, offer },
         Body::Ack { round, task } => Coordination::Ack { task, to, round },
-        Body::NotYou { round, task, winner, winner_offer } => Coordination::NotYou { task, winner, round, winner_offer },
+        Body::NotYou { round, task, winner, winner_offer } => {
+            Coordination::NotYou { task, winner, round, winner_offer }
+        }
         Body::TaskComplete(tc) => {
             let mut arcs = [WireArc::default(); wire::MAX_ARC_OBSERVATIONS];
             for (w, a) in arcs.iter_mut().zip(tc.arcs()) {
@@ -40,7 +42,8 @@ pub fn to_wire(msg: &Message) -> Wire {
             }
         }
         Body::Idleness(i) => {
-            let mut b = IdlenessBroadcast { next: i.next, count: i.vertex_count as u32, ..Default::default() };
+            let mut b =
+                IdlenessBroadcast { next: i.next, count: i.vertex_count as u32, ..Default::default() };
             b.idleness_ms[..i.values().len()].copy_from_slice(i.values());
             return Wire::Idleness(b);
         }
@@ -57,7 +60,9 @@ pub fn from_wire(env: &Envelope<Coordination>) -> Option<Message> {
     let to = |j: u32| if j == wire::ALL_PARTICIPANTS { Recipient::All } else { Recipient::One(j) };
     let (to, body) = match env.payload {
         Coordination::Heartbeat { .. } => return None,
-        Coordination::Announce { task, attempt, offer } => (Recipient::All, Body::TaskRequest { round: attempt, task, offer }),
+        Coordination::Announce { task, attempt, offer } => {
+            (Recipient::All, Body::TaskRequest { round: attempt, task, offer })
+        }
         Coordination::Offer { task, to: j, round, offer } => (to(j), Body::Offer { round, task, offer }),
         Coordination::Ack { task, to: j, round } => (to(j), Body::Ack { round, task }),
         Coordination::NotYou { task, winner, round, winner_offer } => {
@@ -88,7 +93,8 @@ pub fn from_wire(env: &Envelope<Coordination>) -> Option<Message> {
 /// The baselines' idleness broadcast, wire -> core.
 pub fn idleness_from_wire(env: &Envelope<IdlenessBroadcast>) -> Message {
     let n = (env.payload.count as usize).min(MAX_VERTICES);
-    let mut idleness = Idleness { next: env.payload.next, vertex_count: n as u16, idleness_ms: [0; MAX_VERTICES] };
+    let mut idleness =
+        Idleness { next: env.payload.next, vertex_count: n as u16, idleness_ms: [0; MAX_VERTICES] };
     idleness.idleness_ms[..n].copy_from_slice(&env.payload.idleness_ms[..n]);
     Message { sender: env.header.sender, to: Recipient::All, body: Body::Idleness(idleness) }
 }

@@ -16,7 +16,11 @@ use crate::run::{self, RunConfig, RunError};
 use crate::trial::{ClockMode, KillSpec};
 
 #[derive(Parser)]
-#[command(name = "patrolbench", version, about = "Multi-robot dynamic task allocation bench: SAUDE vs DTAG, DTAP, DTAS")]
+#[command(
+    name = "patrolbench",
+    version,
+    about = "Multi-robot dynamic task allocation bench: SAUDE vs DTAG, DTAP, DTAS"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -162,7 +166,9 @@ fn presets_command(write: Option<Vec<String>>) -> ExitCode {
     for p in presets::PRESETS {
         println!("{:<16} {}", p.name, p.summary);
     }
-    println!("\n`patrolbench presets --write NAME DIR` writes a preset's scenario files to edit and run with --scenario.");
+    println!(
+        "\n`patrolbench presets --write NAME DIR` writes a preset's scenario files to edit and run with --scenario."
+    );
     ExitCode::SUCCESS
 }
 
@@ -234,29 +240,39 @@ fn default_out() -> PathBuf {
 fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     let out = a.out.clone().unwrap_or_else(default_out);
     if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
-        return Err(usage(format!("--out {}: the folder exists and is not empty (choose a new one)", out.display())));
+        return Err(usage(format!(
+            "--out {}: the folder exists and is not empty (choose a new one)",
+            out.display()
+        )));
     }
     std::fs::create_dir_all(&out).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
 
     // The scenario: a user file, or an embedded preset written into the run folder.
     let (scenario_file, toml_text) = match (&a.scenario, &a.preset) {
         (Some(file), _) => {
-            let text = std::fs::read_to_string(file).map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
+            let text = std::fs::read_to_string(file)
+                .map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
             (file.clone(), text)
         }
         (None, preset) => {
             let name = preset.as_deref().unwrap_or("default");
-            let p = presets::find(name)
-                .ok_or_else(|| usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)")))?;
-            let embedded = scenario::embedded::find(p.scenario)
-                .ok_or_else(|| usage(format!("--preset {name}: its scenario '{}' is not built in", p.scenario)))?;
-            let path = embedded.write_to(&out.join("scenario")).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
-            let text = std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+            let p = presets::find(name).ok_or_else(|| {
+                usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)"))
+            })?;
+            let embedded = scenario::embedded::find(p.scenario).ok_or_else(|| {
+                usage(format!("--preset {name}: its scenario '{}' is not built in", p.scenario))
+            })?;
+            let path = embedded
+                .write_to(&out.join("scenario"))
+                .map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+            let text =
+                std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
             (path, text)
         }
     };
     let scenario = scenario::spec::load(&scenario_file).map_err(|e| usage(e.to_string()))?;
-    let exp: Experiment = presets::experiment_of(&toml_text, &scenario_file.display().to_string()).map_err(usage)?;
+    let exp: Experiment =
+        presets::experiment_of(&toml_text, &scenario_file.display().to_string()).map_err(usage)?;
 
     let methods = match (&a.methods, &exp.methods) {
         (Some(m), _) => plan::parse_methods(m).map_err(|e| usage(format!("--methods: {e}")))?,
@@ -266,7 +282,9 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     };
     let max_team = scenario.robots.len().min(bus::wire::MAX_AGENTS);
     let team_sizes = match (&a.agents, &exp.agents) {
-        (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len())))?,
+        (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
+            usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))
+        })?,
         (None, Some(list)) => {
             let text = list.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(",");
             plan::parse_team_sizes(&text, max_team)
@@ -280,7 +298,8 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     }
     let duration = match (&a.duration, &exp.duration) {
         (Some(d), _) => parse_duration(d).map_err(|e| usage(format!("--duration: {e}")))?,
-        (None, Some(d)) => parse_duration(d).map_err(|e| usage(format!("{}: [experiment] duration: {e}", scenario_file.display())))?,
+        (None, Some(d)) => parse_duration(d)
+            .map_err(|e| usage(format!("{}: [experiment] duration: {e}", scenario_file.display())))?,
         (None, None) => scenario.duration,
     };
     if duration < SimDuration::from_secs(1) {
@@ -288,16 +307,21 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     }
     let clock_text = a.clock.clone().or(exp.clock.clone()).unwrap_or_else(|| "lockstep".into());
     let clock = ClockMode::parse(&clock_text).map_err(|e| usage(format!("--clock: {e}")))?;
-    let options = FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref()).map_err(|e| usage(e.to_string()))?;
+    let options = FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref())
+        .map_err(|e| usage(e.to_string()))?;
     let faults = presets::merge_faults(scenario.faults.as_ref(), options);
     faults.validate().map_err(|e| usage(e.to_string()))?;
-    let kill_texts: Vec<String> = if a.kill.is_empty() { exp.kill.clone().unwrap_or_default() } else { a.kill.clone() };
+    let kill_texts: Vec<String> =
+        if a.kill.is_empty() { exp.kill.clone().unwrap_or_default() } else { a.kill.clone() };
     let mut kills = Vec::new();
     for k in &kill_texts {
         let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
         let smallest = team_sizes.iter().copied().min().unwrap_or(0);
         if spec.agent >= smallest {
-            return Err(usage(format!("--kill {k}: agent {} does not exist in a team of {smallest}", spec.agent)));
+            return Err(usage(format!(
+                "--kill {k}: agent {} does not exist in a team of {smallest}",
+                spec.agent
+            )));
         }
         if spec.at >= duration {
             return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));
@@ -309,7 +333,8 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     if jobs == 0 || jobs > 16 {
         return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
     }
-    let program = std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
+    let program =
+        std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
     let seed = a.seed.unwrap_or(scenario.seed);
     Ok(RunConfig {
         scenario_file,
@@ -325,7 +350,10 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
         out,
         jobs,
         progress: !a.quiet,
-        created_by: std::iter::once("patrolbench".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" "),
+        created_by: std::iter::once("patrolbench".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
         program,
     })
 }
