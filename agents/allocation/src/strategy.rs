@@ -17,7 +17,8 @@ pub trait Strategy {
     fn on_tick(&mut self, now: SimTime, out: &mut Outbox);
     /// The agent reached `vertex`, its current goal.
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox);
-    /// Navigation measured an arc while driving.
+    /// Navigation measured an arc while driving; `arc.to` is the vertex just reached (the
+    /// strategies track their position from it).
     fn on_arc_observed(&mut self, arc: ArcObservation);
     /// The current goal is unreachable or the agent is blocked.
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox);
@@ -26,7 +27,9 @@ pub trait Strategy {
     fn on_interference(&mut self, _now: SimTime, _out: &mut Outbox) {}
     /// The vertex the agent is driving to.
     fn goal(&self) -> Option<u32>;
-    /// Next vertex on the way from `from` to `goal`, by this strategy's own arc costs.
+    /// Next vertex on the way from `from` to `goal`, by this strategy's own arc costs. Always
+    /// answered for the current `goal()`; SAUDE answers None for other goals (it keeps one
+    /// reverse shortest-path tree, rooted at its goal), the baselines answer for any pair.
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32>;
     /// The last vertex the agent reached (or its start vertex).
     fn position(&self) -> u32;
