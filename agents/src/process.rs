@@ -121,9 +121,7 @@ pub struct Brain {
 
 /// Build this agent's strategy from the scenario (pure apart from reading the task file).
 pub fn build_brain(scenario: &Scenario, opts: &AgentOptions, start: [f64; 2]) -> Result<Brain, AgentError> {
-    let robot = scenario.robots.get(opts.agent as usize).ok_or_else(|| {
-        fail!("--agent {}: the scenario has only {} robots", opts.agent, scenario.robots.len())
-    })?;
+    let robot = scenario.robot_for(opts.agent as usize);
     let graph = CsrGraph::from_patrol_graph(&scenario.graph);
     let task_text = match &opts.task {
         Some(p) => std::fs::read_to_string(p)
@@ -200,13 +198,8 @@ const BLOCKED_ARC_METRES: f64 = 1_000.0;
 pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let wall_start = Instant::now();
     let scenario = scenario::spec::load(&opts.scenario).map_err(|e| fail!("{e}"))?;
-    if opts.team_size as usize > scenario.robots.len() {
-        return Err(fail!(
-            "--agents {}: the scenario {} defines only {} robots",
-            opts.team_size,
-            opts.scenario.display(),
-            scenario.robots.len()
-        ));
+    if opts.team_size == 0 || opts.team_size as usize > wire::MAX_AGENTS {
+        return Err(fail!("--agents {}: a team has 1 to {} agents", opts.team_size, wire::MAX_AGENTS));
     }
     if opts.agent >= opts.team_size {
         return Err(fail!("--agent {} must be below --agents {}", opts.agent, opts.team_size));
@@ -217,7 +210,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     };
     let fault_model: FaultModel = fault_config.validate().map_err(|e| fail!("{e}"))?;
     let mut injector = FaultInjector::new(&fault_model, opts.seed, opts.agent);
-    let robot = &scenario.robots[opts.agent as usize];
+    let robot = scenario.robot_for(opts.agent as usize);
     let control_period = scenario.rates.control_period();
     let dt = control_period.as_secs_f64();
 

@@ -114,6 +114,11 @@ fn usage(msg: impl Into<String>) -> UsageError {
 
 /// Entry point of the `patrolbench` binary.
 pub fn main() -> ExitCode {
+    // Die quietly on a closed pipe (`patrolbench run | head`) instead of panicking in print!.
+    // SAFETY: setting a signal's disposition to the default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -280,7 +285,8 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
             .map_err(|e| usage(format!("{}: [experiment] methods: {e}", scenario_file.display())))?,
         (None, None) => Method::ALL.to_vec(),
     };
-    let max_team = scenario.robots.len().min(bus::wire::MAX_AGENTS);
+    // Teams larger than the scenario's robot list repeat it (see `Scenario::robot_for`).
+    let max_team = bus::wire::MAX_AGENTS;
     let team_sizes = match (&a.agents, &exp.agents) {
         (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
             usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))
@@ -290,7 +296,7 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
             plan::parse_team_sizes(&text, max_team)
                 .map_err(|e| usage(format!("{}: [experiment] agents: {e}", scenario_file.display())))?
         }
-        (None, None) => vec![max_team.min(4)],
+        (None, None) => vec![scenario.robots.len().min(4)],
     };
     let trials = a.trials.or(exp.trials).unwrap_or(1);
     if trials == 0 || trials > 1000 {

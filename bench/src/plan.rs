@@ -36,8 +36,10 @@ pub fn parse_methods(text: &str) -> Result<Vec<Method>, String> {
 pub fn parse_team_sizes(text: &str, max: usize) -> Result<Vec<usize>, String> {
     let mut out = Vec::new();
     for part in text.split(',') {
-        let n: usize =
-            part.trim().parse().map_err(|_| format!("'{}' is not a team size (a whole number)", part.trim()))?;
+        let n: usize = part
+            .trim()
+            .parse()
+            .map_err(|_| format!("'{}' is not a team size (a whole number)", part.trim()))?;
         if n == 0 || n > max {
             return Err(format!("team size {n} is outside 1..={max}"));
         }
@@ -84,7 +86,13 @@ pub fn trial_seed(run_seed: u64, agents: usize, trial: u32) -> u64 {
 
 /// Every trial, in run order: team size, then trial number, then method (so that an interrupted
 /// run has compared all methods on the trials it finished).
-pub fn plan(run_dir: &Path, methods: &[Method], team_sizes: &[usize], trials: u32, run_seed: u64) -> Vec<TrialSpec> {
+pub fn plan(
+    run_dir: &Path,
+    methods: &[Method],
+    team_sizes: &[usize],
+    trials: u32,
+    run_seed: u64,
+) -> Vec<TrialSpec> {
     let mut out = Vec::new();
     for &agents in team_sizes {
         for trial in 1..=trials {

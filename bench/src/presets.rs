@@ -59,7 +59,11 @@ pub const PRESETS: &[Preset] = &[
         summary: "the paper's virtual experiment (Table 1): Cumberland, 2 / 4 / 6 robots of Table 2, 3 trials, 30 min, walls moved every 10 min",
         scenario: "paper-virtual",
     },
-    Preset { name: "grid-test", summary: "small grid map, 2 robots, 5 min: a quick smoke test", scenario: "grid-test" },
+    Preset {
+        name: "grid-test",
+        summary: "small grid map, 2 robots, 5 min: a quick smoke test",
+        scenario: "grid-test",
+    },
 ];
 
 pub fn find(name: &str) -> Option<&'static Preset> {
@@ -80,7 +84,11 @@ mod tests {
 
     #[test]
     fn experiment_table_is_read_and_checked() {
-        let e = experiment_of("name = 'x'\n[experiment]\nmethods = ['saude']\nagents = [2, 4]\ntrials = 3\n", "s.toml").unwrap();
+        let e = experiment_of(
+            "name = 'x'\n[experiment]\nmethods = ['saude']\nagents = [2, 4]\ntrials = 3\n",
+            "s.toml",
+        )
+        .unwrap();
         assert_eq!(e.methods.unwrap(), vec!["saude"]);
         assert_eq!(e.agents.unwrap(), vec![2, 4]);
         assert_eq!(e.trials, Some(3));
@@ -92,7 +100,11 @@ mod tests {
     #[test]
     fn every_preset_names_an_embedded_scenario() {
         for p in PRESETS {
-            assert!(scenario::embedded::find(p.scenario).is_some() || p.scenario == "paper-virtual", "{}", p.name);
+            assert!(
+                scenario::embedded::find(p.scenario).is_some() || p.scenario == "paper-virtual",
+                "{}",
+                p.name
+            );
         }
     }
 }

@@ -16,8 +16,10 @@ use scenario::spec::Scenario;
 use scenario::time::SimDuration;
 
 use crate::plan::{self, Method, TrialSpec};
+use crate::results::model::{
+    FaultCounters, LatencyPercentiles, ProcessCounters, ProcessDeath, ProtocolCounters, Summary,
+};
 use crate::results::{self, RunInfo, TrialRecord};
-use crate::results::model::{FaultCounters, LatencyPercentiles, ProcessCounters, ProcessDeath, ProtocolCounters, Summary};
 use crate::supervise;
 use crate::trial::{self, ClockMode, KillSpec, TrialOutcome, TrialSetup};
 
@@ -51,7 +53,10 @@ pub enum RunError {
     Io(PathBuf, std::io::Error),
     Results(results::ResultsError),
     /// Ctrl-C: results of the finished trials were written.
-    Interrupted { finished: usize, planned: usize },
+    Interrupted {
+        finished: usize,
+        planned: usize,
+    },
 }
 
 impl std::fmt::Display for RunError {
@@ -176,7 +181,8 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
     }
     let mut outcomes = outcomes.into_inner().expect("outcomes lock");
     outcomes.sort_by_key(|o| (o.spec.agents, o.spec.trial, o.spec.method));
-    let complete: Vec<&TrialOutcome> = outcomes.iter().filter(|o| !o.interrupted && o.spec.dir.join("world.json").is_file()).collect();
+    let complete: Vec<&TrialOutcome> =
+        outcomes.iter().filter(|o| !o.interrupted && o.spec.dir.join("world.json").is_file()).collect();
     let records: Vec<TrialRecord> = complete.iter().map(|o| trial_record(cfg, o)).collect();
     let info = RunInfo {
         scenario: results::model::ScenarioInfo {
@@ -213,7 +219,10 @@ fn agent_reports(dir: &Path) -> Vec<agents::metrics::AgentReport> {
     let Ok(entries) = std::fs::read_dir(dir) else { return out };
     let mut paths: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json") && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("agent-")))
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "json")
+                && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("agent-"))
+        })
         .collect();
     paths.sort();
     for p in paths {
@@ -256,7 +265,10 @@ fn latency(metric: &str, p: &agents::metrics::Percentiles) -> LatencyPercentiles
 }
 
 /// Pool per-agent percentiles conservatively: counts add, each percentile is the team's worst.
-fn pooled(metric: &str, ps: impl Iterator<Item = agents::metrics::Percentiles>) -> Option<LatencyPercentiles> {
+fn pooled(
+    metric: &str,
+    ps: impl Iterator<Item = agents::metrics::Percentiles>,
+) -> Option<LatencyPercentiles> {
     let mut out: Option<LatencyPercentiles> = None;
     for p in ps.filter(|p| p.count > 0) {
         let l = latency(metric, &p);
@@ -277,7 +289,8 @@ fn pooled(metric: &str, ps: impl Iterator<Item = agents::metrics::Percentiles>) 
 
 fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
     let reports = agent_reports(&o.spec.dir);
-    let sum = |f: fn(&agents::metrics::TaskCounts) -> u64| Some(reports.iter().map(|r| f(&r.tasks)).sum::<u64>());
+    let sum =
+        |f: fn(&agents::metrics::TaskCounts) -> u64| Some(reports.iter().map(|r| f(&r.tasks)).sum::<u64>());
     let protocol = ProtocolCounters {
         negotiations: sum(|t| t.negotiations),
         offers: None,
@@ -295,10 +308,17 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
     let deaths = o
         .deaths
         .iter()
-        .map(|d| ProcessDeath { name: d.process.clone(), how: d.description.clone(), sim_seconds: None, injected: d.injected })
+        .map(|d| ProcessDeath {
+            name: d.process.clone(),
+            how: d.description.clone(),
+            sim_seconds: None,
+            injected: d.injected,
+        })
         .collect();
     let sim_latency: Vec<LatencyPercentiles> =
-        pooled("announce_to_decision_sim", reports.iter().map(|r| r.negotiation_sim.clone())).into_iter().collect();
+        pooled("announce_to_decision_sim", reports.iter().map(|r| r.negotiation_sim.clone()))
+            .into_iter()
+            .collect();
     let wall_latency: Vec<LatencyPercentiles> = [
         pooled("announce_to_decision", reports.iter().map(|r| r.negotiation_wall.clone())),
         pooled("path_update", reports.iter().map(|r| r.path_update.clone())),
@@ -311,7 +331,9 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
         agents: o.spec.agents as u32,
         trial: o.spec.trial,
         seed: o.spec.seed,
-        robot_speeds: cfg.scenario.robots.iter().take(o.spec.agents).map(|r| r.capabilities.max_velocity).collect(),
+        robot_speeds: (0..o.spec.agents)
+            .map(|k| cfg.scenario.robot_for(k).capabilities.max_velocity)
+            .collect(),
         faults,
         processes: ProcessCounters {
             started: o.processes.started,

@@ -120,8 +120,10 @@ impl Supervisor {
             io::Error::new(e.kind(), format!("cannot start {name} ({:?}): {e}", command.get_program()))
         })?;
         let pid = child.id();
-        self.children
-            .insert(name.to_string(), ChildRecord { name: name.into(), pid, exit: None, killed_by_harness: false });
+        self.children.insert(
+            name.to_string(),
+            ChildRecord { name: name.into(), pid, exit: None, killed_by_harness: false },
+        );
         let tx = self.events_tx.clone();
         let start = self.start;
         let owned_name = name.to_string();

@@ -57,8 +57,9 @@ pub struct KillSpec {
 
 impl KillSpec {
     pub fn parse(text: &str) -> Result<Self, String> {
-        let (agent, times) =
-            text.split_once('@').ok_or_else(|| format!("'{text}': expected AGENT@TIME[:RESTART_AT], e.g. 2@10m"))?;
+        let (agent, times) = text
+            .split_once('@')
+            .ok_or_else(|| format!("'{text}': expected AGENT@TIME[:RESTART_AT], e.g. 2@10m"))?;
         let agent: usize =
             agent.trim().parse().map_err(|_| format!("'{text}': '{agent}' is not an agent number"))?;
         let (at, restart) = match times.split_once(':') {
@@ -66,7 +67,8 @@ impl KillSpec {
             None => (times, None),
         };
         let at = scenario::time::parse_duration(at).map_err(|e| format!("'{text}': {e}"))?;
-        let restart_at = restart.map(scenario::time::parse_duration).transpose().map_err(|e| format!("'{text}': {e}"))?;
+        let restart_at =
+            restart.map(scenario::time::parse_duration).transpose().map_err(|e| format!("'{text}': {e}"))?;
         if let Some(r) = restart_at {
             if r <= at {
                 return Err(format!("'{text}': the restart time must come after the kill time"));
@@ -125,7 +127,8 @@ pub struct TrialOutcome {
 pub fn fresh_run_id() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let nanos =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
     crate::plan::mix_seed(nanos ^ ((std::process::id() as u64) << 40) ^ n) & 0x0000_FFFF_FFFF_FFFF
 }
@@ -150,7 +153,13 @@ fn world_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64) -> Command {
     c
 }
 
-fn agent_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64, agent: usize, restarted: bool) -> Command {
+fn agent_command(
+    setup: &TrialSetup,
+    spec: &TrialSpec,
+    run_id: u64,
+    agent: usize,
+    restarted: bool,
+) -> Command {
     let mut c = Command::new(&setup.program);
     c.args(&setup.agent_role)
         .arg("--scenario")
@@ -208,7 +217,11 @@ impl ClockWatch {
 }
 
 /// Run one trial to its end. `on_progress(sim_now)` is called about five times a second.
-pub fn run_trial(setup: &TrialSetup, spec: &TrialSpec, mut on_progress: impl FnMut(SimTime)) -> std::io::Result<TrialOutcome> {
+pub fn run_trial(
+    setup: &TrialSetup,
+    spec: &TrialSpec,
+    mut on_progress: impl FnMut(SimTime),
+) -> std::io::Result<TrialOutcome> {
     fs::create_dir_all(&spec.dir)?;
     let run_id = fresh_run_id();
     let started = Instant::now();
@@ -217,12 +230,17 @@ pub fn run_trial(setup: &TrialSetup, spec: &TrialSpec, mut on_progress: impl FnM
     let mut sup = Supervisor::new();
     let mut deaths = Vec::new();
     let mut world = world_command(setup, spec, run_id);
-    world.stdin(Stdio::null()).stdout(log_file(&spec.dir, "world")?).stderr(log_file(&spec.dir, "world.err")?);
+    world
+        .stdin(Stdio::null())
+        .stdout(log_file(&spec.dir, "world")?)
+        .stderr(log_file(&spec.dir, "world.err")?);
     sup.spawn("world", &mut world)?;
     for agent in 0..spec.agents {
         let mut c = agent_command(setup, spec, run_id, agent, false);
         let name = format!("agent-{agent}");
-        c.stdin(Stdio::null()).stdout(log_file(&spec.dir, &name)?).stderr(log_file(&spec.dir, &format!("{name}.err"))?);
+        c.stdin(Stdio::null())
+            .stdout(log_file(&spec.dir, &name)?)
+            .stderr(log_file(&spec.dir, &format!("{name}.err"))?);
         sup.spawn(&name, &mut c)?;
     }
 
@@ -240,7 +258,10 @@ pub fn run_trial(setup: &TrialSetup, spec: &TrialSpec, mut on_progress: impl FnM
         if Instant::now() >= deadline {
             deaths.push(Death {
                 process: "harness".into(),
-                description: format!("trial exceeded its wall-clock limit of {:?}; stopped", setup.wall_timeout),
+                description: format!(
+                    "trial exceeded its wall-clock limit of {:?}; stopped",
+                    setup.wall_timeout
+                ),
                 injected: false,
                 wall_seconds: started.elapsed().as_secs_f64(),
             });
@@ -280,7 +301,8 @@ pub fn run_trial(setup: &TrialSetup, spec: &TrialSpec, mut on_progress: impl FnM
         }
 
         let Some(event) = sup.next_exit(Duration::from_millis(200)) else { continue };
-        let injected = sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
+        let injected =
+            sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
         if !event.exit.is_ok() {
             deaths.push(Death {
                 process: event.name.clone(),
@@ -313,7 +335,12 @@ pub fn run_trial(setup: &TrialSetup, spec: &TrialSpec, mut on_progress: impl FnM
     for event in sup.shutdown(Duration::from_secs(2)) {
         deaths.push(Death {
             process: event.name.clone(),
-            description: format!("{} (pid {}) did not exit by itself and was stopped: {}", event.name, event.pid, event.exit.describe()),
+            description: format!(
+                "{} (pid {}) did not exit by itself and was stopped: {}",
+                event.name,
+                event.pid,
+                event.exit.describe()
+            ),
             injected: false,
             wall_seconds: event.after.as_secs_f64(),
         });

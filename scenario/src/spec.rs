@@ -201,6 +201,12 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// The description robot `k` of a team uses: the robot list repeats for teams larger than
+    /// it (robot k uses entry k mod n; the world starts the extra robots at patrol vertices).
+    pub fn robot_for(&self, k: usize) -> &RobotSpec {
+        &self.robots[k % self.robots.len()]
+    }
+
     pub fn range_sensor(&self, kind: SensorKind) -> &RangeSensorSpec {
         match kind {
             SensorKind::Laser => &self.laser,
