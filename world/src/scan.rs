@@ -184,28 +184,60 @@ pub fn scan(
         scratch.epoch = 1;
     }
     let epoch = scratch.epoch;
-    let (x0, y0) = index.bucket_of([origin[0] - range, origin[1] - range]);
-    let (x1, y1) = index.bucket_of([origin[0] + range, origin[1] + range]);
     let ctx = Ctx { origin, heading, beams, n };
-    for by in y0..=y1 {
-        for bx in x0..=x1 {
-            let b = by * index.nx + bx;
-            for &id in &index.items[index.starts[b] as usize..index.starts[b + 1] as usize] {
-                let slot = &mut scratch.stamp[id as usize];
-                if *slot == epoch {
-                    continue;
-                }
-                *slot = epoch;
-                rect_beams(&ctx, &index.rects[id as usize], &scratch.inv, out);
-            }
-        }
-    }
+    // dynamic obstacles first (few), so the static rings below can stop early
     for r in dynamic.rects {
         rect_beams(&ctx, r, &scratch.inv, out);
     }
     for (k, d) in dynamic.discs.iter().enumerate() {
         if Some(k) != skip_disc {
             disc_beams(&ctx, d, &scratch.dirs, out);
+        }
+    }
+    // static walls: buckets in rings of growing Chebyshev distance around the sensor's bucket;
+    // stop once the ring is farther than the longest beam so far (everything beyond is hidden)
+    let (x0, y0) = index.bucket_of([origin[0] - range, origin[1] - range]);
+    let (x1, y1) = index.bucket_of([origin[0] + range, origin[1] + range]);
+    let (cx, cy) = index.bucket_of(origin);
+    let kmax = (cx - x0).max(x1 - cx).max(cy - y0).max(y1 - cy);
+    for k in 0..=kmax {
+        if k > 0 {
+            let lo_x = index.origin[0] + (cx as f32 - (k - 1) as f32) * index.cell;
+            let hi_x = index.origin[0] + (cx + k) as f32 * index.cell;
+            let lo_y = index.origin[1] + (cy as f32 - (k - 1) as f32) * index.cell;
+            let hi_y = index.origin[1] + (cy + k) as f32 * index.cell;
+            let ring_distance =
+                (origin[0] - lo_x).min(hi_x - origin[0]).min(origin[1] - lo_y).min(hi_y - origin[1]);
+            let longest = out[..n].iter().copied().fold(0.0f32, f32::max);
+            if ring_distance >= longest {
+                break;
+            }
+        }
+        let (rx0, rx1) = (cx.saturating_sub(k).max(x0), (cx + k).min(x1));
+        let (ry0, ry1) = (cy.saturating_sub(k).max(y0), (cy + k).min(y1));
+        for by in ry0..=ry1 {
+            let mut visit = |bx: usize| {
+                let b = by * index.nx + bx;
+                for &id in &index.items[index.starts[b] as usize..index.starts[b + 1] as usize] {
+                    let slot = &mut scratch.stamp[id as usize];
+                    if *slot == epoch {
+                        continue;
+                    }
+                    *slot = epoch;
+                    rect_beams(&ctx, &index.rects[id as usize], &scratch.inv, out);
+                }
+            };
+            // an edge row of the ring is all of it; the other rows only its two end columns
+            if by + k == cy || by == cy + k {
+                (rx0..=rx1).for_each(&mut visit);
+            } else {
+                if let Some(left) = cx.checked_sub(k).filter(|x| *x >= rx0) {
+                    visit(left);
+                }
+                if cx + k <= rx1 {
+                    visit(cx + k);
+                }
+            }
         }
     }
 }
