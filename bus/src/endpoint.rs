@@ -67,6 +67,12 @@ impl BusNode {
     /// SIGINT/SIGTERM handling right away (iceoryx2 installs it lazily; without this a process
     /// killed by SIGTERM before its first wait would leave a dead node behind).
     pub fn open(run_id: u64, me: ParticipantId) -> Result<BusNode, BusError> {
+        if me as usize >= MAX_PARTICIPANTS {
+            return Err(BusError::new(
+                format!("participant id {me}"),
+                format!("must be below {MAX_PARTICIPANTS} (agents 0..{MAX_AGENTS}, world, harness)"),
+            ));
+        }
         let config = run_config(run_id)?;
         let name = services::node_name(run_id, me);
         let node_name = NodeName::new(&name).map_err(|e| BusError::new(format!("node name {name}"), e))?;

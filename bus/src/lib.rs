@@ -56,6 +56,25 @@
 //! fill laser scans in place: `bus.scan_publisher(agent)?.loan(agent_bit(agent), now, now)?`,
 //! write into `loan.payload_mut().ranges`, then `loan.send()`.
 
+//!
+//! # Shutdown, crashes and cleanup
+//! - `BusNode::open` installs iceoryx2's SIGINT/SIGTERM handler at once, so a signal never
+//!   kills a process outright: a [`Waiter`] returns [`WaitOutcome::Shutdown`], and a loop that
+//!   does not wait (e.g. a busy world) must poll [`BusNode::shutdown_requested`]. Dropping the
+//!   endpoints and the node then removes everything the process created.
+//! - The harness calls [`cleanup::cleanup_stale_runs`] at start-up, [`cleanup::cleanup_dead_nodes`]
+//!   when it notices a child died (before restarting it), and [`cleanup::remove_run`] after a
+//!   run; [`cleanup::leftovers`] then lists anything still in `/dev/shm` or `/tmp/iceoryx2`.
+//! - Agents call [`Wakers::prepare`] for the world at start-up, so no service is opened in the
+//!   steady state (a SIGKILL in the middle of opening one can leave a dead node iceoryx2
+//!   cannot fully remove).
+//!
+//! # Sizing and overflow
+//! Services are sized for 64 agents + world + harness ([`services`]). Queues use safe
+//! overflow: a sender never blocks, not even on a dead subscriber; a live receiver that polls
+//! at least once per tick never overflows, and [`Inbox::overflowed`] counts any sample that was
+//! lost to a full queue anyway.
+
 pub mod cleanup;
 pub mod endpoint;
 pub mod raw;
