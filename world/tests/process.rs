@@ -85,19 +85,14 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>) -> AgentReport {
 }
 
 fn run_world(out: &Path, die: Option<f64>) -> (String, Vec<AgentReport>) {
+    run_world_with(out, die, &["--duration", "30s"])
+}
+
+fn run_world_with(out: &Path, die: Option<f64>, extra: &[&str]) -> (String, Vec<AgentReport>) {
     let run = unique_run();
     let mut world = Command::new(env!("CARGO_BIN_EXE_world"))
-        .args([
-            "--embedded",
-            "grid-test",
-            "--agents",
-            "2",
-            "--duration",
-            "30s",
-            "--heartbeat-timeout",
-            "20s",
-            "--run-id",
-        ])
+        .args(extra)
+        .args(["--embedded", "grid-test", "--agents", "2", "--heartbeat-timeout", "20s", "--run-id"])
         .arg(run.to_string())
         .arg("--out")
         .arg(out)
@@ -140,6 +135,22 @@ fn lockstep_run_with_agents_then_a_dead_agent_is_dropped_deterministically() {
         assert_eq!(b, c, "{f} differs between two lockstep runs with the same seed");
     }
     std::fs::remove_dir_all(base).unwrap();
+}
+
+#[test]
+fn realtime_run_follows_the_wall_clock_times_the_factor() {
+    let dir = std::env::temp_dir().join(format!("world-realtime-{}", std::process::id()));
+    let t0 = std::time::Instant::now();
+    let (out, reports) = run_world_with(&dir, None, &["--duration", "3s", "--clock", "realtime:10"]);
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(wall >= 0.3, "3 s at 10x real time cannot take {wall} s");
+    assert!(wall < 5.0, "took {wall} s");
+    assert!(out.contains("realtime:10"), "{out}");
+    for r in &reports {
+        assert!(r.saw_final, "{r:?}");
+        assert!(r.control_ticks >= 15 && r.control_ticks <= 30, "{r:?}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
