@@ -68,6 +68,7 @@ struct Stats {
     poses: u64,
     scans: u64,
     overflowed: u64,
+    digest: u64,
     kinds: BTreeMap<String, u64>,
 }
 
@@ -93,6 +94,7 @@ impl Stats {
             poses: num("poses"),
             scans: num("scans"),
             overflowed: num("overflowed"),
+            digest: num("digest"),
             kinds,
         }
     }
@@ -526,4 +528,43 @@ fn an_inbox_counts_samples_lost_to_queue_overflow() {
     assert_eq!(inbox.overflowed(), 44, "the oldest samples beyond the queue size were dropped");
     drop((out, inbox, a, b));
     assert_run_left_nothing(run);
+}
+
+/// One lockstep exchange with loss, jitter, duplication and reordering; returns the receiving
+/// agent's digest of what it was handed, when.
+fn faulty_exchange(seed: u64) -> u64 {
+    let run = unique_run();
+    let agent = Agent::spawn(run, 6);
+    let mut world = World::new(run);
+    world.step(&[6], false);
+    let config: FaultConfig = toml::from_str(
+        "[[rules]]\nloss = { model = \"gilbert-elliott\", p_good_to_bad = 0.1, p_bad_to_good = 0.3 }\n\
+         latency = { fixed = \"150ms\", jitter = { model = \"normal\", std = \"80ms\" } }\n\
+         duplicate = 0.05\nreorder = 0.1\n",
+    )
+    .expect("toml");
+    let mut injector = FaultInjector::new(&model(config), seed, WORLD);
+    for t in 0..30u32 {
+        for i in 0..10u32 {
+            world.send(&mut injector, &Coordination::TargetReached { vertex: t * 10 + i }, agent_bit(6));
+        }
+        world.step(&[6], false);
+    }
+    for _ in 0..8 {
+        world.step(&[6], false);
+    }
+    world.step(&[6], true);
+    let stats = agent.finish();
+    let c = injector.counters().total;
+    assert_eq!(stats.received, c.sent - c.dropped + c.duplicated);
+    drop(world);
+    assert_run_left_nothing(run);
+    stats.digest
+}
+
+#[test]
+fn the_same_seed_gives_the_same_deliveries_in_the_same_order_across_processes() {
+    let a = faulty_exchange(21);
+    assert_eq!(a, faulty_exchange(21), "same seed, same deliveries, however the OS schedules");
+    assert_ne!(a, faulty_exchange(22), "another seed gives other faults");
 }

@@ -66,6 +66,8 @@ struct Stats {
     poses: u64,
     scans: u64,
     overflowed: u64,
+    /// FNV-1a digest of every released message, in release order (determinism checks).
+    digest: u64,
 }
 
 impl Stats {
@@ -76,7 +78,7 @@ impl Stats {
             .map(|k| format!("{}:{}", k.name(), self.per_kind[k.index()]))
             .collect();
         format!(
-            "stats end={why} received={} early={} min_lag_us={} max_late_us={} ticks={} poses={} scans={} overflowed={} kinds={}",
+            "stats end={why} received={} early={} min_lag_us={} max_late_us={} ticks={} poses={} scans={} overflowed={} digest={} kinds={}",
             self.received,
             self.early,
             if self.received == 0 { 0 } else { self.min_lag_us },
@@ -85,6 +87,7 @@ impl Stats {
             self.poses,
             self.scans,
             self.overflowed,
+            self.digest,
             kinds.join(",")
         )
     }
@@ -107,7 +110,7 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     let mut waiter = bus.waiter(false)?;
     let mut wakers = bus.wakers();
     wakers.prepare(&bus, WORLD)?;
-    let mut stats = Stats { min_lag_us: u64::MAX, ..Stats::default() };
+    let mut stats = Stats { min_lag_us: u64::MAX, digest: 0xcbf2_9ce4_8422_2325, ..Stats::default() };
     println!("ready");
     loop {
         match waiter.wait(Duration::from_secs(20))? {
@@ -128,6 +131,10 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
                 stats.received += 1;
                 stats.per_kind[m.payload.kind().index()] += 1;
                 let h = &m.header;
+                let fields = [u64::from(h.sender), h.seq, h.deliver_at_us, u64::from(h.copy), now.micros()];
+                for byte in fields.iter().flat_map(|f| f.to_le_bytes()) {
+                    stats.digest = (stats.digest ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+                }
                 if h.deliver_at_us > now.micros() {
                     stats.early += 1;
                 }
