@@ -19,7 +19,7 @@ use scenario::time::SimTime;
 
 use crate::services::{self, BusError, Channel, EventService, PubSubService, run_config};
 use crate::waiter::Waiter;
-use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload};
+use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, WORLD};
 
 /// Latched once a SIGINT/SIGTERM was seen by any part of the bus in this process.
 static SHUTDOWN: AtomicBool = AtomicBool::new(false);
@@ -142,9 +142,16 @@ impl BusNode {
         Waiter::new(self, spin)
     }
 
-    /// Notifiers to other participants' wake-up services, opened on first use.
+    /// Notifiers to other participants' wake-up services, opened on first use; an agent's
+    /// notifier to the world is opened right away (see [`Wakers::prepare`]).
     pub fn wakers(&self) -> Wakers {
-        Wakers { run_id: self.run_id, targets: (0..MAX_PARTICIPANTS).map(|_| None).collect() }
+        let mut wakers =
+            Wakers { run_id: self.run_id, targets: (0..MAX_PARTICIPANTS).map(|_| None).collect() };
+        if (self.me as usize) < MAX_AGENTS {
+            // Best effort: on failure the first `wake` opens it (and reports the error).
+            let _ = wakers.prepare(self, WORLD);
+        }
+        wakers
     }
 
     fn publisher_on<P: Channel>(&self, name: &str) -> Result<Publisher<P>, BusError> {
