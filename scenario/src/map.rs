@@ -4,8 +4,8 @@
 //! Cells are classified exactly as `map_server` does: with `p = (maxval - v) / maxval` (or `v /
 //! maxval` when `negate: 1`), a cell is occupied when `p > occupied_thresh`, free when
 //! `p < free_thresh`, unknown otherwise. The world treats every cell that is not free as an
-//! obstacle: the shipped Cumberland plan draws its thin room walls with anti-aliased grey pixels
-//! that fall in the "unknown" band, and Stage (the paper's simulator) treats them as solid too.
+//! obstacle (a documented choice): the shipped Cumberland plan draws most of its thin room walls
+//! with anti-aliased grey pixels that fall in the "unknown" band, and they must stay walls.
 //!
 //! Row 0 of [`OccupancyMap`] is the *bottom* row of the image (ROS map frame: y up, origin at the
 //! lower-left corner), so cell `(col, row)` covers `[origin + col*res, origin + (col+1)*res)` in x
