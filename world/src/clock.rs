@@ -8,7 +8,8 @@
 //!   waited for.
 //!
 //! An agent is dropped (and never waited for again) when it exits or when nothing was heard
-//! from it (tick done, heartbeat) for `heartbeat_timeout` of wall time.
+//! from it (tick done, heartbeat) for `heartbeat_timeout` of wall time; an agent never heard
+//! from yet gets the longer [`STARTUP_TIMEOUT`] (dozens of processes start slowly on 2 cores).
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -67,7 +68,11 @@ struct AgentState {
     /// Last (physics) tick number the agent reported done.
     done: Option<u64>,
     last_heard: Instant,
+    heard: bool,
 }
+
+/// How long an agent that was never heard from may take to show up (wall time).
+pub const STARTUP_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// The clock: current tick, control cadence, live agents.
 pub struct Clock {
@@ -120,7 +125,7 @@ impl Clock {
     }
 
     pub fn register(&mut self, agent: u32, wall: Instant) {
-        self.agents.insert(agent, AgentState { done: None, last_heard: wall });
+        self.agents.insert(agent, AgentState { done: None, last_heard: wall, heard: false });
     }
 
     /// The agent finished the control tick with (physics) tick number `tick`.
@@ -128,6 +133,7 @@ impl Clock {
         if let Some(a) = self.agents.get_mut(&agent) {
             a.done = Some(a.done.map_or(tick, |d| d.max(tick)));
             a.last_heard = wall;
+            a.heard = true;
         }
     }
 
@@ -135,6 +141,7 @@ impl Clock {
     pub fn heard_from(&mut self, agent: u32, wall: Instant) {
         if let Some(a) = self.agents.get_mut(&agent) {
             a.last_heard = wall;
+            a.heard = true;
         }
     }
 
@@ -165,7 +172,10 @@ impl Clock {
         let dead: Vec<u32> = self
             .agents
             .iter()
-            .filter(|(_, a)| wall.saturating_duration_since(a.last_heard) > timeout)
+            .filter(|(_, a)| {
+                let limit = if a.heard { timeout } else { timeout.max(STARTUP_TIMEOUT) };
+                wall.saturating_duration_since(a.last_heard) > limit
+            })
             .map(|(id, _)| *id)
             .collect();
         for id in dead {
@@ -254,8 +264,19 @@ mod tests {
         for _ in 0..5 {
             c.advance();
         }
+        c.heard_from(0, t0);
         assert_eq!(c.gate(t0 + Duration::from_secs(1)), Gate::WaitForAgents(vec![0]));
         assert_eq!(c.gate(t0 + Duration::from_secs(3)), Gate::Go);
+        assert_eq!(c.take_dropped(), vec![0]);
+    }
+
+    #[test]
+    fn agents_not_heard_from_yet_get_the_startup_timeout() {
+        let t0 = Instant::now();
+        let mut c = lockstep();
+        c.register(0, t0);
+        assert_eq!(c.gate(t0 + Duration::from_secs(30)), Gate::WaitForAgents(vec![0]));
+        assert_eq!(c.gate(t0 + STARTUP_TIMEOUT + Duration::from_secs(1)), Gate::Go);
         assert_eq!(c.take_dropped(), vec![0]);
     }
 
