@@ -132,7 +132,14 @@ fn compare(w: &mut World) -> (usize, usize, usize) {
 #[test]
 fn fast_scan_agrees_with_the_rapier_oracle_on_cumberland() {
     // 48 robots (many near each other), walls closed from the start, after some driving
-    let s = common::variant("cumberland", &[("initially_closed = false", "initially_closed = true")]);
+    // robots 1, 7, 13... carry the depth camera (58 deg, 3.5 m), the others the 270 deg laser
+    let s = common::variant(
+        "cumberland",
+        &[
+            ("initially_closed = false", "initially_closed = true"),
+            ("sensor = \"laser\"\nstart = [26.25", "sensor = \"depth\"\nstart = [26.25"),
+        ],
+    );
     let mut w = World::new(&s, 48, 5).unwrap();
     let graph = scenario::embedded::find("cumberland").unwrap().load().unwrap().graph;
     let mut driver = world::scripted::ScriptedDriver::new(&w, &graph, 5);
@@ -147,6 +154,7 @@ fn fast_scan_agrees_with_the_rapier_oracle_on_cumberland() {
         total = (total.0 + n, total.1 + g, total.2 + b);
         eprintln!("round {round}: {n} beams, {g} grazing, {b} mismatched");
     }
+    assert_eq!(w.robots().iter().filter(|r| r.sensor == scenario::spec::SensorKind::Depth).count(), 8);
     assert_eq!(total.2, 0, "non-grazing beams disagreeing by more than 1 mm: {total:?}");
     assert!(total.1 * 100 < total.0, "grazing beams should be rare: {total:?}");
 }
