@@ -57,8 +57,9 @@ impl fmt::Display for ClockMode {
 pub enum Gate {
     /// Start the next tick now.
     Go,
-    /// Lockstep: these live agents have not finished the current control tick.
-    WaitForAgents(Vec<u32>),
+    /// Lockstep: this many live agents have not finished the current control tick (see
+    /// [`Clock::missing_agents`]).
+    WaitForAgents(usize),
     /// Realtime: sleep until this instant.
     WaitUntil(Instant),
 }
@@ -166,19 +167,25 @@ impl Clock {
         self.agents.keys().copied()
     }
 
+    /// Live agents that have not reported the current tick done (lockstep control ticks).
+    pub fn missing_agents(&self) -> impl Iterator<Item = u32> + '_ {
+        let k = self.tick;
+        self.agents.iter().filter(move |(_, a)| a.done.is_none_or(|d| d < k)).map(|(id, _)| *id)
+    }
+
     /// May the next tick start now? Drops agents that timed out.
     pub fn gate(&mut self, wall: Instant) -> Gate {
         let timeout = self.heartbeat_timeout;
-        let dead: Vec<u32> = self
+        // no allocation unless someone timed out
+        while let Some(id) = self
             .agents
             .iter()
-            .filter(|(_, a)| {
+            .find(|(_, a)| {
                 let limit = if a.heard { timeout } else { timeout.max(STARTUP_TIMEOUT) };
                 wall.saturating_duration_since(a.last_heard) > limit
             })
             .map(|(id, _)| *id)
-            .collect();
-        for id in dead {
+        {
             self.exited(id);
         }
         match self.mode {
@@ -186,14 +193,8 @@ impl Clock {
                 if !self.is_control_tick() {
                     return Gate::Go;
                 }
-                let k = self.tick;
-                let missing: Vec<u32> = self
-                    .agents
-                    .iter()
-                    .filter(|(_, a)| a.done.is_none_or(|d| d < k))
-                    .map(|(id, _)| *id)
-                    .collect();
-                if missing.is_empty() { Gate::Go } else { Gate::WaitForAgents(missing) }
+                let missing = self.missing_agents().count();
+                if missing == 0 { Gate::Go } else { Gate::WaitForAgents(missing) }
             }
             ClockMode::Realtime(factor) => {
                 let start = *self.start.get_or_insert(wall);
@@ -232,9 +233,10 @@ mod tests {
         let mut c = lockstep();
         c.register(0, t0);
         c.register(1, t0);
-        assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0, 1]));
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(2));
         c.tick_done(1, 0, t0);
-        assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0]));
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(1));
+        assert_eq!(c.missing_agents().collect::<Vec<_>>(), vec![0]);
         c.tick_done(0, 0, t0);
         assert_eq!(c.gate(t0), Gate::Go);
         for _ in 1..5 {
@@ -243,7 +245,7 @@ mod tests {
         }
         c.advance();
         assert!(c.is_control_tick());
-        assert_eq!(c.gate(t0), Gate::WaitForAgents(vec![0, 1]));
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(2));
         c.tick_done(0, 5, t0);
         c.tick_done(1, 5, t0);
         assert_eq!(c.gate(t0), Gate::Go);
@@ -265,7 +267,7 @@ mod tests {
             c.advance();
         }
         c.heard_from(0, t0);
-        assert_eq!(c.gate(t0 + Duration::from_secs(1)), Gate::WaitForAgents(vec![0]));
+        assert_eq!(c.gate(t0 + Duration::from_secs(1)), Gate::WaitForAgents(1));
         assert_eq!(c.gate(t0 + Duration::from_secs(3)), Gate::Go);
         assert_eq!(c.take_dropped(), vec![0]);
     }
@@ -275,7 +277,7 @@ mod tests {
         let t0 = Instant::now();
         let mut c = lockstep();
         c.register(0, t0);
-        assert_eq!(c.gate(t0 + Duration::from_secs(30)), Gate::WaitForAgents(vec![0]));
+        assert_eq!(c.gate(t0 + Duration::from_secs(30)), Gate::WaitForAgents(1));
         assert_eq!(c.gate(t0 + STARTUP_TIMEOUT + Duration::from_secs(1)), Gate::Go);
         assert_eq!(c.take_dropped(), vec![0]);
     }

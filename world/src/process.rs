@@ -127,7 +127,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
             fill_poses(&world, &mut poses);
             poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
             clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
-            for a in clock.live_agents().collect::<Vec<_>>() {
+            for a in clock.live_agents() {
                 wakers.wake(&bus, a).map_err(err("wake an agent"))?;
             }
         }
@@ -149,27 +149,27 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 }
             }
             let gate = clock.gate(wall);
-            if let Gate::WaitForAgents(missing) = &gate {
-                // An agent that started late (or missed its wake-up) gets the tick again; agents
-                // ignore a tick number they already answered.
-                if wall.duration_since(last_publish) > REPUBLISH_AFTER {
-                    last_publish = wall;
-                    poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
-                    clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
-                    for &a in missing {
-                        wakers.wake(&bus, a).map_err(err("wake an agent"))?;
-                    }
+            let waiting = matches!(gate, Gate::WaitForAgents(_));
+            // An agent that started late (or missed its wake-up) gets the tick again; agents
+            // ignore a tick number they already answered.
+            if waiting && wall.duration_since(last_publish) > REPUBLISH_AFTER {
+                last_publish = wall;
+                poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+                clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+                for a in clock.missing_agents() {
+                    wakers.wake(&bus, a).map_err(err("wake an agent"))?;
                 }
             }
-            if matches!(gate, Gate::WaitForAgents(_))
-                && wall.duration_since(last_liveness_check) > Duration::from_millis(250)
-            {
+            if waiting && wall.duration_since(last_liveness_check) > Duration::from_millis(250) {
                 last_liveness_check = wall;
-                if let Gate::WaitForAgents(missing) = &gate {
-                    for &a in missing {
-                        if heard.contains(&a) && !bus::cleanup::participant_alive(opts.run_id, a) {
-                            clock.exited(a);
-                        }
+                // an agent we heard from whose node is gone has exited
+                loop {
+                    let gone = clock
+                        .missing_agents()
+                        .find(|a| heard.contains(a) && !bus::cleanup::participant_alive(opts.run_id, *a));
+                    match gone {
+                        Some(a) => clock.exited(a),
+                        None => break,
                     }
                 }
             }

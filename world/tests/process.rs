@@ -70,6 +70,8 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>) -> AgentReport {
             last_tick = Some(tick.tick);
             if tick.is_final {
                 report.saw_final = true;
+                done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
+                wakers.wake(&bus, WORLD).unwrap();
                 return report;
             }
             if die_at_s.is_some_and(|d| now.as_secs_f64() >= d) {
