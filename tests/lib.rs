@@ -14,7 +14,8 @@ pub fn workspace_root() -> PathBuf {
 }
 
 /// The `patrolbench` executable of the current build profile, built on first use if the test
-/// runner did not build it already (e.g. `cargo test -p integration-tests` alone).
+/// runner did not build it already (e.g. `cargo test -p integration-tests` alone on a clean
+/// target dir).
 pub fn patrolbench() -> PathBuf {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
@@ -22,10 +23,22 @@ pub fn patrolbench() -> PathBuf {
         // target/<profile>/deps/<test> -> target/<profile>/patrolbench
         let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
         let bin = profile_dir.join("patrolbench");
+        if bin.is_file() {
+            // `cargo test`/`cargo nextest run` of the workspace builds every binary of a package
+            // with integration tests (patrolbench has some) before running any test.
+            return bin;
+        }
         let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_string();
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut build = Command::new(cargo);
-        build.current_dir(workspace_root()).args(["build", "-q", "-p", "patrolbench", "--bin", "patrolbench"]);
+        build.current_dir(workspace_root()).args([
+            "build",
+            "-q",
+            "-p",
+            "patrolbench",
+            "--bin",
+            "patrolbench",
+        ]);
         if profile == "release" {
             build.arg("--release");
         }

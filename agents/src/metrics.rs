@@ -118,6 +118,14 @@ impl AgentMetrics {
     }
 }
 
+/// One arc event of a run: driven (an observation) or found blocked, and when (sim seconds).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ArcEvent {
+    pub from: u32,
+    pub to: u32,
+    pub at_s: f64,
+}
+
 /// Message counts per kind name.
 pub type KindCounts = BTreeMap<String, u64>;
 
@@ -134,11 +142,24 @@ pub struct AgentReport {
     pub tasks: TaskCounts,
     pub messages_sent: KindCounts,
     pub messages_received: KindCounts,
+    /// Messages addressed to this agent that were not yet due when it stopped.
+    #[serde(default)]
+    pub messages_in_flight_at_exit: KindCounts,
     /// Faults injected on this agent's sends: sent, dropped, delayed, duplicated (per kind too).
     pub faults: serde_json::Value,
     pub negotiation_wall: Percentiles,
     pub negotiation_sim: Percentiles,
     pub path_update: Percentiles,
+    /// Every arc this agent drove to its end (its observations), in order.
+    #[serde(default)]
+    pub arcs_driven: Vec<ArcEvent>,
+    /// Arcs this agent found blocked.
+    #[serde(default)]
+    pub arcs_blocked: Vec<ArcEvent>,
+    /// Arcs whose cost this agent learned to be more than twice the map's, by its own
+    /// observation or from another agent's task-complete message (first time learned).
+    #[serde(default)]
+    pub arcs_raised: Vec<ArcEvent>,
     /// Why the agent stopped: "final tick", "world gone", "shutdown signal".
     pub exit_reason: String,
 }

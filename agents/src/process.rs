@@ -34,7 +34,7 @@ use scenario::spec::Scenario;
 use scenario::time::{SimDuration, SimTime};
 
 use crate::gridpath::GridPlanner;
-use crate::metrics::{AgentMetrics, AgentReport, Percentiles};
+use crate::metrics::{AgentMetrics, AgentReport, ArcEvent, Percentiles};
 use crate::nav::{Limits, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
 use crate::wire_map;
 
@@ -117,6 +117,8 @@ pub struct Brain {
     pub planner: GridPlanner,
     /// Planned polylines of the arcs driven so far, by (from, to) vertex.
     pub arc_paths: BTreeMap<(u32, u32), Vec<DVec2>>,
+    /// The baselines' routing memory of blocked edges (None for SAUDE, which routes itself).
+    pub router: Option<Router>,
 }
 
 /// Build this agent's strategy from the scenario (pure apart from reading the task file).
@@ -158,7 +160,8 @@ pub fn build_brain(scenario: &Scenario, opts: &AgentOptions, start: [f64; 2]) ->
         radius: robot.description.radius_m,
     };
     let planner = GridPlanner::new(&scenario.map, limits.radius, PLANNING_MARGIN_M);
-    Ok(Brain { strategy, graph, limits, planner, arc_paths: BTreeMap::new() })
+    let router = (opts.method != Method::Saude).then(|| Router::new(&graph));
+    Ok(Brain { strategy, graph, limits, planner, arc_paths: BTreeMap::new(), router })
 }
 
 /// Tracks the arc being driven and measures its length by integrating the pose.
@@ -190,6 +193,79 @@ impl ArcMeter {
 
 /// Clearance kept from walls when planning, beyond the robot's radius (m).
 const PLANNING_MARGIN_M: f64 = 0.05;
+
+/// Routing of the baselines' robots around arcs found blocked.
+///
+/// DTAG, DTAP and DTAS allocate with the map's fixed costs, as in the reference implementation;
+/// there the robots' navigation (ROS move_base) routes around what its costmap has seen. This is
+/// our costmap memory: an edge found blocked costs `BLOCKED_ARC_METRES` for routing (both
+/// directions) for `BLOCKED_MEMORY` of sim time, then is tried again. SAUDE routes with its own
+/// uncertain costs instead, which learn the same thing through the paper's mechanism.
+pub struct Router {
+    graph: CsrGraph,
+    pairs: allocation::paths::PairTable,
+    /// (edge's arcs, blocked until)
+    blocked: Vec<([allocation::graph::ArcId; 2], SimTime)>,
+}
+
+impl Router {
+    fn new(graph: &CsrGraph) -> Self {
+        Router { graph: graph.clone(), pairs: allocation::paths::PairTable::full(graph), blocked: Vec::new() }
+    }
+
+    fn block(&mut self, from: u32, to: u32, now: SimTime) {
+        let (Some(a), Some(b)) = (self.graph.arc_between(from, to), self.graph.arc_between(to, from)) else {
+            return;
+        };
+        for arc in [a, b] {
+            self.graph.set_cost(arc, metres_to_cost(BLOCKED_ARC_METRES));
+        }
+        self.blocked.retain(|(arcs, _)| *arcs != [a, b]);
+        self.blocked.push(([a, b], now + BLOCKED_MEMORY));
+        self.pairs = allocation::paths::PairTable::full(&self.graph);
+    }
+
+    /// Forget blocks older than the memory, restoring the map's costs.
+    fn expire(&mut self, now: SimTime, map: &CsrGraph) {
+        let before = self.blocked.len();
+        self.blocked.retain(|&(arcs, until)| {
+            if until <= now {
+                for arc in arcs {
+                    self.graph.set_cost(arc, map.cost(arc));
+                }
+                false
+            } else {
+                true
+            }
+        });
+        if self.blocked.len() != before {
+            self.pairs = allocation::paths::PairTable::full(&self.graph);
+        }
+    }
+
+    fn next_hop(&self, from: u32, goal: u32) -> Option<u32> {
+        self.pairs.first_hop(from, goal)
+    }
+}
+
+/// How long a baseline robot's navigation remembers a blocked edge (sim time).
+const BLOCKED_MEMORY: SimDuration = SimDuration::from_secs(180);
+
+/// The arc events an agent reports.
+#[derive(Default)]
+struct ArcLog {
+    driven: Vec<ArcEvent>,
+    blocked: Vec<ArcEvent>,
+    raised: Vec<ArcEvent>,
+}
+
+impl ArcLog {
+    fn raise(&mut self, e: ArcEvent) {
+        if !self.raised.iter().any(|r| r.from == e.from && r.to == e.to) {
+            self.raised.push(e);
+        }
+    }
+}
 
 /// Cost reported for an arc found blocked: long enough that any detour wins.
 const BLOCKED_ARC_METRES: f64 = 1_000.0;
@@ -230,6 +306,14 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
     let others_mask = team_mask & !wire::agent_bit(opts.agent);
     let realtime = matches!(opts.clock, ClockMode::Realtime(_));
+    // Open every notifier now: opening a service later, mid-run, is where a SIGKILL could leave
+    // a dead node iceoryx2 cannot remove.
+    wakers.prepare(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+    if realtime {
+        for j in (0..opts.team_size).filter(|&j| j != opts.agent) {
+            wakers.prepare(&bus, j).map_err(|e| fail!("bus: {e}"))?;
+        }
+    }
 
     let mut brain: Option<Brain> = None;
     let mut nav: Option<Navigator> = None;
@@ -245,6 +329,10 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     // For each navigator waypoint, the patrol-graph vertex it is (None for intermediate points).
     let mut route_buf: Vec<Option<u32>> = Vec::with_capacity(256);
     let mut last_answered: Option<u64> = None;
+    let mut arcs = ArcLog::default();
+    // After a blocked arc the next route starts back at the last vertex reached, not at the
+    // nearest one (which may lie behind the obstacle).
+    let mut came_back_from_block = false;
     let mut latest_pose: Option<wire::RobotPose> = None;
     let mut others: Vec<(u32, DVec2)> = Vec::with_capacity(wire::MAX_ROBOTS);
 
@@ -325,6 +413,14 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                         *received.entry(msg.body.kind().name().to_string()).or_default() += 1;
                         let t0 = Instant::now();
                         let carries_costs = wire_map::carries_costs(&msg);
+                        if let allocation::Body::TaskComplete(tc) = &msg.body {
+                            for u in tc.arcs() {
+                                if (u.arc as usize) < b.graph.arc_count() && u.phi > 2 * b.graph.cost(u.arc) {
+                                    let (from, to) = (b.graph.arc_from(u.arc), b.graph.arc_to(u.arc));
+                                    arcs.raise(ArcEvent { from, to, at_s: now.as_secs_f64() });
+                                }
+                            }
+                        }
                         b.strategy.on_message(now, &msg, &mut out);
                         if carries_costs {
                             metrics.record_path_update(t0.elapsed().as_micros() as u64);
@@ -340,6 +436,9 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 })
                 .map_err(|e| fail!("bus: {e}"))?;
             b.strategy.on_tick(now, &mut out);
+            if let Some(r) = b.router.as_mut() {
+                r.expire(now, &b.graph);
+            }
 
             // navigation
             meter.advance(pose.position);
@@ -351,13 +450,27 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 angle_increment: s.angle_increment,
                 range_max: s.range_max,
             });
-            apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position);
+            apply_goal(
+                &mut out,
+                b,
+                nav,
+                &mut route_goal,
+                &mut route_buf,
+                pose.position,
+                &mut came_back_from_block,
+                meter.from,
+            );
             let traffic = nearest_traffic(&others, opts.agent, pose);
             let (command, event) = nav.step_in_traffic(pose, scan_view, traffic, dt);
             match event {
                 NavEvent::Reached(i) => {
                     if let Some(v) = route_buf.get(i).copied().flatten() {
                         if let Some(obs) = meter.arrive(v, &b.graph) {
+                            arcs.driven.push(ArcEvent {
+                                from: obs.from,
+                                to: obs.to,
+                                at_s: now.as_secs_f64(),
+                            });
                             b.strategy.on_arc_observed(obs);
                         }
                         if Some(v) == route_goal && nav.is_idle() {
@@ -381,6 +494,12 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                                 "agent {}: arc {from} -> {to} blocked at t={now} near ({:.2}, {:.2}) heading {:.2}",
                                 opts.agent, pose.position.x, pose.position.y, pose.heading
                             );
+                            let event = ArcEvent { from, to, at_s: now.as_secs_f64() };
+                            arcs.blocked.push(event);
+                            arcs.raise(event);
+                            if let Some(r) = b.router.as_mut() {
+                                r.block(from, to, now);
+                            }
                             b.strategy.on_arc_observed(ArcObservation {
                                 from,
                                 to,
@@ -389,11 +508,21 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                         }
                     }
                     route_goal = None;
+                    came_back_from_block = true;
                     b.strategy.on_interrupted(now, &mut out);
                 }
                 NavEvent::None => {}
             }
-            apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position);
+            apply_goal(
+                &mut out,
+                b,
+                nav,
+                &mut route_goal,
+                &mut route_buf,
+                pose.position,
+                &mut came_back_from_block,
+                meter.from,
+            );
 
             // protocol events and messages
             for e in &out.events {
@@ -446,6 +575,16 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
         }
     }
 
+    // What was sent to this agent but not yet due when it stopped (counted per kind), so that
+    // sent - dropped + duplicated = received + in flight holds over a run, message by message.
+    let mut in_flight = crate::metrics::KindCounts::new();
+    let end_of_time = SimTime(u64::MAX);
+    let _ = coord_in.drain_ready(end_of_time, |env| {
+        if let Some(msg) = wire_map::from_wire(env) {
+            *in_flight.entry(msg.body.kind().name().to_string()).or_default() += 1;
+        }
+    });
+    let _ = idle_in.drain_ready(end_of_time, |_| *in_flight.entry("idleness".to_string()).or_default() += 1);
     let faults = serde_json::to_value(injector.counters()).unwrap_or(serde_json::Value::Null);
     let mut sent = crate::metrics::KindCounts::new();
     for kind in bus::faults::MessageKind::ALL {
@@ -465,6 +604,10 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
         tasks: metrics.tasks.clone(),
         messages_sent: sent,
         messages_received: received,
+        messages_in_flight_at_exit: in_flight,
+        arcs_driven: arcs.driven,
+        arcs_blocked: arcs.blocked,
+        arcs_raised: arcs.raised,
         faults,
         negotiation_wall: Percentiles::of(&metrics.negotiation_wall),
         negotiation_sim: Percentiles::of(&metrics.negotiation_sim),
@@ -488,6 +631,8 @@ fn apply_goal(
     route_goal: &mut Option<u32>,
     route: &mut Vec<Option<u32>>,
     position: DVec2,
+    after_block: &mut bool,
+    last_vertex: Option<u32>,
 ) {
     let goal = match std::mem::take(&mut out.goal) {
         GoalUpdate::Unchanged => return,
@@ -503,11 +648,16 @@ fn apply_goal(
         return;
     }
     // The vertex sequence, from the vertex nearest to the robot (it may be between two).
-    let from = b.graph.nearest_vertex([position.x, position.y]).unwrap_or(b.strategy.position());
+    let nearest = b.graph.nearest_vertex([position.x, position.y]).unwrap_or(b.strategy.position());
+    let from = if std::mem::take(after_block) { last_vertex.unwrap_or(nearest) } else { nearest };
     let mut vertices = vec![from];
     let mut v = from;
     while v != goal && vertices.len() <= b.graph.vertex_count() {
-        match b.strategy.path_next_hop(v, goal) {
+        let hop = match &b.router {
+            Some(r) => r.next_hop(v, goal),
+            None => b.strategy.path_next_hop(v, goal),
+        };
+        match hop {
             Some(n) => {
                 vertices.push(n);
                 v = n;
