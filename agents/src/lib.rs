@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod gridpath;
+pub mod latency;
 pub mod metrics;
 pub mod nav;
 pub mod process;
