@@ -42,6 +42,15 @@ enum Command {
         /// The run folder.
         dir: PathBuf,
     },
+    /// Negotiation and shortest-path update latency across real processes, beside the raw
+    /// iceoryx2 ping-pong and fan-out measured in the same run.
+    Latency(crate::latency::LatencyArgs),
+    /// A latency-bench agent or raw transport peer (started by `latency`).
+    #[command(hide = true, disable_help_flag = true)]
+    LatencyAgent {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<OsString>,
+    },
     /// The world process (started by `run`; runnable by hand, see `patrolbench world --help`).
     #[command(hide = true, disable_help_flag = true)]
     World {
@@ -129,6 +138,14 @@ pub fn main() -> ExitCode {
     match cli.command {
         Command::World { args } => world_role(prefixed("world", args)),
         Command::Agent { args } => agents::cli::main_with_args(prefixed("agent", args)),
+        Command::LatencyAgent { args } => agents::latency::main_with_args(prefixed("latency-agent", args)),
+        Command::Latency(args) => match crate::latency::resolve(&args, default_out) {
+            Err(msg) => {
+                eprintln!("patrolbench latency: {msg}");
+                ExitCode::from(2)
+            }
+            Ok(cfg) => crate::latency::command(&cfg),
+        },
         Command::Presets { write } => presets_command(write),
         Command::Report { dir } => report_command(&dir),
         Command::Run(args) => match resolve_run(&args) {
@@ -152,17 +169,13 @@ fn presets_command(write: Option<Vec<String>>) -> ExitCode {
             eprintln!("patrolbench presets: unknown preset '{name}' (see `patrolbench presets`)");
             return ExitCode::from(2);
         };
-        return match scenario::embedded::write_scenario(p.scenario, dir) {
-            Some(Ok(path)) => {
+        return match presets::write_preset(p, dir) {
+            Ok(path) => {
                 println!("wrote {}", path.display());
                 ExitCode::SUCCESS
             }
-            Some(Err(e)) => {
+            Err(e) => {
                 eprintln!("patrolbench presets: {}: {e}", dir.display());
-                ExitCode::FAILURE
-            }
-            None => {
-                eprintln!("patrolbench presets: preset '{name}' has no embedded scenario");
                 ExitCode::FAILURE
             }
         };
@@ -264,11 +277,7 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
             let p = presets::find(name).ok_or_else(|| {
                 usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)"))
             })?;
-            let embedded = scenario::embedded::find(p.scenario).ok_or_else(|| {
-                usage(format!("--preset {name}: its scenario '{}' is not built in", p.scenario))
-            })?;
-            let path = embedded
-                .write_to(&out.join("scenario"))
+            let path = presets::write_preset(p, &out.join("scenario"))
                 .map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
             let text =
                 std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
@@ -313,8 +322,12 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     }
     let clock_text = a.clock.clone().or(exp.clock.clone()).unwrap_or_else(|| "lockstep".into());
     let clock = ClockMode::parse(&clock_text).map_err(|e| usage(format!("--clock: {e}")))?;
-    let options = FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref())
-        .map_err(|e| usage(e.to_string()))?;
+    let options = FaultConfig::from_options(
+        a.loss.or(exp.loss),
+        a.ack_loss.or(exp.ack_loss),
+        a.latency.as_deref().or(exp.latency.as_deref()),
+    )
+    .map_err(|e| usage(e.to_string()))?;
     let faults = presets::merge_faults(scenario.faults.as_ref(), options);
     faults.validate().map_err(|e| usage(e.to_string()))?;
     let kill_texts: Vec<String> =

@@ -21,6 +21,10 @@ pub struct Experiment {
     pub clock: Option<String>,
     /// `AGENT@TIME[:RESTART_AT]` crash faults.
     pub kill: Option<Vec<String>>,
+    /// As `--loss`, `--ack-loss`, `--latency`.
+    pub loss: Option<f64>,
+    pub ack_loss: Option<f64>,
+    pub latency: Option<String>,
 }
 
 /// Read the `[experiment]` table of a scenario TOML (absent: all defaults).
@@ -39,32 +43,120 @@ pub fn experiment_of(toml_text: &str, file: &str) -> Result<Experiment, String> 
     Ok(outer.experiment.unwrap_or_default())
 }
 
-/// A named experiment.
+/// A named experiment: an embedded scenario plus the `[experiment]` table appended to it when it
+/// is written out (into a run folder, or by `presets --write` for the user to edit).
 pub struct Preset {
     pub name: &'static str,
     pub summary: &'static str,
     /// The embedded scenario it runs (see `scenario::embedded`).
     pub scenario: &'static str,
+    /// The `[experiment]` table, as TOML.
+    pub experiment: &'static str,
 }
 
-/// Every preset; the default run (`patrolbench run`) uses `default`.
+macro_rules! experiment {
+    ($($line:expr),* $(,)?) => { concat!("\n[experiment]   # read by patrolbench run; command-line options override it\n", $($line, "\n"),*) };
+}
+
+/// Every preset; `patrolbench run` without options runs `default`.
 pub const PRESETS: &[Preset] = &[
     Preset {
         name: "default",
-        summary: "Cumberland, the four methods, a heterogeneous team of 4, 30 simulated minutes, lockstep, one trial each",
+        summary: "Cumberland, the four methods, a heterogeneous team of 4 (Table 2), 30 simulated minutes, lockstep, one trial each",
         scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#
+        ),
     },
     Preset {
         name: "paper-virtual",
-        summary: "the paper's virtual experiment (Table 1): Cumberland, 2 / 4 / 6 robots of Table 2, 3 trials, 30 min, walls moved every 10 min",
-        scenario: "paper-virtual",
+        summary: "the paper's virtual experiment (Table 1): Cumberland, 2 / 4 / 6 robots of Table 2, 3 trials per test, 30 min, walls moved every 10 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [2, 4, 6]",
+            "trials = 3",
+            r#"duration = "30m""#
+        ),
     },
     Preset {
         name: "grid-test",
-        summary: "small grid map, 2 robots, 5 min: a quick smoke test",
+        summary: "small grid map, 2 robots, the four methods, 5 min: a quick smoke test",
         scenario: "grid-test",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [2]",
+            "trials = 1",
+            r#"duration = "5m""#
+        ),
+    },
+    Preset {
+        name: "stress-24",
+        summary: "scaling: 24 SAUDE agent processes on Cumberland (the Table 2 team repeated), 30 min, lockstep",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [24]",
+            "trials = 1",
+            r#"duration = "30m""#
+        ),
+    },
+    Preset {
+        name: "stress-48",
+        summary: "scaling: 48 SAUDE agent processes on Cumberland (the Table 2 team repeated), 30 min, lockstep",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [48]",
+            "trials = 1",
+            r#"duration = "30m""#
+        ),
+    },
+    Preset {
+        name: "ack-loss-50",
+        summary: "fault injection: SAUDE, 4 robots, half of all acknowledgements lost, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            "ack_loss = 0.5"
+        ),
+    },
+    Preset {
+        name: "crash",
+        summary: "fault injection: 4 robots, agent 1 SIGKILLed at minute 10, the four methods, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"kill = ["1@10m"]"#
+        ),
     },
 ];
+
+/// Write a preset's scenario files into `dir` with its `[experiment]` table appended to the
+/// scenario file; returns the scenario file's path.
+pub fn write_preset(p: &Preset, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
+    let embedded = scenario::embedded::find(p.scenario).ok_or_else(|| {
+        std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            format!("preset {}: no embedded scenario {}", p.name, p.scenario),
+        )
+    })?;
+    let path = embedded.write_to(dir)?;
+    let mut text = std::fs::read_to_string(&path)?;
+    text.push_str(&format!("\n# preset '{}': {}\n", p.name, p.summary));
+    text.push_str(p.experiment);
+    std::fs::write(&path, text)?;
+    Ok(path)
+}
 
 pub fn find(name: &str) -> Option<&'static Preset> {
     PRESETS.iter().find(|p| p.name == name)
@@ -98,13 +190,15 @@ mod tests {
     }
 
     #[test]
-    fn every_preset_names_an_embedded_scenario() {
+    fn every_preset_writes_a_valid_scenario_with_its_experiment() {
+        let dir = std::env::temp_dir().join(format!("pb-presets-{}", std::process::id()));
         for p in PRESETS {
-            assert!(
-                scenario::embedded::find(p.scenario).is_some() || p.scenario == "paper-virtual",
-                "{}",
-                p.name
-            );
+            let path = write_preset(p, &dir.join(p.name)).unwrap();
+            scenario::spec::load(&path).unwrap_or_else(|e| panic!("{}: {e}", p.name));
+            let text = std::fs::read_to_string(&path).unwrap();
+            let e = experiment_of(&text, p.name).unwrap();
+            assert!(e.agents.is_some() && e.methods.is_some() && e.trials.is_some(), "{}", p.name);
         }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

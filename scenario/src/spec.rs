@@ -29,6 +29,7 @@
 //! initially_closed = false; toggle_at = ["10m", "20m"]; move_time = "3s"
 //! [people]                  # walking people: count, speed, radius, walk = "60s", rest = "120s"
 //! [faults]                  # optional fault model: scenario::faults::FaultConfig (rules = [...])
+//! [experiment]              # optional, read by patrolbench: methods, agents, trials, duration...
 //! ```
 
 use std::fmt;
@@ -243,6 +244,11 @@ struct RawScenario {
     people: RawPeople,
     #[serde(default)]
     faults: Option<FaultConfig>,
+    /// The harness's `[experiment]` table (methods, team sizes, trials...): read and checked by
+    /// `patrolbench`, not by the world or the agents.
+    #[serde(default)]
+    #[allow(dead_code)]
+    experiment: Option<toml::Value>,
 }
 
 #[derive(Deserialize)]
