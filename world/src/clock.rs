@@ -163,6 +163,10 @@ impl Clock {
         std::mem::take(&mut self.dropped)
     }
 
+    pub fn is_live(&self, agent: u32) -> bool {
+        self.agents.contains_key(&agent)
+    }
+
     pub fn live_agents(&self) -> impl Iterator<Item = u32> + '_ {
         self.agents.keys().copied()
     }

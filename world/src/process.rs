@@ -13,7 +13,8 @@
 //!   by the wall clock and applies commands as they come;
 //! - an agent is dropped (its robot stops, stays as an obstacle and leaves the monitor) when its
 //!   node is gone after it was heard from, or when nothing came from it for the heartbeat
-//!   timeout (wall time);
+//!   timeout (wall time); dropped agents are still woken at control ticks, and one that
+//!   answers again with a live node (the harness restarted it) rejoins;
 //! - while it waits, it publishes the same tick again every 200 ms (wall time) and wakes the
 //!   missing agents, so an agent that started late or missed a wake-up still gets it: agents
 //!   must ignore a tick number they already answered;
@@ -57,6 +58,8 @@ pub struct RunOutcome {
     pub interrupted: bool,
     /// Agents dropped during the run, with the sim time (us) they were dropped at.
     pub dropped: Vec<(u32, u64)>,
+    /// Dropped agents that came back (a restarted process), with the sim time (us).
+    pub rejoined: Vec<(u32, u64)>,
 }
 
 /// Run `scenario` with agent processes over the bus; returns the world (for its results).
@@ -90,7 +93,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     let end = scenario::SimTime::ZERO + opts.duration.unwrap_or(scenario.duration);
     let mut commands = vec![VelocityCommand::default(); opts.team];
     let mut heard: BTreeSet<u32> = BTreeSet::new();
-    let mut outcome = RunOutcome { interrupted: false, dropped: Vec::new() };
+    let mut outcome = RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new() };
     let mut poses = Box::<RobotPoses>::default();
     let mut last_liveness_check = Instant::now();
 
@@ -127,8 +130,13 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
             fill_poses(&world, &mut poses);
             poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
             clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
-            for a in clock.live_agents() {
-                wakers.wake(&bus, a).map_err(err("wake an agent"))?;
+            for a in 0..opts.team as u32 {
+                if clock.is_live(a) {
+                    wakers.wake(&bus, a).map_err(err("wake an agent"))?;
+                } else {
+                    // a dropped agent may have been restarted: let it hear the clock
+                    let _ = wakers.wake(&bus, a);
+                }
             }
         }
         let mut last_publish = Instant::now();
@@ -137,11 +145,13 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
             let wall = Instant::now();
             while let Some(s) = done_sub.receive().map_err(err("receive tick-done"))? {
                 let d = s.payload().payload;
+                rejoin_if_restarted(d.agent, &mut clock, &mut world, &mut outcome, opts, wall);
                 heard.insert(d.agent);
                 clock.tick_done(d.agent, d.tick, wall);
             }
             while let Some(s) = cmd_sub.receive().map_err(err("receive a command"))? {
                 let c = s.payload().payload;
+                rejoin_if_restarted(c.agent, &mut clock, &mut world, &mut outcome, opts, wall);
                 if let Some(slot) = commands.get_mut(c.agent as usize) {
                     *slot = VelocityCommand { linear: c.vx, angular: c.omega };
                     heard.insert(c.agent);
@@ -175,6 +185,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
             }
             for a in clock.take_dropped() {
                 world.set_robot_alive(a as usize, false);
+                commands[a as usize] = VelocityCommand::default();
                 outcome.dropped.push((a, world.time().micros()));
                 eprintln!(
                     "world: agent {a} is gone at {}: its robot stops; the run goes on without it",
@@ -224,6 +235,28 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
         }
     }
     Ok((world, outcome))
+}
+
+/// A dropped agent whose node is alive again (the harness restarted it) rejoins the clock and
+/// its robot moves again. Samples a dead process left in a queue do not count: its node is gone.
+fn rejoin_if_restarted(
+    agent: u32,
+    clock: &mut Clock,
+    world: &mut World,
+    outcome: &mut RunOutcome,
+    opts: &RunOptions,
+    wall: Instant,
+) {
+    if (agent as usize) >= opts.team
+        || clock.is_live(agent)
+        || !bus::cleanup::participant_alive(opts.run_id, agent)
+    {
+        return;
+    }
+    clock.register(agent, wall);
+    world.set_robot_alive(agent as usize, true);
+    outcome.rejoined.push((agent, world.time().micros()));
+    eprintln!("world: agent {agent} is back at {}: its robot moves again", world.time());
 }
 
 /// Turn a bus error into a message saying what the world was doing.

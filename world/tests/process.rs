@@ -27,7 +27,7 @@ struct AgentReport {
 
 /// A stand-in agent: answers every control tick with a command (steer away from what the
 /// front beams see) and a tick-done; quits (dropping its node) at `die_at_s` if given.
-fn agent(run: u64, me: u32, die_at_s: Option<f64>) -> AgentReport {
+fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentReport {
     let bus = BusNode::open(run, me).unwrap();
     let mut clock = bus.subscriber::<ClockTick>().unwrap();
     let mut poses = bus.subscriber::<RobotPoses>().unwrap();
@@ -78,6 +78,7 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>) -> AgentReport {
                 return report; // dropping `bus` removes this agent's node
             }
             report.control_ticks += 1;
+            thread::sleep(pace);
             let turn = if front < 1.0 { 1.5 } else { 0.0 };
             cmd.send(&VelocityCommand { agent: me, vx: 0.4, vy: 0.0, omega: turn }, 0, now, now).unwrap();
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
@@ -101,8 +102,8 @@ fn run_world_with(out: &Path, die: Option<f64>, extra: &[&str]) -> (String, Vec<
         .stdout(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let a0 = thread::spawn(move || agent(run, 0, None));
-    let a1 = thread::spawn(move || agent(run, 1, die));
+    let a0 = thread::spawn(move || agent(run, 0, None, Duration::ZERO));
+    let a1 = thread::spawn(move || agent(run, 1, die, Duration::ZERO));
     let status = world.wait().unwrap();
     let mut stdout = String::new();
     use std::io::Read;
@@ -137,6 +138,50 @@ fn lockstep_run_with_agents_then_a_dead_agent_is_dropped_deterministically() {
         assert_eq!(b, c, "{f} differs between two lockstep runs with the same seed");
     }
     std::fs::remove_dir_all(base).unwrap();
+}
+
+#[test]
+fn a_restarted_agent_rejoins_the_run() {
+    let run = unique_run();
+    let dir = std::env::temp_dir().join(format!("world-rejoin-{}", std::process::id()));
+    let mut world = Command::new(env!("CARGO_BIN_EXE_world"))
+        .args(["--embedded", "grid-test", "--agents", "2", "--duration", "30s", "--run-id"])
+        .arg(run.to_string())
+        .arg("--out")
+        .arg(&dir)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // agent 0 answers slowly so the run lasts while agent 1 restarts
+    let a0 = thread::spawn(move || agent(run, 0, None, Duration::from_millis(3)));
+    let first = thread::spawn(move || agent(run, 1, Some(10.0), Duration::ZERO));
+    // once the world has dropped agent 1, a new process (here: a new node) for agent 1 starts
+    let mut stderr = String::new();
+    let mut lines = std::io::BufReader::new(world.stderr.take().unwrap());
+    let mut second = None;
+    loop {
+        let mut line = String::new();
+        if std::io::BufRead::read_line(&mut lines, &mut line).unwrap() == 0 {
+            break;
+        }
+        if line.contains("agent 1 is gone") && second.is_none() {
+            second = Some(thread::spawn(move || agent(run, 1, None, Duration::ZERO)));
+        }
+        stderr.push_str(&line);
+    }
+    let status = world.wait().unwrap();
+    let first = first.join().unwrap();
+    let second = second.expect("agent 1 was never dropped").join().unwrap();
+    let r0 = a0.join().unwrap();
+    assert!(status.success(), "{stderr}");
+    assert!(stderr.contains("agent 1 is gone at 10.000s"), "{stderr}");
+    assert!(stderr.contains("agent 1 is back"), "{stderr}");
+    assert_eq!(first.control_ticks, 100);
+    assert!(second.saw_final && second.control_ticks > 0 && second.control_ticks < 200, "{second:?}");
+    assert!(r0.saw_final && r0.control_ticks == 300, "{r0:?}");
+    assert!(bus::cleanup::remove_run(run).unwrap().is_empty());
+    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
