@@ -435,8 +435,9 @@ impl Validator<'_> {
     ) -> Result<RangeSensorSpec, ScenarioError> {
         let Some(r) = raw else { return Ok(default) };
         let beams = r.beams.unwrap_or(default.beams);
-        if beams == 0 || beams > 4096 {
-            return Err(self.err(&format!("{field}.beams"), format!("must be in 1..=4096, found {beams}")));
+        // 1024 = the most ranges one laser-scan sample on the bus carries
+        if beams == 0 || beams > 1024 {
+            return Err(self.err(&format!("{field}.beams"), format!("must be in 1..=1024, found {beams}")));
         }
         let fov_deg = r.fov_deg.unwrap_or(default.fov.to_degrees());
         if !(fov_deg > 0.0 && fov_deg <= 360.0) {
