@@ -474,6 +474,19 @@ mod tests {
         assert!(map.blocked_at(-5.0, 0.0));
     }
 
+    proptest::proptest! {
+        /// Arbitrary bytes never make the parsers panic: they parse or give an error.
+        #[test]
+        fn arbitrary_input_never_panics(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..200)) {
+            let _ = parse_pgm(&bytes, Path::new("x.pgm"));
+            let mut with_header = b"P5\n3 2\n255\n".to_vec();
+            with_header.extend_from_slice(&bytes);
+            let _ = parse_pgm(&with_header, Path::new("x.pgm"));
+            let _ = parse_yaml(&String::from_utf8_lossy(&bytes), Path::new("x.yaml"));
+            let _ = crate::robot::parse(&String::from_utf8_lossy(&bytes), Path::new("x.urdf"));
+        }
+    }
+
     #[test]
     fn pgm_size_mismatch_is_reported() {
         let e = parse_pgm(b"P5\n3 2\n255\n\x00\xff\xff\xff", Path::new("b.pgm")).unwrap_err();
