@@ -8,8 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::io;
-use std::os::unix::process::ExitStatusExt;
-use std::process::{Child, Command, ExitStatus};
+use std::process::{Child, Command};
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::sync::mpsc;
 use std::thread;
@@ -27,15 +26,6 @@ pub enum Exit {
 }
 
 impl Exit {
-    fn from_status(status: ExitStatus) -> Self {
-        match (status.code(), status.signal()) {
-            (Some(0), _) => Exit::Ok,
-            (Some(code), _) => Exit::Failed(code),
-            (None, Some(sig)) => Exit::Signalled(sig),
-            (None, None) => Exit::Failed(-1),
-        }
-    }
-
     pub fn is_ok(&self) -> bool {
         matches!(self, Exit::Ok)
     }
@@ -61,6 +51,15 @@ fn signal_name(sig: i32) -> &'static str {
     }
 }
 
+/// What a child used, from the kernel's accounting at its exit (`wait4`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Usage {
+    /// Peak resident set size, KiB.
+    pub max_rss_kib: u64,
+    /// User plus system CPU time, seconds.
+    pub cpu_seconds: f64,
+}
+
 /// One exit, as reported by a waiter thread.
 #[derive(Clone, Debug)]
 pub struct ExitEvent {
@@ -69,6 +68,7 @@ pub struct ExitEvent {
     pub exit: Exit,
     /// When the harness learned of the exit, relative to the supervisor's start.
     pub after: Duration,
+    pub usage: Usage,
 }
 
 /// What the supervisor knows of one child.
@@ -81,6 +81,8 @@ pub struct ChildRecord {
     /// True when the harness itself killed it on purpose (fault injection or shutdown):
     /// such a death is reported as injected, not as a failure.
     pub killed_by_harness: bool,
+    /// Resources used, once it has exited.
+    pub usage: Option<Usage>,
 }
 
 /// Counts for `summary.json`'s `processes` object.
@@ -122,18 +124,14 @@ impl Supervisor {
         let pid = child.id();
         self.children.insert(
             name.to_string(),
-            ChildRecord { name: name.into(), pid, exit: None, killed_by_harness: false },
+            ChildRecord { name: name.into(), pid, exit: None, killed_by_harness: false, usage: None },
         );
         let tx = self.events_tx.clone();
         let start = self.start;
         let owned_name = name.to_string();
         thread::Builder::new().name(format!("wait-{name}")).spawn(move || {
-            let mut child = child;
-            let exit = match child.wait() {
-                Ok(status) => Exit::from_status(status),
-                Err(_) => Exit::Failed(-1),
-            };
-            let _ = tx.send(ExitEvent { name: owned_name, pid, exit, after: start.elapsed() });
+            let (exit, usage) = wait_with_usage(child);
+            let _ = tx.send(ExitEvent { name: owned_name, pid, exit, after: start.elapsed(), usage });
         })?;
         Ok(pid)
     }
@@ -171,6 +169,7 @@ impl Supervisor {
         if let Some(record) = self.children.get_mut(&event.name) {
             if record.pid == event.pid {
                 record.exit = Some(event.exit.clone());
+                record.usage = Some(event.usage);
             }
         }
         Some(event)
@@ -218,6 +217,41 @@ impl Supervisor {
         }
         c
     }
+}
+
+/// Reap `child` with wait4(2), which also reports the resources it used.
+fn wait_with_usage(child: Child) -> (Exit, Usage) {
+    let pid = child.id() as libc::pid_t;
+    // The Child handle is only dropped (never waited on), so this thread is its only reaper.
+    drop(child);
+    let mut status: libc::c_int = 0;
+    // SAFETY: an all-zero rusage is a valid value to be overwritten by the kernel.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    loop {
+        // SAFETY: wait4 on a child pid of ours with valid out-pointers.
+        let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
+        if r == pid {
+            break;
+        }
+        if r == -1 && io::Error::last_os_error().kind() == io::ErrorKind::Interrupted {
+            continue;
+        }
+        return (Exit::Failed(-1), Usage::default());
+    }
+    let exit = if libc::WIFEXITED(status) {
+        match libc::WEXITSTATUS(status) {
+            0 => Exit::Ok,
+            code => Exit::Failed(code),
+        }
+    } else if libc::WIFSIGNALED(status) {
+        Exit::Signalled(libc::WTERMSIG(status))
+    } else {
+        Exit::Failed(-1)
+    };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    let usage =
+        Usage { max_rss_kib: ru.ru_maxrss.max(0) as u64, cpu_seconds: secs(ru.ru_utime) + secs(ru.ru_stime) };
+    (exit, usage)
 }
 
 static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
@@ -278,6 +312,10 @@ mod tests {
         assert_eq!(e.exit, Exit::Signalled(libc::SIGKILL));
         assert!(s.records().find(|r| r.name == "sleeper").unwrap().killed_by_harness);
         assert_eq!(s.counts(), ProcessCounts { started: 3, exited_ok: 1, died: 2 });
+        assert!(
+            s.records().all(|r| r.usage.is_some_and(|u| u.max_rss_kib > 0)),
+            "wait4 reports each child's peak RSS"
+        );
     }
 
     #[test]
