@@ -126,6 +126,32 @@ pub struct ArcEvent {
     pub at_s: f64,
 }
 
+/// The agent's goal (the target vertex it is driving to) changed at `at_s` (sim seconds);
+/// `goal: None` means it holds no target from then on. The harness finds duplicate allocations
+/// (two robots holding one target at once) from these logs.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct GoalChange {
+    pub at_s: f64,
+    pub goal: Option<u32>,
+}
+
+/// The goal log of one agent: one entry per change (nothing is pushed while the goal stays).
+#[derive(Clone, Debug, Default)]
+pub struct GoalLog {
+    current: Option<u32>,
+    pub changes: Vec<GoalChange>,
+}
+
+impl GoalLog {
+    /// Note the goal held at sim time `now`; records an entry only when it differs.
+    pub fn note(&mut self, now: SimTime, goal: Option<u32>) {
+        if goal != self.current {
+            self.current = goal;
+            self.changes.push(GoalChange { at_s: now.as_secs_f64(), goal });
+        }
+    }
+}
+
 /// Message counts per kind name.
 pub type KindCounts = BTreeMap<String, u64>;
 
@@ -160,6 +186,9 @@ pub struct AgentReport {
     /// observation or from another agent's task-complete message (first time learned).
     #[serde(default)]
     pub arcs_raised: Vec<ArcEvent>,
+    /// Every change of the agent's goal, in order (see [`GoalChange`]).
+    #[serde(default)]
+    pub goals: Vec<GoalChange>,
     /// Why the agent stopped: "final tick", "world gone", "shutdown signal".
     pub exit_reason: String,
 }

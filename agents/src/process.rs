@@ -34,7 +34,7 @@ use scenario::spec::Scenario;
 use scenario::time::{SimDuration, SimTime};
 
 use crate::gridpath::GridPlanner;
-use crate::metrics::{AgentMetrics, AgentReport, ArcEvent, Percentiles};
+use crate::metrics::{AgentMetrics, AgentReport, ArcEvent, GoalLog, Percentiles};
 use crate::nav::{Limits, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
 use crate::wire_map;
 
@@ -330,6 +330,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let mut route_buf: Vec<Option<u32>> = Vec::with_capacity(256);
     let mut last_answered: Option<u64> = None;
     let mut arcs = ArcLog::default();
+    let mut goals = GoalLog::default();
     // After a blocked arc the next route starts back at the last vertex reached, not at the
     // nearest one (which may lie behind the obstacle).
     let mut came_back_from_block = false;
@@ -523,6 +524,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 &mut came_back_from_block,
                 meter.from,
             );
+            goals.note(now, route_goal);
 
             // protocol events and messages
             for e in &out.events {
@@ -608,6 +610,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
         arcs_driven: arcs.driven,
         arcs_blocked: arcs.blocked,
         arcs_raised: arcs.raised,
+        goals: goals.changes,
         faults,
         negotiation_wall: Percentiles::of(&metrics.negotiation_wall),
         negotiation_sim: Percentiles::of(&metrics.negotiation_sim),

@@ -5,6 +5,7 @@
 
 pub mod bound;
 pub mod cli;
+pub mod health;
 pub mod plan;
 pub mod presets;
 pub mod report;

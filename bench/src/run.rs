@@ -287,18 +287,37 @@ fn pooled(
     out
 }
 
+/// The longest wait of any target of a trial, from the world's files (None if unreadable).
+fn longest_wait(dir: &Path, end_s: f64) -> Option<f64> {
+    let text = std::fs::read_to_string(dir.join("world.json")).ok()?;
+    let world: results::model::WorldJson = serde_json::from_str(&text).ok()?;
+    let targets: Vec<u32> = world.per_target.iter().map(|t| t.target).collect();
+    let visits = results::csv::read_trial_visits(&dir.join("visits.csv")).ok()?;
+    Some(crate::health::longest_wait(
+        visits.iter().map(|v| (v.value.time_s, v.value.target)),
+        &targets,
+        end_s,
+    ))
+}
+
 fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
     let reports = agent_reports(&o.spec.dir);
+    let duplicates = crate::health::duplicate_allocations(&crate::health::holdings(&reports));
     let sum =
         |f: fn(&agents::metrics::TaskCounts) -> u64| Some(reports.iter().map(|r| f(&r.tasks)).sum::<u64>());
     let protocol = ProtocolCounters {
         negotiations: sum(|t| t.negotiations),
         offers: None,
         acknowledgements: None,
-        duplicate_allocations: sum(|t| t.duplicates_detected),
+        duplicate_allocations: Some(duplicates.len() as u64),
         retransmissions: sum(|t| t.retransmissions),
         self_allocations: sum(|t| t.self_allocated_after_lost_ack),
         takeovers: sum(|t| t.taken_over),
+        duplicates_detected: sum(|t| t.duplicates_detected),
+        duplicate_longest_s: Some(duplicates.iter().map(|d| d.duration_s()).fold(0.0, f64::max)),
+        duplicate_total_s: Some(duplicates.iter().map(|d| d.duration_s()).sum()),
+        longest_wait_s: longest_wait(&o.spec.dir, cfg.duration.as_secs_f64()),
+        duplicates,
     };
     let mut faults = sum_fault_counters(&reports);
     let crashes = cfg.kills.iter().filter(|k| k.agent < o.spec.agents).count() as u64;

@@ -82,6 +82,23 @@ pub struct ProtocolCounters {
     /// A better robot took a target over from the one that held it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub takeovers: Option<u64>,
+    /// Duplicates the agents themselves noticed (a message showed another holder).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicates_detected: Option<u64>,
+    /// Longest duplicate allocation, sim seconds (0 when there was none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate_longest_s: Option<f64>,
+    /// Sum of the durations of all duplicate allocations, sim seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate_total_s: Option<f64>,
+    /// Every duplicate allocation (from the agents' goal logs, see `crate::health`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub duplicates: Vec<crate::health::DuplicateAllocation>,
+    /// The longest time any target waited for a visit, sim seconds, counting the start of the
+    /// trial, its end and never-visited targets (unlike `waiting.max`, which only counts
+    /// intervals between two visits).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub longest_wait_s: Option<f64>,
 }
 
 /// Latency percentiles of one metric, in microseconds.
