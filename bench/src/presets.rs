@@ -139,6 +139,28 @@ pub const PRESETS: &[Preset] = &[
             r#"kill = ["1@10m"]"#
         ),
     },
+    Preset {
+        name: "paper-real",
+        summary: "the paper's real-robot experiment (Table 1): authored 10-target conference room (after Fig. 12), the 3 real robots of Table 2 (depth cameras), 3 trials, 30 min, walls moved every 10 min, a walking person",
+        scenario: "paper-real",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [3]",
+            "trials = 3",
+            r#"duration = "30m""#
+        ),
+    },
+    Preset {
+        name: "paper-mixed",
+        summary: "the paper's real-with-virtual experiment (Table 1): the paper-real room, 3 real robots (depth cameras) + 1 virtual robot (laser) of Table 2, 3 trials, 30 min",
+        scenario: "paper-mixed",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 3",
+            r#"duration = "30m""#
+        ),
+    },
 ];
 
 /// Write a preset's scenario files into `dir` with its `[experiment]` table appended to the

@@ -56,6 +56,31 @@ const GRID_FILES: &[EmbeddedFile] = &[
     file!("robots/robot_1.urdf"),
 ];
 
+const PAPER_REAL_FILES: &[EmbeddedFile] = &[
+    file!("scenarios/paper-real.toml"),
+    file!("maps/SOURCES.md"),
+    file!("maps/mit-room/mit-room.yaml"),
+    file!("maps/mit-room/mit-room.pgm"),
+    file!("maps/mit-room/mit-room.graph"),
+    file!("maps/mit-room/make_mit_room.py"),
+    file!("robots/turtlebot_0.urdf"),
+    file!("robots/turtlebot_1.urdf"),
+    file!("robots/turtlebot_2.urdf"),
+];
+
+const PAPER_MIXED_FILES: &[EmbeddedFile] = &[
+    file!("scenarios/paper-mixed.toml"),
+    file!("maps/SOURCES.md"),
+    file!("maps/mit-room/mit-room.yaml"),
+    file!("maps/mit-room/mit-room.pgm"),
+    file!("maps/mit-room/mit-room.graph"),
+    file!("maps/mit-room/make_mit_room.py"),
+    file!("robots/turtlebot_0.urdf"),
+    file!("robots/turtlebot_1.urdf"),
+    file!("robots/turtlebot_2.urdf"),
+    file!("robots/robot_0.urdf"),
+];
+
 /// Every embedded scenario; the first is the default.
 pub const SCENARIOS: &[EmbeddedScenario] = &[
     EmbeddedScenario {
@@ -69,6 +94,18 @@ pub const SCENARIOS: &[EmbeddedScenario] = &[
         summary: "small grid map (25 targets), two robots, one moving wall, 5 min: for fast tests",
         toml: "scenarios/grid-test.toml",
         files: GRID_FILES,
+    },
+    EmbeddedScenario {
+        name: "paper-real",
+        summary: "authored 10-target conference room (after the paper's Fig. 12), the three real robots of Table 2 with depth cameras, portable walls at 10 and 20 min, a walking person, 30 min",
+        toml: "scenarios/paper-real.toml",
+        files: PAPER_REAL_FILES,
+    },
+    EmbeddedScenario {
+        name: "paper-mixed",
+        summary: "the paper-real room and walls with the three real robots (depth cameras) plus one virtual robot (laser) of Table 2, 30 min",
+        toml: "scenarios/paper-mixed.toml",
+        files: PAPER_MIXED_FILES,
     },
 ];
 
