@@ -31,12 +31,16 @@ vertices over cells that keep the robot's radius (0.178 m) clear of every wall: 
 as the ROS patrolling simulator's graphs (path length in pixels, not Euclidean distance).
 
 Run from this folder: `python3 make_mit_room.py` (standard library only); it rewrites
-mit-room.pgm, mit-room.yaml and mit-room.graph and checks every requirement it can.
+mit-room.pgm, mit-room.yaml, mit-room.graph and mit-room-graph.png (a picture of the graph's
+edge paths over the plan, the portable walls' doorways in orange) and checks every requirement
+it can.
 """
 
 import heapq
 import math
 import os
+import struct
+import zlib
 
 RES = 0.05  # m / px
 W_M, H_M = 15.0, 12.0
@@ -158,15 +162,19 @@ def cell_of(p):
 
 
 def shortest_px(passable, a, b):
-    """Length (px) of the shortest 8-connected path from cell a to cell b over passable cells."""
+    """Length (px) and cells of the shortest 8-connected path from cell a to b over passable cells."""
     inf = float("inf")
     best = {a: 0.0}
+    parent = {}
     heap = [(0.0, a)]
     steps = [(dr, dc, math.hypot(dr, dc)) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
     while heap:
         d, (r, c) = heapq.heappop(heap)
         if (r, c) == b:
-            return d
+            path = [b]
+            while path[-1] != a:
+                path.append(parent[path[-1]])
+            return d, path
         if d > best.get((r, c), inf):
             continue
         for dr, dc, w in steps:
@@ -178,8 +186,61 @@ def shortest_px(passable, a, b):
                 nd = d + w
                 if nd < best.get((rr, cc), inf):
                     best[(rr, cc)] = nd
+                    parent[(rr, cc)] = (r, c)
                     heapq.heappush(heap, (nd, (rr, cc)))
     raise SystemExit(f"no path between cells {a} and {b}")
+
+
+# 3 x 5 bitmap digits for the picture's vertex labels.
+DIGITS = ["111101101101111", "010110010010111", "111001111100111", "111001111001111", "101101111001001",
+          "111100111001111", "111100111101111", "111001001001001", "111101111101111", "111101111001111"]
+
+
+def write_png(path, rgb_rows):
+    """A minimal RGB PNG writer (standard library only); rows top first."""
+    h, w = len(rgb_rows), len(rgb_rows[0])
+    raw = b"".join(b"\x00" + bytes(v for px in row for v in px) for row in rgb_rows)
+
+    def chunk(kind, data):
+        body = kind + data
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body) & 0xFFFFFFFF)
+
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n")
+        f.write(chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)))
+        f.write(chunk(b"IDAT", zlib.compress(raw, 9)))
+        f.write(chunk(b"IEND", b""))
+
+
+def picture(occ, paths, scale=2):
+    """The plan (black walls), the edges' paths (blue), the portable walls' doorways (orange) and
+    the vertices (red, with their ids), scaled up; returns rows top first."""
+    img = [[(0, 0, 0) if occ[r][c] else (255, 255, 255) for c in range(W)] for r in range(H)]
+    for path in paths:
+        for r, c in path:
+            img[r][c] = (60, 110, 230)
+    for x0, x1, y0, y1 in [(V1_X[0], V1_X[1], *V1_NORTH_DOOR), (*H1_WEST_DOOR, *H1_Y)]:
+        for r in range(int(y0 / RES), int(y1 / RES)):
+            for c in range(int(x0 / RES), int(x1 / RES)):
+                img[r][c] = (245, 150, 30)
+    for i, v in enumerate(VERTICES):
+        r0, c0 = cell_of(v)
+        for dr in range(-4, 5):
+            for dc in range(-4, 5):
+                if dr * dr + dc * dc <= 16:
+                    img[r0 + dr][c0 + dc] = (220, 30, 30)
+        glyph = DIGITS[i]
+        for gr in range(5):
+            for gc in range(3):
+                if glyph[gr * 3 + gc] == "1":
+                    for k in range(2):
+                        for m in range(2):
+                            img[r0 + 14 - gr * 2 - k][c0 + 6 + gc * 2 + m] = (0, 0, 0)
+    rows = []
+    for r in reversed(range(H)):
+        row = [px for px in img[r] for _ in range(scale)]
+        rows += [row] * scale
+    return rows
 
 
 def compass(dx, dy):
@@ -211,9 +272,11 @@ def main():
         )
 
     costs = {}
+    paths = []
     for a, b in EDGES:
-        d = shortest_px(passable, cell_of(VERTICES[a]), cell_of(VERTICES[b]))
+        d, path = shortest_px(passable, cell_of(VERTICES[a]), cell_of(VERTICES[b]))
         costs[(a, b)] = costs[(b, a)] = int(round(d))
+        paths.append(path)
     neighbours = {i: [] for i in range(len(VERTICES))}
     for a, b in EDGES:
         neighbours[a].append(b)
@@ -229,6 +292,7 @@ def main():
         lines.append("")
     with open(os.path.join(here, "mit-room.graph"), "w") as f:
         f.write("\n".join(lines))
+    write_png(os.path.join(here, "mit-room-graph.png"), picture(occ, paths))
     for (a, b), c in sorted(costs.items()):
         if a < b:
             print(f"edge {a}-{b}: {c} px = {c * RES:.2f} m")
