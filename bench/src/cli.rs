@@ -13,7 +13,7 @@ use scenario::time::{SimDuration, parse_duration};
 use crate::plan::{self, Method};
 use crate::presets::{self, Experiment};
 use crate::run::{self, RunConfig, RunError};
-use crate::trial::{ClockMode, KillSpec};
+use crate::trial::{ClockMode, KillSpec, KillTarget};
 
 #[derive(Parser)]
 #[command(
@@ -65,7 +65,7 @@ enum Command {
     },
 }
 
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 struct RunArgs {
     /// A preset (see `patrolbench presets`); default: the embedded default.
     #[arg(long, conflicts_with = "scenario")]
@@ -100,9 +100,29 @@ struct RunArgs {
     /// Latency of coordination messages: DUR[:JITTER] (sim time), e.g. 200ms:100ms.
     #[arg(long)]
     latency: Option<String>,
-    /// SIGKILL an agent at a sim time, optionally restarting it: AGENT@TIME[:RESTART_AT].
+    /// Bursty loss of every coordination message (Gilbert-Elliott): P:MEAN_BURST, e.g. 0.3:5
+    /// (long-run loss rate P, bursts of MEAN_BURST messages on average).
+    #[arg(long)]
+    burst_loss: Option<String>,
+    /// Probability that a coordination message is delivered twice.
+    #[arg(long)]
+    duplicate: Option<f64>,
+    /// Probability that a coordination message is held back behind later ones.
+    #[arg(long)]
+    reorder: Option<f64>,
+    /// Cut agents off from the rest of the team for a while: AGENTS@FROM-UNTIL, e.g. 0,1@5m-10m
+    /// (repeatable).
+    #[arg(long)]
+    partition: Vec<String>,
+    /// SIGKILL an agent at a sim time, optionally restarting it: AGENT@TIME[:RESTART_AT]; or
+    /// the world: world@TIME (repeatable).
     #[arg(long)]
     kill: Vec<String>,
+    /// Run one experiment per fault level: FAULT=L1,L2,... with FAULT one of ack-loss, loss,
+    /// duplicate, reorder, burst-loss (mean burst 5), e.g. ack-loss=0,0.1,0.3,0.5,0.9. Each
+    /// level goes into OUT/FAULT-LEVEL/; OUT gets sweep.json and sweep.svg.
+    #[arg(long)]
+    sweep: Option<String>,
     /// Output folder (default: a new folder under runs/).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -148,6 +168,7 @@ pub fn main() -> ExitCode {
         },
         Command::Presets { write } => presets_command(write),
         Command::Report { dir } => report_command(&dir),
+        Command::Run(args) if args.sweep.is_some() => sweep_command(&args),
         Command::Run(args) => match resolve_run(&args) {
             Err(UsageError(msg)) => {
                 eprintln!("patrolbench run: {msg}");
@@ -220,10 +241,28 @@ fn run_command(cfg: &RunConfig) -> ExitCode {
                     let tag = if d.injected { "injected" } else { "DIED" };
                     println!("{tag}: trial {}: {}", o.spec.dir.display(), d.description);
                 }
+                if !o.leftovers.is_empty() {
+                    println!(
+                        "WARNING: trial {}: shared memory left after cleanup: {}",
+                        o.spec.dir.display(),
+                        o.leftovers.join(", ")
+                    );
+                }
             }
             println!("results: {}", cfg.out.display());
             println!("report:  {}", cfg.out.join("index.html").display());
-            let failed = result.outcomes.iter().any(|o| !o.world_ok);
+            // A world killed on purpose (`--kill world@T`) is the experiment, not a failure.
+            let world_killed =
+                |o: &crate::trial::TrialOutcome| o.deaths.iter().any(|d| d.injected && d.process == "world");
+            for o in result.outcomes.iter().filter(|o| !o.world_ok && !o.interrupted) {
+                let why = if world_killed(o) {
+                    "the world was killed (injected)"
+                } else {
+                    "the world did not finish"
+                };
+                println!("trial {}: no results: {why}", o.spec.dir.display());
+            }
+            let failed = result.outcomes.iter().any(|o| !o.world_ok && !world_killed(o));
             if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS }
         }
         Err(e @ RunError::Interrupted { .. }) => {
@@ -328,6 +367,7 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
         a.latency.as_deref().or(exp.latency.as_deref()),
     )
     .map_err(|e| usage(e.to_string()))?;
+    let options = with_more_fault_options(a, &exp, options).map_err(usage)?;
     let faults = presets::merge_faults(scenario.faults.as_ref(), options);
     faults.validate().map_err(|e| usage(e.to_string()))?;
     let kill_texts: Vec<String> =
@@ -336,16 +376,27 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     for k in &kill_texts {
         let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
         let smallest = team_sizes.iter().copied().min().unwrap_or(0);
-        if spec.agent >= smallest {
-            return Err(usage(format!(
-                "--kill {k}: agent {} does not exist in a team of {smallest}",
-                spec.agent
-            )));
+        if let KillTarget::Agent(agent) = spec.target {
+            if agent >= smallest {
+                return Err(usage(format!(
+                    "--kill {k}: agent {agent} does not exist in a team of {smallest}"
+                )));
+            }
         }
         if spec.at >= duration {
             return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));
         }
         kills.push(spec);
+    }
+    let smallest = team_sizes.iter().copied().min().unwrap_or(0);
+    for rule in &faults.rules {
+        for part in &rule.partitions {
+            if let Some(a) = part.agents.iter().find(|&&a| a as usize >= smallest) {
+                return Err(usage(format!(
+                    "--partition (or a [faults] partition): agent {a} does not exist in a team of {smallest}"
+                )));
+            }
+        }
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = a.jobs.unwrap_or(if cores >= 2 { 2 } else { 1 });
@@ -375,6 +426,88 @@ fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
             .join(" "),
         program,
     })
+}
+
+/// `run --sweep`: one run per level into sub-folders, then sweep.json, a table and sweep.svg.
+fn sweep_command(args: &RunArgs) -> ExitCode {
+    let fail = |msg: String| {
+        eprintln!("patrolbench run: {msg}");
+        ExitCode::from(2)
+    };
+    let sweep = match crate::sweep::Sweep::parse(args.sweep.as_deref().unwrap_or_default()) {
+        Ok(s) => s,
+        Err(msg) => return fail(msg),
+    };
+    let base = args.out.clone().unwrap_or_else(default_out);
+    let mut configs = Vec::new();
+    for &level in &sweep.levels {
+        let mut a = args.clone();
+        a.sweep = None;
+        a.out = Some(base.join(sweep.folder(level)));
+        match sweep.fault.as_str() {
+            "ack-loss" => a.ack_loss = Some(level),
+            "loss" => a.loss = Some(level),
+            "duplicate" => a.duplicate = Some(level),
+            "reorder" => a.reorder = Some(level),
+            _ => a.burst_loss = Some(format!("{level}:5")),
+        }
+        match resolve_run(&a) {
+            Ok(cfg) => configs.push((level, cfg)),
+            Err(UsageError(msg)) => return fail(msg),
+        }
+    }
+    let mut points = Vec::new();
+    let mut failed = false;
+    for (level, cfg) in &configs {
+        eprintln!("patrolbench: sweep {}={level} -> {}", sweep.fault, cfg.out.display());
+        match run::run(cfg) {
+            Ok(result) => {
+                failed |= result.outcomes.iter().any(|o| !o.world_ok);
+                points.push(crate::sweep::point(*level, sweep.folder(*level), &result.summary));
+            }
+            Err(e) => {
+                eprintln!("patrolbench run: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    let summary = crate::sweep::SweepSummary { fault: sweep.fault.clone(), points };
+    print!("{}", crate::sweep::table(&summary));
+    let json = serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n";
+    let written = std::fs::write(base.join("sweep.json"), json)
+        .map_err(|e| e.to_string())
+        .and_then(|_| crate::sweep::figure(&summary))
+        .and_then(|svg| std::fs::write(base.join("sweep.svg"), svg).map_err(|e| e.to_string()));
+    if let Err(e) = written {
+        eprintln!("patrolbench run: {}: {e}", base.display());
+        return ExitCode::FAILURE;
+    }
+    println!("sweep: {} and {}", base.join("sweep.json").display(), base.join("sweep.svg").display());
+    if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS }
+}
+
+/// The fault options beyond `--loss`, `--ack-loss` and `--latency` (or their `[experiment]`
+/// fields), appended as further rules.
+fn with_more_fault_options(
+    a: &RunArgs,
+    exp: &Experiment,
+    mut faults: FaultConfig,
+) -> Result<FaultConfig, String> {
+    if let Some(text) = a.burst_loss.as_deref().or(exp.burst_loss.as_deref()) {
+        faults.rules.push(presets::burst_loss_rule(text)?);
+    }
+    if let Some(p) = a.duplicate.or(exp.duplicate) {
+        faults.rules.push(presets::probability_rule("duplicate", p)?);
+    }
+    if let Some(p) = a.reorder.or(exp.reorder) {
+        faults.rules.push(presets::probability_rule("reorder", p)?);
+    }
+    let partitions =
+        if a.partition.is_empty() { exp.partition.clone().unwrap_or_default() } else { a.partition.clone() };
+    for text in &partitions {
+        faults.rules.push(presets::partition_rule(text)?);
+    }
+    Ok(faults)
 }
 
 /// The world role: the world binary's entry point, run inside this executable.

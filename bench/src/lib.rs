@@ -13,4 +13,5 @@ pub mod results;
 pub mod run;
 pub mod stats;
 pub mod supervise;
+pub mod sweep;
 pub mod trial;

@@ -2,7 +2,8 @@
 //! --write NAME DIR` writes out for the user to copy and edit) plus the experiment defaults the
 //! scenario's `[experiment]` table holds: methods, team sizes, trials, duration, faults.
 
-use scenario::faults::FaultConfig;
+use scenario::faults::{FaultConfig, FaultRule, LossModel, Partition};
+use scenario::time::parse_duration;
 use serde::Deserialize;
 
 /// The `[experiment]` table of a scenario file: what `patrolbench run --scenario FILE` does by
@@ -25,6 +26,11 @@ pub struct Experiment {
     pub loss: Option<f64>,
     pub ack_loss: Option<f64>,
     pub latency: Option<String>,
+    /// As `--burst-loss P:MEAN_BURST`, `--duplicate P`, `--reorder P`, `--partition SPEC`.
+    pub burst_loss: Option<String>,
+    pub duplicate: Option<f64>,
+    pub reorder: Option<f64>,
+    pub partition: Option<Vec<String>>,
 }
 
 /// Read the `[experiment]` table of a scenario TOML (absent: all defaults).
@@ -182,6 +188,68 @@ pub fn write_preset(p: &Preset, dir: &std::path::Path) -> std::io::Result<std::p
 
 pub fn find(name: &str) -> Option<&'static Preset> {
     PRESETS.iter().find(|p| p.name == name)
+}
+
+/// `--burst-loss P:MEAN_BURST`: bursty loss of every coordination message, as a Gilbert-Elliott
+/// chain whose bad state loses everything and good state nothing, with a long-run loss rate of
+/// `P` and bursts of `MEAN_BURST` messages on average (per link): `p_bad_to_good = 1 / MEAN_BURST`
+/// and `p_good_to_bad = P * p_bad_to_good / (1 - P)` (the chain's stationary bad share is `P`).
+pub fn burst_loss_rule(text: &str) -> Result<FaultRule, String> {
+    let err = |why: &str| format!("--burst-loss {text}: {why} (expected P:MEAN_BURST, e.g. 0.3:5)");
+    let (p, burst) = text.split_once(':').ok_or_else(|| err("missing ':'"))?;
+    let p: f64 = p.trim().parse().map_err(|_| err("P is not a number"))?;
+    let burst: f64 = burst.trim().parse().map_err(|_| err("MEAN_BURST is not a number"))?;
+    if !(0.0..1.0).contains(&p) {
+        return Err(err("P must be in [0, 1)"));
+    }
+    if !(burst.is_finite() && burst >= 1.0) {
+        return Err(err("MEAN_BURST must be a number of messages >= 1"));
+    }
+    let p_bad_to_good = 1.0 / burst;
+    let p_good_to_bad = (p * p_bad_to_good / (1.0 - p)).min(1.0);
+    Ok(FaultRule {
+        kinds: Some(vec!["coordination".into()]),
+        loss: Some(LossModel::GilbertElliott { p_good_to_bad, p_bad_to_good, loss_good: 0.0, loss_bad: 1.0 }),
+        ..FaultRule::default()
+    })
+}
+
+/// `--duplicate P` / `--reorder P`: every coordination message is delivered twice / held back
+/// (by the fault model's default reorder delay) with probability `P`.
+pub fn probability_rule(option: &str, p: f64) -> Result<FaultRule, String> {
+    if !(0.0..=1.0).contains(&p) {
+        return Err(format!("--{option} {p}: a probability must be in [0, 1]"));
+    }
+    let mut rule = FaultRule { kinds: Some(vec!["coordination".into()]), ..FaultRule::default() };
+    if option == "duplicate" {
+        rule.duplicate = p;
+    } else {
+        rule.reorder = p;
+    }
+    Ok(rule)
+}
+
+/// `--partition AGENTS@FROM-UNTIL`, e.g. `0,1@5m-10m`: those agents hear nobody else and nobody
+/// hears them (every message kind) from FROM until UNTIL (sim time).
+pub fn partition_rule(text: &str) -> Result<FaultRule, String> {
+    let err =
+        |why: String| format!("--partition {text}: {why} (expected AGENTS@FROM-UNTIL, e.g. 0,1@5m-10m)");
+    let (agents, window) = text.split_once('@').ok_or_else(|| err("missing '@'".into()))?;
+    let agents = agents
+        .split(',')
+        .map(|a| a.trim().parse::<u32>().map_err(|_| err(format!("'{a}' is not an agent number"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (from, until) =
+        window.split_once('-').ok_or_else(|| err("missing '-' between FROM and UNTIL".into()))?;
+    let from = parse_duration(from).map_err(|e| err(format!("FROM: {e}")))?;
+    let until = parse_duration(until).map_err(|e| err(format!("UNTIL: {e}")))?;
+    if until <= from {
+        return Err(err("UNTIL must come after FROM".into()));
+    }
+    Ok(FaultRule {
+        partitions: vec![Partition { agents, from: from.into(), until: until.into() }],
+        ..FaultRule::default()
+    })
 }
 
 /// The effective fault model of a run: the scenario's `[faults]` table, plus the command-line

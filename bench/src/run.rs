@@ -287,6 +287,15 @@ fn pooled(
     out
 }
 
+/// A death's description without the process id, so that summary.json stays deterministic:
+/// "agent-1 (pid 30017) was killed by signal 9" becomes "agent-1 was killed by signal 9".
+fn without_pid(description: &str) -> String {
+    match (description.find(" (pid "), description.find(") ")) {
+        (Some(a), Some(b)) if b > a => format!("{}{}", &description[..a], &description[b + 1..]),
+        _ => description.to_string(),
+    }
+}
+
 /// The longest wait of any target of a trial, from the world's files (None if unreadable).
 fn longest_wait(dir: &Path, end_s: f64) -> Option<f64> {
     let text = std::fs::read_to_string(dir.join("world.json")).ok()?;
@@ -315,21 +324,26 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
         takeovers: sum(|t| t.taken_over),
         duplicates_detected: sum(|t| t.duplicates_detected),
         duplicate_longest_s: Some(duplicates.iter().map(|d| d.duration_s()).fold(0.0, f64::max)),
-        duplicate_total_s: Some(duplicates.iter().map(|d| d.duration_s()).sum()),
+        duplicate_total_s: Some(duplicates.iter().map(|d| d.duration_s()).fold(0.0, |a, b| a + b)),
         longest_wait_s: longest_wait(&o.spec.dir, cfg.duration.as_secs_f64()),
         duplicates,
     };
     let mut faults = sum_fault_counters(&reports);
-    let crashes = cfg.kills.iter().filter(|k| k.agent < o.spec.agents).count() as u64;
+    let crashes = cfg
+        .kills
+        .iter()
+        .filter(|k| matches!(k.target, crate::trial::KillTarget::Agent(a) if a < o.spec.agents))
+        .count() as u64;
     if crashes > 0 {
         faults.crashes = Some(crashes);
     }
+    let died = o.processes.died.max(o.deaths.len() as u32);
     let deaths = o
         .deaths
         .iter()
         .map(|d| ProcessDeath {
             name: d.process.clone(),
-            how: d.description.clone(),
+            how: without_pid(&d.description),
             sim_seconds: None,
             injected: d.injected,
         })
@@ -354,11 +368,14 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
             .map(|k| cfg.scenario.robot_for(k).capabilities.max_velocity)
             .collect(),
         faults,
+        // The supervisor's counts are per process name, so a restarted agent's first life is not
+        // counted; the deaths list has every death.
         processes: ProcessCounters {
-            started: o.processes.started,
+            started: o.processes.started.max(o.processes.exited_ok + died),
             exited_ok: o.processes.exited_ok,
-            died: o.processes.died,
+            died,
             deaths,
+            shared_memory_leftovers: o.leftovers.clone(),
         },
         protocol,
         sim_latency,

@@ -47,10 +47,19 @@ impl ClockMode {
     }
 }
 
-/// `--kill AGENT@TIME[:RESTART_AT]`: SIGKILL an agent at a sim time, optionally restart it.
+/// Which process a `--kill` is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KillTarget {
+    Agent(usize),
+    /// The world process: the agents must notice it is gone and exit by themselves.
+    World,
+}
+
+/// `--kill AGENT@TIME[:RESTART_AT]` or `--kill world@TIME`: SIGKILL an agent (optionally
+/// restarting it) or the world at a sim time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KillSpec {
-    pub agent: usize,
+    pub target: KillTarget,
     pub at: SimDuration,
     pub restart_at: Option<SimDuration>,
 }
@@ -59,9 +68,13 @@ impl KillSpec {
     pub fn parse(text: &str) -> Result<Self, String> {
         let (agent, times) = text
             .split_once('@')
-            .ok_or_else(|| format!("'{text}': expected AGENT@TIME[:RESTART_AT], e.g. 2@10m"))?;
-        let agent: usize =
-            agent.trim().parse().map_err(|_| format!("'{text}': '{agent}' is not an agent number"))?;
+            .ok_or_else(|| format!("'{text}': expected AGENT@TIME[:RESTART_AT] or world@TIME, e.g. 2@10m"))?;
+        let target = match agent.trim() {
+            "world" => KillTarget::World,
+            a => KillTarget::Agent(
+                a.parse().map_err(|_| format!("'{text}': '{agent}' is not an agent number nor 'world'"))?,
+            ),
+        };
         let (at, restart) = match times.split_once(':') {
             Some((a, r)) => (a, Some(r)),
             None => (times, None),
@@ -70,11 +83,22 @@ impl KillSpec {
         let restart_at =
             restart.map(scenario::time::parse_duration).transpose().map_err(|e| format!("'{text}': {e}"))?;
         if let Some(r) = restart_at {
+            if target == KillTarget::World {
+                return Err(format!("'{text}': the world cannot be restarted"));
+            }
             if r <= at {
                 return Err(format!("'{text}': the restart time must come after the kill time"));
             }
         }
-        Ok(KillSpec { agent, at, restart_at })
+        Ok(KillSpec { target, at, restart_at })
+    }
+
+    /// The supervised process name (`agent-2`, `world`).
+    pub fn process(&self) -> String {
+        match self.target {
+            KillTarget::Agent(a) => format!("agent-{a}"),
+            KillTarget::World => "world".into(),
+        }
     }
 }
 
@@ -273,9 +297,9 @@ pub fn run_trial(
         let elapsed = SimDuration(now.0);
         pending_kills.retain(|k| {
             if elapsed >= k.at {
-                sup.signal(&format!("agent-{}", k.agent), libc::SIGKILL, true);
-                if let Some(r) = k.restart_at {
-                    pending_restarts.push((k.agent, r));
+                sup.signal(&k.process(), libc::SIGKILL, true);
+                if let (Some(r), KillTarget::Agent(agent)) = (k.restart_at, k.target) {
+                    pending_restarts.push((agent, r));
                 }
                 false
             } else {
@@ -349,6 +373,7 @@ pub fn run_trial(
     let _ = bus::cleanup::cleanup_dead_nodes(run_id);
     let _ = bus::cleanup::remove_run(run_id);
     let leftovers = bus::cleanup::leftovers(run_id).unwrap_or_default();
+    write_harness_json(&spec.dir, run_id, world_ok, interrupted, &deaths, &leftovers)?;
     Ok(TrialOutcome {
         spec: spec.clone(),
         run_id,
@@ -359,6 +384,28 @@ pub fn run_trial(
         interrupted,
         leftovers,
     })
+}
+
+/// `harness.json` in the trial folder: what the harness saw (run id, deaths, shared memory left),
+/// written even when the world died and left no results, so a failed trial can be examined.
+fn write_harness_json(
+    dir: &Path,
+    run_id: u64,
+    world_ok: bool,
+    interrupted: bool,
+    deaths: &[Death],
+    leftovers: &[String],
+) -> std::io::Result<()> {
+    let v = serde_json::json!({
+        "run_id": run_id,
+        "shared_memory_prefix": format!("pb{run_id}_"),
+        "world_ok": world_ok,
+        "interrupted": interrupted,
+        "deaths": deaths,
+        "shared_memory_leftovers": leftovers,
+    });
+    let text = serde_json::to_string_pretty(&v).map_err(std::io::Error::other)? + "\n";
+    fs::write(dir.join("harness.json"), text)
 }
 
 #[cfg(test)]
@@ -378,8 +425,10 @@ mod tests {
     fn kill_specs_parse() {
         assert_eq!(
             KillSpec::parse("2@10m").unwrap(),
-            KillSpec { agent: 2, at: SimDuration::from_secs(600), restart_at: None }
+            KillSpec { target: KillTarget::Agent(2), at: SimDuration::from_secs(600), restart_at: None }
         );
+        assert_eq!(KillSpec::parse("world@1m").unwrap().target, KillTarget::World);
+        assert!(KillSpec::parse("world@1m:2m").unwrap_err().contains("cannot be restarted"));
         assert_eq!(KillSpec::parse("1@60s:120s").unwrap().restart_at, Some(SimDuration::from_secs(120)));
         assert!(KillSpec::parse("1@60s:30s").unwrap_err().contains("after"));
         assert!(KillSpec::parse("x@1m").is_err());

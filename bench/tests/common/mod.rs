@@ -171,6 +171,7 @@ pub fn record(method: &str, agents: u32, trial: u32, wall: f64) -> TrialRecord {
             } else {
                 Vec::new()
             },
+            ..Default::default()
         },
         sim_latency: vec![LatencyPercentiles {
             metric: "announce_to_decision_sim".into(),
