@@ -93,7 +93,7 @@ fn cases() -> Vec<Case> {
         Case {
             name: "graph: vertex count not a number",
             input: v("grid.graph", &replace_line(&graph, 1, "twenty-five")),
-            expect: vec!["grid.graph", "line 1"],
+            expect: vec!["grid.graph:1:", "vertex count"],
         },
         Case {
             name: "graph: truncated",
@@ -103,12 +103,12 @@ fn cases() -> Vec<Case> {
         Case {
             name: "graph: arc to a vertex that does not exist",
             input: v("grid.graph", &replace_line(&graph, 12, "99")),
-            expect: vec!["grid.graph", "line 12"],
+            expect: vec!["grid.graph:12:", "99"],
         },
         Case {
             name: "graph: negative resolution",
             input: v("grid.graph", &replace_line(&graph, 4, "-0.075")),
-            expect: vec!["grid.graph", "line 4"],
+            expect: vec!["grid.graph:4:", "resolution"],
         },
         // map YAML and image
         Case {
@@ -146,7 +146,7 @@ fn cases() -> Vec<Case> {
         Case {
             name: "scenario: TOML syntax error",
             input: v("scenario.toml", &scenario_text(|s| s.replace("seed = 3", "seed = = 3"), "")),
-            expect: vec!["scenario.toml", "line 3"],
+            expect: vec!["scenario.toml:3:"],
         },
         Case {
             name: "scenario: unknown field",
@@ -186,7 +186,7 @@ fn cases() -> Vec<Case> {
         Case { name: "validate: unknown file kind", input: v("notes.txt", "hello"), expect: vec!["notes.txt", "extension"] },
         // patrolbench run: options
         Case { name: "run: --ack-loss above 1", input: run(vec!["--ack-loss", "1.5"]), expect: vec!["--ack-loss"] },
-        Case { name: "run: --loss negative", input: run(vec!["--loss", "-0.1"]), expect: vec!["--loss"] },
+        Case { name: "run: --loss negative", input: run(vec!["--loss=-0.1"]), expect: vec!["--loss"] },
         Case { name: "run: --latency unit", input: run(vec!["--latency", "10xs"]), expect: vec!["--latency"] },
         Case { name: "run: --kill unknown agent", input: run(vec!["--kill", "9@30s"]), expect: vec!["--kill", "agent 9"] },
         Case { name: "run: --kill restart before kill", input: run(vec!["--kill", "1@30s:10s"]), expect: vec!["--kill", "restart"] },
@@ -221,11 +221,7 @@ fn run_case(case: &Case, dir: &Path) -> std::process::Output {
     match &case.input {
         Input::Validate { file, contents } => {
             let path: PathBuf = dir.join(file);
-            if *file == "scenario.toml" {
-                std::fs::write(&path, contents).unwrap();
-            } else {
-                std::fs::write(&path, contents).unwrap();
-            }
+            std::fs::write(&path, contents).unwrap();
             run_patrolbench(&["world", "--validate", path.to_str().unwrap()])
         }
         Input::Run { scenario, options } => {
