@@ -342,7 +342,8 @@ pub fn run_trial(
     }
 
     // The world is done (or gone): agents finish on the final tick or notice the world left.
-    let grace = if world_ok { Duration::from_secs(10) } else { Duration::from_secs(3) };
+    // Agents notice a vanished world after 2 s without a clock tick; allow for a loaded machine.
+    let grace = Duration::from_secs(10);
     let wait_until = Instant::now() + grace;
     while sup.running().next().is_some() && Instant::now() < wait_until && !supervise::stop_requested() {
         if let Some(event) = sup.next_exit(Duration::from_millis(100)) {
@@ -373,7 +374,14 @@ pub fn run_trial(
     let _ = bus::cleanup::cleanup_dead_nodes(run_id);
     let _ = bus::cleanup::remove_run(run_id);
     let leftovers = bus::cleanup::leftovers(run_id).unwrap_or_default();
-    write_harness_json(&spec.dir, run_id, world_ok, interrupted, &deaths, &leftovers)?;
+    let usage: Vec<serde_json::Value> = sup
+        .records()
+        .map(|r| {
+            let u = r.usage.unwrap_or_default();
+            serde_json::json!({ "name": r.name, "pid": r.pid, "max_rss_kib": u.max_rss_kib, "cpu_seconds": u.cpu_seconds })
+        })
+        .collect();
+    write_harness_json(&spec.dir, run_id, world_ok, interrupted, &deaths, &leftovers, &usage)?;
     Ok(TrialOutcome {
         spec: spec.clone(),
         run_id,
@@ -395,6 +403,7 @@ fn write_harness_json(
     interrupted: bool,
     deaths: &[Death],
     leftovers: &[String],
+    usage: &[serde_json::Value],
 ) -> std::io::Result<()> {
     let v = serde_json::json!({
         "run_id": run_id,
@@ -403,6 +412,8 @@ fn write_harness_json(
         "interrupted": interrupted,
         "deaths": deaths,
         "shared_memory_leftovers": leftovers,
+        // peak resident memory and CPU time of every child, from wait4 (wall-clock dependent)
+        "process_usage": usage,
     });
     let text = serde_json::to_string_pretty(&v).map_err(std::io::Error::other)? + "\n";
     fs::write(dir.join("harness.json"), text)
