@@ -294,8 +294,19 @@ fn default_out() -> PathBuf {
     unreachable!("an unbounded counter always finds a free folder name")
 }
 
+/// Resolve `run`'s options; on an error, remove the output folder if this call created it, so a
+/// mistyped option leaves nothing behind.
 fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     let out = a.out.clone().unwrap_or_else(default_out);
+    let existed = out.exists();
+    resolve_run_into(a, out.clone()).inspect_err(|_| {
+        if !existed {
+            let _ = std::fs::remove_dir_all(&out);
+        }
+    })
+}
+
+fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> {
     if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(usage(format!(
             "--out {}: the folder exists and is not empty (choose a new one)",
