@@ -70,6 +70,8 @@ pub const VELOCITY: f64 = 1.0;
 pub const SLOW_VELOCITY: f64 = 1e-3;
 /// Sender id of the bench's in-process set-up messages (no agent has it).
 const SETUP_SENDER: u32 = u32::MAX - 1;
+/// The embedded scenario whose patrol graph the latency team negotiates on.
+pub const SCENARIO: &str = "cumberland";
 
 /// What one round is: who announces, which task, where everyone stands.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -87,7 +89,7 @@ pub fn round_plan(graph: &CsrGraph, team: u32, rounds: u32, seed: u64) -> Vec<Ro
     let n = graph.vertex_count() as u32;
     let (reversed, _) = graph.reversed();
     let mut to_task = ShortestPaths::new(graph.vertex_count());
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6c61_7465_6e63_79);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006c_6174_656e_6379);
     (0..rounds)
         .map(|r| {
             let announcer = r % team;
@@ -113,6 +115,9 @@ pub fn round_plan(graph: &CsrGraph, team: u32, rounds: u32, seed: u64) -> Vec<Ro
 pub struct AnnounceRecord {
     pub round: u32,
     pub announced_ns: u64,
+    /// When the announcer had published the announce and woken every receiver (diagnostic:
+    /// one notification per receiver, so this grows with the team).
+    pub woken_ns: u64,
     /// Receipt time of each offer, in arrival order.
     pub offers_ns: Vec<u64>,
     /// Other agents that answered (offer or "no offer") before the decision.
@@ -138,6 +143,10 @@ pub struct AgentLatencyRecords {
     pub acks: Vec<RoundTime>,
     /// Task-complete handling: receipt (sample taken from shared memory) to updated distances.
     pub path_updates: Vec<RoundTime>,
+    /// Announce handling as a responder: receipt to offer (or "no offer") sent and the
+    /// announcer woken (diagnostic: the CPU each responder needs per negotiation).
+    #[serde(default)]
+    pub replies: Vec<RoundTime>,
     pub offers_sent: u64,
     pub no_offer_sent: u64,
     /// SAUDE messages outside the measured negotiation that were not sent.
@@ -172,7 +181,7 @@ pub struct LatencyAgentArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Embedded scenario whose patrol graph is used.
-    #[arg(long, default_value = "cumberland")]
+    #[arg(long, default_value = SCENARIO)]
     pub scenario: String,
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
@@ -278,6 +287,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         announces: Vec::with_capacity(rounds / args.agents as usize + 1),
         acks: Vec::with_capacity(rounds),
         path_updates: Vec::with_capacity(rounds),
+        replies: Vec::with_capacity(rounds),
         ..Default::default()
     };
     let mut out = Outbox::new();
@@ -331,22 +341,23 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
                 }
                 round = Some(prepare(index, plan, &graph, args, &mut out)?);
                 report(&bus, &mut done_out, &mut wakers, me, tick.tick)?;
-            } else if let Some(r) = round.as_mut().filter(|r| r.index == index) {
-                if r.plan.announcer == me {
-                    let now = monotonic_sim();
-                    out.clear();
-                    r.strategy.start(now, &mut out);
-                    let announced_ns = monotonic_ns();
-                    r.record = Some(AnnounceRecord { round: index, announced_ns, ..Default::default() });
-                    let sent =
-                        ctx.flush(&mut out, index, now, Filter::Announce, &mut wake_order, &mut records)?;
-                    wake_all(&bus, &mut wakers, &wake_order)?;
-                    if sent == 0 {
-                        // SAUDE found nothing to announce: nothing to measure this round.
-                        r.decided = true;
-                        r.done = true;
-                        report(&bus, &mut done_out, &mut wakers, me, 2 * index as u64 + 1)?;
-                    }
+            } else if let Some(r) = round.as_mut().filter(|r| r.index == index && r.plan.announcer == me) {
+                let now = monotonic_sim();
+                out.clear();
+                r.strategy.start(now, &mut out);
+                let announced_ns = monotonic_ns();
+                r.record = Some(AnnounceRecord { round: index, announced_ns, ..Default::default() });
+                let sent =
+                    ctx.flush(&mut out, index, now, Filter::Announce, &mut wake_order, &mut records)?;
+                wake_all(&bus, &mut wakers, &wake_order)?;
+                if let Some(rec) = r.record.as_mut() {
+                    rec.woken_ns = monotonic_ns();
+                }
+                if sent == 0 {
+                    // SAUDE found nothing to announce: nothing to measure this round.
+                    r.decided = true;
+                    r.done = true;
+                    report(&bus, &mut done_out, &mut wakers, me, 2 * index as u64 + 1)?;
                 }
             }
         }
@@ -680,6 +691,9 @@ fn handle(
                 ctx.no_offer(from, r.index, wake)?;
             }
             wake_all(bus, wakers, wake)?;
+            records
+                .replies
+                .push(RoundTime { round: r.index, ns: monotonic_ns().saturating_sub(received_ns) });
         }
         Body::Ack { .. } => {
             if !records.acks.iter().any(|a| a.round == r.index) {

@@ -6,6 +6,7 @@
 pub mod bound;
 pub mod cli;
 pub mod health;
+pub mod latency;
 pub mod plan;
 pub mod presets;
 pub mod report;

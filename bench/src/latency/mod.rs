@@ -1,0 +1,327 @@
+//! `patrolbench latency`: negotiation round trip and shortest-path update latency across real
+//! processes, beside the raw iceoryx2 transport measured in the same run.
+//!
+//! For each team size N it spawns N latency-agent processes ([`agents::latency`]) and drives
+//! a fixed number of SAUDE negotiations as a clock-only world ([`drive`]); before that the raw
+//! ping-pong (once) and the raw N-way fan-out ([`bus::raw`]) run with peers spawned as the
+//! same binary's hidden `latency-agent --role pong|leaf`. Records of every process carry
+//! CLOCK_MONOTONIC stamps and are merged per round ([`merge`]); [`output`] writes the table,
+//! `latency.json`, `.hgrm` files and the SVG.
+
+pub mod drive;
+pub mod figure;
+pub mod merge;
+pub mod output;
+
+use std::ffi::OsString;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use hdrhistogram::Histogram;
+
+/// The command line of `patrolbench latency`.
+#[derive(Args, Debug, Clone)]
+pub struct LatencyArgs {
+    /// Team sizes, comma-separated (2..=64 each), e.g. 2,8,24,48.
+    #[arg(long, default_value = "2,8,24")]
+    pub agents: String,
+    /// Measured negotiations per team size (also the raw round trips measured).
+    #[arg(long, default_value_t = 500)]
+    pub rounds: u32,
+    /// Rounds run before measuring.
+    #[arg(long, default_value_t = 20)]
+    pub warmup: u32,
+    /// Loss probability of every coordination message.
+    #[arg(long)]
+    pub loss: Option<f64>,
+    /// Loss probability of acknowledgements only.
+    #[arg(long)]
+    pub ack_loss: Option<f64>,
+    /// Latency of coordination messages: DUR[:JITTER], e.g. 1ms:500us (real time here).
+    #[arg(long)]
+    pub latency: Option<String>,
+    /// Busy-poll instead of blocking on events (burns a core per process).
+    #[arg(long)]
+    pub spin: bool,
+    /// Every agent replies: the announcer's own offer is made the worst.
+    #[arg(long)]
+    pub all_reply: bool,
+    /// Seed of the round plan and of the fault injection.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder (default: a new folder under runs/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// A validated latency run.
+#[derive(Clone, Debug)]
+pub struct LatencyConfig {
+    pub teams: Vec<u32>,
+    pub rounds: u32,
+    pub warmup: u32,
+    pub loss: Option<f64>,
+    pub ack_loss: Option<f64>,
+    pub latency: Option<String>,
+    /// Largest injected delay (fixed + jitter), for the answer fallback.
+    pub max_delay: Duration,
+    pub spin: bool,
+    pub all_reply: bool,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub program: PathBuf,
+}
+
+/// Why a latency run failed.
+#[derive(Debug)]
+pub struct LatencyError(pub String);
+
+impl fmt::Display for LatencyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for LatencyError {}
+
+pub(crate) fn err(msg: impl Into<String>) -> LatencyError {
+    LatencyError(msg.into())
+}
+
+/// Check the options; every message names its option.
+pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result<LatencyConfig, String> {
+    let mut teams = Vec::new();
+    for part in a.agents.split(',') {
+        let n: u32 = part
+            .trim()
+            .parse()
+            .map_err(|_| format!("--agents: '{}' is not a team size (e.g. 2,8,24)", part.trim()))?;
+        if !(2..=bus::wire::MAX_AGENTS as u32).contains(&n) {
+            return Err(format!("--agents: {n}: a latency team has 2 to {} agents", bus::wire::MAX_AGENTS));
+        }
+        if !teams.contains(&n) {
+            teams.push(n);
+        }
+    }
+    if a.rounds == 0 || a.rounds > 1_000_000 {
+        return Err(format!("--rounds {}: must be between 1 and 1000000", a.rounds));
+    }
+    if a.warmup > 100_000 {
+        return Err(format!("--warmup {}: at most 100000", a.warmup));
+    }
+    let faults = scenario::faults::FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref())
+        .map_err(|e| e.to_string())?;
+    faults.validate().map_err(|e| e.to_string())?;
+    let max_delay = match &a.latency {
+        None => Duration::ZERO,
+        Some(text) => text
+            .split(':')
+            .map(|p| scenario::time::parse_duration(p).map(|d| Duration::from_micros(d.micros())))
+            .sum::<Result<Duration, _>>()
+            .map_err(|e| format!("--latency: {e}"))?,
+    };
+    let out = a.out.clone().unwrap_or_else(default_out);
+    if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        return Err(format!(
+            "--out {}: the folder exists and is not empty (choose a new one)",
+            out.display()
+        ));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let program =
+        std::env::current_exe().map_err(|e| format!("cannot find the patrolbench executable: {e}"))?;
+    Ok(LatencyConfig {
+        teams,
+        rounds: a.rounds,
+        warmup: a.warmup,
+        loss: a.loss,
+        ack_loss: a.ack_loss,
+        latency: a.latency.clone(),
+        max_delay,
+        spin: a.spin,
+        all_reply: a.all_reply,
+        seed: a.seed,
+        out,
+        program,
+    })
+}
+
+/// Histograms in nanoseconds: 1 ns .. 60 s, 3 significant digits.
+pub fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("static histogram bounds are valid")
+}
+
+/// Everything one team size measured.
+pub struct TeamMeasurement {
+    pub agents: u32,
+    pub fanout: Histogram<u64>,
+    pub merged: merge::Merged,
+}
+
+/// The whole run's measurements.
+pub struct LatencyMeasurement {
+    pub pingpong: Histogram<u64>,
+    pub teams: Vec<TeamMeasurement>,
+}
+
+/// A run id no other run on this machine uses (pid, time and a counter).
+fn fresh_run_id(k: u64) -> u64 {
+    let nanos =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    ((std::process::id() as u64) << 24) | ((nanos as u64 & 0xffff) << 8) | (k & 0xff)
+}
+
+/// Spawn this binary in the hidden `latency-agent` role.
+pub(crate) fn spawn_role(program: &Path, args: &[OsString], log: &Path) -> Result<Child, LatencyError> {
+    let stderr = std::fs::File::create(log).map_err(|e| err(format!("{}: {e}", log.display())))?;
+    Command::new(program)
+        .arg("latency-agent")
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .map_err(|e| err(format!("cannot start {}: {e}", program.display())))
+}
+
+/// Wait for children to exit (SIGKILL after `grace`); false if any failed.
+pub(crate) fn reap(children: &mut [Child], grace: Duration) -> bool {
+    let deadline = Instant::now() + grace;
+    let mut ok = true;
+    for c in children.iter_mut() {
+        loop {
+            match c.try_wait() {
+                Ok(Some(status)) => {
+                    ok &= status.success();
+                    break;
+                }
+                Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+                _ => {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    ok = false;
+                    break;
+                }
+            }
+        }
+    }
+    ok
+}
+
+fn finish_run(run_id: u64) -> Result<(), LatencyError> {
+    let left = bus::cleanup::remove_run(run_id).map_err(|e| err(e.to_string()))?;
+    if left.is_empty() {
+        Ok(())
+    } else {
+        Err(err(format!("run {run_id} left shared memory behind: {left:?}")))
+    }
+}
+
+fn raw_pingpong(cfg: &LatencyConfig, run_id: u64) -> Result<Histogram<u64>, LatencyError> {
+    let mut args: Vec<OsString> =
+        vec!["--role".into(), "pong".into(), "--run-id".into(), run_id.to_string().into()];
+    if cfg.spin {
+        args.push("--spin".into());
+    }
+    let mut child = vec![spawn_role(&cfg.program, &args, &cfg.out.join("logs/raw-pong.log"))?];
+    let options = bus::raw::RawOptions {
+        run_id,
+        iterations: cfg.rounds as u64,
+        warmup: cfg.warmup as u64,
+        spin: cfg.spin,
+    };
+    let result = bus::raw::run_ping(&options).map_err(|e| err(format!("raw ping-pong: {e}")));
+    let ok = reap(&mut child, Duration::from_secs(5));
+    let h = result?;
+    if !ok {
+        return Err(err("raw ping-pong: the pong process failed (see logs/raw-pong.log)"));
+    }
+    finish_run(run_id)?;
+    Ok(h)
+}
+
+fn raw_fanout(cfg: &LatencyConfig, run_id: u64, leaves: u32) -> Result<Histogram<u64>, LatencyError> {
+    let mut children = Vec::new();
+    for i in 0..leaves {
+        let mut args: Vec<OsString> = vec![
+            "--role".into(),
+            "leaf".into(),
+            "--run-id".into(),
+            run_id.to_string().into(),
+            "--agents".into(),
+            leaves.to_string().into(),
+        ];
+        if cfg.spin {
+            args.push("--spin".into());
+        }
+        match spawn_role(&cfg.program, &args, &cfg.out.join(format!("logs/raw-leaf-n{leaves}-{i}.log"))) {
+            Ok(c) => children.push(c),
+            Err(e) => {
+                reap(&mut children, Duration::ZERO);
+                return Err(e);
+            }
+        }
+    }
+    let options = bus::raw::RawOptions {
+        run_id,
+        iterations: cfg.rounds as u64,
+        warmup: cfg.warmup as u64,
+        spin: cfg.spin,
+    };
+    let result =
+        bus::raw::run_fanout_root(&options, leaves as usize).map_err(|e| err(format!("raw fan-out: {e}")));
+    let ok = reap(&mut children, Duration::from_secs(5));
+    let h = result?;
+    if !ok {
+        return Err(err(format!("raw fan-out to {leaves}: a leaf process failed (see logs/)")));
+    }
+    finish_run(run_id)?;
+    Ok(h)
+}
+
+/// Run every measurement of `cfg`.
+pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> {
+    std::fs::create_dir_all(cfg.out.join("logs")).map_err(|e| err(format!("{}: {e}", cfg.out.display())))?;
+    let _ = bus::cleanup::cleanup_stale_runs();
+    let mut k = 0;
+    let mut next_id = || {
+        k += 1;
+        fresh_run_id(k)
+    };
+    eprintln!("patrolbench latency: raw ping-pong ({} round trips)", cfg.rounds);
+    let pingpong = raw_pingpong(cfg, next_id())?;
+    let mut teams = Vec::new();
+    for &n in &cfg.teams {
+        eprintln!("patrolbench latency: {n} agents: raw fan-out, then {} negotiations", cfg.rounds);
+        let fanout = raw_fanout(cfg, next_id(), n)?;
+        let run_id = next_id();
+        let records = drive::negotiations(cfg, run_id, n)?;
+        finish_run(run_id)?;
+        let merged = merge::merge(&records.agents, n, cfg.warmup, cfg.all_reply, records.incomplete);
+        teams.push(TeamMeasurement { agents: n, fanout, merged });
+    }
+    Ok(LatencyMeasurement { pingpong, teams })
+}
+
+/// `patrolbench latency` after parsing: measure, print, write. Exit code 1 on failure.
+pub fn command(cfg: &LatencyConfig) -> std::process::ExitCode {
+    let result = measure(cfg).and_then(|m| {
+        let rows = output::rows(&m);
+        print!("{}", output::table(&rows, &m));
+        output::write_all(cfg, &m, &rows)?;
+        Ok(())
+    });
+    match result {
+        Ok(()) => {
+            println!("results: {}", cfg.out.display());
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("patrolbench latency: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

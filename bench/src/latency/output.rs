@@ -1,0 +1,320 @@
+//! What a latency run writes: the rows (one per metric and team size, each beside its raw
+//! transport figure), the terminal table, `latency.json`, one `.hgrm` percentile file per
+//! metric and team size, and `latency.svg`.
+
+use std::fmt::Write as _;
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+use super::{LatencyConfig, LatencyError, LatencyMeasurement, err, figure};
+
+/// The targets on a 2-core machine: (metric, team, raw metric, ratio bound on p50).
+pub const TARGETS: [(&str, u32, &str, f64); 2] =
+    [("announce_to_ack", 2, "raw_pingpong", 1.3), ("announce_to_all_offers", 24, "raw_fanout", 1.5)];
+
+/// One row of `latency.json` (and of the table). Times in microseconds.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Row {
+    pub agents: u32,
+    pub metric: String,
+    pub count: u64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw_metric: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw_p50_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw_p99_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_p50: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_p99: Option<f64>,
+}
+
+fn us(h: &Histogram<u64>, q: f64) -> f64 {
+    if h.is_empty() { 0.0 } else { h.value_at_quantile(q) as f64 / 1000.0 }
+}
+
+fn row(agents: u32, metric: &str, h: &Histogram<u64>, raw: Option<(&str, &Histogram<u64>)>) -> Row {
+    let mut r = Row {
+        agents,
+        metric: metric.to_string(),
+        count: h.len(),
+        p50_us: us(h, 0.5),
+        p90_us: us(h, 0.9),
+        p99_us: us(h, 0.99),
+        p999_us: us(h, 0.999),
+        max_us: if h.is_empty() { 0.0 } else { h.max() as f64 / 1000.0 },
+        raw_metric: None,
+        raw_p50_us: None,
+        raw_p99_us: None,
+        ratio_p50: None,
+        ratio_p99: None,
+    };
+    if let Some((name, raw)) = raw.filter(|(_, raw)| !raw.is_empty() && !h.is_empty()) {
+        let (p50, p99) = (us(raw, 0.5), us(raw, 0.99));
+        r.raw_metric = Some(name.to_string());
+        r.raw_p50_us = Some(p50);
+        r.raw_p99_us = Some(p99);
+        r.ratio_p50 = Some(r.p50_us / p50);
+        r.ratio_p99 = Some(r.p99_us / p99);
+    }
+    r
+}
+
+/// The histogram behind each row, in row order.
+fn histograms(m: &LatencyMeasurement) -> Vec<(u32, &'static str, &Histogram<u64>)> {
+    let mut out = vec![(2, "raw_pingpong", &m.pingpong)];
+    for t in &m.teams {
+        out.push((t.agents, "raw_fanout", &t.fanout));
+        out.push((t.agents, "announce_to_first_offer", &t.merged.first_offer));
+        out.push((t.agents, "announce_to_all_offers", &t.merged.all_offers));
+        out.push((t.agents, "announce_to_ack", &t.merged.ack));
+        out.push((t.agents, "path_update", &t.merged.path_update));
+    }
+    out
+}
+
+/// Rows: the raw ping-pong, then per team the raw fan-out and the four negotiation metrics.
+/// Round trips (first offer, ack) compare with the ping-pong; all offers with the fan-out.
+pub fn rows(m: &LatencyMeasurement) -> Vec<Row> {
+    let mut rows = vec![row(2, "raw_pingpong", &m.pingpong, None)];
+    for t in &m.teams {
+        let pp = Some(("raw_pingpong", &m.pingpong));
+        rows.push(row(t.agents, "raw_fanout", &t.fanout, None));
+        rows.push(row(t.agents, "announce_to_first_offer", &t.merged.first_offer, pp));
+        rows.push(row(
+            t.agents,
+            "announce_to_all_offers",
+            &t.merged.all_offers,
+            Some(("raw_fanout", &t.fanout)),
+        ));
+        rows.push(row(t.agents, "announce_to_ack", &t.merged.ack, pp));
+        rows.push(row(t.agents, "path_update", &t.merged.path_update, None));
+    }
+    rows
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".to_string(), |x| format!("{x:.digits$}"))
+}
+
+/// The terminal table (microseconds), the counters per team and the targets.
+pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<24} {:>3} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "metric (us)",
+        "N",
+        "count",
+        "p50",
+        "p90",
+        "p99",
+        "p99.9",
+        "max",
+        "raw p50",
+        "raw p99",
+        "x p50",
+        "x p99"
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{:<24} {:>3} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>9} {:>7} {:>7}",
+            r.metric,
+            r.agents,
+            r.count,
+            r.p50_us,
+            r.p90_us,
+            r.p99_us,
+            r.p999_us,
+            r.max_us,
+            opt(r.raw_p50_us, 1),
+            opt(r.raw_p99_us, 1),
+            opt(r.ratio_p50, 2),
+            opt(r.ratio_p99, 2)
+        );
+    }
+    for t in &m.teams {
+        let c = &t.merged.counters;
+        let _ = writeln!(
+            s,
+            "N={}: {} negotiations, {} all answered, {} with a winner, {} acks received, {} incomplete rounds, {} suppressed follow-on messages, {} stale, {} overflowed; announce published and {} receivers woken in {:.1} us, a responder's answer took {:.1} us (p50)",
+            t.agents,
+            c.negotiations,
+            c.all_answered,
+            c.with_winner,
+            c.acks_received,
+            c.incomplete,
+            c.suppressed,
+            c.stale,
+            c.overflowed,
+            t.agents - 1,
+            c.announce_wake_p50_us,
+            c.reply_p50_us
+        );
+    }
+    for (metric, n, raw, bound) in TARGETS {
+        if let Some(r) = rows.iter().find(|r| r.metric == metric && r.agents == n)
+            && let Some(x) = r.ratio_p50
+        {
+            let verdict = if x <= bound { "met" } else { "MISSED" };
+            let _ = writeln!(s, "target: {metric} N={n} within {bound}x {raw} at p50: {x:.2}x ({verdict})");
+        }
+    }
+    s
+}
+
+/// HdrHistogram's percentile-distribution text (`.hgrm`), values in microseconds.
+pub fn hgrm(h: &Histogram<u64>) -> String {
+    let mut s = String::new();
+    let _ =
+        writeln!(s, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)");
+    if h.is_empty() {
+        return s;
+    }
+    for v in h.iter_quantiles(5) {
+        let q = v.quantile_iterated_to();
+        let value = v.value_iterated_to() as f64 / 1000.0;
+        if q < 1.0 {
+            let _ = writeln!(
+                s,
+                "{value:>12.3} {q:>14.12} {:>10} {:>14.2}",
+                count_below(h, v.value_iterated_to()),
+                1.0 / (1.0 - q)
+            );
+        } else {
+            let _ = writeln!(s, "{value:>12.3} {q:>14.12} {:>10}", h.len());
+        }
+    }
+    let _ = writeln!(
+        s,
+        "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]",
+        h.mean() / 1000.0,
+        h.stdev() / 1000.0
+    );
+    let _ = writeln!(s, "#[Max     = {:>12.3}, Total count    = {:>12}]", h.max() as f64 / 1000.0, h.len());
+    let _ = writeln!(s, "#[Buckets = {:>12}, SubBuckets     = {:>12}]", h.buckets(), h.distinct_values());
+    s
+}
+
+fn count_below(h: &Histogram<u64>, value: u64) -> u64 {
+    h.count_between(0, value)
+}
+
+/// Machine facts for the results.
+#[derive(Clone, Debug, Serialize)]
+pub struct Machine {
+    pub nproc: usize,
+    pub cpu_model: String,
+}
+
+pub fn machine() -> Machine {
+    let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".to_string());
+    Machine { nproc: std::thread::available_parallelism().map_or(1, |n| n.get()), cpu_model }
+}
+
+#[derive(Serialize)]
+struct Options<'a> {
+    agents: &'a [u32],
+    rounds: u32,
+    warmup: u32,
+    loss: Option<f64>,
+    ack_loss: Option<f64>,
+    latency: Option<&'a str>,
+    spin: bool,
+    all_reply: bool,
+    seed: u64,
+}
+
+#[derive(Serialize)]
+struct TeamCounters<'a> {
+    agents: u32,
+    #[serde(flatten)]
+    counters: &'a super::merge::Counters,
+}
+
+#[derive(Serialize)]
+struct Target {
+    metric: &'static str,
+    agents: u32,
+    raw_metric: &'static str,
+    bound_p50: f64,
+    ratio_p50: Option<f64>,
+    met: Option<bool>,
+}
+
+#[derive(Serialize)]
+struct LatencyJson<'a> {
+    rows: &'a [Row],
+    machine: Machine,
+    options: Options<'a>,
+    teams: Vec<TeamCounters<'a>>,
+    targets: Vec<Target>,
+}
+
+/// Write `latency.json`, the `.hgrm` files and `latency.svg` into the run folder.
+pub fn write_all(cfg: &LatencyConfig, m: &LatencyMeasurement, rows: &[Row]) -> Result<(), LatencyError> {
+    let write = |name: String, text: &str| {
+        let p = cfg.out.join(&name);
+        std::fs::write(&p, text).map_err(|e| err(format!("{}: {e}", p.display())))
+    };
+    let targets = TARGETS
+        .iter()
+        .map(|&(metric, agents, raw_metric, bound_p50)| {
+            let ratio =
+                rows.iter().find(|r| r.metric == metric && r.agents == agents).and_then(|r| r.ratio_p50);
+            Target {
+                metric,
+                agents,
+                raw_metric,
+                bound_p50,
+                ratio_p50: ratio,
+                met: ratio.map(|x| x <= bound_p50),
+            }
+        })
+        .collect();
+    let json = LatencyJson {
+        rows,
+        machine: machine(),
+        options: Options {
+            agents: &cfg.teams,
+            rounds: cfg.rounds,
+            warmup: cfg.warmup,
+            loss: cfg.loss,
+            ack_loss: cfg.ack_loss,
+            latency: cfg.latency.as_deref(),
+            spin: cfg.spin,
+            all_reply: cfg.all_reply,
+            seed: cfg.seed,
+        },
+        teams: m
+            .teams
+            .iter()
+            .map(|t| TeamCounters { agents: t.agents, counters: &t.merged.counters })
+            .collect(),
+        targets,
+    };
+    let text = serde_json::to_string_pretty(&json).map_err(|e| err(e.to_string()))?;
+    write("latency.json".into(), &text)?;
+    std::fs::create_dir_all(cfg.out.join("hgrm")).map_err(|e| err(e.to_string()))?;
+    for (n, metric, h) in histograms(m) {
+        write(format!("hgrm/{metric}-n{n}.hgrm"), &hgrm(h))?;
+    }
+    let svg = figure::latency_vs_team(rows).map_err(|e| err(e.to_string()))?;
+    write("latency.svg".into(), &svg)
+}

@@ -1,0 +1,144 @@
+//! `patrolbench latency` end to end: a 2-agent run of 50 negotiations across real processes
+//! prints the table with raw-transport ratios, writes latency.json, .hgrm files and the SVG,
+//! leaves nothing in shared memory; bad options get one clear message and exit code 2.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn patrolbench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_patrolbench")).args(args).output().expect("patrolbench runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pb-latency-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn row<'a>(rows: &'a [serde_json::Value], metric: &str, agents: u64) -> &'a serde_json::Value {
+    rows.iter()
+        .find(|r| r["metric"] == metric && r["agents"] == agents)
+        .unwrap_or_else(|| panic!("no row {metric} N={agents}"))
+}
+
+/// Run ids this test's child processes used: every run's entries start with `pb<run id>_`.
+fn our_leftovers(pid: u32) -> Vec<String> {
+    bus::cleanup::runs_with_leftovers()
+        .into_iter()
+        .filter(|run| run >> 24 == pid as u64)
+        .flat_map(|run| bus::cleanup::leftovers(run).unwrap_or_default())
+        .collect()
+}
+
+#[test]
+fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
+    let out = scratch("run");
+    let out_s = out.display().to_string();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_patrolbench"))
+        .args(["latency", "--agents", "2", "--rounds", "50", "--out", &out_s])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("patrolbench runs");
+    let pid = child.id();
+    let status = child.wait().expect("waits");
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut child.stdout.take().expect("stdout"), &mut stdout).expect("utf-8");
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().expect("stderr"), &mut stderr).expect("utf-8");
+    assert!(status.success(), "exit {status}\nstdout:\n{stdout}\nstderr:\n{stderr}");
+
+    // The table: every metric, with ratios against the raw transport.
+    for metric in [
+        "raw_pingpong",
+        "raw_fanout",
+        "announce_to_first_offer",
+        "announce_to_all_offers",
+        "announce_to_ack",
+        "path_update",
+    ] {
+        assert!(stdout.lines().any(|l| l.starts_with(metric)), "table lacks {metric}:\n{stdout}");
+    }
+    let ack_line = stdout.lines().find(|l| l.starts_with("announce_to_ack")).expect("ack row");
+    assert!(!ack_line.trim_end().ends_with('-'), "the ack row has a ratio: {ack_line}");
+    assert!(stdout.contains("target: announce_to_ack N=2"), "{stdout}");
+
+    // latency.json: the design.md contract.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).expect("latency.json"))
+            .expect("json");
+    let rows = json["rows"].as_array().expect("rows array");
+    for r in rows {
+        for field in ["agents", "metric", "p50_us", "p99_us", "p999_us", "max_us"] {
+            assert!(!r[field].is_null(), "row lacks {field}: {r}");
+        }
+    }
+    for (metric, raw) in [
+        ("announce_to_first_offer", "raw_pingpong"),
+        ("announce_to_ack", "raw_pingpong"),
+        ("announce_to_all_offers", "raw_fanout"),
+    ] {
+        let r = row(rows, metric, 2);
+        assert!(r["count"].as_u64().expect("count") >= 40, "most of 50 negotiations measured: {r}");
+        assert_eq!(r["raw_metric"], raw, "{r}");
+        let p50 = r["p50_us"].as_f64().expect("p50");
+        let raw_p50 = r["raw_p50_us"].as_f64().expect("raw p50");
+        let ratio = r["ratio_p50"].as_f64().expect("ratio p50");
+        assert!(p50 > 0.0 && raw_p50 > 0.0, "{r}");
+        assert!((ratio - p50 / raw_p50).abs() < 1e-6, "ratio is p50 / raw p50: {r}");
+        assert!(r["ratio_p99"].as_f64().is_some(), "{r}");
+        assert!(r["p50_us"].as_f64() <= r["p99_us"].as_f64() && r["p99_us"].as_f64() <= r["max_us"].as_f64());
+    }
+    // A negotiation round trip cannot beat the raw transport's (announce -> offer is one).
+    assert!(row(rows, "announce_to_first_offer", 2)["ratio_p50"].as_f64().expect("ratio") >= 1.0);
+    assert!(row(rows, "path_update", 2)["count"].as_u64().expect("count") > 0);
+    assert_eq!(json["teams"][0]["overflowed"], 0);
+
+    // Percentile files and the figure.
+    for metric in [
+        "raw_pingpong",
+        "raw_fanout",
+        "announce_to_first_offer",
+        "announce_to_all_offers",
+        "announce_to_ack",
+        "path_update",
+    ] {
+        let p = out.join(format!("hgrm/{metric}-n2.hgrm"));
+        let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert!(text.contains("Percentile") && text.contains("#[Max"), "{}:\n{text}", p.display());
+    }
+    let svg = std::fs::read_to_string(out.join("latency.svg")).expect("latency.svg");
+    assert!(svg.starts_with("<svg") && svg.contains("announce_to_ack"));
+
+    assert!(our_leftovers(pid).is_empty(), "shared memory left: {:?}", our_leftovers(pid));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn assert_usage_error(args: &[&str], needle: &str) {
+    let out = patrolbench(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+    assert!(stderr.contains(needle), "{args:?}: expected '{needle}' in: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn bad_options_are_named_with_exit_code_2() {
+    let out = scratch("bad");
+    let o = out.display().to_string();
+    assert_usage_error(&["latency", "--agents", "1", "--out", &o], "--agents");
+    assert_usage_error(&["latency", "--agents", "2,x", "--out", &o], "--agents");
+    assert_usage_error(&["latency", "--agents", "65", "--out", &o], "--agents");
+    assert_usage_error(&["latency", "--rounds", "0", "--out", &o], "--rounds");
+    assert_usage_error(&["latency", "--loss", "1.5", "--out", &o], "--loss");
+    assert_usage_error(&["latency", "--ack-loss=-0.1", "--out", &o], "--ack-loss");
+    assert_usage_error(&["latency", "--latency", "fast", "--out", &o], "--latency");
+    assert_usage_error(&["latency", "--frobnicate"], "--frobnicate");
+    let _ = std::fs::remove_dir_all(&out);
+    // A folder that is not empty is refused.
+    let full = scratch("full");
+    std::fs::create_dir_all(&full).expect("mkdir");
+    std::fs::write(full.join("x"), "x").expect("write");
+    assert_usage_error(&["latency", "--out", &full.display().to_string()], "--out");
+    let _ = std::fs::remove_dir_all(Path::new(&full));
+}
