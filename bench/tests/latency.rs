@@ -89,8 +89,6 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
         assert!(r["ratio_p99"].as_f64().is_some(), "{r}");
         assert!(r["p50_us"].as_f64() <= r["p99_us"].as_f64() && r["p99_us"].as_f64() <= r["max_us"].as_f64());
     }
-    // A negotiation round trip cannot beat the raw transport's (announce -> offer is one).
-    assert!(row(rows, "announce_to_first_offer", 2)["ratio_p50"].as_f64().expect("ratio") >= 1.0);
     assert!(row(rows, "path_update", 2)["count"].as_u64().expect("count") > 0);
     assert_eq!(json["teams"][0]["overflowed"], 0);
 

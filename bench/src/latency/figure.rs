@@ -1,17 +1,19 @@
-//! `latency.svg`: p50 and p99 of each negotiation metric and of the raw transport against team
-//! size (plotters' SVG backend, log-scaled latency axis). Same rows, same bytes.
+//! `latency.svg`: p50 and p99 of each negotiation metric and of the raw transport (ping-pong and
+//! fan-out, measured beside each team) against team size (plotters' SVG backend, log-scaled
+//! latency axis). Same rows, same bytes.
 
 use plotters::prelude::*;
 
 use super::output::Row;
 use crate::report::figures::FigureError;
 
-const SERIES: [(&str, RGBColor); 5] = [
+const SERIES: [(&str, RGBColor); 6] = [
     ("announce_to_first_offer", RGBColor(31, 119, 180)),
     ("announce_to_all_offers", RGBColor(255, 127, 14)),
     ("announce_to_ack", RGBColor(44, 160, 44)),
     ("raw_fanout", RGBColor(127, 127, 127)),
     ("path_update", RGBColor(148, 103, 189)),
+    ("raw_pingpong", RGBColor(0, 0, 0)),
 ];
 
 fn fe<E: std::fmt::Display>(e: E) -> FigureError {
@@ -21,7 +23,7 @@ fn fe<E: std::fmt::Display>(e: E) -> FigureError {
 /// The figure as an SVG string.
 pub fn latency_vs_team(rows: &[Row]) -> Result<String, FigureError> {
     let teams: Vec<u32> = {
-        let mut t: Vec<u32> = rows.iter().filter(|r| r.metric != "raw_pingpong").map(|r| r.agents).collect();
+        let mut t: Vec<u32> = rows.iter().map(|r| r.agents).collect();
         t.sort_unstable();
         t.dedup();
         t
@@ -58,17 +60,6 @@ pub fn latency_vs_team(rows: &[Row]) -> Result<String, FigureError> {
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
             chart.draw_series(p50.iter().map(|&p| Circle::new(p, 4, colour.filled()))).map_err(fe)?;
             chart.draw_series(DashedLineSeries::new(pts(true), 6, 4, colour.stroke_width(1))).map_err(fe)?;
-        }
-        if let Some(pp) = rows.iter().find(|r| r.metric == "raw_pingpong" && r.count > 0) {
-            let black = RGBColor(0, 0, 0);
-            chart
-                .draw_series(LineSeries::new(
-                    vec![(0.0, pp.p50_us), (x_max, pp.p50_us)],
-                    black.stroke_width(1),
-                ))
-                .map_err(fe)?
-                .label("raw_pingpong p50")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(1)));
         }
         chart
             .configure_series_labels()

@@ -122,6 +122,7 @@ mod tests {
                 AnnounceRecord {
                     round: 0,
                     announced_ns: 0,
+                    woken_ns: 0,
                     offers_ns: vec![5],
                     answered: 2,
                     all_answered: true,

@@ -157,13 +157,14 @@ pub fn histogram() -> Histogram<u64> {
 /// Everything one team size measured.
 pub struct TeamMeasurement {
     pub agents: u32,
+    /// The raw 2-process ping-pong, measured beside this team.
+    pub pingpong: Histogram<u64>,
     pub fanout: Histogram<u64>,
     pub merged: merge::Merged,
 }
 
 /// The whole run's measurements.
 pub struct LatencyMeasurement {
-    pub pingpong: Histogram<u64>,
     pub teams: Vec<TeamMeasurement>,
 }
 
@@ -291,19 +292,23 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
         k += 1;
         fresh_run_id(k)
     };
-    eprintln!("patrolbench latency: raw ping-pong ({} round trips)", cfg.rounds);
-    let pingpong = raw_pingpong(cfg, next_id())?;
     let mut teams = Vec::new();
     for &n in &cfg.teams {
-        eprintln!("patrolbench latency: {n} agents: raw fan-out, then {} negotiations", cfg.rounds);
+        eprintln!(
+            "patrolbench latency: {n} agents: raw ping-pong and fan-out, then {} negotiations",
+            cfg.rounds
+        );
+        // The raw figures are measured right before the team's negotiations, so a ratio
+        // compares measurements minutes apart at most on this shared machine.
+        let pingpong = raw_pingpong(cfg, next_id())?;
         let fanout = raw_fanout(cfg, next_id(), n)?;
         let run_id = next_id();
         let records = drive::negotiations(cfg, run_id, n)?;
         finish_run(run_id)?;
         let merged = merge::merge(&records.agents, n, cfg.warmup, cfg.all_reply, records.incomplete);
-        teams.push(TeamMeasurement { agents: n, fanout, merged });
+        teams.push(TeamMeasurement { agents: n, pingpong, fanout, merged });
     }
-    Ok(LatencyMeasurement { pingpong, teams })
+    Ok(LatencyMeasurement { teams })
 }
 
 /// `patrolbench latency` after parsing: measure, print, write. Exit code 1 on failure.

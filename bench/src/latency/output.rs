@@ -69,8 +69,9 @@ fn row(agents: u32, metric: &str, h: &Histogram<u64>, raw: Option<(&str, &Histog
 
 /// The histogram behind each row, in row order.
 fn histograms(m: &LatencyMeasurement) -> Vec<(u32, &'static str, &Histogram<u64>)> {
-    let mut out = vec![(2, "raw_pingpong", &m.pingpong)];
+    let mut out = Vec::new();
     for t in &m.teams {
+        out.push((t.agents, "raw_pingpong", &t.pingpong));
         out.push((t.agents, "raw_fanout", &t.fanout));
         out.push((t.agents, "announce_to_first_offer", &t.merged.first_offer));
         out.push((t.agents, "announce_to_all_offers", &t.merged.all_offers));
@@ -80,12 +81,14 @@ fn histograms(m: &LatencyMeasurement) -> Vec<(u32, &'static str, &Histogram<u64>
     out
 }
 
-/// Rows: the raw ping-pong, then per team the raw fan-out and the four negotiation metrics.
+/// Rows per team: the raw ping-pong and fan-out measured beside it, then the four negotiation
+/// metrics.
 /// Round trips (first offer, ack) compare with the ping-pong; all offers with the fan-out.
 pub fn rows(m: &LatencyMeasurement) -> Vec<Row> {
-    let mut rows = vec![row(2, "raw_pingpong", &m.pingpong, None)];
+    let mut rows = Vec::new();
     for t in &m.teams {
-        let pp = Some(("raw_pingpong", &m.pingpong));
+        let pp = Some(("raw_pingpong", &t.pingpong));
+        rows.push(row(t.agents, "raw_pingpong", &t.pingpong, None));
         rows.push(row(t.agents, "raw_fanout", &t.fanout, None));
         rows.push(row(t.agents, "announce_to_first_offer", &t.merged.first_offer, pp));
         rows.push(row(
