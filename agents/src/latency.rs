@@ -29,6 +29,7 @@
 use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use allocation::capability::CapabilityScore;
@@ -300,6 +301,8 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut last_heard = std::time::Instant::now();
 
     let mut ctx = Sender { coord_out: &mut coord_out, injector: &mut injector, others, team_mask };
+    SPIN.store(args.spin, Ordering::Relaxed);
+    let mut spins = 0u32;
     'run: loop {
         let now_ns = monotonic_ns();
         let mut timeout = Duration::from_millis(50);
@@ -313,7 +316,15 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
             let left = (rec.announced_ns + fallback.as_nanos() as u64).saturating_sub(now_ns);
             timeout = timeout.min(Duration::from_nanos(left));
         }
-        if waiter.wait(timeout).map_err(|e| e.to_string())? == WaitOutcome::Shutdown {
+        if args.spin {
+            // Spin mode polls the subscribers themselves, like the raw baseline's spin mode: no
+            // notifications between agents at all (see `wake_all`).
+            spins = spins.wrapping_add(1);
+            if spins % 4096 == 0 && bus.shutdown_requested() {
+                break 'run;
+            }
+            core::hint::spin_loop();
+        } else if waiter.wait(timeout).map_err(|e| e.to_string())? == WaitOutcome::Shutdown {
             break 'run;
         }
 
@@ -622,7 +633,14 @@ fn untag_round(c: &mut Coordination, round: u32) -> bool {
     true
 }
 
+/// Spin mode of this process: receivers poll, so agents do not notify each other.
+static SPIN: AtomicBool = AtomicBool::new(false);
+
+/// Wake the receivers of a batch once each, in the order of the batch's messages.
 fn wake_all(bus: &BusNode, wakers: &mut bus::Wakers, order: &[u64]) -> Result<(), String> {
+    if SPIN.load(Ordering::Relaxed) {
+        return Ok(());
+    }
     let mut woken = 0u64;
     for &mask in order {
         let fresh = mask & !woken;
