@@ -320,7 +320,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
             // Spin mode polls the subscribers themselves, like the raw baseline's spin mode: no
             // notifications between agents at all (see `wake_all`).
             spins = spins.wrapping_add(1);
-            if spins % 4096 == 0 && bus.shutdown_requested() {
+            if spins.is_multiple_of(4096) && bus.shutdown_requested() {
                 break 'run;
             }
             core::hint::spin_loop();
