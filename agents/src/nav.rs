@@ -214,11 +214,15 @@ impl Navigator {
             let bearing = wrap_angle(to_target.y.atan2(to_target.x) - pose.heading);
             let ahead =
                 scan.map_or(f64::INFINITY, |s| clearance_towards(s, bearing, self.params.forward_cone));
-            if ahead < self.params.blocked_range.min(distance) {
+            // An obstacle toward the waypoint, or twice the window without progress at all
+            // (e.g. sliding along a wall with the waypoint out of the sensor's view).
+            if ahead < self.params.blocked_range.min(distance)
+                || self.progress_age >= 2.0 * self.params.stuck_after
+            {
                 event = NavEvent::Blocked(self.next);
+                self.progress_ref = distance;
+                self.progress_age = 0.0;
             }
-            self.progress_ref = distance;
-            self.progress_age = 0.0;
         }
         (self.drive(pose, scan, traffic, dt), event)
     }
@@ -336,10 +340,29 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// The smallest range within `half_width` of `bearing` (robot frame), or infinity when the scan
 /// does not cover that direction.
 pub fn clearance_towards(scan: ScanView<'_>, bearing: f64, half_width: f64) -> f64 {
+    let n = scan.ranges.len();
+    let inc = scan.angle_increment as f64;
+    if n == 0 || inc <= 0.0 {
+        return f64::INFINITY;
+    }
+    // Beams are evenly spaced: the ones within the cone are a contiguous run of indices (two
+    // runs when the cone wraps around a full-circle scan).
+    let full_circle = inc * n as f64 >= std::f64::consts::TAU - 1e-9;
+    let centre = wrap_angle(bearing - scan.angle_min as f64);
+    let centre = if full_circle || centre >= -half_width { centre } else { centre + std::f64::consts::TAU };
+    let lo = ((centre - half_width) / inc).ceil() as i64;
+    let hi = ((centre + half_width) / inc).floor() as i64;
     let mut nearest = f64::INFINITY;
-    for (i, &r) in scan.ranges.iter().enumerate() {
-        let angle = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
-        if wrap_angle(angle - bearing).abs() <= half_width && r.is_finite() && r < scan.range_max {
+    for i in lo..=hi {
+        let idx = if full_circle {
+            i.rem_euclid(n as i64) as usize
+        } else if i < 0 || i >= n as i64 {
+            continue;
+        } else {
+            i as usize
+        };
+        let r = scan.ranges[idx];
+        if r.is_finite() && r < scan.range_max {
             nearest = nearest.min(r as f64);
         }
     }
@@ -352,7 +375,9 @@ fn best_heading(scan: ScanView<'_>, goal_bearing: f64, radius: f64, p: NavParams
     let mut best = goal_bearing;
     let mut best_score = f64::NEG_INFINITY;
     let n = scan.ranges.len();
-    for i in 0..n {
+    // candidate headings about every 2 degrees are plenty for steering
+    let stride = ((0.035 / (scan.angle_increment as f64).max(1e-6)).round() as usize).max(1);
+    for i in (0..n).step_by(stride) {
         let angle = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
         let free = clearance_towards(scan, angle, p.forward_cone * 0.5) - radius;
         if free < p.slow_clearance {
@@ -436,7 +461,41 @@ mod tests {
             advance(&mut pose, c, dt);
             assert!(pose.position.x + 0.178 < wall_x, "robot touched the wall at {:?}", pose.position);
         }
-        assert!(blocked, "the blocked arc was not detected");
+        assert!(blocked, "the blocked arc was not detected; robot at {:?}", pose);
+    }
+
+    #[test]
+    fn clearance_in_a_cone_matches_a_scan_of_every_beam() {
+        let brute = |scan: ScanView<'_>, bearing: f64, half: f64| {
+            let mut m = f64::INFINITY;
+            for (i, &r) in scan.ranges.iter().enumerate() {
+                let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+                if wrap_angle(a - bearing).abs() <= half && r < scan.range_max {
+                    m = m.min(r as f64);
+                }
+            }
+            m
+        };
+        for (fov_deg, beams) in [(270.0f32, 360usize), (360.0, 360), (58.0, 64)] {
+            let inc = fov_deg.to_radians() / if fov_deg >= 360.0 { beams as f32 } else { (beams - 1) as f32 };
+            let ranges: Vec<f32> = (0..beams).map(|i| 1.0 + ((i * 37) % 101) as f32 * 0.05).collect();
+            let scan = ScanView {
+                ranges: &ranges,
+                angle_min: -fov_deg.to_radians() / 2.0,
+                angle_increment: inc,
+                range_max: 10.0,
+            };
+            for k in 0..200 {
+                let bearing = -3.3 + k as f64 * 0.033;
+                for half in [0.05, 0.225, 0.45, 1.0] {
+                    let (a, b) = (clearance_towards(scan, bearing, half), brute(scan, bearing, half));
+                    assert!(
+                        a == b || (a - b).abs() < 1e-9 || (a.is_infinite() && b.is_infinite()),
+                        "fov {fov_deg} bearing {bearing} half {half}: {a} vs {b}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

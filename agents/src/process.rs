@@ -373,6 +373,16 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             last_answered = Some(tick.tick);
             now = SimTime(tick.sim_time_us);
             ticks += 1;
+            // Tick 0 is the join barrier: every agent answers it only after opening all its
+            // endpoints, and the world starts tick 1 only when all have answered, so nothing
+            // anyone sends from tick 1 on can miss a subscriber that was not open yet (lockstep
+            // runs would otherwise depend on process start-up order).
+            if tick.tick == 0 {
+                done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now)
+                    .map_err(|e| fail!("bus: {e}"))?;
+                wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+                continue;
+            }
             if let Some(sample) = poses.latest().map_err(|e| fail!("bus: {e}"))? {
                 let all = sample.payload().payload;
                 latest_pose = all.as_slice().get(opts.agent as usize).copied();
