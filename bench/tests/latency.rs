@@ -140,3 +140,35 @@ fn bad_options_are_named_with_exit_code_2() {
     assert_usage_error(&["latency", "--out", &full.display().to_string()], "--out");
     let _ = std::fs::remove_dir_all(Path::new(&full));
 }
+
+#[test]
+fn lost_acknowledgements_leave_winners_without_an_ack_and_the_run_still_ends() {
+    let out = scratch("ackloss");
+    let o = out.display().to_string();
+    let run = patrolbench(&[
+        "latency",
+        "--agents",
+        "2",
+        "--rounds",
+        "10",
+        "--warmup",
+        "0",
+        "--ack-loss",
+        "1",
+        "--out",
+        &o,
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).expect("latency.json"))
+            .expect("json");
+    let team = &json["teams"][0];
+    assert_eq!(team["with_winner"], 10, "{team}");
+    assert_eq!(team["acks_received"], 0, "every ack (and its retransmissions) is dropped: {team}");
+    assert_eq!(team["incomplete"], 10, "{team}");
+    let rows = json["rows"].as_array().expect("rows");
+    assert_eq!(row(rows, "announce_to_ack", 2)["count"], 0);
+    assert!(row(rows, "announce_to_first_offer", 2)["count"].as_u64() == Some(10));
+    let _ = std::fs::remove_dir_all(&out);
+}
