@@ -150,7 +150,10 @@ fn a_killed_agent_restarted_later_rejoins_the_run() {
     assert_eq!(procs["started"], 6, "{procs}");
     assert_eq!(procs["died"], 1, "{procs}");
     assert_eq!(procs["deaths"][0]["injected"], true, "{procs}");
-    assert!(visits(&run).iter().any(|(time, robot, _)| *time > 190.0 && robot == "2"), "no visit after restart");
+    assert!(
+        visits(&run).iter().any(|(time, robot, _)| *time > 190.0 && robot == "2"),
+        "no visit after restart"
+    );
     assert_no_shared_memory_left(&dir, &t);
 }
 

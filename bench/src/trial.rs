@@ -324,7 +324,14 @@ pub fn run_trial(
             sup.spawn(&name, &mut c)?;
         }
 
-        let Some(event) = sup.next_exit(Duration::from_millis(200)) else { continue };
+        // A lockstep world runs many sim seconds per wall second: poll often while a kill or
+        // restart is due so it lands close to its sim time (it is still only as exact as this).
+        let poll = if pending_kills.is_empty() && pending_restarts.is_empty() {
+            Duration::from_millis(200)
+        } else {
+            Duration::from_millis(2)
+        };
+        let Some(event) = sup.next_exit(poll) else { continue };
         let injected =
             sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
         if !event.exit.is_ok() {

@@ -11,7 +11,7 @@
 //!   number (agents wake the world after sending it), then applies the newest
 //!   [`VelocityCommand`] of each agent to the following physics ticks; realtime: it paces ticks
 //!   by the wall clock and applies commands as they come;
-//! - an agent is dropped (its robot stops, stays as an obstacle and leaves the monitor) when its
+//! - an agent is dropped (its robot stops, leaves the monitor and is taken off the floor) when its
 //!   node is gone after it was heard from, or when nothing came from it for the heartbeat
 //!   timeout (wall time); dropped agents are still woken at control ticks, and one that
 //!   answers again with a live node (the harness restarted it) rejoins;

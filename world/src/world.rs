@@ -36,6 +36,8 @@ pub const MAX_TURN_RATE: f64 = 2.0;
 
 /// Bucket size of the static wall index used by the fast scan (m).
 const INDEX_CELL: f32 = 1.0;
+/// x (m) of the spot far outside any map where a dead robot's body is parked.
+const PARKED_X: f64 = -1000.0;
 
 /// A velocity command for one robot: forward speed (m/s) and turn rate (rad/s, counter-clockwise).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -159,6 +161,8 @@ pub struct World {
     dyn_discs: Vec<Disc>,
     positions: Vec<[f64; 2]>,
     alive: Vec<bool>,
+    /// Where a dead robot stood before it was parked off the map (see `set_robot_alive`).
+    parked_at: Vec<Option<[f64; 2]>>,
     people_changes: Vec<(usize, bool)>,
 }
 
@@ -258,6 +262,7 @@ impl World {
             dyn_rects: Vec::new(),
             dyn_discs: Vec::new(),
             positions,
+            parked_at: vec![None; team_size],
             alive,
             people_changes: Vec::new(),
         })
@@ -305,15 +310,34 @@ impl World {
         self.index.rects().len()
     }
 
-    /// The robot's agent died: it stops, stays as an obstacle, and leaves the monitor.
+    /// The robot's agent died: it stops, leaves the monitor and is taken off the floor (its body
+    /// no longer collides and no sensor sees it), as a failed robot would be carried away; a
+    /// dead robot parked on a target vertex would otherwise make that target unreachable for the
+    /// rest of the team. A restarted agent's robot comes back where it stopped.
     pub fn set_robot_alive(&mut self, robot: usize, alive: bool) {
         self.robots[robot].alive = alive;
         self.alive[robot] = alive;
+        // Park the body far outside the map while dead, out of every collision and every scan
+        // (the fast scan keeps one disc per robot, found by index, so the disc stays but moves),
+        // and put it back where it stopped when the agent rejoins.
+        let handle = self.physics.robots[robot];
+        let (p, _) = self.physics.pose(handle);
+        if !alive && p[0] > PARKED_X / 2.0 {
+            self.physics.place(handle, [PARKED_X - 10.0 * robot as f64, p[1]]);
+            self.parked_at[robot] = Some(p);
+        } else if alive {
+            if let Some(back) = self.parked_at[robot].take() {
+                self.physics.place(handle, back);
+            }
+        }
+        self.scene_tick = None;
     }
 
     /// True pose of a robot.
+    /// (A dead robot's is where it stopped, not where its body is parked.)
     pub fn robot_pose(&self, robot: usize) -> Pose2 {
         let (p, theta) = self.physics.pose(self.physics.robots[robot]);
+        let p = self.parked_at[robot].unwrap_or(p);
         Pose2 { x: p[0], y: p[1], theta }
     }
 
@@ -380,6 +404,10 @@ impl World {
         let dt = self.dt.as_secs_f64();
         let (lin_noise, ang_noise) = (self.odometry.linear_noise, self.odometry.angular_noise);
         for i in 0..self.robots.len() {
+            if !self.robots[i].alive {
+                // parked off the map (or stopped): no odometry; it resumes from where it stopped
+                continue;
+            }
             let (p, theta) = self.physics.pose(self.physics.robots[i]);
             let r = &mut self.robots[i];
             let prev = r.last_true;
@@ -444,6 +472,8 @@ impl World {
             self.dyn_rects.push(Rect::from_centre(c, w.spec.size));
         }
         self.dyn_discs.clear();
+        // Every robot keeps its disc (scans find their own by index); a dead one's is parked off
+        // the map.
         for (i, r) in self.robots.iter().enumerate() {
             let p = self.positions[i];
             self.dyn_discs.push(Disc { centre: [p[0] as f32, p[1] as f32], radius: r.radius as f32 });
