@@ -113,17 +113,26 @@ fn cases() -> Vec<Case> {
         // map YAML and image
         Case {
             name: "map: missing resolution",
-            input: v("grid.yaml", "image: grid.pgm\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.19\n"),
+            input: v(
+                "grid.yaml",
+                "image: grid.pgm\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.19\n",
+            ),
             expect: vec!["grid.yaml", "resolution"],
         },
         Case {
             name: "map: image file missing",
-            input: v("grid.yaml", "image: nowhere.pgm\nresolution: 0.075\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.19\n"),
+            input: v(
+                "grid.yaml",
+                "image: nowhere.pgm\nresolution: 0.075\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.19\n",
+            ),
             expect: vec!["nowhere.pgm"],
         },
         Case {
             name: "map: thresholds the wrong way round",
-            input: v("grid.yaml", "image: grid.pgm\nresolution: 0.075\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.1\nfree_thresh: 0.9\n"),
+            input: v(
+                "grid.yaml",
+                "image: grid.pgm\nresolution: 0.075\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.1\nfree_thresh: 0.9\n",
+            ),
             expect: vec!["grid.yaml", "thresh"],
         },
         Case { name: "image: not a PGM", input: v("grid.pgm", "P7\n3 3\n255\n"), expect: vec!["grid.pgm"] },
@@ -133,7 +142,11 @@ fn cases() -> Vec<Case> {
             expect: vec!["grid.pgm"],
         },
         // robot descriptions
-        Case { name: "urdf: not XML", input: v("robot_0.urdf", "this is not a robot"), expect: vec!["robot_0.urdf"] },
+        Case {
+            name: "urdf: not XML",
+            input: v("robot_0.urdf", "this is not a robot"),
+            expect: vec!["robot_0.urdf"],
+        },
         Case {
             name: "urdf: negative mass",
             input: v(
@@ -155,12 +168,18 @@ fn cases() -> Vec<Case> {
         },
         Case {
             name: "scenario: negative max_velocity",
-            input: v("scenario.toml", &scenario_text(|s| s.replace("max_velocity = 0.4", "max_velocity = -0.4"), "")),
+            input: v(
+                "scenario.toml",
+                &scenario_text(|s| s.replace("max_velocity = 0.4", "max_velocity = -0.4"), ""),
+            ),
             expect: vec!["scenario.toml", "max_velocity"],
         },
         Case {
             name: "scenario: start vertex outside the graph",
-            input: v("scenario.toml", &scenario_text(|s| s.replace("start_vertex = 24", "start_vertex = 999"), "")),
+            input: v(
+                "scenario.toml",
+                &scenario_text(|s| s.replace("start_vertex = 24", "start_vertex = 999"), ""),
+            ),
             expect: vec!["scenario.toml", "999"],
         },
         Case {
@@ -175,33 +194,105 @@ fn cases() -> Vec<Case> {
         },
         Case {
             name: "scenario: fault rule with a loss probability above 1",
-            input: v("scenario.toml", &scenario_text(|s| s, "\n[faults]\n[[faults.rules]]\nkinds = [\"ack\"]\nloss = { model = \"bernoulli\", p = 1.5 }\n")),
+            input: v(
+                "scenario.toml",
+                &scenario_text(
+                    |s| s,
+                    "\n[faults]\n[[faults.rules]]\nkinds = [\"ack\"]\nloss = { model = \"bernoulli\", p = 1.5 }\n",
+                ),
+            ),
             expect: vec!["faults.rules[0].loss", "1.5"],
         },
         Case {
             name: "scenario: fault rule for an unknown message kind",
-            input: v("scenario.toml", &scenario_text(|s| s, "\n[faults]\n[[faults.rules]]\nkinds = [\"telepathy\"]\nduplicate = 0.1\n")),
+            input: v(
+                "scenario.toml",
+                &scenario_text(
+                    |s| s,
+                    "\n[faults]\n[[faults.rules]]\nkinds = [\"telepathy\"]\nduplicate = 0.1\n",
+                ),
+            ),
             expect: vec!["faults.rules[0]", "telepathy"],
         },
-        Case { name: "validate: unknown file kind", input: v("notes.txt", "hello"), expect: vec!["notes.txt", "extension"] },
+        Case {
+            name: "validate: unknown file kind",
+            input: v("notes.txt", "hello"),
+            expect: vec!["notes.txt", "extension"],
+        },
         // patrolbench run: options
-        Case { name: "run: --ack-loss above 1", input: run(vec!["--ack-loss", "1.5"]), expect: vec!["--ack-loss"] },
+        Case {
+            name: "run: --ack-loss above 1",
+            input: run(vec!["--ack-loss", "1.5"]),
+            expect: vec!["--ack-loss"],
+        },
         Case { name: "run: --loss negative", input: run(vec!["--loss=-0.1"]), expect: vec!["--loss"] },
-        Case { name: "run: --latency unit", input: run(vec!["--latency", "10xs"]), expect: vec!["--latency"] },
-        Case { name: "run: --kill unknown agent", input: run(vec!["--kill", "9@30s"]), expect: vec!["--kill", "agent 9"] },
-        Case { name: "run: --kill restart before kill", input: run(vec!["--kill", "1@30s:10s"]), expect: vec!["--kill", "restart"] },
-        Case { name: "run: --kill after the end", input: run(vec!["--kill", "1@5m"]), expect: vec!["--kill", "after the end"] },
-        Case { name: "run: --methods unknown", input: run(vec!["--methods", "saude,greedy"]), expect: vec!["--methods", "greedy"] },
+        Case {
+            name: "run: --latency unit",
+            input: run(vec!["--latency", "10xs"]),
+            expect: vec!["--latency"],
+        },
+        Case {
+            name: "run: --kill unknown agent",
+            input: run(vec!["--kill", "9@30s"]),
+            expect: vec!["--kill", "agent 9"],
+        },
+        Case {
+            name: "run: --kill restart before kill",
+            input: run(vec!["--kill", "1@30s:10s"]),
+            expect: vec!["--kill", "restart"],
+        },
+        Case {
+            name: "run: --kill after the end",
+            input: run(vec!["--kill", "1@5m"]),
+            expect: vec!["--kill", "after the end"],
+        },
+        Case {
+            name: "run: --methods unknown",
+            input: run(vec!["--methods", "saude,greedy"]),
+            expect: vec!["--methods", "greedy"],
+        },
         Case { name: "run: --agents zero", input: run(vec!["--agents", "0"]), expect: vec!["--agents"] },
-        Case { name: "run: --duration zero", input: run(vec!["--duration", "0s"]), expect: vec!["--duration"] },
-        Case { name: "run: --clock unknown", input: run(vec!["--clock", "fast"]), expect: vec!["--clock", "fast"] },
+        Case {
+            name: "run: --duration zero",
+            input: run(vec!["--duration", "0s"]),
+            expect: vec!["--duration"],
+        },
+        Case {
+            name: "run: --clock unknown",
+            input: run(vec!["--clock", "fast"]),
+            expect: vec!["--clock", "fast"],
+        },
         Case { name: "run: --trials zero", input: run(vec!["--trials", "0"]), expect: vec!["--trials"] },
-        Case { name: "run: --burst-loss without burst", input: run(vec!["--burst-loss", "0.3"]), expect: vec!["--burst-loss"] },
-        Case { name: "run: --duplicate above 1", input: run(vec!["--duplicate", "2"]), expect: vec!["--duplicate"] },
-        Case { name: "run: --partition without window", input: run(vec!["--partition", "0,1@5m"]), expect: vec!["--partition"] },
-        Case { name: "run: --partition of an unknown agent", input: run(vec!["--partition", "0,7@5s-10s"]), expect: vec!["--partition", "7"] },
-        Case { name: "run: --sweep of an unknown fault", input: run(vec!["--sweep", "gremlins=0,1"]), expect: vec!["--sweep", "gremlins"] },
-        Case { name: "run: --sweep level out of range", input: run(vec!["--sweep", "ack-loss=0,3"]), expect: vec!["--sweep", "3"] },
+        Case {
+            name: "run: --burst-loss without burst",
+            input: run(vec!["--burst-loss", "0.3"]),
+            expect: vec!["--burst-loss"],
+        },
+        Case {
+            name: "run: --duplicate above 1",
+            input: run(vec!["--duplicate", "2"]),
+            expect: vec!["--duplicate"],
+        },
+        Case {
+            name: "run: --partition without window",
+            input: run(vec!["--partition", "0,1@5m"]),
+            expect: vec!["--partition"],
+        },
+        Case {
+            name: "run: --partition of an unknown agent",
+            input: run(vec!["--partition", "0,7@5s-10s"]),
+            expect: vec!["--partition", "7"],
+        },
+        Case {
+            name: "run: --sweep of an unknown fault",
+            input: run(vec!["--sweep", "gremlins=0,1"]),
+            expect: vec!["--sweep", "gremlins"],
+        },
+        Case {
+            name: "run: --sweep level out of range",
+            input: run(vec!["--sweep", "ack-loss=0,3"]),
+            expect: vec!["--sweep", "3"],
+        },
         Case { name: "run: --seed not a number", input: run(vec!["--seed", "abc"]), expect: vec!["--seed"] },
         Case {
             name: "run: [experiment] table with a typo",
@@ -228,7 +319,8 @@ fn run_case(case: &Case, dir: &Path) -> std::process::Output {
             let path = dir.join("scenario.toml");
             std::fs::write(&path, scenario).unwrap();
             let out = dir.join("out");
-            let mut args = vec!["run", "--scenario", path.to_str().unwrap(), "--quiet", "--out", out.to_str().unwrap()];
+            let mut args =
+                vec!["run", "--scenario", path.to_str().unwrap(), "--quiet", "--out", out.to_str().unwrap()];
             args.extend(options.iter().copied());
             run_patrolbench(&args)
         }
@@ -252,7 +344,13 @@ fn every_malformed_input_gets_a_clear_message_and_no_panic() {
             failures.push(format!("{}: missing {missing:?}; {}", case.name, describe(&o)));
         }
     }
-    assert!(failures.is_empty(), "{} of {} cases failed:\n{}", failures.len(), cases.len(), failures.join("\n\n"));
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases failed:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n\n")
+    );
 }
 
 #[test]

@@ -209,3 +209,28 @@ fn message_faults_from_the_command_line_all_take_effect() {
     let faults_toml = std::fs::read_to_string(run.join("faults.toml")).unwrap();
     assert!(faults_toml.contains("gilbert-elliott") && faults_toml.contains("partitions"), "{faults_toml}");
 }
+
+#[test]
+fn a_sweep_runs_one_experiment_per_level_and_writes_its_summary_and_figure() {
+    let (run, o) = run_saude("faults-sweep", "2m", &["--sweep", "ack-loss=0,0.9"]);
+    assert!(o.status.success(), "{}", describe(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("sweep of ack-loss") && stdout.contains("duplicates"), "{stdout}");
+    let sweep = read_json(&run.join("sweep.json"));
+    assert_eq!(sweep["fault"], "ack-loss");
+    let points = sweep["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2, "{sweep}");
+    for (p, level) in points.iter().zip([0.0, 0.9]) {
+        assert_eq!(p["level"].as_f64().unwrap(), level);
+        let sub = run.join(p["dir"].as_str().unwrap());
+        let t = only_trial(&sub);
+        assert_eq!(p["waiting_mean_s"], t["waiting"]["mean"], "{p}");
+        assert!(p["duplicate_allocations"].is_u64(), "{p}");
+    }
+    // the 90 % level really lost acknowledgements, the 0 % level none
+    let dropped = |dir: &str| only_trial(&run.join(dir))["faults"]["dropped"].as_u64().unwrap();
+    assert_eq!(dropped("ack-loss-0"), 0);
+    assert!(dropped("ack-loss-0.9") > 0);
+    let svg = std::fs::read_to_string(run.join("sweep.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("duplicate allocations"), "sweep.svg");
+}

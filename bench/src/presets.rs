@@ -167,6 +167,127 @@ pub const PRESETS: &[Preset] = &[
             r#"duration = "30m""#
         ),
     },
+    Preset {
+        name: "ack-loss-10",
+        summary: "fault injection: SAUDE, 4 robots, 10% of acknowledgements lost, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"ack_loss = 0.1"#
+        ),
+    },
+    Preset {
+        name: "ack-loss-30",
+        summary: "fault injection: SAUDE, 4 robots, 30% of acknowledgements lost, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"ack_loss = 0.3"#
+        ),
+    },
+    Preset {
+        name: "ack-loss-90",
+        summary: "fault injection: SAUDE, 4 robots, 90% of acknowledgements lost, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"ack_loss = 0.9"#
+        ),
+    },
+    Preset {
+        name: "loss-30",
+        summary: "fault injection: the four methods, 4 robots, 30% of all coordination messages lost (independently), 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"loss = 0.3"#
+        ),
+    },
+    Preset {
+        name: "burst-loss-30",
+        summary: "fault injection: the four methods, 4 robots, 30% of coordination messages lost in bursts of 5 on average (Gilbert-Elliott), 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"burst_loss = "0.3:5""#
+        ),
+    },
+    Preset {
+        name: "latency-2s",
+        summary: "fault injection: the four methods, 4 robots, coordination messages 2 s late with +-1.5 s jitter, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"latency = "2s:1500ms""#
+        ),
+    },
+    Preset {
+        name: "dup-reorder",
+        summary: "fault injection: the four methods, 4 robots, 10% of coordination messages duplicated and 10% reordered, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"duplicate = 0.1"#,
+            r#"reorder = 0.1"#
+        ),
+    },
+    Preset {
+        name: "partition",
+        summary: "fault injection: the four methods, 4 robots, robots 0 and 1 cut off from 2 and 3 from minute 5 to 10, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"partition = ["0,1@5m-10m"]"#
+        ),
+    },
+    Preset {
+        name: "crash-restart",
+        summary: "fault injection: the four methods, 4 robots, agent 1 SIGKILLed at minute 10 and restarted at minute 15, 30 min",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude", "dtap", "dtas", "dtag"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"kill = ["1@10m:15m"]"#
+        ),
+    },
+    Preset {
+        name: "world-crash",
+        summary: "fault injection: SAUDE, 4 robots, the world process SIGKILLed at minute 5 (agents must exit by themselves; no results)",
+        scenario: "cumberland",
+        experiment: experiment!(
+            r#"methods = ["saude"]"#,
+            "agents = [4]",
+            "trials = 1",
+            r#"duration = "30m""#,
+            r#"kill = ["world@5m"]"#
+        ),
+    },
 ];
 
 /// Write a preset's scenario files into `dir` with its `[experiment]` table appended to the
