@@ -325,10 +325,8 @@ impl World {
         if !alive && p[0] > PARKED_X / 2.0 {
             self.physics.place(handle, [PARKED_X - 10.0 * robot as f64, p[1]]);
             self.parked_at[robot] = Some(p);
-        } else if alive {
-            if let Some(back) = self.parked_at[robot].take() {
-                self.physics.place(handle, back);
-            }
+        } else if alive && let Some(back) = self.parked_at[robot].take() {
+            self.physics.place(handle, back);
         }
         self.scene_tick = None;
     }
