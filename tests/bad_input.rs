@@ -57,6 +57,8 @@ enum Input {
     Validate { file: &'static str, contents: Vec<u8> },
     /// Write `scenario.toml` (and the grid files) and `run` it with these extra options.
     Run { scenario: String, options: Vec<&'static str> },
+    /// Write `files`, then run `patrolbench ARGS` with `{dir}` replaced by the case's folder.
+    Raw { files: Vec<(&'static str, String)>, args: Vec<&'static str> },
 }
 
 struct Case {
@@ -294,6 +296,74 @@ fn cases() -> Vec<Case> {
             expect: vec!["--sweep", "3"],
         },
         Case { name: "run: --seed not a number", input: run(vec!["--seed", "abc"]), expect: vec!["--seed"] },
+        // the world and agent processes' own options and files
+        Case {
+            name: "agent: fault rules file with a wrong type",
+            input: Input::Raw {
+                files: vec![(
+                    "faults.toml",
+                    "[faults]\n[[faults.rules]]\nduplicate = 0.1\nsenders = \"all\"\n".into(),
+                )],
+                args: vec![
+                    "agent",
+                    "--scenario",
+                    "{dir}/scenario.toml",
+                    "--run-id",
+                    "1",
+                    "--agent",
+                    "0",
+                    "--agents",
+                    "2",
+                    "--method",
+                    "saude",
+                    "--faults",
+                    "{dir}/faults.toml",
+                    "--out",
+                    "{dir}/out",
+                ],
+            },
+            expect: vec!["faults.toml", "line 4", "senders"],
+        },
+        Case {
+            name: "agent: unknown method",
+            input: Input::Raw {
+                files: vec![],
+                args: vec![
+                    "agent",
+                    "--scenario",
+                    "{dir}/scenario.toml",
+                    "--run-id",
+                    "1",
+                    "--agent",
+                    "0",
+                    "--agents",
+                    "2",
+                    "--method",
+                    "greedy",
+                    "--out",
+                    "{dir}/out",
+                ],
+            },
+            expect: vec!["--method", "greedy"],
+        },
+        Case {
+            name: "world: duration without a unit",
+            input: Input::Raw {
+                files: vec![],
+                args: vec![
+                    "world",
+                    "--scenario",
+                    "{dir}/scenario.toml",
+                    "--run-id",
+                    "1",
+                    "--duration",
+                    "5parsec",
+                    "--out",
+                    "{dir}/out",
+                ],
+            },
+            expect: vec!["--duration", "5parsec"],
+        },
         Case {
             name: "run: [experiment] table with a typo",
             input: run_with(scenario_text(|s| s, "\n[experiment]\ntrails = 3\n")),
@@ -314,6 +384,16 @@ fn run_case(case: &Case, dir: &Path) -> std::process::Output {
             let path: PathBuf = dir.join(file);
             std::fs::write(&path, contents).unwrap();
             run_patrolbench(&["world", "--validate", path.to_str().unwrap()])
+        }
+        Input::Raw { files, args } => {
+            std::fs::write(dir.join("scenario.toml"), valid()).unwrap();
+            for (name, text) in files {
+                std::fs::write(dir.join(name), text).unwrap();
+            }
+            let d = dir.display().to_string();
+            let args: Vec<String> = args.iter().map(|a| a.replace("{dir}", &d)).collect();
+            let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+            run_patrolbench(&refs)
         }
         Input::Run { scenario, options } => {
             let path = dir.join("scenario.toml");
