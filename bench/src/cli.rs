@@ -29,7 +29,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run an experiment: the world process and one process per agent, per trial.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// List the presets (or write one out as an editable scenario folder).
     Presets {
         /// Write the named preset's scenario files into DIR.
@@ -387,12 +387,10 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
     for k in &kill_texts {
         let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
         let smallest = team_sizes.iter().copied().min().unwrap_or(0);
-        if let KillTarget::Agent(agent) = spec.target {
-            if agent >= smallest {
-                return Err(usage(format!(
-                    "--kill {k}: agent {agent} does not exist in a team of {smallest}"
-                )));
-            }
+        if let KillTarget::Agent(agent) = spec.target
+            && agent >= smallest
+        {
+            return Err(usage(format!("--kill {k}: agent {agent} does not exist in a team of {smallest}")));
         }
         if spec.at >= duration {
             return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));

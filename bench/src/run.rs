@@ -226,10 +226,10 @@ fn agent_reports(dir: &Path) -> Vec<agents::metrics::AgentReport> {
         .collect();
     paths.sort();
     for p in paths {
-        if let Ok(text) = std::fs::read_to_string(&p) {
-            if let Ok(r) = serde_json::from_str::<agents::metrics::AgentReport>(&text) {
-                out.push(r);
-            }
+        if let Ok(text) = std::fs::read_to_string(&p)
+            && let Ok(r) = serde_json::from_str::<agents::metrics::AgentReport>(&text)
+        {
+            out.push(r);
         }
     }
     out

@@ -166,11 +166,11 @@ impl Supervisor {
     /// Wait up to `timeout` for the next exit; records it and returns it.
     pub fn next_exit(&mut self, timeout: Duration) -> Option<ExitEvent> {
         let event = self.events_rx.recv_timeout(timeout).ok()?;
-        if let Some(record) = self.children.get_mut(&event.name) {
-            if record.pid == event.pid {
-                record.exit = Some(event.exit.clone());
-                record.usage = Some(event.usage);
-            }
+        if let Some(record) = self.children.get_mut(&event.name)
+            && record.pid == event.pid
+        {
+            record.exit = Some(event.exit.clone());
+            record.usage = Some(event.usage);
         }
         Some(event)
     }

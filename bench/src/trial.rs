@@ -353,15 +353,15 @@ pub fn run_trial(
     let grace = Duration::from_secs(10);
     let wait_until = Instant::now() + grace;
     while sup.running().next().is_some() && Instant::now() < wait_until && !supervise::stop_requested() {
-        if let Some(event) = sup.next_exit(Duration::from_millis(100)) {
-            if !event.exit.is_ok() {
-                deaths.push(Death {
-                    process: event.name.clone(),
-                    description: format!("{} (pid {}) {}", event.name, event.pid, event.exit.describe()),
-                    injected: false,
-                    wall_seconds: event.after.as_secs_f64(),
-                });
-            }
+        if let Some(event) = sup.next_exit(Duration::from_millis(100))
+            && !event.exit.is_ok()
+        {
+            deaths.push(Death {
+                process: event.name.clone(),
+                description: format!("{} (pid {}) {}", event.name, event.pid, event.exit.describe()),
+                injected: false,
+                wall_seconds: event.after.as_secs_f64(),
+            });
         }
     }
     for event in sup.shutdown(Duration::from_secs(2)) {
