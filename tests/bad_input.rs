@@ -325,6 +325,30 @@ fn cases() -> Vec<Case> {
             expect: vec!["faults.toml", "line 4", "senders"],
         },
         Case {
+            name: "agent: task description that is not OWL",
+            input: Input::Raw {
+                files: vec![("task.owl", "<rdf:RDF><owl:Class".into())],
+                args: vec![
+                    "agent",
+                    "--scenario",
+                    "{dir}/scenario.toml",
+                    "--run-id",
+                    "1",
+                    "--agent",
+                    "0",
+                    "--agents",
+                    "2",
+                    "--method",
+                    "saude",
+                    "--task",
+                    "{dir}/task.owl",
+                    "--out",
+                    "{dir}/out",
+                ],
+            },
+            expect: vec!["task.owl"],
+        },
+        Case {
             name: "agent: unknown method",
             input: Input::Raw {
                 files: vec![],

@@ -1,4 +1,5 @@
-//! Determinism (issue 8): three lockstep runs of the same scenario, seed and faults give a
+//! Determinism (issue 8): three lockstep runs of the same scenario, seed and faults (message
+//! faults and the SIGKILL of an agent, which the agent carries out on a tick boundary) give a
 //! byte-identical `visits.csv` and the same `summary.json` once its wall-clock fields (and the
 //! command line, which names the output folder) are set aside.
 
@@ -49,6 +50,8 @@ fn three_identical_lockstep_runs_with_faults_give_identical_results() {
             "0.05",
             "--reorder",
             "0.05",
+            "--kill",
+            "1@3m",
             "--quiet",
             "--out",
             run.to_str().unwrap(),
@@ -61,6 +64,9 @@ fn three_identical_lockstep_runs_with_faults_give_identical_results() {
     assert!(rows > 20, "too few visits to compare: {rows}");
     let faults = &summaries[0]["trials"][0]["faults"];
     assert!(faults["dropped"].as_u64().unwrap() > 0 && faults["delayed"].as_u64().unwrap() > 0, "{faults}");
+    let procs = &summaries[0]["trials"][0]["processes"];
+    assert_eq!(procs["died"], 1, "{procs}");
+    assert_eq!(procs["deaths"][0]["injected"], true, "{procs}");
     for i in 1..3 {
         assert!(visits[i] == visits[0], "visits.csv of run {i} differs from run 0");
         assert_eq!(summaries[i], summaries[0], "deterministic summary of run {i} differs from run 0");

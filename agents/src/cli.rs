@@ -46,6 +46,10 @@ pub struct AgentArgs {
     /// This process replaces one that crashed.
     #[arg(long)]
     pub restarted: bool,
+    /// Crash fault: SIGKILL this process itself on the first control tick at or after this sim
+    /// time (the harness's `--kill`; exact and repeatable in lockstep).
+    #[arg(long, value_parser = scenario::time::parse_duration)]
+    pub sigkill_at: Option<scenario::time::SimDuration>,
     /// Busy-poll instead of blocking on events (latency measurements only).
     #[arg(long)]
     pub spin: bool,
@@ -80,6 +84,7 @@ where
         faults: args.faults,
         task: args.task,
         restarted: args.restarted,
+        sigkill_at: args.sigkill_at,
         spin: args.spin,
     };
     match crate::process::run(&opts) {

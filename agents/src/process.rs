@@ -75,6 +75,8 @@ pub struct AgentOptions {
     pub task: Option<PathBuf>,
     /// Restarted after a crash: starts from the nearest vertex with no memory.
     pub restarted: bool,
+    /// Crash fault: SIGKILL itself on the first control tick at or after this sim time.
+    pub sigkill_at: Option<SimDuration>,
     /// Busy-poll instead of blocking (latency measurements only).
     pub spin: bool,
 }
@@ -285,6 +287,13 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
         None => scenario.faults.clone().unwrap_or_default(),
     };
     let fault_model: FaultModel = fault_config.validate().map_err(|e| fail!("{e}"))?;
+    if let Some(p) = &opts.task {
+        // Checked before joining the bus so a bad file fails at once (build_brain reads it again).
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| fail!("{}: cannot read task description: {e}", p.display()))?;
+        allocation::ontology::parse_task(&text, &p.display().to_string(), "Patrolling")
+            .map_err(|e| fail!("{e}"))?;
+    }
     let mut injector = FaultInjector::new(&fault_model, opts.seed, opts.agent);
     let robot = scenario.robot_for(opts.agent as usize);
     let control_period = scenario.rates.control_period();
@@ -372,6 +381,14 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             }
             last_answered = Some(tick.tick);
             now = SimTime(tick.sim_time_us);
+            if opts.sigkill_at.is_some_and(|at| now.micros() >= at.micros()) {
+                // The injected crash: no report, no goodbye, exactly like an outside SIGKILL,
+                // but on a tick boundary so that lockstep runs repeat it exactly.
+                // SAFETY: kill(2) on our own pid has no memory-safety preconditions.
+                unsafe {
+                    libc::kill(libc::getpid(), libc::SIGKILL);
+                }
+            }
             ticks += 1;
             // Tick 0 is the join barrier: every agent answers it only after opening all its
             // endpoints, and the world starts tick 1 only when all have answered, so nothing

@@ -261,6 +261,11 @@ pub fn run_trial(
     sup.spawn("world", &mut world)?;
     for agent in 0..spec.agents {
         let mut c = agent_command(setup, spec, run_id, agent, false);
+        // An agent's crash is carried out by the agent itself on the tick boundary (see
+        // `agent --sigkill-at`), so lockstep runs with crashes repeat exactly.
+        if let Some(k) = setup.kills.iter().find(|k| k.target == KillTarget::Agent(agent)) {
+            c.arg("--sigkill-at").arg(format!("{}s", k.at.as_secs_f64()));
+        }
         let name = format!("agent-{agent}");
         c.stdin(Stdio::null())
             .stdout(log_file(&spec.dir, &name)?)
@@ -269,8 +274,25 @@ pub fn run_trial(
     }
 
     let mut watch = ClockWatch::open(run_id).ok();
-    let mut pending_kills: Vec<KillSpec> = setup.kills.clone();
-    let mut pending_restarts: Vec<(usize, SimDuration)> = Vec::new();
+    // Only the world is killed by the harness; agents kill themselves (above) and the harness
+    // restarts them.
+    let mut pending_kills: Vec<KillSpec> =
+        setup.kills.iter().filter(|k| k.target == KillTarget::World).copied().collect();
+    let mut pending_restarts: Vec<(usize, SimDuration)> = setup
+        .kills
+        .iter()
+        .filter_map(|k| match (k.target, k.restart_at) {
+            (KillTarget::Agent(a), Some(r)) => Some((a, r)),
+            _ => None,
+        })
+        .collect();
+    // Agents whose first life ends in their own injected SIGKILL.
+    let mut self_killers: Vec<String> = setup
+        .kills
+        .iter()
+        .filter(|k| matches!(k.target, KillTarget::Agent(_)))
+        .map(KillSpec::process)
+        .collect();
     let mut world_ok = false;
     let mut interrupted = false;
     let deadline = started + setup.wall_timeout;
@@ -332,8 +354,10 @@ pub fn run_trial(
             Duration::from_millis(2)
         };
         let Some(event) = sup.next_exit(poll) else { continue };
-        let injected =
-            sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
+        let self_killed = event.exit == Exit::Signalled(libc::SIGKILL)
+            && self_killers.iter().position(|n| *n == event.name).map(|i| self_killers.remove(i)).is_some();
+        let injected = self_killed
+            || sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
         if !event.exit.is_ok() {
             deaths.push(Death {
                 process: event.name.clone(),
