@@ -365,6 +365,9 @@ pub fn run_trial(
                 injected,
                 wall_seconds: event.after.as_secs_f64(),
             });
+            // Remove the dead process's node and ports now, so no live publisher keeps trying to
+            // deliver to its queues for the rest of the run.
+            let _ = bus::cleanup::cleanup_dead_nodes(run_id);
         }
         if event.name == "world" {
             world_ok = event.exit == Exit::Ok;

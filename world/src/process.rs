@@ -36,6 +36,8 @@ use crate::world::{VelocityCommand, World};
 
 /// While waiting for agents at a control tick, publish the tick again this often (wall time).
 const REPUBLISH_AFTER: Duration = Duration::from_millis(200);
+/// A dropped agent is woken at every this many control ticks, in case it was restarted.
+const DROPPED_WAKE_EVERY: u64 = 10;
 /// How long the world waits for the agents to see its final tick before it exits (wall time).
 const FINAL_TICK_GRACE: Duration = Duration::from_secs(3);
 
@@ -133,8 +135,9 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
             for a in 0..opts.team as u32 {
                 if clock.is_live(a) {
                     wakers.wake(&bus, a).map_err(err("wake an agent"))?;
-                } else {
-                    // a dropped agent may have been restarted: let it hear the clock
+                } else if (world.tick() / clock.ticks_per_control()) % DROPPED_WAKE_EVERY == 0 {
+                    // a dropped agent may have been restarted: let it hear the clock now and
+                    // then (notifying a dead process's listener is slow: not every tick)
                     let _ = wakers.wake(&bus, a);
                 }
             }
@@ -191,6 +194,9 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                     "world: agent {a} is gone at {}: its robot stops; the run goes on without it",
                     world.time()
                 );
+                // A dead process's ports slow every publisher that still delivers to them until
+                // iceoryx2 cleans its node up: do it now (the harness does too).
+                let _ = bus::cleanup::cleanup_dead_nodes(opts.run_id);
             }
             let timeout = match clock.gate(Instant::now()) {
                 Gate::Go => break,
