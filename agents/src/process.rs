@@ -478,16 +478,10 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 angle_increment: s.angle_increment,
                 range_max: s.range_max,
             });
-            apply_goal(
-                &mut out,
-                b,
-                nav,
-                &mut route_goal,
-                &mut route_buf,
-                pose.position,
-                &mut came_back_from_block,
-                meter.from,
-            );
+            let start_hint = if came_back_from_block { meter.from } else { None };
+            if apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position, start_hint) {
+                came_back_from_block = false;
+            }
             let traffic = nearest_traffic(&others, opts.agent, pose);
             let (command, event) = nav.step_in_traffic(pose, scan_view, traffic, dt);
             match event {
@@ -516,24 +510,24 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                     metrics.tasks.blocked_arcs += 1;
                     let next_vertex =
                         route_buf.get(i..).and_then(|rest| rest.iter().flatten().next().copied());
-                    if let (Some(from), Some(to)) = (meter.from, next_vertex) {
-                        if from != to {
-                            eprintln!(
-                                "agent {}: arc {from} -> {to} blocked at t={now} near ({:.2}, {:.2}) heading {:.2}",
-                                opts.agent, pose.position.x, pose.position.y, pose.heading
-                            );
-                            let event = ArcEvent { from, to, at_s: now.as_secs_f64() };
-                            arcs.blocked.push(event);
-                            arcs.raise(event);
-                            if let Some(r) = b.router.as_mut() {
-                                r.block(from, to, now);
-                            }
-                            b.strategy.on_arc_observed(ArcObservation {
-                                from,
-                                to,
-                                length: metres_to_cost(BLOCKED_ARC_METRES),
-                            });
+                    if let (Some(from), Some(to)) = (meter.from, next_vertex)
+                        && from != to
+                    {
+                        eprintln!(
+                            "agent {}: arc {from} -> {to} blocked at t={now} near ({:.2}, {:.2}) heading {:.2}",
+                            opts.agent, pose.position.x, pose.position.y, pose.heading
+                        );
+                        let event = ArcEvent { from, to, at_s: now.as_secs_f64() };
+                        arcs.blocked.push(event);
+                        arcs.raise(event);
+                        if let Some(r) = b.router.as_mut() {
+                            r.block(from, to, now);
                         }
+                        b.strategy.on_arc_observed(ArcObservation {
+                            from,
+                            to,
+                            length: metres_to_cost(BLOCKED_ARC_METRES),
+                        });
                     }
                     route_goal = None;
                     came_back_from_block = true;
@@ -541,16 +535,10 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                 }
                 NavEvent::None => {}
             }
-            apply_goal(
-                &mut out,
-                b,
-                nav,
-                &mut route_goal,
-                &mut route_buf,
-                pose.position,
-                &mut came_back_from_block,
-                meter.from,
-            );
+            let start_hint = if came_back_from_block { meter.from } else { None };
+            if apply_goal(&mut out, b, nav, &mut route_goal, &mut route_buf, pose.position, start_hint) {
+                came_back_from_block = false;
+            }
             goals.note(now, route_goal);
 
             // protocol events and messages
@@ -654,6 +642,8 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
 
 /// Turn a strategy's goal decision into a route for the navigator: the vertices of the
 /// strategy's shortest path, each leg planned on the occupancy map.
+/// `start_hint` is the vertex to start from instead of the nearest one (after a blocked arc: the
+/// last vertex reached). Returns true when it built a new route.
 fn apply_goal(
     out: &mut Outbox,
     b: &mut Brain,
@@ -661,25 +651,24 @@ fn apply_goal(
     route_goal: &mut Option<u32>,
     route: &mut Vec<Option<u32>>,
     position: DVec2,
-    after_block: &mut bool,
-    last_vertex: Option<u32>,
-) {
+    start_hint: Option<u32>,
+) -> bool {
     let goal = match std::mem::take(&mut out.goal) {
-        GoalUpdate::Unchanged => return,
+        GoalUpdate::Unchanged => return false,
         GoalUpdate::Stop => {
             *route_goal = None;
             route.clear();
             nav.set_route(std::iter::empty());
-            return;
+            return false;
         }
         GoalUpdate::Go(g) => g,
     };
     if *route_goal == Some(goal) && !nav.is_idle() {
-        return;
+        return false;
     }
     // The vertex sequence, from the vertex nearest to the robot (it may be between two).
     let nearest = b.graph.nearest_vertex([position.x, position.y]).unwrap_or(b.strategy.position());
-    let from = if std::mem::take(after_block) { last_vertex.unwrap_or(nearest) } else { nearest };
+    let from = start_hint.unwrap_or(nearest);
     let mut vertices = vec![from];
     let mut v = from;
     while v != goal && vertices.len() <= b.graph.vertex_count() {
@@ -732,6 +721,7 @@ fn apply_goal(
     }
     *route_goal = Some(goal);
     nav.set_route(points);
+    true
 }
 
 /// The nearest other robot within the front half-plane's wide cone, for the traffic rules.

@@ -10,6 +10,7 @@ use bus::wire::{self, Coordination, Envelope, IdlenessBroadcast, WireArc};
 use scenario::time::SimTime;
 
 /// A core message as the bus sends it.
+#[allow(clippy::large_enum_variant)] // a returned value, fixed-size by design: no heap on the hot path
 pub enum Wire {
     Coordination(Coordination),
     Idleness(IdlenessBroadcast),

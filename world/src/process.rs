@@ -135,7 +135,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
             for a in 0..opts.team as u32 {
                 if clock.is_live(a) {
                     wakers.wake(&bus, a).map_err(err("wake an agent"))?;
-                } else if (world.tick() / clock.ticks_per_control()) % DROPPED_WAKE_EVERY == 0 {
+                } else if (world.tick() / clock.ticks_per_control()).is_multiple_of(DROPPED_WAKE_EVERY) {
                     // a dropped agent may have been restarted: let it hear the clock now and
                     // then (notifying a dead process's listener is slow: not every tick)
                     let _ = wakers.wake(&bus, a);
