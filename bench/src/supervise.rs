@@ -290,7 +290,8 @@ mod tests {
 
     fn sh(script: &str) -> Command {
         let mut c = Command::new("sh");
-        c.arg("-c").arg(script);
+        // no inherited pipes: a grandchild must not keep the test runner's output open
+        c.arg("-c").arg(script).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null());
         c
     }
 
@@ -299,7 +300,7 @@ mod tests {
         let mut s = Supervisor::new();
         s.spawn("ok", &mut sh("exit 0")).unwrap();
         s.spawn("bad", &mut sh("exit 3")).unwrap();
-        s.spawn("sleeper", &mut sh("sleep 30")).unwrap();
+        s.spawn("sleeper", &mut sh("exec sleep 30")).unwrap();
         let mut seen = BTreeMap::new();
         while seen.len() < 2 {
             let e = s.next_exit(Duration::from_secs(10)).expect("exit event");
@@ -321,7 +322,7 @@ mod tests {
     #[test]
     fn shutdown_terminates_then_kills() {
         let mut s = Supervisor::new();
-        s.spawn("polite", &mut sh("sleep 30")).unwrap();
+        s.spawn("polite", &mut sh("exec sleep 30")).unwrap();
         // ignores SIGTERM: must be SIGKILLed after the grace period
         s.spawn("stubborn", &mut sh("trap '' TERM; exec sleep 30")).unwrap();
         std::thread::sleep(Duration::from_millis(100));
