@@ -38,25 +38,7 @@ use crate::metrics::{AgentMetrics, AgentReport, ArcEvent, GoalLog, Percentiles};
 use crate::nav::{Limits, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
 use crate::wire_map;
 
-/// How the world's clock runs, as the agent sees it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ClockMode {
-    Lockstep,
-    Realtime(f64),
-}
-
-impl ClockMode {
-    pub fn parse(text: &str) -> Result<Self, String> {
-        match text.trim() {
-            "lockstep" => Ok(ClockMode::Lockstep),
-            "realtime" => Ok(ClockMode::Realtime(1.0)),
-            t => match t.strip_prefix("realtime:").map(str::parse::<f64>) {
-                Some(Ok(f)) if f.is_finite() && f > 0.0 => Ok(ClockMode::Realtime(f)),
-                _ => Err(format!("--clock: '{t}' is not lockstep, realtime or realtime:FACTOR (FACTOR > 0)")),
-            },
-        }
-    }
-}
+pub use scenario::time::ClockMode;
 
 /// What the agent process is told to do (its command line, parsed).
 #[derive(Clone, Debug)]

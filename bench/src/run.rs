@@ -189,7 +189,7 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
             name: cfg.scenario.name.clone(),
             file: cfg.scenario_file.display().to_string(),
             duration_seconds: cfg.duration.as_secs_f64(),
-            clock: cfg.clock.arg(),
+            clock: cfg.clock.to_string(),
         },
         created_by: cfg.created_by.clone(),
         graph: Some(&cfg.scenario.graph),

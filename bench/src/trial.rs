@@ -16,36 +16,7 @@ use scenario::time::{SimDuration, SimTime};
 use crate::plan::TrialSpec;
 use crate::supervise::{self, Exit, ProcessCounts, Supervisor};
 
-/// How the world's clock runs.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ClockMode {
-    Lockstep,
-    /// Paced at `factor` times the wall clock.
-    Realtime(f64),
-}
-
-impl ClockMode {
-    pub fn parse(text: &str) -> Result<Self, String> {
-        match text.trim() {
-            "lockstep" => Ok(ClockMode::Lockstep),
-            "realtime" => Ok(ClockMode::Realtime(1.0)),
-            t => match t.strip_prefix("realtime:") {
-                Some(f) => match f.parse::<f64>() {
-                    Ok(x) if x.is_finite() && x > 0.0 => Ok(ClockMode::Realtime(x)),
-                    _ => Err(format!("'{t}': the realtime factor must be a positive number")),
-                },
-                None => Err(format!("'{t}' is not a clock mode (lockstep, realtime or realtime:FACTOR)")),
-            },
-        }
-    }
-
-    pub fn arg(&self) -> String {
-        match self {
-            ClockMode::Lockstep => "lockstep".into(),
-            ClockMode::Realtime(f) => format!("realtime:{f}"),
-        }
-    }
-}
+pub use scenario::time::ClockMode;
 
 /// Which process a `--kill` is for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -171,7 +142,7 @@ fn world_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64) -> Command {
         .arg("--duration")
         .arg(format!("{}s", setup.duration.as_secs_f64()))
         .arg("--clock")
-        .arg(setup.clock.arg())
+        .arg(setup.clock.to_string())
         .arg("--out")
         .arg(&spec.dir);
     c
@@ -199,7 +170,7 @@ fn agent_command(
         .arg("--seed")
         .arg(spec.seed.to_string())
         .arg("--clock")
-        .arg(setup.clock.arg())
+        .arg(setup.clock.to_string())
         .arg("--out")
         .arg(&spec.dir);
     if let Some(f) = &setup.faults_file {

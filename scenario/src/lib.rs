@@ -13,4 +13,4 @@ pub mod source;
 pub mod spec;
 pub mod time;
 
-pub use time::{SimDuration, SimTime};
+pub use time::{ClockMode, SimDuration, SimTime};

@@ -91,6 +91,48 @@ impl fmt::Display for SimDuration {
     }
 }
 
+/// How simulation time relates to the wall clock; shared by the world, the agents and the
+/// harness so all three parse and print it the same way.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClockMode {
+    /// The world advances only when every live agent finished the tick (reproducible).
+    Lockstep,
+    /// Sim seconds per wall second (1 = real time).
+    Realtime(f64),
+}
+
+impl ClockMode {
+    /// `lockstep`, `realtime` or `realtime:FACTOR` (FACTOR > 0).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl std::str::FromStr for ClockMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let s = s.trim();
+        match s.split_once(':') {
+            None if s == "lockstep" => Ok(ClockMode::Lockstep),
+            None if s == "realtime" => Ok(ClockMode::Realtime(1.0)),
+            Some(("realtime", f)) => match f.parse::<f64>() {
+                Ok(v) if v.is_finite() && v > 0.0 => Ok(ClockMode::Realtime(v)),
+                _ => Err(format!("'{s}': the realtime factor must be a positive number")),
+            },
+            _ => Err(format!("'{s}' is not a clock mode (use lockstep, realtime or realtime:FACTOR)")),
+        }
+    }
+}
+
+impl fmt::Display for ClockMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ClockMode::Lockstep => write!(f, "lockstep"),
+            ClockMode::Realtime(x) => write!(f, "realtime:{x}"),
+        }
+    }
+}
+
 /// Parse a duration with an `s`, `m` or `h` suffix (or `ms`), e.g. `30m`, `1.5s`, `250ms`.
 /// A bare number is seconds. Negative, non-finite and empty values are rejected.
 pub fn parse_duration(text: &str) -> Result<SimDuration, String> {
@@ -129,6 +171,21 @@ mod tests {
         assert_eq!(parse_duration("12").unwrap(), SimDuration::from_secs(12));
         for bad in ["", "-1s", "abc", "1x", "nanm", "infs"] {
             assert!(parse_duration(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn clock_modes_parse_and_print_back() {
+        for (text, mode) in [
+            ("lockstep", ClockMode::Lockstep),
+            ("realtime", ClockMode::Realtime(1.0)),
+            ("realtime:2.5", ClockMode::Realtime(2.5)),
+        ] {
+            assert_eq!(ClockMode::parse(text), Ok(mode));
+            assert_eq!(ClockMode::parse(&mode.to_string()), Ok(mode));
+        }
+        for bad in ["fast", "realtime:0", "realtime:-1", "realtime:x", "lockstep:2", ""] {
+            assert!(ClockMode::parse(bad).is_err(), "{bad:?}");
         }
     }
 

@@ -12,45 +12,12 @@
 //! from yet gets the longer [`STARTUP_TIMEOUT`] (dozens of processes start slowly on 2 cores).
 
 use std::collections::BTreeMap;
-use std::fmt;
-use std::str::FromStr;
 use std::time::{Duration, Instant};
 
 use scenario::SimTime;
 use scenario::time::SimDuration;
 
-/// How simulation time relates to the wall clock.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ClockMode {
-    Lockstep,
-    /// Sim seconds per wall second (1 = real time).
-    Realtime(f64),
-}
-
-impl FromStr for ClockMode {
-    type Err = String;
-    /// `lockstep`, `realtime` or `realtime:FACTOR`.
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.split_once(':') {
-            None if s == "lockstep" => Ok(ClockMode::Lockstep),
-            None if s == "realtime" => Ok(ClockMode::Realtime(1.0)),
-            Some(("realtime", f)) => match f.parse::<f64>() {
-                Ok(v) if v.is_finite() && v > 0.0 => Ok(ClockMode::Realtime(v)),
-                _ => Err(format!("'{s}': the realtime factor must be a positive number")),
-            },
-            _ => Err(format!("'{s}' is not a clock mode (use lockstep, realtime or realtime:FACTOR)")),
-        }
-    }
-}
-
-impl fmt::Display for ClockMode {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ClockMode::Lockstep => write!(f, "lockstep"),
-            ClockMode::Realtime(x) => write!(f, "realtime:{x}"),
-        }
-    }
-}
+pub use scenario::time::ClockMode;
 
 /// What the process loop should do before starting the next tick.
 #[derive(Clone, Debug, PartialEq)]
