@@ -724,14 +724,3 @@ fn nearest_traffic(others: &[(u32, DVec2)], me: u32, pose: Pose) -> Option<Traff
 
 /// Half-width of the cone ahead in which another robot counts as traffic (rad, about 70 deg).
 const TRAFFIC_CONE_RAD: f64 = 1.22;
-
-/// Sim time per control period of this scenario, for callers sizing timeouts.
-pub fn control_period(scenario: &Scenario) -> SimDuration {
-    scenario.rates.control_period()
-}
-
-impl Percentiles {
-    pub fn is_empty(&self) -> bool {
-        self.count == 0
-    }
-}
