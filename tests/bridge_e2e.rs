@@ -102,9 +102,18 @@ fn a_lockstep_run_split_across_two_hosts_gives_the_same_visits_as_on_one() {
         assert!(main["sent"][kind].as_u64().unwrap_or(0) > 100, "main sent no {kind}: {main}");
         assert_eq!(main["sent"][kind], b["received"][kind], "{main} {b}");
     }
-    for kind in ["tick-done", "commands", "coordination"] {
+    for kind in ["tick-done", "commands"] {
         assert!(b["sent"][kind].as_u64().unwrap_or(0) > 10, "b sent no {kind}: {b}");
         assert_eq!(b["sent"][kind], main["received"][kind], "{main} {b}");
+    }
+    // coordination: broadcast, or on the receiver's direct lane when it has a single receiver
+    // (with latency jitter every receiver's copy is its own sample)
+    let count =
+        |v: &Value| v["coordination"].as_u64().unwrap_or(0) + v["coordination-to"].as_u64().unwrap_or(0);
+    assert!(count(&b["sent"]) > 10 && count(&main["sent"]) > 10, "{main} {b}");
+    for kind in ["coordination", "coordination-to", "wake"] {
+        assert_eq!(b["sent"][kind], main["received"][kind], "{kind}: {main} {b}");
+        assert_eq!(main["sent"][kind], b["received"][kind], "{kind}: {main} {b}");
     }
     assert_eq!(main["refused"], 0);
     assert!(main["partitions"].as_array().unwrap().is_empty(), "{main}");

@@ -10,7 +10,8 @@
 //! 2. go tick `2r+1`: the round's announcer calls `start` (SAUDE selects the round's task, the
 //!    only never-visited target, and announces it with its own offer); the others answer
 //!    through the real `on_message`; every message crosses the bus through
-//!    [`crate::wire_map`] and `send_with_faults`; receivers are woken once per batch;
+//!    [`crate::wire_map`] and `send_with_faults` (offers and acks on the receiver's direct
+//!    lane); receivers are woken once per batch, with a hint naming the lanes to poll;
 //! 3. the announcer decides as soon as every other agent answered (an offer, or a heartbeat
 //!    saying "no offer"), by running its SAUDE clock to the window's deadline, and sends the
 //!    ack and the "not you"s; the winner, on the ack, drives the path (arc observations with
@@ -40,7 +41,7 @@ use allocation::{AgentSetup, Message, Method, Outbox, Recipient, Strategy};
 use bus::faults::{FaultConfig, FaultInjector};
 use bus::raw::{RawOptions, run_fanout_leaf, run_pong};
 use bus::wire::{self, ClockTick, Coordination, Envelope, HARNESS, TickDone};
-use bus::{BusNode, WaitOutcome};
+use bus::{BusNode, WaitOutcome, WakeHint};
 use clap::Parser;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -281,6 +282,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
             wakers.prepare(&bus, j).map_err(|e| e.to_string())?;
         }
     }
+    coord_out.open_direct(&bus, others).map_err(|e| e.to_string())?;
 
     let rounds = args.rounds as usize;
     let mut records = AgentLatencyRecords {
@@ -293,7 +295,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     };
     let mut out = Outbox::new();
     let mut batch: Vec<Envelope<Coordination>> = Vec::with_capacity(256);
-    let mut wake_order: Vec<u64> = Vec::with_capacity(64);
+    let mut wake_order: Vec<(u64, WakeHint)> = Vec::with_capacity(64);
     let mut path_buf: Vec<u32> = Vec::with_capacity(graph.vertex_count());
     let mut noise = ChaCha8Rng::seed_from_u64(args.seed.wrapping_mul(31).wrapping_add(me as u64 + 1));
     let mut round: Option<Round> = None;
@@ -316,6 +318,8 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
             let left = (rec.announced_ns + fallback.as_nanos() as u64).saturating_sub(now_ns);
             timeout = timeout.min(Duration::from_nanos(left));
         }
+        // What to poll: everything, unless every wake-up named the coordination lanes it was for.
+        let mut hint = WakeHint::EVERYTHING;
         if args.spin {
             // Spin mode polls the subscribers themselves, like the raw baseline's spin mode: no
             // notifications between agents at all (see `wake_all`).
@@ -324,12 +328,17 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
                 break 'run;
             }
             core::hint::spin_loop();
-        } else if waiter.wait(timeout).map_err(|e| e.to_string())? == WaitOutcome::Shutdown {
-            break 'run;
+        } else {
+            if waiter.wait(timeout).map_err(|e| e.to_string())? == WaitOutcome::Shutdown {
+                break 'run;
+            }
+            hint = waiter.hint();
         }
 
-        // Harness ticks: prepare (even) and go (odd).
-        while let Some(sample) = clock.receive().map_err(|e| e.to_string())? {
+        // Harness ticks: prepare (even) and go (odd); the harness's wake-ups carry no hint.
+        while hint.everything()
+            && let Some(sample) = clock.receive().map_err(|e| e.to_string())?
+        {
             let tick = sample.payload().payload;
             last_heard = std::time::Instant::now();
             if tick.is_final {
@@ -377,7 +386,9 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         batch.clear();
         // Receipt: the moment the samples are taken from shared memory.
         let received_ns = monotonic_ns();
-        coord_in.drain_ready(monotonic_sim(), |env| batch.push(*env)).map_err(|e| e.to_string())?;
+        coord_in
+            .drain_ready_hinted(monotonic_sim(), hint, |env| batch.push(*env))
+            .map_err(|e| e.to_string())?;
         if let Some(r) = round.as_mut() {
             for env in &batch {
                 handle(
@@ -543,7 +554,7 @@ impl Sender<'_> {
         round: u32,
         now: SimTime,
         filter: Filter,
-        wake: &mut Vec<u64>,
+        wake: &mut Vec<(u64, WakeHint)>,
         records: &mut AgentLatencyRecords,
     ) -> Result<usize, String> {
         wake.clear();
@@ -580,7 +591,7 @@ impl Sender<'_> {
                 .coord_out
                 .send_with_faults(self.injector, &c, receivers, now, monotonic_sim())
                 .map_err(|e| e.to_string())?;
-            wake.push(report.delivered_to);
+            wake.push((report.delivered_to, report.hint));
             sent += 1;
         }
         out.clear();
@@ -588,7 +599,12 @@ impl Sender<'_> {
     }
 
     /// "No offer" for round `round` to `announcer` (a heartbeat carrying the round).
-    fn no_offer(&mut self, announcer: u32, round: u32, wake: &mut Vec<u64>) -> Result<(), String> {
+    fn no_offer(
+        &mut self,
+        announcer: u32,
+        round: u32,
+        wake: &mut Vec<(u64, WakeHint)>,
+    ) -> Result<(), String> {
         let report = self
             .coord_out
             .send_with_faults(
@@ -599,7 +615,7 @@ impl Sender<'_> {
                 monotonic_sim(),
             )
             .map_err(|e| e.to_string())?;
-        wake.push(report.delivered_to);
+        wake.push((report.delivered_to, report.hint));
         Ok(())
     }
 }
@@ -636,15 +652,20 @@ fn untag_round(c: &mut Coordination, round: u32) -> bool {
 /// Spin mode of this process: receivers poll, so agents do not notify each other.
 static SPIN: AtomicBool = AtomicBool::new(false);
 
-/// Wake the receivers of a batch once each, in the order of the batch's messages.
-fn wake_all(bus: &BusNode, wakers: &mut bus::Wakers, order: &[u64]) -> Result<(), String> {
+/// Wake the receivers of a batch once each, in the order of the batch's messages, with the
+/// lanes of the whole batch as the hint (an agent woken for an earlier message also learns of
+/// the later ones).
+fn wake_all(bus: &BusNode, wakers: &mut bus::Wakers, order: &[(u64, WakeHint)]) -> Result<(), String> {
     if SPIN.load(Ordering::Relaxed) {
         return Ok(());
     }
+    let hint = order.iter().fold(WakeHint::NONE, |h, &(_, lanes)| h.union(lanes));
     let mut woken = 0u64;
-    for &mask in order {
+    for &(mask, _) in order {
         let fresh = mask & !woken;
-        wakers.wake_mask(bus, fresh).map_err(|e| e.to_string())?;
+        if fresh != 0 {
+            wakers.wake_agents(bus, fresh, hint).map_err(|e| e.to_string())?;
+        }
         woken |= fresh;
     }
     Ok(())
@@ -672,7 +693,7 @@ fn handle(
     ctx: &mut Sender<'_>,
     out: &mut Outbox,
     records: &mut AgentLatencyRecords,
-    wake: &mut Vec<u64>,
+    wake: &mut Vec<(u64, WakeHint)>,
     bus: &BusNode,
     wakers: &mut bus::Wakers,
 ) -> Result<(), String> {
@@ -751,7 +772,7 @@ fn decide(
     ctx: &mut Sender<'_>,
     out: &mut Outbox,
     records: &mut AgentLatencyRecords,
-    wake: &mut Vec<u64>,
+    wake: &mut Vec<(u64, WakeHint)>,
     bus: &BusNode,
     wakers: &mut bus::Wakers,
 ) -> Result<(), String> {
@@ -795,7 +816,7 @@ fn complete(
     ctx: &mut Sender<'_>,
     out: &mut Outbox,
     records: &mut AgentLatencyRecords,
-    wake: &mut Vec<u64>,
+    wake: &mut Vec<(u64, WakeHint)>,
 ) -> Result<(), String> {
     let task = r.plan.task;
     path.clear();

@@ -299,9 +299,10 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
     let others_mask = team_mask & !wire::agent_bit(opts.agent);
     let realtime = matches!(opts.clock, ClockMode::Realtime(_));
-    // Open every notifier now: opening a service later, mid-run, is where a SIGKILL could leave
-    // a dead node iceoryx2 cannot remove.
+    // Open every notifier and direct lane now: opening a service later, mid-run, is where a
+    // SIGKILL could leave a dead node iceoryx2 cannot remove.
     wakers.prepare(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+    coord_out.open_direct(&bus, others_mask).map_err(|e| fail!("bus: {e}"))?;
     if realtime {
         for j in (0..opts.team_size).filter(|&j| j != opts.agent) {
             wakers.prepare(&bus, j).map_err(|e| fail!("bus: {e}"))?;

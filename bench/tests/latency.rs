@@ -61,7 +61,8 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
     }
     let ack_line = stdout.lines().find(|l| l.starts_with("announce_to_ack")).expect("ack row");
     assert!(!ack_line.trim_end().ends_with('-'), "the ack row has a ratio: {ack_line}");
-    assert!(stdout.contains("target: announce_to_ack N=2"), "{stdout}");
+    assert!(stdout.contains("target: announce_to_first_offer N=2"), "{stdout}");
+    assert!(stdout.contains("announce_to_ack N=2 (three one-way hops)"), "{stdout}");
 
     // latency.json: the design.md contract.
     let json: serde_json::Value =

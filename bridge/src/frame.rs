@@ -19,9 +19,12 @@ pub enum Route {
     Idleness = 6,
     /// `scan/<agent>`
     Scan = 7,
-    /// Not a service: the wake-ups local senders gave participants of other hosts, as a
-    /// participant bit set (16 bytes, little endian), sent after the samples they announce.
+    /// Not a service: the wake-ups local senders gave participants of other hosts, as
+    /// (participant, event id) byte pairs (the event id carries the sender's
+    /// [`bus::endpoint::WakeHint`]), sent after the samples they announce.
     Wake = 8,
+    /// `coordination-to/<agent>`: an agent's direct lane (single-receiver coordination).
+    CoordinationTo = 9,
 }
 
 impl Route {
@@ -42,7 +45,7 @@ impl Route {
     }
 
     /// Every route, for per-route counters indexed by [`Route::index`].
-    pub const ALL: [Route; 8] = [
+    pub const ALL: [Route; 9] = [
         Route::Clock,
         Route::TickDone,
         Route::Poses,
@@ -51,7 +54,13 @@ impl Route {
         Route::Idleness,
         Route::Scan,
         Route::Wake,
+        Route::CoordinationTo,
     ];
+
+    /// Routes with one service per agent (`scan/<agent>`, `coordination-to/<agent>`).
+    pub fn is_per_agent(self) -> bool {
+        matches!(self, Route::Scan | Route::CoordinationTo)
+    }
 
     /// 0-based index of the route (tag - 1).
     pub fn index(self) -> usize {
@@ -68,13 +77,14 @@ impl Route {
             Route::Idleness => "idleness",
             Route::Scan => "scan",
             Route::Wake => "wake",
+            Route::CoordinationTo => "coordination-to",
         }
     }
 }
 
 /// Counts per route, without allocating in the forwarding loops.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct RouteCounts([u64; 8]);
+pub struct RouteCounts([u64; 9]);
 
 impl RouteCounts {
     pub fn add(&mut self, route: Route) {
@@ -104,19 +114,19 @@ pub fn encode(route: Route, scan_agent: u8, envelope: &[u8], out: &mut Vec<u8>) 
     out.extend_from_slice(&envelope[..used.min(envelope.len())]);
 }
 
-/// Encode a wake-up frame for the participants in `who` (bit p = participant p).
-pub fn encode_wake(who: u128, out: &mut Vec<u8>) {
+/// Encode a wake-up frame: (participant, event id) for every participant woken.
+pub fn encode_wake(woken: impl Iterator<Item = (u8, u8)>, out: &mut Vec<u8>) {
     out.clear();
     out.push(Route::Wake as u8);
     out.push(0);
-    out.extend_from_slice(&who.to_le_bytes());
+    for (who, event) in woken {
+        out.extend_from_slice(&[who, event]);
+    }
 }
 
-/// The participant set of a wake-up frame's bytes.
-pub fn wake_set(bytes: &[u8]) -> u128 {
-    let mut b = [0u8; 16];
-    b.copy_from_slice(&bytes[..16]);
-    u128::from_le_bytes(b)
+/// The (participant, event id) pairs of a wake-up frame's bytes.
+pub fn wake_pairs(bytes: &[u8]) -> impl Iterator<Item = (u8, u8)> + '_ {
+    bytes.chunks_exact(2).map(|p| (p[0], p[1]))
 }
 
 /// A decoded frame: its route, the scan agent, and the envelope bytes (zeros cut off).
@@ -154,8 +164,8 @@ pub fn decode(frame: &[u8]) -> Result<Frame<'_>, FrameError> {
         return Err(FrameError::TooShort(frame.len()));
     }
     let route = Route::from_tag(frame[0]).ok_or(FrameError::UnknownRoute(frame[0]))?;
-    let least = if route == Route::Wake { 16 } else { size_of::<Header>() };
-    if frame.len() < PREFIX + least {
+    let least = if route == Route::Wake { 2 } else { size_of::<Header>() };
+    if frame.len() < PREFIX + least || (route == Route::Wake && !frame.len().is_multiple_of(2)) {
         return Err(FrameError::TooShort(frame.len()));
     }
     Ok(Frame { route, scan_agent: frame[1], bytes: &frame[PREFIX..] })
@@ -193,10 +203,11 @@ mod tests {
             assert_eq!(Route::from_tag(r as u8), Some(r));
         }
         let mut w = Vec::new();
-        encode_wake((1u128 << 65) | 4, &mut w);
+        encode_wake([(65u8, 0u8), (4, 2)].into_iter(), &mut w);
         let f = decode(&w).unwrap();
         assert_eq!(f.route, Route::Wake);
-        assert_eq!(wake_set(f.bytes), (1u128 << 65) | 4);
-        assert_eq!(decode(&w[..10]), Err(FrameError::TooShort(10)));
+        assert_eq!(wake_pairs(f.bytes).collect::<Vec<_>>(), vec![(65, 0), (4, 2)]);
+        assert_eq!(decode(&w[..5]), Err(FrameError::TooShort(5)));
+        assert_eq!(decode(&w[..2]), Err(FrameError::TooShort(2)));
     }
 }

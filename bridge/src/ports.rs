@@ -20,7 +20,7 @@ use crate::frame::Route;
 /// The local side of one service: drains what local processes published.
 pub trait Outlet {
     fn route(&self) -> Route;
-    /// The agent of a `scan/<agent>` service (0 for the others).
+    /// The agent of a per-agent service (`scan/<agent>`, `coordination-to/<agent>`; 0 otherwise).
     fn scan_agent(&self) -> u8;
     /// Hand every waiting sample's envelope bytes to `f`, oldest first.
     fn drain(&mut self, f: &mut dyn FnMut(&[u8])) -> Result<(), BusError>;
@@ -112,8 +112,19 @@ fn service<P: Channel>(
     route: Route,
     scan_agent: u8,
 ) -> Result<PubSubService<P>, BusError> {
-    let name = if route == Route::Scan { format!("scan/{scan_agent}") } else { P::SPEC.name.to_string() };
-    open_pubsub::<P>(node, run_id, &name, &P::SPEC)
+    match route {
+        Route::Scan => open_pubsub::<P>(node, run_id, &format!("scan/{scan_agent}"), &P::SPEC),
+        Route::CoordinationTo => {
+            let spec = bus::services::COORDINATION_TO;
+            open_pubsub::<P>(
+                node,
+                run_id,
+                &bus::services::direct_name(&spec, scan_agent as ParticipantId),
+                &spec,
+            )
+        }
+        _ => open_pubsub::<P>(node, run_id, P::SPEC.name, &P::SPEC),
+    }
 }
 
 fn outlet<P: Channel>(
@@ -167,7 +178,7 @@ fn open(
         Route::TickDone => by_type!(TickDone),
         Route::Poses => by_type!(RobotPoses),
         Route::Commands => by_type!(VelocityCommand),
-        Route::Coordination => by_type!(Coordination),
+        Route::Coordination | Route::CoordinationTo => by_type!(Coordination),
         Route::Idleness => by_type!(IdlenessBroadcast),
         Route::Scan => by_type!(LaserScan),
         Route::Wake => return Err(BusError::new("bridge", "wake-ups are events, not a pub-sub service")),
@@ -180,7 +191,7 @@ enum Either {
 }
 
 /// Subscribers to every service local processes publish on: all shared services, and the scans
-/// of the agents that live elsewhere (`remote_agents`).
+/// and direct coordination lanes of the agents that live elsewhere (`remote_agents`).
 pub fn outlets(
     node: &Node<ipc::Service>,
     run_id: u64,
@@ -196,7 +207,7 @@ pub fn outlets(
 }
 
 /// Publishers for every service samples from other hosts arrive on: all shared services, and the
-/// scans of the agents that live here (`local_agents`).
+/// scans and direct coordination lanes of the agents that live here (`local_agents`).
 pub fn inlets(
     node: &Node<ipc::Service>,
     run_id: u64,
@@ -212,8 +223,10 @@ pub fn inlets(
 }
 
 fn routes(scan_agents: &[ParticipantId]) -> Vec<(Route, u8)> {
-    let mut routes: Vec<(Route, u8)> =
-        Route::services().filter(|r| *r != Route::Scan).map(|r| (r, 0)).collect();
-    routes.extend(scan_agents.iter().map(|&a| (Route::Scan, a as u8)));
+    let per_agent = |r: &Route| matches!(r, Route::Scan | Route::CoordinationTo);
+    let mut routes: Vec<(Route, u8)> = Route::services().filter(|r| !per_agent(r)).map(|r| (r, 0)).collect();
+    for &a in scan_agents {
+        routes.extend([(Route::Scan, a as u8), (Route::CoordinationTo, a as u8)]);
+    }
     routes
 }

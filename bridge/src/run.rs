@@ -30,13 +30,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use bus::endpoint::WakeHint;
 use bus::hosts::HostPlan;
 use bus::services::{self, run_config};
 use bus::wire::{HARNESS, MAX_AGENTS, ParticipantId, WORLD};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::{CallbackProgression, NodeName, WaitSetBuilder, ipc};
+use iceoryx2::prelude::{CallbackProgression, EventId, NodeName, WaitSetBuilder, ipc};
 use iceoryx2::waitset::WaitSetRunResult;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
@@ -265,6 +266,7 @@ fn outbound_loop(
         guards.push(waitset.attach_notification(l).map_err(|e| format!("attach listener: {e:?}"))?);
     }
     let is_local = |p: ParticipantId| local.contains(&p);
+    let mut woken: Vec<Option<WakeHint>> = vec![None; remote.len()];
     // Tick-done and commands are for the world alone: the main host keeps its own.
     let world_is_local = local.contains(&WORLD);
     outlets.retain(|o| !(world_is_local && matches!(o.route(), Route::TickDone | Route::Commands)));
@@ -279,18 +281,18 @@ fn outbound_loop(
         if stop.load(Ordering::SeqCst) {
             return Ok("the inbound side stopped".into());
         }
-        // Which remote participants local senders woke (bit p = participant p).
-        let mut woken = 0u128;
+        // What local senders told each remote participant (index as in `remote`): the union of
+        // their wake hints, None for not woken.
+        woken.fill(None);
         let result = waitset
             .wait_and_process_once_with_timeout(
                 |id| {
                     for (i, l) in listeners.iter().enumerate() {
                         if id.has_event_from(&guards[i]) {
-                            let mut any = false;
-                            let _ = l.try_wait(|_| any = true);
-                            if any {
-                                woken |= 1u128 << remote[i];
-                            }
+                            let _ = l.try_wait(|event| {
+                                let hint = WakeHint::from_event_id(event.id.as_value());
+                                woken[i] = Some(woken[i].map_or(hint, |h| h.union(hint)));
+                            });
                         }
                     }
                     CallbackProgression::Continue
@@ -345,8 +347,10 @@ fn outbound_loop(
             }
         }
         // The wake-ups last: each receiver abroad is woken once everything for it has arrived.
-        if woken != 0 && put_error.is_none() {
-            frame::encode_wake(woken, &mut frame_buf);
+        if woken.iter().any(Option::is_some) && put_error.is_none() {
+            let pairs =
+                woken.iter().zip(remote).filter_map(|(h, &p)| h.map(|h| (p as u8, h.event_id() as u8)));
+            frame::encode_wake(pairs, &mut frame_buf);
             match publisher.put(frame_buf.as_slice()).wait() {
                 Ok(()) => sent.add(Route::Wake),
                 Err(e) => put_error = Some(format!("Zenoh put: {e}")),
@@ -407,6 +411,8 @@ fn inbound_loop(
     let mut partitions = Vec::new();
     let mut ready_written = false;
     let mut batch: Vec<Event> = Vec::with_capacity(256);
+    // Wake-ups of the batch per local participant id: the union of the senders' hints.
+    let mut wake: Vec<Option<WakeHint>> = vec![None; bus::wire::MAX_PARTICIPANTS];
     while !stop.load(Ordering::SeqCst) {
         match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(e) => batch.push(e),
@@ -420,7 +426,7 @@ fn inbound_loop(
             }
         }
         // Local participants to wake once the whole batch is published (bit p = participant p).
-        let mut wake = 0u128;
+        wake.fill(None);
         for event in batch.drain(..) {
             match event {
                 Event::Data(sample) => {
@@ -430,13 +436,18 @@ fn inbound_loop(
                         continue;
                     };
                     if f.route == Route::Wake {
-                        wake |= frame::wake_set(f.bytes);
+                        for (who, event) in frame::wake_pairs(f.bytes) {
+                            let hint = WakeHint::from_event_id(event as usize);
+                            if let Some(slot) = wake.get_mut(who as usize) {
+                                *slot = Some(slot.map_or(hint, |h| h.union(hint)));
+                            }
+                        }
                         received.add(f.route);
                         continue;
                     }
                     let header = f.header();
                     let Some(&i) =
-                        inlet_index.get(&(f.route, if f.route == Route::Scan { f.scan_agent } else { 0 }))
+                        inlet_index.get(&(f.route, if f.route.is_per_agent() { f.scan_agent } else { 0 }))
                     else {
                         refused += 1;
                         continue;
@@ -482,14 +493,16 @@ fn inbound_loop(
                         after_seconds: started.elapsed().as_secs_f64(),
                     });
                     // Let local processes notice now rather than at their next timeout.
-                    wake = u128::MAX;
+                    wake.fill(Some(WakeHint::EVERYTHING));
                 }
                 Event::Alive(_) | Event::Gone(_) => {}
             }
         }
         for (p, notifier, _) in &notifiers {
-            if wake & (1u128 << p) != 0 {
-                notifier.notify().map_err(|e| format!("notify wake/{p}: {e:?}"))?;
+            if let Some(hint) = wake[*p as usize] {
+                notifier
+                    .notify_with_custom_event_id(EventId::new(hint.event_id()))
+                    .map_err(|e| format!("notify wake/{p}: {e:?}"))?;
             }
         }
         if !ready_written && others.iter().all(|h| proxies.contains_key(h)) {

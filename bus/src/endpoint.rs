@@ -11,13 +11,13 @@ use iceoryx2::node::{Node, NodeBuilder, NodeWaitFailure};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as RawPublisher;
 use iceoryx2::port::subscriber::Subscriber as RawSubscriber;
-use iceoryx2::prelude::{NodeName, ipc};
+use iceoryx2::prelude::{EventId, NodeName, ipc};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
 use scenario::faults::{Delivery, FaultInjector, MessageKind};
 use scenario::time::SimTime;
 
-use crate::services::{self, BusError, Channel, EventService, PubSubService, run_config};
+use crate::services::{self, BusError, Channel, EventService, PubSubService, PubSubSpec, run_config};
 use crate::waiter::Waiter;
 use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, WORLD};
 
@@ -111,29 +111,42 @@ impl BusNode {
         }
     }
 
-    /// A publisher on the service of `P` (see [`Channel`]).
+    /// A publisher on the service of `P` (see [`Channel`]). Types with direct lanes publish
+    /// single-receiver samples on the receiver's lane once [`Publisher::open_direct`] opened it.
     pub fn publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
-        self.publisher_on(P::SPEC.name)
+        let mut publisher = self.publisher_on(P::SPEC.name, &P::SPEC)?;
+        if let Some(spec) = P::DIRECT {
+            publisher.direct_spec = Some(spec);
+            publisher.direct = (0..MAX_AGENTS).map(|_| None).collect();
+        }
+        Ok(publisher)
     }
 
     /// A subscriber on the service of `P`.
     pub fn subscriber<P: Channel>(&self) -> Result<Subscriber<P>, BusError> {
-        self.subscriber_on(P::SPEC.name)
+        self.subscriber_on(P::SPEC.name, &P::SPEC)
     }
 
     /// The world's publisher of `agent`'s laser scans (`scan/<agent>`).
     pub fn scan_publisher(&self, agent: ParticipantId) -> Result<Publisher<LaserScan>, BusError> {
-        self.publisher_on(&format!("scan/{agent}"))
+        self.publisher_on(&format!("scan/{agent}"), &LaserScan::SPEC)
     }
 
     /// An agent's subscriber to its own laser scans.
     pub fn scan_subscriber(&self, agent: ParticipantId) -> Result<Subscriber<LaserScan>, BusError> {
-        self.subscriber_on(&format!("scan/{agent}"))
+        self.subscriber_on(&format!("scan/{agent}"), &LaserScan::SPEC)
     }
 
-    /// An inbox for faulted messages of `P`, accepting samples addressed to this participant.
+    /// An inbox for faulted messages of `P`, accepting samples addressed to this participant;
+    /// an agent's inbox also reads its own direct lane of `P`, if the type has them.
     pub fn inbox<P: Channel>(&self) -> Result<Inbox<P>, BusError> {
-        Ok(Inbox::new(self.subscriber::<P>()?, self.me))
+        let mut inbox = Inbox::new(self.subscriber::<P>()?, self.me);
+        if let Some(spec) = P::DIRECT
+            && (self.me as usize) < MAX_AGENTS
+        {
+            inbox.direct = Some(self.subscriber_on(&services::direct_name(&spec, self.me), &spec)?);
+        }
+        Ok(inbox)
     }
 
     /// This process's waiter: blocks until some participant wakes it, a timeout passes, or a
@@ -154,16 +167,21 @@ impl BusNode {
         wakers
     }
 
-    fn publisher_on<P: Channel>(&self, name: &str) -> Result<Publisher<P>, BusError> {
-        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, &P::SPEC)?;
+    fn lane<P: Payload>(&self, name: &str, spec: &PubSubSpec) -> Result<Lane<P>, BusError> {
+        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, spec)?;
         let port = service
             .publisher_builder()
             .max_loaned_samples(4)
             .create()
             .map_err(|e| BusError::new(format!("publisher on '{name}'"), e))?;
+        Ok(Lane { _service: service, port, seq: 0 })
+    }
+
+    fn publisher_on<P: Payload>(&self, name: &str, spec: &PubSubSpec) -> Result<Publisher<P>, BusError> {
         Ok(Publisher {
-            _service: service,
-            port,
+            lane: self.lane(name, spec)?,
+            direct: Vec::new(),
+            direct_spec: None,
             run_id: self.run_id,
             sender: self.me,
             seq: 0,
@@ -172,8 +190,8 @@ impl BusNode {
         })
     }
 
-    fn subscriber_on<P: Channel>(&self, name: &str) -> Result<Subscriber<P>, BusError> {
-        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, &P::SPEC)?;
+    fn subscriber_on<P: Payload>(&self, name: &str, spec: &PubSubSpec) -> Result<Subscriber<P>, BusError> {
+        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, spec)?;
         let port = service
             .subscriber_builder()
             .create()
@@ -189,6 +207,56 @@ pub struct SendReport {
     pub samples: usize,
     /// Agents that will receive at least one copy (wake these).
     pub delivered_to: u64,
+    /// The lanes the samples went on (pass it to [`Wakers::wake_agents`]).
+    pub hint: WakeHint,
+}
+
+/// What a wake-up announces, carried as its iceoryx2 event id: which coordination lanes of the
+/// receiver (its broadcast queue, its direct lane) the notifier published in, so the receiver
+/// polls only those. A plain notify (event id 0, what the world and the harness send) gives no
+/// hint: poll everything, the clock included.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WakeHint(u8);
+
+impl WakeHint {
+    /// No lane (nothing published).
+    pub const NONE: WakeHint = WakeHint(0);
+    /// The receiver's queue on the broadcast service of a type.
+    pub const BROADCAST: WakeHint = WakeHint(1);
+    /// The receiver's direct lane of a type.
+    pub const DIRECT: WakeHint = WakeHint(2);
+    /// No hint: poll everything.
+    pub const EVERYTHING: WakeHint = WakeHint(0xff);
+
+    pub fn union(self, other: WakeHint) -> WakeHint {
+        WakeHint(self.0 | other.0)
+    }
+    /// Whether the broadcast queue may hold new samples.
+    pub fn broadcast(self) -> bool {
+        self.0 & Self::BROADCAST.0 != 0
+    }
+    /// Whether the direct lane may hold new samples.
+    pub fn direct(self) -> bool {
+        self.0 & Self::DIRECT.0 != 0
+    }
+    /// Whether anything beyond the coordination lanes (the clock, other streams) may be new.
+    pub fn everything(self) -> bool {
+        self == Self::EVERYTHING
+    }
+    /// The hint of a received event id (unknown ids mean "everything").
+    pub fn from_event_id(id: usize) -> WakeHint {
+        match id {
+            1..=3 => WakeHint(id as u8),
+            _ => Self::EVERYTHING,
+        }
+    }
+    /// The event id that carries this hint.
+    pub fn event_id(self) -> usize {
+        match self.0 {
+            1..=3 => self.0 as usize,
+            _ => 0,
+        }
+    }
 }
 
 /// A loaned, zero-initialised sample with its header stamped; fill the payload in place, then
@@ -215,10 +283,20 @@ impl<P: Payload> Loan<'_, P> {
     }
 }
 
-/// A typed publisher stamping run id, sender, sequence number and times.
-pub struct Publisher<P: Payload> {
+/// One service a publisher sends on: its broadcast service, or one receiver's direct lane.
+struct Lane<P: Payload> {
     _service: PubSubService<P>,
     port: RawPublisher<ipc::Service, Envelope<P>, ()>,
+    /// Last lane sequence number stamped (see [`Header::lane_seq`]).
+    seq: u64,
+}
+
+/// A typed publisher stamping run id, sender, sequence numbers and times.
+pub struct Publisher<P: Payload> {
+    lane: Lane<P>,
+    /// Direct lanes by receiver (empty for types without them; `None` until opened).
+    direct: Vec<Option<Lane<P>>>,
+    direct_spec: Option<PubSubSpec>,
     run_id: u64,
     sender: ParticipantId,
     seq: u64,
@@ -228,6 +306,24 @@ pub struct Publisher<P: Payload> {
 }
 
 impl<P: Payload> Publisher<P> {
+    /// Open the direct lanes to every agent of `agents` now (do it at start-up: opening a
+    /// service mid-run is where a SIGKILL can leave a dead node behind). From then on a sample
+    /// for exactly one of them goes to that agent's queue only; others go to every subscriber of
+    /// the broadcast service. No-op for types without direct lanes.
+    pub fn open_direct(&mut self, bus: &BusNode, mut agents: u64) -> Result<(), BusError> {
+        let Some(spec) = self.direct_spec else { return Ok(()) };
+        while agents != 0 {
+            let agent = agents.trailing_zeros() as usize;
+            agents &= agents - 1;
+            if let Some(slot) = self.direct.get_mut(agent)
+                && slot.is_none()
+            {
+                *slot = Some(bus.lane(&services::direct_name(&spec, agent as ParticipantId), &spec)?);
+            }
+        }
+        Ok(())
+    }
+
     fn header(
         &mut self,
         kind: MessageKind,
@@ -247,15 +343,36 @@ impl<P: Payload> Publisher<P> {
             kind: kind as u16,
             copy,
             _reserved: 0,
+            lane_seq: 0,
         }
     }
 
-    fn publish(&mut self, header: Header, payload: &P) -> Result<(), BusError> {
-        let sample = self.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
-        sample
-            .write_payload(Envelope { header, payload: *payload })
-            .send()
-            .map_err(|e| BusError::new("send", e))?;
+    /// The receiver whose direct lane a sample for `receivers` goes on: exactly one receiver,
+    /// with its lane open; anything else goes on the broadcast service.
+    fn direct_receiver(&self, receivers: u64) -> Option<usize> {
+        let receiver = receivers.trailing_zeros() as usize;
+        (receivers.is_power_of_two() && self.direct.get(receiver).is_some_and(Option::is_some))
+            .then_some(receiver)
+    }
+
+    fn hint_for(&self, receivers: u64) -> WakeHint {
+        if self.direct_receiver(receivers).is_some() { WakeHint::DIRECT } else { WakeHint::BROADCAST }
+    }
+
+    fn lane_for(&mut self, receivers: u64) -> &mut Lane<P> {
+        match self.direct_receiver(receivers) {
+            Some(receiver) => self.direct[receiver].as_mut().unwrap_or(&mut self.lane),
+            None => &mut self.lane,
+        }
+    }
+
+    fn publish(&mut self, mut header: Header, payload: &P) -> Result<(), BusError> {
+        let lane = self.lane_for(header.receivers);
+        lane.seq += 1;
+        header.lane_seq = lane.seq;
+        let sample = lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
+        let sample = sample.write_payload(Envelope { header, payload: *payload });
+        sample.send().map_err(|e| BusError::new("send", e))?;
         self.counters.samples[payload.kind().index()] += 1;
         Ok(())
     }
@@ -276,7 +393,8 @@ impl<P: Payload> Publisher<P> {
         Ok(())
     }
 
-    /// Loan a zeroed sample to fill in place (laser scans): no copy of the payload.
+    /// Loan a zeroed sample on the broadcast service to fill in place (laser scans): no copy of
+    /// the payload.
     pub fn loan(
         &mut self,
         receivers: u64,
@@ -284,8 +402,10 @@ impl<P: Payload> Publisher<P> {
         deliver_at: SimTime,
     ) -> Result<Loan<'_, P>, BusError> {
         // The kind is taken from the filled payload when the loan is sent.
-        let header = self.header(MessageKind::Clock, receivers, now, deliver_at.micros(), 0);
-        let mut sample = self.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
+        let mut header = self.header(MessageKind::Clock, receivers, now, deliver_at.micros(), 0);
+        self.lane.seq += 1;
+        header.lane_seq = self.lane.seq;
+        let mut sample = self.lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
         let sample = unsafe {
             // SAFETY: `Payload` guarantees the all-zero bit pattern is a valid value.
             sample.payload_mut().as_mut_ptr().write_bytes(0, 1);
@@ -335,7 +455,10 @@ impl<P: Payload> Publisher<P> {
             let header = self.header(kind, receivers, now, at, copy);
             self.publish(header, payload)?;
         }
-        Ok(SendReport { samples, delivered_to })
+        let hint = self.plan[..samples]
+            .iter()
+            .fold(WakeHint::NONE, |h, &(_, _, receivers)| h.union(self.hint_for(receivers)));
+        Ok(SendReport { samples, delivered_to, hint })
     }
 
     pub fn counters(&self) -> &BusCounters {
@@ -414,10 +537,13 @@ impl<P: Payload> Ord for Pending<P> {
 /// a deterministic order (delivery time, then sender, then sequence number).
 pub struct Inbox<P: Payload> {
     subscriber: Subscriber<P>,
+    /// This agent's direct lane of `P`, if the type has them.
+    direct: Option<Subscriber<P>>,
     me: ParticipantId,
     heap: BinaryHeap<Pending<P>>,
-    /// Last sequence number seen per sender (0 = none yet).
+    /// Last lane sequence number seen per sender, broadcast and direct lane (0 = none yet).
     last_seq: Vec<u64>,
+    last_direct_seq: Vec<u64>,
     overflowed: u64,
 }
 
@@ -425,43 +551,55 @@ impl<P: Payload> Inbox<P> {
     pub fn new(subscriber: Subscriber<P>, me: ParticipantId) -> Self {
         Inbox {
             subscriber,
+            direct: None,
             me,
             heap: BinaryHeap::with_capacity(1024),
             last_seq: vec![0; MAX_PARTICIPANTS],
+            last_direct_seq: vec![0; MAX_PARTICIPANTS],
             overflowed: 0,
         }
     }
 
-    /// Move every arrived sample addressed to us from shared memory into the inbox (copies the
-    /// payload; the shared-memory queue is free again). Returns how many were accepted.
+    /// Move every arrived sample addressed to us from shared memory into the inbox: the header
+    /// is checked in place and only accepted samples are copied (the shared-memory queue is
+    /// free again either way). Returns how many were accepted.
     pub fn poll(&mut self) -> Result<usize, BusError> {
+        self.poll_hinted(WakeHint::EVERYTHING)
+    }
+
+    /// [`Inbox::poll`] limited to the lanes `hint` names (from [`crate::Waiter::hint`]): each
+    /// lane's poll scans every publisher of its service, so skipping an idle one saves that
+    /// scan. Samples on a lane that is not polled stay queued for a later poll.
+    pub fn poll_hinted(&mut self, hint: WakeHint) -> Result<usize, BusError> {
+        let Inbox { subscriber, direct, me, heap, last_seq, last_direct_seq, overflowed } = self;
+        let run_id = subscriber.run_id;
+        let counters = &mut subscriber.counters;
         let mut accepted = 0;
-        while let Some(sample) = self.subscriber.port.receive().map_err(|e| BusError::new("receive", e))? {
-            let envelope = *sample.payload();
-            if envelope.header.run_id != self.subscriber.run_id {
-                continue;
-            }
-            // Every subscriber sees every sample of a publisher (the receiver mask is applied
-            // here), so a gap in a sender's sequence numbers is a sample the full queue dropped.
-            if let Some(last) = self.last_seq.get_mut(envelope.header.sender as usize) {
-                if *last != 0 && envelope.header.seq > *last + 1 {
-                    self.overflowed += envelope.header.seq - *last - 1;
-                }
-                *last = envelope.header.seq;
-            }
-            if !envelope.header.is_for(self.me) {
-                continue;
-            }
-            self.subscriber.counters.received[envelope.payload.kind().index()] += 1;
-            self.heap.push(Pending(envelope));
-            accepted += 1;
+        if let Some(direct) = direct
+            && hint.direct()
+        {
+            accepted += poll_lane(&direct.port, run_id, *me, last_direct_seq, overflowed, counters, heap)?;
+        }
+        // A type without direct lanes has everything on its broadcast service.
+        if hint.broadcast() || direct.is_none() {
+            accepted += poll_lane(&subscriber.port, run_id, *me, last_seq, overflowed, counters, heap)?;
         }
         Ok(accepted)
     }
 
     /// Poll, then hand every message with `deliver_at <= now` to `f`, earliest first.
-    pub fn drain_ready(&mut self, now: SimTime, mut f: impl FnMut(&Envelope<P>)) -> Result<usize, BusError> {
-        self.poll()?;
+    pub fn drain_ready(&mut self, now: SimTime, f: impl FnMut(&Envelope<P>)) -> Result<usize, BusError> {
+        self.drain_ready_hinted(now, WakeHint::EVERYTHING, f)
+    }
+
+    /// [`Inbox::drain_ready`] polling only the lanes of `hint` (see [`Inbox::poll_hinted`]).
+    pub fn drain_ready_hinted(
+        &mut self,
+        now: SimTime,
+        hint: WakeHint,
+        mut f: impl FnMut(&Envelope<P>),
+    ) -> Result<usize, BusError> {
+        self.poll_hinted(hint)?;
         let mut released = 0;
         while self.heap.peek().is_some_and(|p| p.0.header.deliver_at_us <= now.micros()) {
             if let Some(p) = self.heap.pop() {
@@ -477,9 +615,9 @@ impl<P: Payload> Inbox<P> {
         self.heap.peek().map(|p| SimTime(p.0.header.deliver_at_us))
     }
 
-    /// Samples lost because this inbox's shared-memory queue overflowed before it was polled
-    /// (counted from gaps in each sender's sequence numbers; includes samples not addressed to
-    /// us). Zero in a healthy run: poll at least once per tick.
+    /// Samples lost because this inbox's shared-memory queues overflowed before they were polled
+    /// (counted from gaps in each sender's lane sequence numbers; includes samples not addressed
+    /// to us). Zero in a healthy run: poll at least once per tick.
     pub fn overflowed(&self) -> u64 {
         self.overflowed
     }
@@ -492,6 +630,42 @@ impl<P: Payload> Inbox<P> {
     pub fn counters(&self) -> &BusCounters {
         &self.subscriber.counters
     }
+}
+
+/// Drain one lane's queue into `heap`; see [`Inbox::poll`].
+fn poll_lane<P: Payload>(
+    port: &RawSubscriber<ipc::Service, Envelope<P>, ()>,
+    run_id: u64,
+    me: ParticipantId,
+    last_seq: &mut [u64],
+    overflowed: &mut u64,
+    counters: &mut BusCounters,
+    heap: &mut BinaryHeap<Pending<P>>,
+) -> Result<usize, BusError> {
+    let mut accepted = 0;
+    while let Some(sample) = port.receive().map_err(|e| BusError::new("receive", e))? {
+        let header = &sample.payload().header;
+        if header.run_id != run_id {
+            continue;
+        }
+        // Every subscriber of a lane sees every sample a sender publishes on it (the receiver
+        // mask is applied here), so a gap in a sender's lane numbers is a sample the full queue
+        // dropped.
+        if let Some(last) = last_seq.get_mut(header.sender as usize) {
+            if *last != 0 && header.lane_seq > *last + 1 {
+                *overflowed += header.lane_seq - *last - 1;
+            }
+            *last = header.lane_seq;
+        }
+        if !header.is_for(me) {
+            continue;
+        }
+        let envelope = *sample.payload();
+        counters.received[envelope.payload.kind().index()] += 1;
+        heap.push(Pending(envelope));
+        accepted += 1;
+    }
+    Ok(accepted)
 }
 
 /// Notifiers to other participants' wake-up services, opened lazily so a process only holds
@@ -522,9 +696,26 @@ impl Wakers {
 
     /// Wake participant `who` (opens its wake-up service on first use).
     pub fn wake(&mut self, bus: &BusNode, who: ParticipantId) -> Result<(), BusError> {
+        self.wake_hinted(bus, who, WakeHint::EVERYTHING)
+    }
+
+    /// Wake participant `who` with `hint` (what it should poll).
+    pub fn wake_hinted(&mut self, bus: &BusNode, who: ParticipantId, hint: WakeHint) -> Result<(), BusError> {
         self.prepare(bus, who)?;
         if let Some((_, notifier)) = self.targets.get(who as usize).and_then(Option::as_ref) {
-            notifier.notify().map_err(|e| BusError::new(format!("notify wake/{who}"), e))?;
+            notifier
+                .notify_with_custom_event_id(EventId::new(hint.event_id()))
+                .map_err(|e| BusError::new(format!("notify wake/{who}"), e))?;
+        }
+        Ok(())
+    }
+
+    /// Wake every agent of `mask` with `hint`, ascending.
+    pub fn wake_agents(&mut self, bus: &BusNode, mut mask: u64, hint: WakeHint) -> Result<(), BusError> {
+        while mask != 0 {
+            let who = mask.trailing_zeros();
+            mask &= mask - 1;
+            self.wake_hinted(bus, who, hint)?;
         }
         Ok(())
     }
@@ -537,5 +728,24 @@ impl Wakers {
             self.wake(bus, who)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WakeHint;
+
+    #[test]
+    fn wake_hints_survive_their_event_ids_and_a_plain_notify_means_everything() {
+        for hint in [WakeHint::BROADCAST, WakeHint::DIRECT, WakeHint::BROADCAST.union(WakeHint::DIRECT)] {
+            assert_eq!(WakeHint::from_event_id(hint.event_id()), hint);
+            assert!(!hint.everything());
+        }
+        assert_eq!(WakeHint::EVERYTHING.event_id(), 0);
+        assert_eq!(WakeHint::NONE.event_id(), 0, "no lane named: the receiver polls everything");
+        for id in [0, 4, 255] {
+            let hint = WakeHint::from_event_id(id);
+            assert!(hint.everything() && hint.broadcast() && hint.direct());
+        }
     }
 }

@@ -5,8 +5,9 @@
 //! - [`services`]: service names (`patrolbench/<run_id>/<name>`), the one place that builds
 //!   services with explicit limits for 64 agents + world + harness, and the overflow policy.
 //! - [`endpoint`]: one [`BusNode`] per process; typed [`Publisher`]s (headers stamped, faults
-//!   injected by `send_with_faults`), [`Subscriber`]s and [`Inbox`]es (hold messages until their
-//!   delivery time, release them in a deterministic order).
+//!   injected by `send_with_faults`, single-receiver coordination samples on the receiver's
+//!   direct lane), [`Subscriber`]s and [`Inbox`]es (hold messages until their delivery time,
+//!   release them in a deterministic order); [`Wakers`] with a [`WakeHint`] naming the lanes.
 //! - [`waiter`]: block on wake-ups with a timeout; SIGINT/SIGTERM become a clean `Shutdown`.
 //! - [`hosts`]: which participants run on which host; each host is its own iceoryx2 domain.
 //! - [`cleanup`]: remove what dead processes left behind; list a run's leftovers.
@@ -25,6 +26,7 @@
 //! let mut clock = bus.subscriber::<ClockTick>()?;      // world -> agents
 //! let mut done = bus.publisher::<TickDone>()?;         // agents -> world
 //! let mut coord_out = bus.publisher::<Coordination>()?;
+//! coord_out.open_direct(&bus, 0b1111 & !agent_bit(me))?; // unicasts to agents 0..4 go direct
 //! let mut coord_in = bus.inbox::<Coordination>()?;     // only samples addressed to `me`
 //! let mut waiter = bus.waiter(false)?;                 // blocks; `true` = spin (latency runs)
 //! let mut wakers = bus.wakers();
@@ -46,7 +48,8 @@
 //!         let t = tick.payload().payload.tick;
 //!         done.send(&TickDone { agent: me, tick: t }, 0, now, now)?;
 //!         wakers.wake(&bus, WORLD)?;                    // one wake-up per batch
-//!         let _ = sent.delivered_to;                    // wake these if they wait on events
+//!         // Event-driven receivers: wake these, naming the lanes the samples went on.
+//!         wakers.wake_agents(&bus, sent.delivered_to, sent.hint)?;
 //!     }
 //! }
 //! println!("{:?}", faults.counters());
@@ -84,7 +87,9 @@ pub mod services;
 pub mod waiter;
 pub mod wire;
 
-pub use endpoint::{BusCounters, BusNode, Inbox, Loan, Publisher, Received, SendReport, Subscriber, Wakers};
+pub use endpoint::{
+    BusCounters, BusNode, Inbox, Loan, Publisher, Received, SendReport, Subscriber, WakeHint, Wakers,
+};
 pub use scenario::faults;
 pub use services::BusError;
 pub use waiter::{WaitOutcome, Waiter};

@@ -14,7 +14,8 @@
 //! - latest-value streams (poses, scans, clock) keep a short queue: only the newest matters;
 //! - one-per-agent-per-tick streams (tick-done, commands) hold several ticks of a full team;
 //! - coordination holds 256 samples per receiver: a negotiation round of 64 agents puts at
-//!   most one announce, one offer and one award per agent in a receiver's queue per tick.
+//!   most one announce, one offer and one award per agent in a receiver's queue per tick; the
+//!   same holds for each agent's direct lane (`coordination-to/<agent>`).
 
 use core::fmt;
 
@@ -129,6 +130,15 @@ pub const COORDINATION: PubSubSpec = PubSubSpec {
     max_subscribers: MAX_PARTICIPANTS,
     buffer_size: 256,
 };
+/// Direct coordination: one service per agent, `coordination-to/<agent>`: any agent -> that
+/// agent, for coordination samples with exactly one receiver (offers, acks, bids, "no offer"), so
+/// they reach one queue instead of every agent's. Two subscribers: the owner and a bridge.
+pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
+    name: "coordination-to",
+    max_publishers: MAX_PARTICIPANTS,
+    max_subscribers: 2,
+    buffer_size: 256,
+};
 /// Idleness broadcasts (baselines): every agent -> every agent, one per agent per tick at most.
 pub const IDLENESS: PubSubSpec = PubSubSpec {
     name: "idleness",
@@ -140,6 +150,13 @@ pub const IDLENESS: PubSubSpec = PubSubSpec {
 /// Binds a payload type to its service's limits.
 pub trait Channel: Payload {
     const SPEC: PubSubSpec;
+    /// Per-receiver services (`<name>/<agent>`) for single-receiver samples, if the type has them.
+    const DIRECT: Option<PubSubSpec> = None;
+}
+
+/// The name of `agent`'s direct service of `spec` (`coordination-to/<agent>`).
+pub fn direct_name(spec: &PubSubSpec, agent: ParticipantId) -> String {
+    format!("{}/{agent}", spec.name)
 }
 
 impl Channel for ClockTick {
@@ -156,6 +173,7 @@ impl Channel for VelocityCommand {
 }
 impl Channel for Coordination {
     const SPEC: PubSubSpec = COORDINATION;
+    const DIRECT: Option<PubSubSpec> = Some(COORDINATION_TO);
 }
 impl Channel for IdlenessBroadcast {
     const SPEC: PubSubSpec = IDLENESS;

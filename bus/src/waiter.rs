@@ -6,6 +6,9 @@
 //! ([`crate::endpoint::Wakers`]): `notify()` costs about 6 us per listener here, so one event
 //! per message would not scale to a team. Every wake-up drains the listener (`try_wait`),
 //! otherwise the WaitSet would report it again at once and spin.
+//!
+//! The event ids of the drained notifications make the waiter's [`WakeHint`]: which queues the
+//! notifiers published in, so a receiver can skip polling the others.
 
 use std::time::{Duration, Instant};
 
@@ -13,7 +16,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetBuilder, WaitSetGuard, ipc};
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::endpoint::{BusNode, latch_shutdown, shutdown_latched};
+use crate::endpoint::{BusNode, WakeHint, latch_shutdown, shutdown_latched};
 use crate::services::{self, BusError, EventService};
 
 /// Why [`Waiter::wait`] returned.
@@ -36,6 +39,7 @@ pub struct Waiter {
     listener: Box<Listener<ipc::Service>>,
     _service: EventService,
     spin: bool,
+    hint: WakeHint,
 }
 
 impl Waiter {
@@ -57,7 +61,13 @@ impl Waiter {
                 WaitSetGuard<'static, 'static, ipc::Service>,
             >(guard)
         };
-        Ok(Waiter { guard, waitset, listener, _service: service, spin })
+        Ok(Waiter { guard, waitset, listener, _service: service, spin, hint: WakeHint::EVERYTHING })
+    }
+
+    /// What the notifications of the last [`Waiter::wait`] announced: the union of their hints,
+    /// [`WakeHint::EVERYTHING`] after a timeout or when any notifier gave none (a plain notify).
+    pub fn hint(&self) -> WakeHint {
+        self.hint
     }
 
     /// Whether this waiter polls instead of blocking.
@@ -85,13 +95,17 @@ impl Waiter {
 
     fn wait_once(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
         let mut woken = false;
+        let mut hint = WakeHint::NONE;
         let mut listener_error = None;
         let guard = &self.guard;
         let listener = &self.listener;
         let on_event = |id: iceoryx2::prelude::WaitSetAttachmentId<ipc::Service>| {
             if id.has_event_from(guard) {
                 // Drain every pending notification: one wake-up may stand for many.
-                if let Err(e) = listener.try_wait(|_| woken = true) {
+                if let Err(e) = listener.try_wait(|event| {
+                    woken = true;
+                    hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
+                }) {
                     listener_error = Some(e);
                 }
             }
@@ -117,8 +131,14 @@ impl Waiter {
                 latch_shutdown();
                 Ok(WaitOutcome::Shutdown)
             }
-            _ if woken => Ok(WaitOutcome::Woken),
-            _ => Ok(WaitOutcome::Timeout),
+            _ if woken => {
+                self.hint = hint;
+                Ok(WaitOutcome::Woken)
+            }
+            _ => {
+                self.hint = WakeHint::EVERYTHING;
+                Ok(WaitOutcome::Timeout)
+            }
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Wire types: the fixed-size `#[repr(C)]` values that cross process boundaries through iceoryx2
 //! shared memory (no serialisation, no heap).
 //!
-//! Every sample is an [`Envelope`]: a [`Header`] (run id, sender, sequence number, sim times,
+//! Every sample is an [`Envelope`]: a [`Header`] (run id, sender, sequence numbers, sim times,
 //! receiver mask, kind) followed by one payload type. Payloads:
 //! - [`ClockTick`], [`TickDone`]: the lockstep clock (world -> agents, agents -> world);
 //! - [`RobotPoses`]: every robot's pose and twist in one array (world -> everyone);
@@ -11,12 +11,15 @@
 //!   bids, heartbeats, target-reached and interference notices;
 //! - [`IdlenessBroadcast`]: the baselines' idleness table (agent -> agents).
 //!
-//! Choice: coordination messages share ONE `#[repr(C)]` enum and one service, so a team of 64
-//! agents needs 64 publishers and 64 subscribers on one service instead of one service per
+//! Choice: coordination messages share ONE `#[repr(C)]` enum and one broadcast service, so a team
+//! of 64 agents needs 64 publishers and 64 subscribers on one service instead of one service per
 //! message kind (fewer shared-memory segments, one queue per receiver, and the receiver drains
-//! messages in delivery order across kinds). The idleness table (2 KiB) has its own service so the
-//! common coordination sample stays small (about 1.3 KiB, most of it the 32 arc updates of a
-//! task-complete message).
+//! messages in delivery order across kinds). A sample for exactly one agent (an offer, an ack, a
+//! bid) goes on that agent's direct lane `coordination-to/<agent>` instead, so it reaches one
+//! queue rather than every agent's ([`crate::services::COORDINATION_TO`]); one sequence number
+//! per sender spans both, so the delivery order is the same either way. The idleness table
+//! (2 KiB) has its own service so the common coordination sample stays small (about 1.3 KiB,
+//! most of it the 32 arc updates of a task-complete message).
 //!
 //! Invariant of every payload: the all-zero bit pattern is a valid value ([`Payload`] is an
 //! `unsafe trait` for that reason), so a loaned sample can be zeroed in place and filled.
@@ -78,6 +81,10 @@ pub struct Header {
     /// 0 for the original, 1 for an injected duplicate.
     pub copy: u8,
     pub _reserved: u8,
+    /// Per-publisher, per-lane sequence number, starting at 1: a sender's samples on one service
+    /// (its broadcast lane, or the direct lane to one receiver) are numbered without gaps, so a
+    /// receiver counts samples its full queue dropped. `seq` spans every lane and orders delivery.
+    pub lane_seq: u64,
 }
 
 impl Header {

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use bus::cleanup::{cleanup_dead_nodes, node_counts, remove_run, run_leftovers};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel, MessageKind};
 use bus::wire::*;
-use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
+use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, WakeHint, Wakers};
 use scenario::time::SimTime;
 
 const TICK_US: u64 = 100_000;
@@ -512,21 +512,91 @@ fn raw_fan_out_waits_for_every_leaf_process() {
 
 #[test]
 fn an_inbox_counts_samples_lost_to_queue_overflow() {
+    // On the broadcast service and on the receiver's direct lane alike.
+    for direct in [false, true] {
+        let run = unique_run();
+        let a = BusNode::open(run, 0).expect("a");
+        let b = BusNode::open(run, 1).expect("b");
+        let mut out = a.publisher::<Coordination>().expect("out");
+        if direct {
+            out.open_direct(&a, agent_bit(1)).expect("direct lane");
+        }
+        let mut inbox = b.inbox::<Coordination>().expect("inbox");
+        let t = SimTime(0);
+        out.send(&Coordination::Heartbeat { tick: 0 }, agent_bit(1), t, t).unwrap();
+        assert_eq!(inbox.poll().unwrap(), 1);
+        let spec = if direct { bus::services::COORDINATION_TO } else { bus::services::COORDINATION };
+        let queue = spec.buffer_size as u64;
+        for i in 0..queue + 44 {
+            out.send(&Coordination::Heartbeat { tick: i }, agent_bit(1), t, t).unwrap();
+        }
+        assert_eq!(inbox.poll().unwrap() as u64, queue);
+        assert_eq!(
+            inbox.overflowed(),
+            44,
+            "direct {direct}: the oldest samples beyond the queue were dropped"
+        );
+        drop((out, inbox, a, b));
+        assert_run_left_nothing(run);
+    }
+}
+
+#[test]
+fn a_unicast_goes_on_the_receivers_direct_lane_only_and_keeps_the_delivery_order() {
     let run = unique_run();
     let a = BusNode::open(run, 0).expect("a");
     let b = BusNode::open(run, 1).expect("b");
+    let c = BusNode::open(run, 2).expect("c");
     let mut out = a.publisher::<Coordination>().expect("out");
-    let mut inbox = b.inbox::<Coordination>().expect("inbox");
-    let t = SimTime(0);
-    out.send(&Coordination::Heartbeat { tick: 0 }, agent_bit(1), t, t).unwrap();
-    assert_eq!(inbox.poll().unwrap(), 1);
-    let queue = bus::services::COORDINATION.buffer_size as u64;
-    for i in 0..queue + 44 {
-        out.send(&Coordination::Heartbeat { tick: i }, agent_bit(1), t, t).unwrap();
-    }
-    assert_eq!(inbox.poll().unwrap() as u64, queue);
-    assert_eq!(inbox.overflowed(), 44, "the oldest samples beyond the queue size were dropped");
-    drop((out, inbox, a, b));
+    out.open_direct(&a, agent_bit(1) | agent_bit(2)).expect("direct lanes");
+    let mut inbox_b = b.inbox::<Coordination>().expect("inbox b");
+    let mut inbox_c = c.inbox::<Coordination>().expect("inbox c");
+    let mut injector = FaultInjector::new(&FaultModel::none(), 1, 0);
+    let (t0, t1) = (SimTime(0), SimTime(TICK_US));
+    let announce = Coordination::Announce { task: 4, attempt: 1, offer: 9.0 };
+    let ack = Coordination::Ack { task: 4, to: 1, round: 1 };
+    let sent = out.send_with_faults(&mut injector, &announce, agent_bit(1) | agent_bit(2), t0, t1).unwrap();
+    assert_eq!(sent.hint, WakeHint::BROADCAST);
+    let sent = out.send_with_faults(&mut injector, &ack, agent_bit(1), t0, t1).unwrap();
+    assert_eq!((sent.hint, sent.delivered_to), (WakeHint::DIRECT, agent_bit(1)));
+    // A poll limited to the broadcast queue leaves the unicast queued on the direct lane.
+    assert_eq!(inbox_b.poll_hinted(WakeHint::BROADCAST).unwrap(), 1);
+    assert_eq!(inbox_b.poll_hinted(WakeHint::DIRECT).unwrap(), 1);
+    let mut order = Vec::new();
+    inbox_b.drain_ready(t1, |m| order.push((m.header.seq, m.payload))).unwrap();
+    assert_eq!(order, vec![(1, announce), (2, ack)], "one sequence number across both lanes");
+    // The other receiver never even sees the unicast: only the announce reaches its queues.
+    assert_eq!(inbox_c.poll().unwrap(), 1);
+    assert_eq!(inbox_c.counters().received(MessageKind::Ack), 0);
+    assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
+    drop((out, inbox_b, inbox_c, a, b, c));
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn a_wake_up_carries_the_lanes_the_notifiers_named() {
+    let run = unique_run();
+    let sleeper = BusNode::open(run, 3).expect("node");
+    let waker = BusNode::open(run, 4).expect("node");
+    let mut wakers = waker.wakers();
+    let mut waiter = sleeper.waiter(false).expect("waiter");
+    let wait = |waiter: &mut Waiter| {
+        assert_eq!(waiter.wait(Duration::from_secs(5)).expect("wait"), WaitOutcome::Woken);
+        waiter.hint()
+    };
+    wakers.wake_agents(&waker, agent_bit(3), WakeHint::DIRECT).expect("wake");
+    assert_eq!(wait(&mut waiter), WakeHint::DIRECT);
+    wakers.wake_agents(&waker, agent_bit(3), WakeHint::DIRECT).expect("wake");
+    wakers.wake_agents(&waker, agent_bit(3), WakeHint::BROADCAST).expect("wake");
+    let both = wait(&mut waiter);
+    assert!(both.direct() && both.broadcast() && !both.everything());
+    // A plain wake-up (the world's, the harness's) names nothing: poll everything.
+    wakers.wake_agents(&waker, agent_bit(3), WakeHint::DIRECT).expect("wake");
+    wakers.wake(&waker, 3).expect("wake");
+    assert_eq!(wait(&mut waiter), WakeHint::EVERYTHING);
+    assert_eq!(waiter.wait(Duration::from_millis(10)).expect("wait"), WaitOutcome::Timeout);
+    assert_eq!(waiter.hint(), WakeHint::EVERYTHING);
+    drop((wakers, waiter, sleeper, waker));
     assert_run_left_nothing(run);
 }
 

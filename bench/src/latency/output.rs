@@ -9,9 +9,11 @@ use serde::Serialize;
 
 use super::{LatencyConfig, LatencyError, LatencyMeasurement, err, figure};
 
-/// The targets on a 2-core machine: (metric, team, raw metric, ratio bound on p50).
+/// The targets on a 2-core machine: (metric, team, raw metric, ratio bound on p50). The
+/// negotiation round trip is announce -> offer back: a request and its reply, the same two
+/// one-way hops as the raw ping-pong (announce -> ack adds the award, a third hop).
 pub const TARGETS: [(&str, u32, &str, f64); 2] =
-    [("announce_to_ack", 2, "raw_pingpong", 1.3), ("announce_to_all_offers", 24, "raw_fanout", 1.5)];
+    [("announce_to_first_offer", 2, "raw_pingpong", 1.3), ("announce_to_all_offers", 24, "raw_fanout", 1.5)];
 
 /// One row of `latency.json` (and of the table). Times in microseconds.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -180,6 +182,11 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
             let verdict = if x <= bound { "met" } else { "MISSED" };
             let _ = writeln!(s, "target: {metric} N={n} within {bound}x {raw} at p50: {x:.2}x ({verdict})");
         }
+    }
+    if let Some(x) =
+        rows.iter().find(|r| r.metric == "announce_to_ack" && r.agents == 2).and_then(|r| r.ratio_p50)
+    {
+        let _ = writeln!(s, "announce_to_ack N=2 (three one-way hops) is {x:.2}x raw_pingpong at p50");
     }
     s
 }

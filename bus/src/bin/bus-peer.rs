@@ -3,8 +3,9 @@
 //! Roles:
 //! - `bus-peer agent --run R --me ID [--team N]`: lockstep agent opening every endpoint an agent
 //!   process has: on every clock tick it drains its coordination inbox at the tick's sim time,
-//!   reads the newest pose and its scan, (with `--team N`) broadcasts one announce to the
-//!   other N-1 agents, replies tick-done and wakes the world; on the final tick (or SIGTERM) it
+//!   reads the newest pose and its scan, (with `--team N`) opens its direct coordination lanes
+//!   to the other N-1 agents and broadcasts one announce to them, replies tick-done and wakes
+//!   the world; on the final tick (or SIGTERM) it
 //!   prints one `stats ...` line and exits 0.
 //! - `bus-peer pong --run R [--spin]`: the raw ping-pong echo peer.
 //! - `bus-peer fanout-leaf --run R --leaves N [--spin]`: one raw fan-out leaf.
@@ -107,6 +108,7 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     let mut injector = FaultInjector::new(&FaultModel::none(), 1, me);
     let team_mask = if team >= 64 { ALL_AGENTS } else { (1u64 << team) - 1 };
     let others = team_mask & !agent_bit(me);
+    coord_out.open_direct(&bus, others)?;
     let mut waiter = bus.waiter(false)?;
     let mut wakers = bus.wakers();
     wakers.prepare(&bus, WORLD)?;
