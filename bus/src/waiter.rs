@@ -96,6 +96,21 @@ impl Waiter {
     fn wait_once(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
         let mut woken = false;
         let mut hint = WakeHint::NONE;
+        // Drain before blocking. iceoryx2 0.10 skips the socket write of a notify while the
+        // listener's state says "notified", and a drain that races a notifier can leave that
+        // state set with the socket empty: the WaitSet then never fires again and every later
+        // notify is skipped. Only a drain resets it, so drain on every call, not only when the
+        // WaitSet reports an event (seen as a lockstep world woken only by its 100 ms timeout).
+        self.listener
+            .try_wait(|event| {
+                woken = true;
+                hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
+            })
+            .map_err(|e| BusError::new("drain wake-up listener", e))?;
+        if woken {
+            self.hint = hint;
+            return Ok(WaitOutcome::Woken);
+        }
         let mut listener_error = None;
         let guard = &self.guard;
         let listener = &self.listener;

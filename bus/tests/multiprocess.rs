@@ -489,6 +489,59 @@ fn a_waiter_wakes_on_notification_times_out_otherwise_in_both_modes() {
     assert_run_left_nothing(run);
 }
 
+/// iceoryx2 0.10 skips a notify's socket write while the listener's state says "notified", and
+/// a drain racing a notifier can leave that state set with the socket empty; a waiter that only
+/// drained when its WaitSet fired then slept through every later wake-up (a lockstep world
+/// advanced only on its timeouts). Four processes wake one waiter in tight loops: while they
+/// run, no wait may sleep through its whole timeout.
+#[test]
+fn concurrent_wake_ups_from_four_processes_are_never_lost() {
+    let run = unique_run();
+    let me = 40;
+    let sleeper = BusNode::open(run, me).expect("node");
+    let mut waiter = sleeper.waiter(false).expect("waiter");
+    let mut children: Vec<Child> = (0..4)
+        .map(|i| {
+            let mut child = Command::new(PEER)
+                .args(["notifier", "--run", &run.to_string(), "--me", &i.to_string()])
+                .args(["--target", &me.to_string(), "--for-ms", "1500"])
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("spawn bus-peer notifier");
+            let mut line = String::new();
+            BufReader::new(child.stdout.take().expect("stdout")).read_line(&mut line).expect("ready");
+            assert_eq!(line.trim(), "ready");
+            child
+        })
+        .collect();
+    let (mut woken, mut lost) = (0u64, 0u64);
+    let timeout = Duration::from_millis(300);
+    while !children.is_empty() {
+        let start = Instant::now();
+        match waiter.wait(timeout).expect("wait") {
+            WaitOutcome::Woken => woken += 1,
+            // (a Timeout before the timeout is a signal, SIGCHLD of a child that finished)
+            WaitOutcome::Timeout if start.elapsed() < timeout => {}
+            // Notifiers kept waking all along, yet the whole timeout passed: wake-ups were lost.
+            WaitOutcome::Timeout => {
+                lost += u64::from(children.iter_mut().all(|c| c.try_wait().is_ok_and(|s| s.is_none())))
+            }
+            WaitOutcome::Shutdown => panic!("shutdown"),
+        }
+        children.retain_mut(|c| match c.try_wait().expect("try_wait") {
+            Some(status) => {
+                assert!(status.success(), "notifier exited with {status}");
+                false
+            }
+            None => true,
+        });
+    }
+    assert_eq!(lost, 0, "{lost} waits timed out while four processes kept waking (woken {woken} times)");
+    assert!(woken > 0);
+    drop((waiter, sleeper));
+    assert_run_left_nothing(run);
+}
+
 #[test]
 fn raw_fan_out_waits_for_every_leaf_process() {
     let run = unique_run();

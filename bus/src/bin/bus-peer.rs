@@ -9,6 +9,8 @@
 //!   prints one `stats ...` line and exits 0.
 //! - `bus-peer pong --run R [--spin]`: the raw ping-pong echo peer.
 //! - `bus-peer fanout-leaf --run R --leaves N [--spin]`: one raw fan-out leaf.
+//! - `bus-peer notifier --run R --me ID --target T --for-ms MS`: wakes participant T in a tight loop
+//!   for MS milliseconds (the lost-wake-up stress test), then exits.
 //! - `bus-peer cleanup [--run R]`: remove what dead processes left of run R (or of every run
 //!   without a live process) and list what is left.
 
@@ -24,7 +26,7 @@ use bus::wire::{
 use bus::{BusError, BusNode, WaitOutcome};
 use scenario::time::SimTime;
 
-const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin] | cleanup [--run R]";
+const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin] | notifier --run R --me ID --target T --for-ms MS | cleanup [--run R]";
 
 struct Args {
     role: String,
@@ -33,12 +35,14 @@ struct Args {
     leaves: usize,
     team: u32,
     spin: bool,
+    target: u32,
+    for_ms: u64,
 }
 
 fn parse() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
     let role = it.next().ok_or(USAGE)?;
-    let mut args = Args { role, run: None, me: 0, leaves: 1, team: 0, spin: false };
+    let mut args = Args { role, run: None, me: 0, leaves: 1, team: 0, spin: false, target: 0, for_ms: 0 };
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match flag.as_str() {
@@ -46,6 +50,8 @@ fn parse() -> Result<Args, String> {
             "--me" => args.me = value("--me")?.parse().map_err(|_| "--me: not a number")?,
             "--leaves" => args.leaves = value("--leaves")?.parse().map_err(|_| "--leaves: not a number")?,
             "--team" => args.team = value("--team")?.parse().map_err(|_| "--team: not a number")?,
+            "--target" => args.target = value("--target")?.parse().map_err(|_| "--target: not a number")?,
+            "--for-ms" => args.for_ms = value("--for-ms")?.parse().map_err(|_| "--for-ms: not a number")?,
             "--spin" => args.spin = true,
             other => return Err(format!("unknown option '{other}'\n{USAGE}")),
         }
@@ -166,6 +172,20 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     }
 }
 
+/// Wake `target` as fast as possible for `for_ms` milliseconds.
+fn notifier(run: u64, me: u32, target: u32, for_ms: u64) -> Result<(), BusError> {
+    let bus = BusNode::open(run, me)?;
+    let mut wakers = bus.wakers();
+    wakers.prepare(&bus, target)?;
+    println!("ready");
+    let end = std::time::Instant::now() + Duration::from_millis(for_ms);
+    while std::time::Instant::now() < end {
+        wakers.wake(&bus, target)?;
+        std::thread::yield_now();
+    }
+    Ok(())
+}
+
 fn cleanup(run: Option<u64>) -> Result<(), BusError> {
     match run {
         Some(run) => {
@@ -193,6 +213,7 @@ fn main() -> ExitCode {
     let result = match args.role.as_str() {
         "agent" => agent(run, args.me, args.team),
         "cleanup" => cleanup(args.run),
+        "notifier" => notifier(run, args.me, args.target, args.for_ms),
         "pong" => run_pong(&options),
         "fanout-leaf" => run_fanout_leaf(&options, args.leaves),
         other => {
