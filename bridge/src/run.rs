@@ -284,20 +284,29 @@ fn outbound_loop(
         // What local senders told each remote participant (index as in `remote`): the union of
         // their wake hints, None for not woken.
         woken.fill(None);
+        let drain = |i: usize, woken: &mut [Option<WakeHint>]| {
+            let _ = listeners[i].try_wait(|event| {
+                let hint = WakeHint::from_event_id(event.id.as_value());
+                woken[i] = Some(woken[i].map_or(hint, |h| h.union(hint)));
+            });
+        };
+        // Drain every listener before blocking, not only those the WaitSet reports: iceoryx2
+        // can leave a listener marked "notified" with nothing to read, and then skips every
+        // later notify's write (see `bus::waiter`); only a drain clears the mark.
+        (0..listeners.len()).for_each(|i| drain(i, &mut woken));
+        let timeout =
+            if woken.iter().any(Option::is_some) { Duration::ZERO } else { Duration::from_millis(100) };
         let result = waitset
             .wait_and_process_once_with_timeout(
                 |id| {
-                    for (i, l) in listeners.iter().enumerate() {
-                        if id.has_event_from(&guards[i]) {
-                            let _ = l.try_wait(|event| {
-                                let hint = WakeHint::from_event_id(event.id.as_value());
-                                woken[i] = Some(woken[i].map_or(hint, |h| h.union(hint)));
-                            });
+                    for (i, guard) in guards.iter().enumerate() {
+                        if id.has_event_from(guard) {
+                            drain(i, &mut woken);
                         }
                     }
                     CallbackProgression::Continue
                 },
-                Duration::from_millis(100),
+                timeout,
             )
             .map_err(|e| format!("wait on WaitSet: {e:?}"))?;
         if result == WaitSetRunResult::TerminationRequest {
