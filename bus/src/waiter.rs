@@ -1,6 +1,14 @@
 //! Blocking until something happens: a [`Waiter`] listens on its process's wake-up event
-//! service (`wake/<participant>`) through an iceoryx2 WaitSet, with a timeout, and turns
-//! SIGINT/SIGTERM into a clean [`WaitOutcome::Shutdown`].
+//! service (`wake/<participant>`) with a timeout, and turns SIGINT/SIGTERM into a clean
+//! [`WaitOutcome::Shutdown`].
+//!
+//! Choice: the waiter blocks in the listener's own `timed_wait`, the raw baseline's wait, not in
+//! a WaitSet. iceoryx2 0.10 skips a notify's socket write while the listener's state says
+//! "notified", and a drain that races a notifier can leave that state set with the socket
+//! empty. A WaitSet only drains when the socket is readable, so it then slept through every
+//! later wake-up (seen: a lockstep world advancing only on its 100 ms timeouts). `timed_wait`
+//! checks that state before it blocks, so such a wake-up costs nothing. Draining before every
+//! WaitSet wait fixed it too, but cost one more syscall per wake-up (+9 % at 24 agents).
 //!
 //! Senders publish all samples of a batch first and then notify each receiver once
 //! ([`crate::endpoint::Wakers`]): `notify()` costs about 6 us per listener here, so one event
@@ -12,9 +20,9 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::{CallbackProgression, WaitSet, WaitSetBuilder, WaitSetGuard, ipc};
-use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::prelude::{EventActivation, ipc};
+use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::endpoint::{BusNode, WakeHint, latch_shutdown, shutdown_latched};
 use crate::services::{self, BusError, EventService};
@@ -32,11 +40,7 @@ pub enum WaitOutcome {
 
 /// Waits for wake-ups of one participant. One per process.
 pub struct Waiter {
-    // Field order is drop order: the guard borrows `waitset` and `listener` (both boxed so their
-    // addresses never move) and must go first.
-    guard: WaitSetGuard<'static, 'static, ipc::Service>,
-    waitset: Box<WaitSet<ipc::Service>>,
-    listener: Box<Listener<ipc::Service>>,
+    listener: Listener<ipc::Service>,
     _service: EventService,
     spin: bool,
     hint: WakeHint,
@@ -45,23 +49,8 @@ pub struct Waiter {
 impl Waiter {
     pub(crate) fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
         let service = services::open_wake_service(bus.node(), bus.run_id(), bus.me())?;
-        let listener = Box::new(services::listener(&service, "own wake-up service")?);
-        let waitset = Box::new(
-            WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| BusError::new("create WaitSet", e))?,
-        );
-        let guard = waitset
-            .attach_notification(listener.as_ref())
-            .map_err(|e| BusError::new("attach listener to WaitSet", e))?;
-        // SAFETY: the guard refers to the boxed waitset and listener, which live at stable heap
-        // addresses as long as `self`, are never moved out or replaced, and are dropped after the
-        // guard (declaration order above).
-        let guard = unsafe {
-            core::mem::transmute::<
-                WaitSetGuard<'_, '_, ipc::Service>,
-                WaitSetGuard<'static, 'static, ipc::Service>,
-            >(guard)
-        };
-        Ok(Waiter { guard, waitset, listener, _service: service, spin, hint: WakeHint::EVERYTHING })
+        let listener = services::listener(&service, "own wake-up service")?;
+        Ok(Waiter { listener, _service: service, spin, hint: WakeHint::EVERYTHING })
     }
 
     /// What the notifications of the last [`Waiter::wait`] announced: the union of their hints,
@@ -94,65 +83,45 @@ impl Waiter {
     }
 
     fn wait_once(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
-        let mut woken = false;
-        let mut hint = WakeHint::NONE;
-        // Drain before blocking. iceoryx2 0.10 skips the socket write of a notify while the
-        // listener's state says "notified", and a drain that races a notifier can leave that
-        // state set with the socket empty: the WaitSet then never fires again and every later
-        // notify is skipped. Only a drain resets it, so drain on every call, not only when the
-        // WaitSet reports an event (seen as a lockstep world woken only by its 100 ms timeout).
-        self.listener
-            .try_wait(|event| {
+        // A socket timeout below 1 us rounds to 0, which means "block forever": poll instead.
+        const SHORTEST_BLOCK: Duration = Duration::from_micros(1);
+        let start = Instant::now();
+        // A signal that came while this process was busy (as iceoryx2's WaitSet checks).
+        if SignalHandler::termination_requested() {
+            latch_shutdown();
+            return Ok(WaitOutcome::Shutdown);
+        }
+        loop {
+            let mut woken = false;
+            let mut hint = WakeHint::NONE;
+            // Drain every pending notification: one wake-up may stand for many.
+            let on_event = |event: EventActivation| {
                 woken = true;
                 hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
-            })
-            .map_err(|e| BusError::new("drain wake-up listener", e))?;
-        if woken {
-            self.hint = hint;
-            return Ok(WaitOutcome::Woken);
-        }
-        let mut listener_error = None;
-        let guard = &self.guard;
-        let listener = &self.listener;
-        let on_event = |id: iceoryx2::prelude::WaitSetAttachmentId<ipc::Service>| {
-            if id.has_event_from(guard) {
-                // Drain every pending notification: one wake-up may stand for many.
-                if let Err(e) = listener.try_wait(|event| {
-                    woken = true;
-                    hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
-                }) {
-                    listener_error = Some(e);
-                }
+            };
+            let left = timeout.saturating_sub(start.elapsed());
+            let result = if left < SHORTEST_BLOCK {
+                self.listener.try_wait(on_event)
+            } else {
+                self.listener.timed_wait(on_event, left)
+            };
+            match result {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(BusError::new("wait for a wake-up", e)),
             }
-            CallbackProgression::Continue
-        };
-        let mut result = self
-            .waitset
-            .wait_and_process_once_with_timeout(on_event, timeout)
-            .map_err(|e| BusError::new("wait on WaitSet", e))?;
-        if result == WaitSetRunResult::Interrupt {
-            // EINTR from some signal: ask again without waiting; a SIGINT/SIGTERM shows up now as
-            // a termination request, any other signal as nothing.
-            result = self
-                .waitset
-                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)
-                .map_err(|e| BusError::new("wait on WaitSet", e))?;
-        }
-        if let Some(e) = listener_error {
-            return Err(BusError::new("drain wake-up listener", e));
-        }
-        match result {
-            WaitSetRunResult::TerminationRequest => {
-                latch_shutdown();
-                Ok(WaitOutcome::Shutdown)
-            }
-            _ if woken => {
+            if woken {
                 self.hint = hint;
-                Ok(WaitOutcome::Woken)
+                return Ok(WaitOutcome::Woken);
             }
-            _ => {
+            // An interrupted or empty wait (a stale "notified" state, another signal): a
+            // termination request ends it, anything else waits out the rest of the timeout.
+            if SignalHandler::termination_requested() {
+                latch_shutdown();
+                return Ok(WaitOutcome::Shutdown);
+            }
+            if timeout.saturating_sub(start.elapsed()) < SHORTEST_BLOCK {
                 self.hint = WakeHint::EVERYTHING;
-                Ok(WaitOutcome::Timeout)
+                return Ok(WaitOutcome::Timeout);
             }
         }
     }
