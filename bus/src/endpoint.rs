@@ -739,6 +739,7 @@ mod tests {
     fn wake_hints_survive_their_event_ids_and_a_plain_notify_means_everything() {
         for hint in [WakeHint::BROADCAST, WakeHint::DIRECT, WakeHint::BROADCAST.union(WakeHint::DIRECT)] {
             assert_eq!(WakeHint::from_event_id(hint.event_id()), hint);
+            assert!(hint.event_id() <= crate::services::WAKE_EVENT_ID_MAX, "the wake services reject it");
             assert!(!hint.everything());
         }
         assert_eq!(WakeHint::EVERYTHING.event_id(), 0);

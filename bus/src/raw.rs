@@ -117,6 +117,8 @@ fn ends(
     let event = |name: &str| {
         node.service_builder(&service_name(run_id, &format!("raw/{name}-event"))?)
             .event()
+            // As small as the bus's own wake-up services (a listener drains one counter per id).
+            .event_id_max_value(crate::services::WAKE_EVENT_ID_MAX)
             .max_listeners(max_subscribers.max(2))
             .max_notifiers(max_publishers.max(2))
             .max_nodes(max_subscribers.max(max_publishers) + 4)

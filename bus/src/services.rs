@@ -213,6 +213,9 @@ pub type EventService = event::PortFactory<ipc::Service>;
 
 /// The wake-up service of one receiving process: `wake/<participant>`. Any participant may
 /// notify it; only its owner listens.
+/// The largest event id a wake-up carries (a [`crate::WakeHint`]).
+pub const WAKE_EVENT_ID_MAX: usize = 3;
+
 pub fn open_wake_service(
     node: &Node<ipc::Service>,
     run_id: u64,
@@ -221,6 +224,9 @@ pub fn open_wake_service(
     let name = format!("wake/{owner}");
     node.service_builder(&service_name(run_id, &name)?)
         .event()
+        // The listener drains one counter per possible event id on every wake-up: iceoryx2's
+        // default of 256 ids made that drain ~2 us (256 atomic swaps); we send ids 0..=3.
+        .event_id_max_value(WAKE_EVENT_ID_MAX)
         .max_listeners(2)
         .max_notifiers(MAX_PARTICIPANTS + 2)
         .max_nodes(MAX_NODES)
