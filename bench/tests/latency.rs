@@ -91,6 +91,13 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
         assert!(r["p50_us"].as_f64() <= r["p99_us"].as_f64() && r["p99_us"].as_f64() <= r["max_us"].as_f64());
     }
     assert!(row(rows, "path_update", 2)["count"].as_u64().expect("count") > 0);
+    // --cpus auto: the ping-pong and the team of 2 take turns, so each runs on one CPU, and a
+    // baseline and the figures compared with it always share their CPUs.
+    for r in rows {
+        let cpus = r["cpus"].as_str().unwrap_or_else(|| panic!("row lacks cpus: {r}"));
+        assert!(!cpus.is_empty() && !cpus.contains(','), "one CPU: {r}");
+    }
+    assert_eq!(row(rows, "raw_fanout", 2)["cpus"], row(rows, "announce_to_all_offers", 2)["cpus"]);
     assert_eq!(json["teams"][0]["overflowed"], 0);
 
     // Percentile files and the figure.
@@ -133,6 +140,8 @@ fn bad_options_are_named_with_exit_code_2() {
     assert_usage_error(&["latency", "--ack-loss=-0.1", "--out", &o], "--ack-loss");
     assert_usage_error(&["latency", "--latency", "fast", "--out", &o], "--latency");
     assert_usage_error(&["latency", "--frobnicate"], "--frobnicate");
+    assert_usage_error(&["latency", "--cpus", "fast", "--out", &o], "--cpus");
+    assert_usage_error(&["latency", "--cpus", "99999", "--out", &o], "--cpus");
     let _ = std::fs::remove_dir_all(&out);
     // A folder that is not empty is refused.
     let full = scratch("full");

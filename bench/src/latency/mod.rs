@@ -6,12 +6,14 @@
 //! ping-pong (once) and the raw N-way fan-out ([`bus::raw`]) run with peers spawned as the
 //! same binary's hidden `latency-agent --role pong|leaf`. Records of every process carry
 //! CLOCK_MONOTONIC stamps and are merged per round ([`merge`]); [`output`] writes the table,
-//! `latency.json`, `.hgrm` files and the SVG.
+//! `latency.json`, `.hgrm` files and the SVG; [`placement`] pins each measurement to its CPUs
+//! (`--cpus`).
 
 pub mod drive;
 pub mod figure;
 pub mod merge;
 pub mod output;
+pub mod placement;
 
 use std::ffi::OsString;
 use std::fmt;
@@ -55,6 +57,11 @@ pub struct LatencyArgs {
     /// its own iceoryx2 domain, behind the Zenoh bridge on loopback (needs patrolbench-bridge).
     #[arg(long)]
     pub bridged: bool,
+    /// CPUs of each measurement, the same for a raw baseline and the negotiations compared with
+    /// it: auto (pairs that take turns, i.e. the ping-pong and a team of 2, on one CPU; larger
+    /// teams on all), all (no pinning), or a list such as 0 or 0-1.
+    #[arg(long, default_value = "auto")]
+    pub cpus: String,
     /// Seed of the round plan and of the fault injection.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -76,6 +83,9 @@ pub struct LatencyConfig {
     pub max_delay: Duration,
     pub spin: bool,
     pub all_reply: bool,
+    pub cpus: placement::CpuPolicy,
+    /// The CPUs the harness was allowed at start (`--cpus auto` and `all` choose from these).
+    pub allowed_cpus: Vec<usize>,
     pub seed: u64,
     pub out: PathBuf,
     pub program: PathBuf,
@@ -131,6 +141,9 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
             .sum::<Result<Duration, _>>()
             .map_err(|e| format!("--latency: {e}"))?,
     };
+    let cpus = placement::CpuPolicy::parse(&a.cpus)?;
+    let allowed_cpus =
+        placement::allowed_cpus().map_err(|e| format!("--cpus: cannot read this process's CPUs: {e}"))?;
     let bridge_program = if a.bridged { Some(crate::cli::bridge_program().map_err(|e| e.0)?) } else { None };
     let out = a.out.clone().unwrap_or_else(default_out);
     if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
@@ -152,6 +165,8 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
         max_delay,
         spin: a.spin,
         all_reply: a.all_reply,
+        cpus,
+        allowed_cpus,
         seed: a.seed,
         out,
         program,
@@ -167,6 +182,9 @@ pub fn histogram() -> Histogram<u64> {
 /// Everything one team size measured.
 pub struct TeamMeasurement {
     pub agents: u32,
+    /// The CPUs of the ping-pong and of the team (with its fan-out), see [`placement`].
+    pub pingpong_cpus: Vec<usize>,
+    pub team_cpus: Vec<usize>,
     /// The raw 2-process ping-pong, measured beside this team.
     pub pingpong: Histogram<u64>,
     pub fanout: Histogram<u64>,
@@ -367,7 +385,11 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
         );
         // The raw figures are measured right before the team's negotiations, so a ratio
         // compares measurements minutes apart at most on this shared machine.
+        let pingpong_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, true);
+        let team_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, n == 2);
+        pin(&pingpong_cpus)?;
         let pingpong = raw_pingpong(cfg, next_id())?;
+        pin(&team_cpus)?;
         let fanout = raw_fanout(cfg, next_id(), n)?;
         let run_id = next_id();
         let records = drive::negotiations(cfg, run_id, n, None)?;
@@ -376,13 +398,29 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
         let bridged = match &cfg.bridge_program {
             None => None,
             Some(program) => {
+                // Two bridges and Zenoh's threads form a pipeline: never squeeze them on one CPU.
+                pin(&cfg.cpus.cpus_for(&cfg.allowed_cpus, false))?;
                 let records = bridged_negotiations(cfg, program, next_id(), n)?;
                 Some(merge::merge(&records.agents, n, cfg.warmup, cfg.all_reply, records.incomplete))
             }
         };
-        teams.push(TeamMeasurement { agents: n, pingpong, fanout, merged, bridged });
+        teams.push(TeamMeasurement {
+            agents: n,
+            pingpong_cpus,
+            team_cpus,
+            pingpong,
+            fanout,
+            merged,
+            bridged,
+        });
     }
+    pin(&cfg.allowed_cpus)?;
     Ok(LatencyMeasurement { teams })
+}
+
+fn pin(cpus: &[usize]) -> Result<(), LatencyError> {
+    placement::pin_to(cpus)
+        .map_err(|e| err(format!("--cpus: cannot run on CPUs {}: {e}", placement::list(cpus))))
 }
 
 /// `patrolbench latency` after parsing: measure, print, write. Exit code 1 on failure.

@@ -20,6 +20,8 @@ pub const TARGETS: [(&str, u32, &str, f64); 2] =
 pub struct Row {
     pub agents: u32,
     pub metric: String,
+    /// The CPUs the measurement ran on (`--cpus`), e.g. "0" or "0,1".
+    pub cpus: String,
     pub count: u64,
     pub p50_us: f64,
     pub p90_us: f64,
@@ -42,10 +44,17 @@ fn us(h: &Histogram<u64>, q: f64) -> f64 {
     if h.is_empty() { 0.0 } else { h.value_at_quantile(q) as f64 / 1000.0 }
 }
 
-fn row(agents: u32, metric: &str, h: &Histogram<u64>, raw: Option<(&str, &Histogram<u64>)>) -> Row {
+fn row(
+    agents: u32,
+    metric: &str,
+    cpus: &[usize],
+    h: &Histogram<u64>,
+    raw: Option<(&str, &Histogram<u64>)>,
+) -> Row {
     let mut r = Row {
         agents,
         metric: metric.to_string(),
+        cpus: super::placement::list(cpus),
         count: h.len(),
         p50_us: us(h, 0.5),
         p90_us: us(h, 0.9),
@@ -89,27 +98,19 @@ fn histograms(m: &LatencyMeasurement) -> Vec<(u32, &'static str, &Histogram<u64>
 pub fn rows(m: &LatencyMeasurement) -> Vec<Row> {
     let mut rows = Vec::new();
     for t in &m.teams {
+        let (n, team) = (t.agents, t.team_cpus.as_slice());
         let pp = Some(("raw_pingpong", &t.pingpong));
-        rows.push(row(t.agents, "raw_pingpong", &t.pingpong, None));
-        rows.push(row(t.agents, "raw_fanout", &t.fanout, None));
-        rows.push(row(t.agents, "announce_to_first_offer", &t.merged.first_offer, pp));
-        rows.push(row(
-            t.agents,
-            "announce_to_all_offers",
-            &t.merged.all_offers,
-            Some(("raw_fanout", &t.fanout)),
-        ));
-        rows.push(row(t.agents, "announce_to_ack", &t.merged.ack, pp));
-        rows.push(row(t.agents, "path_update", &t.merged.path_update, None));
+        let fan = Some(("raw_fanout", &t.fanout));
+        rows.push(row(n, "raw_pingpong", &t.pingpong_cpus, &t.pingpong, None));
+        rows.push(row(n, "raw_fanout", team, &t.fanout, None));
+        rows.push(row(n, "announce_to_first_offer", team, &t.merged.first_offer, pp));
+        rows.push(row(n, "announce_to_all_offers", team, &t.merged.all_offers, fan));
+        rows.push(row(n, "announce_to_ack", team, &t.merged.ack, pp));
+        rows.push(row(n, "path_update", team, &t.merged.path_update, None));
         if let Some(b) = &t.bridged {
-            rows.push(row(t.agents, "bridged_announce_to_first_offer", &b.first_offer, pp));
-            rows.push(row(
-                t.agents,
-                "bridged_announce_to_all_offers",
-                &b.all_offers,
-                Some(("raw_fanout", &t.fanout)),
-            ));
-            rows.push(row(t.agents, "bridged_announce_to_ack", &b.ack, pp));
+            rows.push(row(n, "bridged_announce_to_first_offer", team, &b.first_offer, pp));
+            rows.push(row(n, "bridged_announce_to_all_offers", team, &b.all_offers, fan));
+            rows.push(row(n, "bridged_announce_to_ack", team, &b.ack, pp));
         }
     }
     rows
@@ -124,9 +125,10 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<32} {:>3} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
+        "{:<32} {:>3} {:>5} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
         "metric (us)",
         "N",
+        "cpus",
         "count",
         "p50",
         "p90",
@@ -141,9 +143,10 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
     for r in rows {
         let _ = writeln!(
             s,
-            "{:<32} {:>3} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>9} {:>7} {:>7}",
+            "{:<32} {:>3} {:>5} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>9} {:>7} {:>7}",
             r.metric,
             r.agents,
+            r.cpus,
             r.count,
             r.p50_us,
             r.p90_us,
