@@ -335,53 +335,6 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
             hint = waiter.hint();
         }
 
-        // Harness ticks: prepare (even) and go (odd); the harness's wake-ups carry no hint.
-        while hint.everything()
-            && let Some(sample) = clock.receive().map_err(|e| e.to_string())?
-        {
-            let tick = sample.payload().payload;
-            last_heard = std::time::Instant::now();
-            if tick.is_final {
-                break 'run;
-            }
-            if last_tick.is_some_and(|t| tick.tick <= t) {
-                // The harness repeats the first prepare tick until every agent is up.
-                if last_tick == Some(tick.tick) && tick.tick % 2 == 0 {
-                    report(&bus, &mut done_out, &mut wakers, me, tick.tick)?;
-                }
-                continue;
-            }
-            last_tick = Some(tick.tick);
-            let index = (tick.tick / 2) as u32;
-            let Some(plan) = plans.get(index as usize) else { continue };
-            if tick.tick % 2 == 0 {
-                // An undecided negotiation of the last round still counts (no winner known).
-                if let Some(rec) = round.take().filter(|r| !r.decided).and_then(|r| r.record) {
-                    records.announces.push(rec);
-                }
-                round = Some(prepare(index, plan, &graph, args, &mut out)?);
-                report(&bus, &mut done_out, &mut wakers, me, tick.tick)?;
-            } else if let Some(r) = round.as_mut().filter(|r| r.index == index && r.plan.announcer == me) {
-                let now = monotonic_sim();
-                out.clear();
-                r.strategy.start(now, &mut out);
-                let announced_ns = monotonic_ns();
-                r.record = Some(AnnounceRecord { round: index, announced_ns, ..Default::default() });
-                let sent =
-                    ctx.flush(&mut out, index, now, Filter::Announce, &mut wake_order, &mut records)?;
-                wake_all(&bus, &mut wakers, &wake_order)?;
-                if let Some(rec) = r.record.as_mut() {
-                    rec.woken_ns = monotonic_ns();
-                }
-                if sent == 0 {
-                    // SAUDE found nothing to announce: nothing to measure this round.
-                    r.decided = true;
-                    r.done = true;
-                    report(&bus, &mut done_out, &mut wakers, me, 2 * index as u64 + 1)?;
-                }
-            }
-        }
-
         // Coordination due by now.
         batch.clear();
         // Receipt: the moment the samples are taken from shared memory.
@@ -450,6 +403,55 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         } else if !batch.is_empty() {
             records.stale += batch.len() as u64;
         }
+        // Harness ticks: prepare (even) and go (odd); the harness's wake-ups carry no hint. After
+        // the coordination above, so that the announcer blocks right after announcing instead of
+        // polling its lanes first while the responders wait for the CPU.
+        while hint.everything()
+            && let Some(sample) = clock.receive().map_err(|e| e.to_string())?
+        {
+            let tick = sample.payload().payload;
+            last_heard = std::time::Instant::now();
+            if tick.is_final {
+                break 'run;
+            }
+            if last_tick.is_some_and(|t| tick.tick <= t) {
+                // The harness repeats the first prepare tick until every agent is up.
+                if last_tick == Some(tick.tick) && tick.tick % 2 == 0 {
+                    report(&bus, &mut done_out, &mut wakers, me, tick.tick)?;
+                }
+                continue;
+            }
+            last_tick = Some(tick.tick);
+            let index = (tick.tick / 2) as u32;
+            let Some(plan) = plans.get(index as usize) else { continue };
+            if tick.tick % 2 == 0 {
+                // An undecided negotiation of the last round still counts (no winner known).
+                if let Some(rec) = round.take().filter(|r| !r.decided).and_then(|r| r.record) {
+                    records.announces.push(rec);
+                }
+                round = Some(prepare(index, plan, &graph, args, &mut out)?);
+                report(&bus, &mut done_out, &mut wakers, me, tick.tick)?;
+            } else if let Some(r) = round.as_mut().filter(|r| r.index == index && r.plan.announcer == me) {
+                let now = monotonic_sim();
+                out.clear();
+                r.strategy.start(now, &mut out);
+                let announced_ns = monotonic_ns();
+                r.record = Some(AnnounceRecord { round: index, announced_ns, ..Default::default() });
+                let sent =
+                    ctx.flush(&mut out, index, now, Filter::Announce, &mut wake_order, &mut records)?;
+                wake_all(&bus, &mut wakers, &wake_order)?;
+                if let Some(rec) = r.record.as_mut() {
+                    rec.woken_ns = monotonic_ns();
+                }
+                if sent == 0 {
+                    // SAUDE found nothing to announce: nothing to measure this round.
+                    r.decided = true;
+                    r.done = true;
+                    report(&bus, &mut done_out, &mut wakers, me, 2 * index as u64 + 1)?;
+                }
+            }
+        }
+
         if last_heard.elapsed() > Duration::from_secs(10)
             && !bus::cleanup::participant_alive(args.run_id, HARNESS)
         {
