@@ -2,26 +2,30 @@
 //! service (`wake/<participant>`) with a timeout, and turns SIGINT/SIGTERM into a clean
 //! [`WaitOutcome::Shutdown`].
 //!
-//! Choice: the waiter blocks in the listener's own `timed_wait`, the raw baseline's wait, not in
-//! a WaitSet. iceoryx2 0.10 skips a notify's socket write while the listener's state says
-//! "notified", and a drain that races a notifier can leave that state set with the socket
-//! empty. A WaitSet only drains when the socket is readable, so it then slept through every
-//! later wake-up (seen: a lockstep world advancing only on its 100 ms timeouts). `timed_wait`
-//! checks that state before it blocks, so such a wake-up costs nothing. Draining before every
-//! WaitSet wait fixed it too, but cost one more syscall per wake-up (+9 % at 24 agents).
+//! Choice: the waiter drains the listener without blocking (`try_wait`) and sleeps in ppoll(2)
+//! on its socket, not in an iceoryx2 WaitSet nor in the listener's own `timed_wait`:
+//! - iceoryx2 0.10 skips a notify's socket write while the listener's state says "notified",
+//!   and a drain that races a notifier can leave that state set with the socket empty. A
+//!   WaitSet only drains when the socket is readable, so it then slept through every later
+//!   wake-up (seen: a lockstep world advancing only on its 100 ms timeouts). Draining before
+//!   every sleep clears that state; a drain that found nothing cannot have left it set (the
+//!   racing notifier's event would have been drained with it).
+//! - `timed_wait` sleeps with a socket receive timeout, which the kernel counts in scheduler
+//!   ticks: a 1 ms wait took about 7 ms here (injected 1 ms latencies measured 16 ms per round
+//!   trip). ppoll's timeout is a high-resolution timer.
 //!
 //! Senders publish all samples of a batch first and then notify each receiver once
 //! ([`crate::endpoint::Wakers`]): `notify()` costs about 6 us per listener here, so one event
 //! per message would not scale to a team. Every wake-up drains the listener (`try_wait`),
-//! otherwise the WaitSet would report it again at once and spin.
+//! otherwise ppoll would find the socket readable at once and spin.
 //!
 //! The event ids of the drained notifications make the waiter's [`WakeHint`]: which queues the
 //! notifiers published in, so a receiver can skip polling the others.
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::prelude::{EventActivation, ipc};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{EventActivation, FileDescriptorBased, ipc};
 use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::endpoint::{BusNode, WakeHint, latch_shutdown, shutdown_latched};
@@ -83,46 +87,52 @@ impl Waiter {
     }
 
     fn wait_once(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
-        // A socket timeout below 1 us rounds to 0, which means "block forever": poll instead.
-        const SHORTEST_BLOCK: Duration = Duration::from_micros(1);
         let start = Instant::now();
-        // A signal that came while this process was busy (as iceoryx2's WaitSet checks).
-        if SignalHandler::termination_requested() {
-            latch_shutdown();
-            return Ok(WaitOutcome::Shutdown);
-        }
         loop {
-            let mut woken = false;
-            let mut hint = WakeHint::NONE;
-            // Drain every pending notification: one wake-up may stand for many.
-            let on_event = |event: EventActivation| {
-                woken = true;
-                hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
-            };
-            let left = timeout.saturating_sub(start.elapsed());
-            let result = if left < SHORTEST_BLOCK {
-                self.listener.try_wait(on_event)
-            } else {
-                self.listener.timed_wait(on_event, left)
-            };
-            match result {
-                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(BusError::new("wait for a wake-up", e)),
-            }
-            if woken {
-                self.hint = hint;
-                return Ok(WaitOutcome::Woken);
-            }
-            // An interrupted or empty wait (a stale "notified" state, another signal): a
-            // termination request ends it, anything else waits out the rest of the timeout.
+            // A signal that came while this process was busy or interrupted the sleep.
             if SignalHandler::termination_requested() {
                 latch_shutdown();
                 return Ok(WaitOutcome::Shutdown);
             }
-            if timeout.saturating_sub(start.elapsed()) < SHORTEST_BLOCK {
+            // Drain every pending notification: one wake-up may stand for many.
+            let mut woken = false;
+            let mut hint = WakeHint::NONE;
+            self.listener
+                .try_wait(|event: EventActivation| {
+                    woken = true;
+                    hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
+                })
+                .map_err(|e| BusError::new("drain wake-up listener", e))?;
+            if woken {
+                self.hint = hint;
+                return Ok(WaitOutcome::Woken);
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
                 self.hint = WakeHint::EVERYTHING;
                 return Ok(WaitOutcome::Timeout);
             }
+            self.sleep_until_readable(left)?;
         }
+    }
+
+    /// Sleep until the listener's socket is readable, `left` passes or a signal arrives.
+    fn sleep_until_readable(&self, left: Duration) -> Result<(), BusError> {
+        // SAFETY: the descriptor belongs to `self.listener`, which outlives this call.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let mut poll = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        let spec = libc::timespec {
+            tv_sec: left.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: left.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let rc = unsafe { libc::ppoll(&mut poll, 1, &spec, core::ptr::null()) };
+        if rc < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() != std::io::ErrorKind::Interrupted {
+                return Err(BusError::new("wait for a wake-up (ppoll)", e));
+            }
+        }
+        Ok(())
     }
 }

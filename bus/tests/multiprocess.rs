@@ -542,6 +542,28 @@ fn concurrent_wake_ups_from_four_processes_are_never_lost() {
     assert_run_left_nothing(run);
 }
 
+/// Injected latencies and the realtime world's pacing rest on short waits ending on time. (A
+/// socket receive timeout, iceoryx2's `timed_wait`, counts in scheduler ticks: 1 ms took 4 to
+/// 8 ms here.) The median bound leaves room for a loaded machine.
+#[test]
+fn a_one_millisecond_wait_ends_after_about_one_millisecond() {
+    let run = unique_run();
+    let node = BusNode::open(run, 41).expect("node");
+    let mut waiter = node.waiter(false).expect("waiter");
+    let mut took: Vec<Duration> = (0..15)
+        .map(|_| {
+            let start = Instant::now();
+            assert_eq!(waiter.wait(Duration::from_millis(1)).expect("wait"), WaitOutcome::Timeout);
+            start.elapsed()
+        })
+        .collect();
+    took.sort();
+    assert!(took[0] >= Duration::from_millis(1), "a wait ended early: {took:?}");
+    assert!(took[7] < Duration::from_millis(3), "median {:?} of {took:?}", took[7]);
+    drop((waiter, node));
+    assert_run_left_nothing(run);
+}
+
 #[test]
 fn raw_fan_out_waits_for_every_leaf_process() {
     let run = unique_run();
