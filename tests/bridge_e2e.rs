@@ -7,7 +7,8 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use integration_tests::{
-    bridge, describe, read_json, run_patrolbench, scratch, shared_memory_entries_containing, workspace_root,
+    bridge, describe, patrolbench, read_json, run_patrolbench, scratch, shared_memory_entries_containing,
+    workspace_root,
 };
 use serde_json::Value;
 
@@ -229,4 +230,35 @@ fn run_remote_prints_a_join_command_that_completes_the_run_like_one_host() {
         (std::fs::read(one.join("visits.csv")).unwrap(), std::fs::read(main.join("visits.csv")).unwrap());
     assert!(v1 == v2, "visits.csv of the two-machine run differs from the one-host run");
     assert_nothing_left(&main);
+}
+
+/// A bridge program left over from another build would misread this build's samples (or be
+/// refused by iceoryx2 deep inside a run): the harness asks it for its wire layout first and
+/// stops with one message naming the program. The real bridge agrees with this build.
+#[test]
+fn a_bridge_program_of_another_build_is_refused_by_name_before_the_run() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("bridge-other-build");
+    let stale = dir.join("stale-patrolbench-bridge");
+    std::fs::write(&stale, "#!/bin/sh\necho 0123456789abcdef\n").unwrap();
+    std::fs::set_permissions(&stale, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let fast4 = fast4();
+    let out_dir = dir.join("run");
+    let o = std::process::Command::new(patrolbench())
+        .env("PATROLBENCH_BRIDGE", &stale)
+        .args(["run", "--scenario", &fast4, "--methods", "saude", "--agents", "4", "--duration", "1m"])
+        .args(["--hosts", "b:2,3", "--quiet", "--out", out_dir.to_str().unwrap()])
+        .output()
+        .expect("start patrolbench");
+    assert!(!o.status.success(), "{}", describe(&o));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("stale-patrolbench-bridge")
+            && stderr.contains("wire layout")
+            && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+    let real = std::process::Command::new(bridge()).arg("--wire-fingerprint").output().expect("bridge runs");
+    let ours = String::from_utf8_lossy(&real.stdout).trim().to_string();
+    assert!(real.status.success() && ours.len() == 16 && ours != "0123456789abcdef", "{ours}");
 }

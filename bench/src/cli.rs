@@ -160,6 +160,33 @@ fn usage(msg: impl Into<String>) -> UsageError {
 /// The bridge program for `--hosts`: `PATROLBENCH_BRIDGE`, or `patrolbench-bridge` beside this
 /// executable (cargo builds both into the same folder).
 pub(crate) fn bridge_program() -> Result<PathBuf, UsageError> {
+    let program = find_bridge_program()?;
+    same_wire_layout(&program)?;
+    Ok(program)
+}
+
+/// A bridge program from another build would misread or refuse this build's samples: ask it
+/// for its wire layout's fingerprint first.
+fn same_wire_layout(program: &std::path::Path) -> Result<(), UsageError> {
+    let ours = format!("{:016x}", bus::wire::layout_fingerprint());
+    let out = std::process::Command::new(program)
+        .arg("--wire-fingerprint")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| usage(format!("{}: cannot run the bridge program: {e}", program.display())))?;
+    let theirs = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    if !out.status.success() || theirs != ours {
+        return Err(usage(format!(
+            "{}: built from other sources than this patrolbench (wire layout {}, this one {ours}): \
+             build both together, e.g. `cargo build --release -p patrolbench -p bridge`",
+            program.display(),
+            if theirs.is_empty() { "unknown" } else { &theirs }
+        )));
+    }
+    Ok(())
+}
+
+fn find_bridge_program() -> Result<PathBuf, UsageError> {
     if let Some(p) = std::env::var_os("PATROLBENCH_BRIDGE") {
         let p = PathBuf::from(p);
         return if p.is_file() {

@@ -11,7 +11,8 @@ use crate::run::{BridgeOptions, run};
 
 /// Forward one host's patrolbench bus to the run's other hosts over Zenoh.
 ///
-/// Run one per host. The host's iceoryx2 domain is the machine's own (or, for simulated hosts on
+/// Run one per host (`patrolbench-bridge --wire-fingerprint` prints the wire layout's
+/// fingerprint, which every bridge of a run and the harness must share). The host's iceoryx2 domain is the machine's own (or, for simulated hosts on
 /// one machine, the one named by PATROLBENCH_HOST, which must match --host).
 #[derive(Parser, Debug)]
 #[command(name = "patrolbench-bridge", version)]
@@ -41,6 +42,12 @@ struct Args {
 
 /// Run with `args` (program name first); returns the exit code.
 pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> i32 {
+    let args: Vec<OsString> = args.into_iter().collect();
+    // The harness asks this before it starts a bridge: both must share one wire layout.
+    if args.get(1).is_some_and(|a| a == "--wire-fingerprint") {
+        println!("{:016x}", bus::wire::layout_fingerprint());
+        return 0;
+    }
     let args = match Args::try_parse_from(args) {
         Ok(a) => a,
         Err(e) => {

@@ -91,6 +91,8 @@ enum Event {
     Data(Sample),
     Alive(String),
     Gone(String),
+    /// A host's bridge announced another wire layout (its fingerprint).
+    Incompatible(String, String),
 }
 
 fn key_prefix(run_id: u64) -> String {
@@ -138,7 +140,8 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
     let prefix = key_prefix(opts.run_id);
     let _token = session
         .liveliness()
-        .declare_token(format!("{prefix}/host/{}", opts.host))
+        // The wire layout's fingerprint rides in the key: a bridge of another build is refused.
+        .declare_token(format!("{prefix}/host/{}/{:016x}", opts.host, bus::wire::layout_fingerprint()))
         .wait()
         .map_err(|e| format!("declare the Zenoh liveliness token: {e}"))?;
     let publisher = session
@@ -165,18 +168,25 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
     let live_tx: Sender<Event> = tx;
     let host_key = format!("{prefix}/host/");
     let me = opts.host.clone();
+    let own_fingerprint = format!("{:016x}", bus::wire::layout_fingerprint());
     let _live_sub = session
         .liveliness()
-        .declare_subscriber(format!("{prefix}/host/*"))
+        .declare_subscriber(format!("{prefix}/host/*/*"))
         .history(true)
         .callback(move |s: Sample| {
-            let Some(host) = s.key_expr().as_str().strip_prefix(&host_key).map(str::to_string) else {
+            let Some((host, fingerprint)) =
+                s.key_expr().as_str().strip_prefix(&host_key).and_then(|k| k.split_once('/'))
+            else {
                 return;
             };
             if host == me {
                 return;
             }
+            let host = host.to_string();
             let _ = live_tx.send(match s.kind() {
+                SampleKind::Put if fingerprint != own_fingerprint => {
+                    Event::Incompatible(host, fingerprint.to_string())
+                }
                 SampleKind::Put => Event::Alive(host),
                 SampleKind::Delete => Event::Gone(host),
             });
@@ -503,6 +513,13 @@ fn inbound_loop(
                     });
                     // Let local processes notice now rather than at their next timeout.
                     wake.fill(Some(WakeHint::EVERYTHING));
+                }
+                Event::Incompatible(host, theirs) => {
+                    return Err(format!(
+                        "host {host}'s bridge was built with another wire layout (fingerprint {theirs}, this one {:016x}): \
+                         build patrolbench and patrolbench-bridge from the same sources on every host",
+                        bus::wire::layout_fingerprint()
+                    ));
                 }
                 Event::Alive(_) | Event::Gone(_) => {}
             }

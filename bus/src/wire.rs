@@ -105,6 +105,45 @@ pub struct Envelope<P: Payload> {
     pub payload: P,
 }
 
+/// A fingerprint of the wire layout: the bus crate's version, the size and alignment of every
+/// envelope, and the header's field offsets. Processes that exchange samples (the harness, its
+/// bridge program, the bridges of other hosts) must agree on it: iceoryx2 refuses a type of
+/// another size, but two builds with equally sized, differently laid out types would misread
+/// each other silently.
+pub fn layout_fingerprint() -> u64 {
+    use core::mem::{align_of, offset_of, size_of};
+    let numbers = [
+        size_of::<Envelope<ClockTick>>(),
+        size_of::<Envelope<TickDone>>(),
+        size_of::<Envelope<RobotPoses>>(),
+        size_of::<Envelope<LaserScan>>(),
+        size_of::<Envelope<VelocityCommand>>(),
+        size_of::<Envelope<Coordination>>(),
+        size_of::<Envelope<IdlenessBroadcast>>(),
+        align_of::<Envelope<Coordination>>(),
+        offset_of!(Header, run_id),
+        offset_of!(Header, seq),
+        offset_of!(Header, sent_at_us),
+        offset_of!(Header, deliver_at_us),
+        offset_of!(Header, receivers),
+        offset_of!(Header, sender),
+        offset_of!(Header, kind),
+        offset_of!(Header, copy),
+        offset_of!(Header, lane_seq),
+        MAX_AGENTS,
+        MAX_PARTICIPANTS,
+        MAX_ARC_OBSERVATIONS,
+    ];
+    // FNV-1a: stable across builds and platforms of the same layout.
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let bytes =
+        env!("CARGO_PKG_VERSION").bytes().chain(numbers.iter().flat_map(|n| (*n as u64).to_le_bytes()));
+    for b in bytes {
+        hash = (hash ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    hash
+}
+
 /// A payload type of the bus.
 ///
 /// # Safety

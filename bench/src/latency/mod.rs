@@ -185,6 +185,8 @@ pub struct TeamMeasurement {
     /// The CPUs of the ping-pong and of the team (with its fan-out), see [`placement`].
     pub pingpong_cpus: Vec<usize>,
     pub team_cpus: Vec<usize>,
+    /// `--bridged`: the CPUs of the bridged negotiations (never one: bridges form a pipeline).
+    pub bridged_cpus: Vec<usize>,
     /// The raw 2-process ping-pong, measured beside this team.
     pub pingpong: Histogram<u64>,
     pub fanout: Histogram<u64>,
@@ -395,11 +397,12 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
         let records = drive::negotiations(cfg, run_id, n, None)?;
         finish_run(run_id)?;
         let merged = merge::merge(&records.agents, n, cfg.warmup, cfg.all_reply, records.incomplete);
+        // Two bridges and Zenoh's threads form a pipeline: never squeeze them on one CPU.
+        let bridged_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, false);
         let bridged = match &cfg.bridge_program {
             None => None,
             Some(program) => {
-                // Two bridges and Zenoh's threads form a pipeline: never squeeze them on one CPU.
-                pin(&cfg.cpus.cpus_for(&cfg.allowed_cpus, false))?;
+                pin(&bridged_cpus)?;
                 let records = bridged_negotiations(cfg, program, next_id(), n)?;
                 Some(merge::merge(&records.agents, n, cfg.warmup, cfg.all_reply, records.incomplete))
             }
@@ -408,6 +411,7 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
             agents: n,
             pingpong_cpus,
             team_cpus,
+            bridged_cpus,
             pingpong,
             fanout,
             merged,

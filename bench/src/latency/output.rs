@@ -108,9 +108,10 @@ pub fn rows(m: &LatencyMeasurement) -> Vec<Row> {
         rows.push(row(n, "announce_to_ack", team, &t.merged.ack, pp));
         rows.push(row(n, "path_update", team, &t.merged.path_update, None));
         if let Some(b) = &t.bridged {
-            rows.push(row(n, "bridged_announce_to_first_offer", team, &b.first_offer, pp));
-            rows.push(row(n, "bridged_announce_to_all_offers", team, &b.all_offers, fan));
-            rows.push(row(n, "bridged_announce_to_ack", team, &b.ack, pp));
+            let cpus = t.bridged_cpus.as_slice();
+            rows.push(row(n, "bridged_announce_to_first_offer", cpus, &b.first_offer, pp));
+            rows.push(row(n, "bridged_announce_to_all_offers", cpus, &b.all_offers, fan));
+            rows.push(row(n, "bridged_announce_to_ack", cpus, &b.ack, pp));
         }
     }
     rows
