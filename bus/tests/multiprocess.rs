@@ -520,7 +520,7 @@ fn concurrent_wake_ups_from_four_processes_are_never_lost() {
         let start = Instant::now();
         match waiter.wait(timeout).expect("wait") {
             WaitOutcome::Woken => woken += 1,
-            // (a Timeout before the timeout is a signal, SIGCHLD of a child that finished)
+            // (defensive: a wait that returns early without a wake-up proves nothing)
             WaitOutcome::Timeout if start.elapsed() < timeout => {}
             // Notifiers kept waking all along, yet the whole timeout passed: wake-ups were lost.
             WaitOutcome::Timeout => {

@@ -65,8 +65,8 @@ impl CpuPolicy {
         Ok(CpuPolicy::Set(cpus))
     }
 
-    /// The CPUs of a measurement of `processes` processes that take turns (`alternating`) or
-    /// run in parallel; `allowed` is what the harness started with.
+    /// The CPUs of a measurement whose processes take turns (`alternating`: a pair handing one
+    /// message back and forth) or run in parallel; `allowed` is what the harness started with.
     pub fn cpus_for(&self, allowed: &[usize], alternating: bool) -> Vec<usize> {
         match self {
             CpuPolicy::Auto if alternating => allowed.iter().take(1).copied().collect(),
