@@ -634,21 +634,29 @@ fn tag_round(c: &mut Coordination, round: u32) {
     }
 }
 
-/// The wire round field back to SAUDE's own numbering; false for another round's message.
-fn untag_round(c: &mut Coordination, round: u32) -> bool {
-    let field = match c {
-        Coordination::Announce { attempt, .. } => attempt,
-        Coordination::Offer { round: r, .. }
+/// Whether a wire message belongs to bench round `round` (read in place: no copy of the
+/// envelope, which is up to 1.3 KiB).
+fn of_round(c: &Coordination, round: u32) -> bool {
+    match *c {
+        Coordination::Announce { attempt: r, .. }
+        | Coordination::Offer { round: r, .. }
         | Coordination::Ack { round: r, .. }
-        | Coordination::NotYou { round: r, .. } => r,
-        Coordination::Heartbeat { tick } => return *tick == round as u64,
-        _ => return true,
-    };
-    if *field != round {
-        return false;
+        | Coordination::NotYou { round: r, .. } => r == round,
+        Coordination::Heartbeat { tick } => tick == round as u64,
+        _ => true,
     }
-    *field = 1;
-    true
+}
+
+/// The round of a mapped message back to SAUDE's own numbering (a fresh SAUDE's first
+/// negotiation is round 1).
+fn untag_round(body: &mut Body) {
+    match body {
+        Body::TaskRequest { round, .. }
+        | Body::Offer { round, .. }
+        | Body::Ack { round, .. }
+        | Body::NotYou { round, .. } => *round = 1,
+        _ => {}
+    }
 }
 
 /// Spin mode of this process: receivers poll, so agents do not notify each other.
@@ -699,8 +707,7 @@ fn handle(
     bus: &BusNode,
     wakers: &mut bus::Wakers,
 ) -> Result<(), String> {
-    let mut env = *env;
-    if !untag_round(&mut env.payload, r.index) {
+    if !of_round(&env.payload, r.index) {
         records.stale += 1;
         return Ok(());
     }
@@ -711,7 +718,8 @@ fn handle(
         }
         return Ok(());
     }
-    let Some(msg) = wire_map::from_wire(&env) else { return Ok(()) };
+    let Some(mut msg) = wire_map::from_wire(env) else { return Ok(()) };
+    untag_round(&mut msg.body);
     let now = monotonic_sim() + r.clock_offset;
     out.clear();
     match msg.body {

@@ -99,6 +99,15 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
     }
     assert_eq!(row(rows, "raw_fanout", 2)["cpus"], row(rows, "announce_to_all_offers", 2)["cpus"]);
     assert_eq!(json["teams"][0]["overflowed"], 0);
+    // Five blocks by default, pooled: every raw round trip of every block is in the figure,
+    // each block left its own records, and each block's ratios are reported.
+    assert_eq!(json["options"]["blocks"], 5);
+    assert_eq!(row(rows, "raw_pingpong", 2)["count"], 50, "10 per block, pooled");
+    for b in 0..5 {
+        assert!(out.join(format!("blocks/{b}/agents-n2/latency-agent-1.json")).is_file(), "block {b}");
+    }
+    assert_eq!(json["teams"][0]["block_ratios"].as_array().map(Vec::len), Some(5));
+    assert!(stdout.contains("N=2: per block (p50 ratios): round trip / ping-pong "), "{stdout}");
 
     // Percentile files and the figure.
     for metric in [
@@ -136,6 +145,8 @@ fn bad_options_are_named_with_exit_code_2() {
     assert_usage_error(&["latency", "--agents", "2,x", "--out", &o], "--agents");
     assert_usage_error(&["latency", "--agents", "65", "--out", &o], "--agents");
     assert_usage_error(&["latency", "--rounds", "0", "--out", &o], "--rounds");
+    assert_usage_error(&["latency", "--blocks", "0", "--out", &o], "--blocks");
+    assert_usage_error(&["latency", "--rounds", "3", "--blocks", "4", "--out", &o], "--blocks");
     assert_usage_error(&["latency", "--loss", "1.5", "--out", &o], "--loss");
     assert_usage_error(&["latency", "--ack-loss=-0.1", "--out", &o], "--ack-loss");
     assert_usage_error(&["latency", "--latency", "fast", "--out", &o], "--latency");

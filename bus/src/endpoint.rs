@@ -506,30 +506,56 @@ impl<P: Payload> Subscriber<P> {
     }
 }
 
-/// A message waiting in an inbox; ordered by (deliver_at, sender, seq, copy).
-struct Pending<P: Payload>(Envelope<P>);
+/// Where a held message sits in an inbox's slab, ordered by (deliver_at, sender, seq, copy).
+/// The heap orders these small keys; the envelopes (up to 1.3 KiB) stay where they were copied
+/// out of shared memory, so a heap operation never moves a whole envelope.
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct Held {
+    key: (u64, u32, u64, u8),
+    slot: u32,
+}
 
-impl<P: Payload> Pending<P> {
-    fn key(&self) -> (u64, u32, u64, u8) {
-        let h = &self.0.header;
-        (h.deliver_at_us, h.sender, h.seq, h.copy)
+impl Held {
+    fn of<P: Payload>(envelope: &Envelope<P>, slot: u32) -> Held {
+        let h = &envelope.header;
+        Held { key: (h.deliver_at_us, h.sender, h.seq, h.copy), slot }
     }
 }
-impl<P: Payload> PartialEq for Pending<P> {
-    fn eq(&self, other: &Self) -> bool {
-        self.key() == other.key()
-    }
-}
-impl<P: Payload> Eq for Pending<P> {}
-impl<P: Payload> PartialOrd for Pending<P> {
+impl PartialOrd for Held {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
 }
-impl<P: Payload> Ord for Pending<P> {
+impl Ord for Held {
     // Reversed: BinaryHeap is a max-heap and we want the earliest first.
     fn cmp(&self, other: &Self) -> Ordering {
-        other.key().cmp(&self.key())
+        other.key.cmp(&self.key).then(other.slot.cmp(&self.slot))
+    }
+}
+
+/// The envelopes an inbox holds, in reusable slots (allocation-free once warm).
+struct Slab<P: Payload> {
+    slots: Vec<Envelope<P>>,
+    free: Vec<u32>,
+}
+
+impl<P: Payload> Slab<P> {
+    fn with_capacity(n: usize) -> Self {
+        Slab { slots: Vec::with_capacity(n), free: Vec::with_capacity(n) }
+    }
+
+    /// Copy `envelope` into a free slot; its index.
+    fn insert(&mut self, envelope: &Envelope<P>) -> u32 {
+        match self.free.pop() {
+            Some(slot) => {
+                self.slots[slot as usize] = *envelope;
+                slot
+            }
+            None => {
+                self.slots.push(*envelope);
+                (self.slots.len() - 1) as u32
+            }
+        }
     }
 }
 
@@ -540,7 +566,8 @@ pub struct Inbox<P: Payload> {
     /// This agent's direct lane of `P`, if the type has them.
     direct: Option<Subscriber<P>>,
     me: ParticipantId,
-    heap: BinaryHeap<Pending<P>>,
+    heap: BinaryHeap<Held>,
+    slab: Slab<P>,
     /// Last lane sequence number seen per sender, broadcast and direct lane (0 = none yet).
     last_seq: Vec<u64>,
     last_direct_seq: Vec<u64>,
@@ -554,6 +581,7 @@ impl<P: Payload> Inbox<P> {
             direct: None,
             me,
             heap: BinaryHeap::with_capacity(1024),
+            slab: Slab::with_capacity(1024),
             last_seq: vec![0; MAX_PARTICIPANTS],
             last_direct_seq: vec![0; MAX_PARTICIPANTS],
             overflowed: 0,
@@ -571,18 +599,19 @@ impl<P: Payload> Inbox<P> {
     /// lane's poll scans every publisher of its service, so skipping an idle one saves that
     /// scan. Samples on a lane that is not polled stay queued for a later poll.
     pub fn poll_hinted(&mut self, hint: WakeHint) -> Result<usize, BusError> {
-        let Inbox { subscriber, direct, me, heap, last_seq, last_direct_seq, overflowed } = self;
+        let Inbox { subscriber, direct, me, heap, slab, last_seq, last_direct_seq, overflowed } = self;
         let run_id = subscriber.run_id;
         let counters = &mut subscriber.counters;
+        let mut held = Holder { heap, slab, counters };
         let mut accepted = 0;
         if let Some(direct) = direct
             && hint.direct()
         {
-            accepted += poll_lane(&direct.port, run_id, *me, last_direct_seq, overflowed, counters, heap)?;
+            accepted += poll_lane(&direct.port, run_id, *me, last_direct_seq, overflowed, &mut held)?;
         }
         // A type without direct lanes has everything on its broadcast service.
         if hint.broadcast() || direct.is_none() {
-            accepted += poll_lane(&subscriber.port, run_id, *me, last_seq, overflowed, counters, heap)?;
+            accepted += poll_lane(&subscriber.port, run_id, *me, last_seq, overflowed, &mut held)?;
         }
         Ok(accepted)
     }
@@ -601,9 +630,10 @@ impl<P: Payload> Inbox<P> {
     ) -> Result<usize, BusError> {
         self.poll_hinted(hint)?;
         let mut released = 0;
-        while self.heap.peek().is_some_and(|p| p.0.header.deliver_at_us <= now.micros()) {
-            if let Some(p) = self.heap.pop() {
-                f(&p.0);
+        while self.heap.peek().is_some_and(|h| h.key.0 <= now.micros()) {
+            if let Some(h) = self.heap.pop() {
+                f(&self.slab.slots[h.slot as usize]);
+                self.slab.free.push(h.slot);
                 released += 1;
             }
         }
@@ -612,7 +642,7 @@ impl<P: Payload> Inbox<P> {
 
     /// The delivery time of the earliest held message.
     pub fn next_delivery(&self) -> Option<SimTime> {
-        self.heap.peek().map(|p| SimTime(p.0.header.deliver_at_us))
+        self.heap.peek().map(|h| SimTime(h.key.0))
     }
 
     /// Samples lost because this inbox's shared-memory queues overflowed before they were polled
@@ -632,15 +662,21 @@ impl<P: Payload> Inbox<P> {
     }
 }
 
-/// Drain one lane's queue into `heap`; see [`Inbox::poll`].
+/// Where [`poll_lane`] puts accepted messages.
+struct Holder<'a, P: Payload> {
+    heap: &'a mut BinaryHeap<Held>,
+    slab: &'a mut Slab<P>,
+    counters: &'a mut BusCounters,
+}
+
+/// Drain one lane's queue into the inbox; see [`Inbox::poll`].
 fn poll_lane<P: Payload>(
     port: &RawSubscriber<ipc::Service, Envelope<P>, ()>,
     run_id: u64,
     me: ParticipantId,
     last_seq: &mut [u64],
     overflowed: &mut u64,
-    counters: &mut BusCounters,
-    heap: &mut BinaryHeap<Pending<P>>,
+    held: &mut Holder<'_, P>,
 ) -> Result<usize, BusError> {
     let mut accepted = 0;
     while let Some(sample) = port.receive().map_err(|e| BusError::new("receive", e))? {
@@ -660,9 +696,11 @@ fn poll_lane<P: Payload>(
         if !header.is_for(me) {
             continue;
         }
-        let envelope = *sample.payload();
-        counters.received[envelope.payload.kind().index()] += 1;
-        heap.push(Pending(envelope));
+        // The one copy out of shared memory, straight into the inbox's slab.
+        let envelope = sample.payload();
+        held.counters.received[envelope.payload.kind().index()] += 1;
+        let slot = held.slab.insert(envelope);
+        held.heap.push(Held::of(envelope, slot));
         accepted += 1;
     }
     Ok(accepted)

@@ -13,7 +13,44 @@ pub struct Merged {
     pub all_offers: Histogram<u64>,
     pub ack: Histogram<u64>,
     pub path_update: Histogram<u64>,
+    /// Announce published and every receiver woken; a responder's answer (diagnostics).
+    pub wake: Histogram<u64>,
+    pub reply: Histogram<u64>,
     pub counters: Counters,
+}
+
+impl Merged {
+    /// Pool another block's figures into these (histograms added, counters summed).
+    pub fn absorb(&mut self, other: Merged) {
+        for (mine, theirs) in [
+            (&mut self.first_offer, &other.first_offer),
+            (&mut self.all_offers, &other.all_offers),
+            (&mut self.ack, &other.ack),
+            (&mut self.path_update, &other.path_update),
+            (&mut self.wake, &other.wake),
+            (&mut self.reply, &other.reply),
+        ] {
+            super::add(mine, theirs);
+        }
+        let (c, o) = (&mut self.counters, &other.counters);
+        c.negotiations += o.negotiations;
+        c.all_answered += o.all_answered;
+        c.with_winner += o.with_winner;
+        c.acks_received += o.acks_received;
+        c.offers += o.offers;
+        c.incomplete += o.incomplete;
+        c.suppressed += o.suppressed;
+        c.stale += o.stale;
+        c.overflowed += o.overflowed;
+        self.update_medians();
+    }
+
+    fn update_medians(&mut self) {
+        let p50 =
+            |h: &Histogram<u64>| if h.is_empty() { 0.0 } else { h.value_at_quantile(0.5) as f64 / 1000.0 };
+        self.counters.reply_p50_us = p50(&self.reply);
+        self.counters.announce_wake_p50_us = p50(&self.wake);
+    }
 }
 
 /// What happened in the measured rounds (beside the figures).
@@ -55,17 +92,17 @@ pub fn merge(
         all_offers: histogram(),
         ack: histogram(),
         path_update: histogram(),
+        wake: histogram(),
+        reply: histogram(),
         counters: Counters { incomplete, ..Counters::default() },
     };
-    let mut wake = histogram();
-    let mut reply = histogram();
     let c = &mut m.counters;
     for a in agents {
         c.suppressed += a.suppressed;
         c.stale += a.stale;
         c.overflowed += a.overflowed;
         for p in a.replies.iter().filter(|p| p.round >= warmup) {
-            record(&mut reply, p.ns);
+            record(&mut m.reply, p.ns);
         }
         for p in a.path_updates.iter().filter(|p| p.round >= warmup) {
             record(&mut m.path_update, p.ns);
@@ -75,7 +112,7 @@ pub fn merge(
             c.all_answered += rec.all_answered as u64;
             c.offers += rec.offers_ns.len() as u64;
             if rec.woken_ns > 0 {
-                record(&mut wake, rec.woken_ns.saturating_sub(rec.announced_ns));
+                record(&mut m.wake, rec.woken_ns.saturating_sub(rec.announced_ns));
             }
             let first = rec.offers_ns.iter().min();
             let last = rec.offers_ns.iter().max();
@@ -100,12 +137,7 @@ pub fn merge(
             }
         }
     }
-    if !reply.is_empty() {
-        m.counters.reply_p50_us = reply.value_at_quantile(0.5) as f64 / 1000.0;
-    }
-    if !wake.is_empty() {
-        m.counters.announce_wake_p50_us = wake.value_at_quantile(0.5) as f64 / 1000.0;
-    }
+    m.update_medians();
     m
 }
 

@@ -35,9 +35,14 @@ pub struct LatencyArgs {
     /// Measured negotiations per team size (also the raw round trips measured).
     #[arg(long, default_value_t = 500)]
     pub rounds: u32,
-    /// Rounds run before measuring.
+    /// Rounds run before measuring (in every block).
     #[arg(long, default_value_t = 20)]
     pub warmup: u32,
+    /// Alternate the raw baselines and the negotiations in this many blocks of rounds/blocks
+    /// each, every block with fresh processes, and pool the blocks: a ratio then compares
+    /// figures taken in the same stretches of time (and process placements), not minutes apart.
+    #[arg(long, default_value_t = 5)]
+    pub blocks: u32,
     /// Loss probability of every coordination message.
     #[arg(long)]
     pub loss: Option<f64>,
@@ -76,6 +81,8 @@ pub struct LatencyConfig {
     pub teams: Vec<u32>,
     pub rounds: u32,
     pub warmup: u32,
+    /// Blocks the measured rounds are split into (see [`LatencyArgs::blocks`]).
+    pub blocks: u32,
     pub loss: Option<f64>,
     pub ack_loss: Option<f64>,
     pub latency: Option<String>,
@@ -130,6 +137,12 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
     if a.warmup > 100_000 {
         return Err(format!("--warmup {}: at most 100000", a.warmup));
     }
+    if a.blocks == 0 || a.blocks > a.rounds.min(100) {
+        return Err(format!(
+            "--blocks {}: must be between 1 and the smaller of --rounds ({}) and 100",
+            a.blocks, a.rounds
+        ));
+    }
     let faults = scenario::faults::FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref())
         .map_err(|e| e.to_string())?;
     faults.validate().map_err(|e| e.to_string())?;
@@ -159,6 +172,7 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
         teams,
         rounds: a.rounds,
         warmup: a.warmup,
+        blocks: a.blocks,
         loss: a.loss,
         ack_loss: a.ack_loss,
         latency: a.latency.clone(),
@@ -193,6 +207,20 @@ pub struct TeamMeasurement {
     pub merged: merge::Merged,
     /// `--bridged`: the same negotiations with the upper half of the team behind the bridge.
     pub bridged: Option<merge::Merged>,
+    /// Each block's own p50 ratios (the spread behind the pooled figures).
+    pub block_ratios: Vec<BlockRatios>,
+}
+
+/// One block's p50 ratios: round trip / raw ping-pong, all offers / raw fan-out.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct BlockRatios {
+    pub round_trip: Option<f64>,
+    pub all_offers: Option<f64>,
+}
+
+fn ratio_p50(ours: &Histogram<u64>, raw: &Histogram<u64>) -> Option<f64> {
+    (!ours.is_empty() && !raw.is_empty())
+        .then(|| ours.value_at_quantile(0.5) as f64 / raw.value_at_quantile(0.5).max(1) as f64)
 }
 
 /// The whole run's measurements.
@@ -382,21 +410,42 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
     let mut teams = Vec::new();
     for &n in &cfg.teams {
         eprintln!(
-            "patrolbench latency: {n} agents: raw ping-pong and fan-out, then {} negotiations",
-            cfg.rounds
+            "patrolbench latency: {n} agents: raw ping-pong, fan-out and {} negotiations, in {} blocks",
+            cfg.rounds, cfg.blocks
         );
-        // The raw figures are measured right before the team's negotiations, so a ratio
-        // compares measurements minutes apart at most on this shared machine.
         let pingpong_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, true);
         let team_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, n == 2);
-        pin(&pingpong_cpus)?;
-        let pingpong = raw_pingpong(cfg, next_id())?;
-        pin(&team_cpus)?;
-        let fanout = raw_fanout(cfg, next_id(), n)?;
-        let run_id = next_id();
-        let records = drive::negotiations(cfg, run_id, n, None)?;
-        finish_run(run_id)?;
-        let merged = merge::merge(&records.agents, n, cfg.warmup, cfg.all_reply, records.incomplete);
+        let mut pingpong = histogram();
+        let mut fanout = histogram();
+        let mut merged: Option<merge::Merged> = None;
+        let mut block_ratios = Vec::new();
+        // Blocks alternate the raw baselines and the negotiations (each with fresh processes),
+        // so that slow stretches of this shared machine, and lucky or unlucky placements of
+        // one set of processes, fall on both sides of a ratio alike.
+        for b in 0..cfg.blocks {
+            let block = block_config(cfg, b);
+            let logs = block.out.join("logs");
+            std::fs::create_dir_all(&logs).map_err(|e| err(format!("{}: {e}", logs.display())))?;
+            pin(&pingpong_cpus)?;
+            let block_pingpong = raw_pingpong(&block, next_id())?;
+            pin(&team_cpus)?;
+            let block_fanout = raw_fanout(&block, next_id(), n)?;
+            let run_id = next_id();
+            let records = drive::negotiations(&block, run_id, n, None)?;
+            finish_run(run_id)?;
+            let m = merge::merge(&records.agents, n, block.warmup, block.all_reply, records.incomplete);
+            block_ratios.push(BlockRatios {
+                round_trip: ratio_p50(&m.first_offer, &block_pingpong),
+                all_offers: ratio_p50(&m.all_offers, &block_fanout),
+            });
+            add(&mut pingpong, &block_pingpong);
+            add(&mut fanout, &block_fanout);
+            match merged.as_mut() {
+                None => merged = Some(m),
+                Some(all) => all.absorb(m),
+            }
+        }
+        let merged = merged.ok_or_else(|| err("no block measured"))?;
         // Two bridges and Zenoh's threads form a pipeline: never squeeze them on one CPU.
         let bridged_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, false);
         let bridged = match &cfg.bridge_program {
@@ -416,10 +465,34 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
             fanout,
             merged,
             bridged,
+            block_ratios,
         });
     }
     pin(&cfg.allowed_cpus)?;
     Ok(LatencyMeasurement { teams })
+}
+
+/// Block `b` of `cfg`: its share of the rounds, its own seed (`seed + b`: every block draws new
+/// rounds from the plan) and, with several blocks, its own folder `blocks/<b>` for records and
+/// logs.
+fn block_config(cfg: &LatencyConfig, b: u32) -> LatencyConfig {
+    let mut block = cfg.clone();
+    let base = cfg.rounds / cfg.blocks;
+    block.rounds = base + u32::from(b < cfg.rounds % cfg.blocks);
+    block.seed = cfg.seed.wrapping_add(b as u64);
+    if cfg.blocks > 1 {
+        block.out = cfg.out.join(format!("blocks/{b}"));
+    }
+    block
+}
+
+fn add(pooled: &mut Histogram<u64>, block: &Histogram<u64>) {
+    // Same bounds on both sides: adding cannot fail; saturate instead of panicking if it did.
+    if pooled.add(block).is_err() {
+        for v in block.iter_recorded() {
+            pooled.saturating_record_n(v.value_iterated_to(), v.count_at_value());
+        }
+    }
 }
 
 fn pin(cpus: &[usize]) -> Result<(), LatencyError> {

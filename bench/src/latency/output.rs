@@ -178,6 +178,22 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
             c.announce_wake_p50_us,
             c.reply_p50_us
         );
+        if t.block_ratios.len() > 1 {
+            let list = |f: fn(&super::BlockRatios) -> Option<f64>| {
+                t.block_ratios
+                    .iter()
+                    .map(|b| f(b).map_or("-".to_string(), |x| format!("{x:.2}")))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            let _ = writeln!(
+                s,
+                "N={}: per block (p50 ratios): round trip / ping-pong {}; all offers / fan-out {}",
+                t.agents,
+                list(|b| b.round_trip),
+                list(|b| b.all_offers)
+            );
+        }
     }
     for (metric, n, raw, bound) in TARGETS {
         if let Some(r) = rows.iter().find(|r| r.metric == metric && r.agents == n)
@@ -257,6 +273,7 @@ struct Options<'a> {
     agents: &'a [u32],
     rounds: u32,
     warmup: u32,
+    blocks: u32,
     loss: Option<f64>,
     ack_loss: Option<f64>,
     latency: Option<&'a str>,
@@ -270,6 +287,8 @@ struct TeamCounters<'a> {
     agents: u32,
     #[serde(flatten)]
     counters: &'a super::merge::Counters,
+    /// Per block: p50 round trip / raw ping-pong and all offers / raw fan-out.
+    block_ratios: &'a [super::BlockRatios],
 }
 
 #[derive(Serialize)]
@@ -319,6 +338,7 @@ pub fn write_all(cfg: &LatencyConfig, m: &LatencyMeasurement, rows: &[Row]) -> R
             agents: &cfg.teams,
             rounds: cfg.rounds,
             warmup: cfg.warmup,
+            blocks: cfg.blocks,
             loss: cfg.loss,
             ack_loss: cfg.ack_loss,
             latency: cfg.latency.as_deref(),
@@ -329,7 +349,11 @@ pub fn write_all(cfg: &LatencyConfig, m: &LatencyMeasurement, rows: &[Row]) -> R
         teams: m
             .teams
             .iter()
-            .map(|t| TeamCounters { agents: t.agents, counters: &t.merged.counters })
+            .map(|t| TeamCounters {
+                agents: t.agents,
+                counters: &t.merged.counters,
+                block_ratios: &t.block_ratios,
+            })
             .collect(),
         targets,
     };
