@@ -46,10 +46,8 @@ impl Merged {
     }
 
     fn update_medians(&mut self) {
-        let p50 =
-            |h: &Histogram<u64>| if h.is_empty() { 0.0 } else { h.value_at_quantile(0.5) as f64 / 1000.0 };
-        self.counters.reply_p50_us = p50(&self.reply);
-        self.counters.announce_wake_p50_us = p50(&self.wake);
+        self.counters.reply_p50_us = super::quantile_us(&self.reply, 0.5);
+        self.counters.announce_wake_p50_us = super::quantile_us(&self.wake, 0.5);
     }
 }
 

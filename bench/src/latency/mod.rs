@@ -2,9 +2,10 @@
 //! processes, beside the raw iceoryx2 transport measured in the same run.
 //!
 //! For each team size N it spawns N latency-agent processes ([`agents::latency`]) and drives
-//! a fixed number of SAUDE negotiations as a clock-only world ([`drive`]); before that the raw
-//! ping-pong (once) and the raw N-way fan-out ([`bus::raw`]) run with peers spawned as the
-//! same binary's hidden `latency-agent --role pong|leaf`. Records of every process carry
+//! a fixed number of SAUDE negotiations as a clock-only world ([`drive`]), in blocks: each
+//! block runs the raw ping-pong and the raw N-way fan-out ([`bus::raw`]) with peers spawned as
+//! the same binary's hidden `latency-agent --role pong|leaf`, then its share of the
+//! negotiations, and the blocks are pooled. Records of every process carry
 //! CLOCK_MONOTONIC stamps and are merged per round ([`merge`]); [`output`] writes the table,
 //! `latency.json`, `.hgrm` files and the SVG; [`placement`] pins each measurement to its CPUs
 //! (`--cpus`).
@@ -218,9 +219,14 @@ pub struct BlockRatios {
     pub all_offers: Option<f64>,
 }
 
-fn ratio_p50(ours: &Histogram<u64>, raw: &Histogram<u64>) -> Option<f64> {
-    (!ours.is_empty() && !raw.is_empty())
-        .then(|| ours.value_at_quantile(0.5) as f64 / raw.value_at_quantile(0.5).max(1) as f64)
+/// Quantile `q` of a nanosecond histogram, in microseconds (0 when empty).
+pub(crate) fn quantile_us(h: &Histogram<u64>, q: f64) -> f64 {
+    if h.is_empty() { 0.0 } else { h.value_at_quantile(q) as f64 / 1000.0 }
+}
+
+/// p50 of `ours` over p50 of `raw`; None when either is empty.
+pub(crate) fn ratio_p50(ours: &Histogram<u64>, raw: &Histogram<u64>) -> Option<f64> {
+    (!ours.is_empty() && !raw.is_empty()).then(|| quantile_us(ours, 0.5) / quantile_us(raw, 0.5))
 }
 
 /// The whole run's measurements.

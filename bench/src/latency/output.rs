@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use super::{LatencyConfig, LatencyError, LatencyMeasurement, err, figure};
+use super::{LatencyConfig, LatencyError, LatencyMeasurement, err, figure, quantile_us, ratio_p50};
 
 /// The targets on a 2-core machine: (metric, team, raw metric, ratio bound on p50). The
 /// negotiation round trip is announce -> offer back: a request and its reply, the same two
@@ -40,10 +40,6 @@ pub struct Row {
     pub ratio_p99: Option<f64>,
 }
 
-fn us(h: &Histogram<u64>, q: f64) -> f64 {
-    if h.is_empty() { 0.0 } else { h.value_at_quantile(q) as f64 / 1000.0 }
-}
-
 fn row(
     agents: u32,
     metric: &str,
@@ -56,10 +52,10 @@ fn row(
         metric: metric.to_string(),
         cpus: super::placement::list(cpus),
         count: h.len(),
-        p50_us: us(h, 0.5),
-        p90_us: us(h, 0.9),
-        p99_us: us(h, 0.99),
-        p999_us: us(h, 0.999),
+        p50_us: quantile_us(h, 0.5),
+        p90_us: quantile_us(h, 0.9),
+        p99_us: quantile_us(h, 0.99),
+        p999_us: quantile_us(h, 0.999),
         max_us: if h.is_empty() { 0.0 } else { h.max() as f64 / 1000.0 },
         raw_metric: None,
         raw_p50_us: None,
@@ -68,11 +64,11 @@ fn row(
         ratio_p99: None,
     };
     if let Some((name, raw)) = raw.filter(|(_, raw)| !raw.is_empty() && !h.is_empty()) {
-        let (p50, p99) = (us(raw, 0.5), us(raw, 0.99));
+        let (p50, p99) = (quantile_us(raw, 0.5), quantile_us(raw, 0.99));
         r.raw_metric = Some(name.to_string());
         r.raw_p50_us = Some(p50);
         r.raw_p99_us = Some(p99);
-        r.ratio_p50 = Some(r.p50_us / p50);
+        r.ratio_p50 = ratio_p50(h, raw);
         r.ratio_p99 = Some(r.p99_us / p99);
     }
     r
