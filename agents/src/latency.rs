@@ -83,18 +83,48 @@ pub struct RoundPlan {
     pub starts: Vec<u32>,
 }
 
-/// The round plan every process derives alike from `(seed, rounds, team)`: announcers rotate;
+/// Who announces the bench's negotiations.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Announcers {
+    /// Agent 0 announces every round: the shape of the raw fan-out it is compared with (one
+    /// publisher, the others reply), so the ratio measures the stack, not cache warmth.
+    #[default]
+    One,
+    /// Round r's announcer is agent r mod N: each agent's broadcast publisher, and each lane
+    /// to a given announcer, is used once every N rounds and is cold in shared memory when it
+    /// is (the raw fan-out's root is never cold; see the README).
+    Rotate,
+}
+
+impl Announcers {
+    /// Round `r`'s announcer in a team of `team`.
+    pub fn of_round(self, r: u32, team: u32) -> u32 {
+        match self {
+            Announcers::One => 0,
+            Announcers::Rotate => r % team,
+        }
+    }
+}
+
+/// The round plan every process derives alike from `(seed, rounds, team, announcers)`;
 /// starts are seeded random vertices; the task is never where the announcer stands, and in the
 /// default mode some other agent is strictly closer to it than the announcer (so the round has
 /// a winner to acknowledge) whenever one of 64 draws allows it.
-pub fn round_plan(graph: &CsrGraph, team: u32, rounds: u32, seed: u64) -> Vec<RoundPlan> {
+pub fn round_plan(
+    graph: &CsrGraph,
+    team: u32,
+    rounds: u32,
+    seed: u64,
+    announcers: Announcers,
+) -> Vec<RoundPlan> {
     let n = graph.vertex_count() as u32;
     let (reversed, _) = graph.reversed();
     let mut to_task = ShortestPaths::new(graph.vertex_count());
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006c_6174_656e_6379);
     (0..rounds)
         .map(|r| {
-            let announcer = r % team;
+            let announcer = announcers.of_round(r, team);
             let mut plan = RoundPlan { announcer, task: 0, starts: Vec::new() };
             for _ in 0..64 {
                 plan.starts = (0..team).map(|_| rng.random_range(0..n)).collect();
@@ -191,6 +221,8 @@ pub struct LatencyAgentArgs {
     pub spin: bool,
     #[arg(long)]
     pub all_reply: bool,
+    #[arg(long, value_enum, default_value_t = Announcers::One)]
+    pub announcers: Announcers,
     #[arg(long)]
     pub loss: Option<f64>,
     #[arg(long)]
@@ -258,7 +290,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         ));
     }
     let graph = CsrGraph::from_patrol_graph(&scenario.graph);
-    let plans = round_plan(&graph, args.agents, args.rounds, args.seed);
+    let plans = round_plan(&graph, args.agents, args.rounds, args.seed, args.announcers);
     let faults = FaultConfig::from_options(args.loss, args.ack_loss, args.latency.as_deref())
         .and_then(|c| c.validate())
         .map_err(|e| e.to_string())?;
@@ -430,6 +462,10 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
                     records.announces.push(rec);
                 }
                 round = Some(prepare(index, plan, &graph, args, &mut out)?);
+                // The round's first message leaves on an armed lane: loaned now, while idle
+                // (see `Publisher::arm`), as the simulation agents arm theirs after each tick.
+                let first = if plan.announcer == me { others } else { wire::agent_bit(plan.announcer) };
+                ctx.coord_out.arm(first).map_err(|e| e.to_string())?;
                 report(&bus, &mut done_out, &mut wakers, me, tick.tick)?;
             } else if let Some(r) = round.as_mut().filter(|r| r.index == index && r.plan.announcer == me) {
                 let now = monotonic_sim();

@@ -577,6 +577,8 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
             done.send(&TickDone { agent: opts.agent, tick: tick.tick }, 0, now, now)
                 .map_err(|e| fail!("bus: {e}"))?;
             wakers.wake(&bus, wire::WORLD).map_err(|e| fail!("bus: {e}"))?;
+            // Idle until the next tick: loan the next broadcast's sample now (`Publisher::arm`).
+            coord_out.arm(others_mask).map_err(|e| fail!("bus: {e}"))?;
         }
         if !got_tick
             && last_tick_wall.elapsed() > Duration::from_secs(2)

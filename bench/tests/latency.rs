@@ -107,6 +107,13 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
         assert!(out.join(format!("blocks/{b}/agents-n2/latency-agent-1.json")).is_file(), "block {b}");
     }
     assert_eq!(json["teams"][0]["block_ratios"].as_array().map(Vec::len), Some(5));
+    // One announcer by default (the raw fan-out's shape): agent 0 announced every round.
+    assert_eq!(json["options"]["announcers"], "one");
+    for b in 0..5 {
+        let [a0, a1] =
+            [0, 1].map(|i| announces(&out.join(format!("blocks/{b}/agents-n2/latency-agent-{i}.json"))));
+        assert_eq!((a0, a1), (30, 0), "block {b}: 20 warm-up + 10 measured rounds, all by agent 0");
+    }
     assert!(stdout.contains("N=2: per block (p50 ratios): round trip / ping-pong "), "{stdout}");
 
     // Percentile files and the figure.
@@ -126,6 +133,44 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
     assert!(svg.starts_with("<svg") && svg.contains("announce_to_ack"));
 
     assert!(our_leftovers(pid).is_empty(), "shared memory left: {:?}", our_leftovers(pid));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// How many negotiations an agent's latency record says it announced.
+fn announces(file: &Path) -> usize {
+    let text = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let rec: serde_json::Value = serde_json::from_str(&text).expect("agent record");
+    rec["announces"].as_array().map_or(0, Vec::len)
+}
+
+#[test]
+fn rotating_announcers_take_turns_and_every_negotiation_completes() {
+    let out = scratch("rotate");
+    let o = out.display().to_string();
+    let run = patrolbench(&[
+        "latency",
+        "--agents",
+        "3",
+        "--rounds",
+        "12",
+        "--warmup",
+        "0",
+        "--blocks",
+        "1",
+        "--announcers",
+        "rotate",
+        "--out",
+        &o,
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).expect("latency.json"))
+            .expect("json");
+    assert_eq!(json["options"]["announcers"], "rotate");
+    let per_agent = [0, 1, 2].map(|i| announces(&out.join(format!("agents-n3/latency-agent-{i}.json"))));
+    assert_eq!(per_agent, [4, 4, 4], "round r is announced by agent r mod 3");
+    assert_eq!(json["teams"][0]["incomplete"], 0, "{}", json["teams"][0]);
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -152,6 +197,7 @@ fn bad_options_are_named_with_exit_code_2() {
     assert_usage_error(&["latency", "--latency", "fast", "--out", &o], "--latency");
     assert_usage_error(&["latency", "--frobnicate"], "--frobnicate");
     assert_usage_error(&["latency", "--cpus", "fast", "--out", &o], "--cpus");
+    assert_usage_error(&["latency", "--announcers", "sometimes", "--out", &o], "--announcers");
     assert_usage_error(&["latency", "--cpus", "99999", "--out", &o], "--cpus");
     let _ = std::fs::remove_dir_all(&out);
     // A folder that is not empty is refused.

@@ -14,6 +14,7 @@ use iceoryx2::port::subscriber::Subscriber as RawSubscriber;
 use iceoryx2::prelude::{EventId, NodeName, ipc};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use scenario::faults::{Delivery, FaultInjector, MessageKind};
 use scenario::time::SimTime;
 
@@ -174,7 +175,7 @@ impl BusNode {
             .max_loaned_samples(4)
             .create()
             .map_err(|e| BusError::new(format!("publisher on '{name}'"), e))?;
-        Ok(Lane { _service: service, port, seq: 0 })
+        Ok(Lane { armed: None, _service: service, port, seq: 0 })
     }
 
     fn publisher_on<P: Payload>(&self, name: &str, spec: &PubSubSpec) -> Result<Publisher<P>, BusError> {
@@ -283,8 +284,14 @@ impl<P: Payload> Loan<'_, P> {
     }
 }
 
+/// A sample loaned ahead of its send (see [`Publisher::arm`]).
+type ArmedSample<P> = SampleMutUninit<ipc::Service, core::mem::MaybeUninit<Envelope<P>>, ()>;
+
 /// One service a publisher sends on: its broadcast service, or one receiver's direct lane.
 struct Lane<P: Payload> {
+    /// Loaned ahead, taken by the next send on this lane (declared first: dropped, i.e. handed
+    /// back, before the port).
+    armed: Option<ArmedSample<P>>,
     _service: PubSubService<P>,
     port: RawPublisher<ipc::Service, Envelope<P>, ()>,
     /// Last lane sequence number stamped (see [`Header::lane_seq`]).
@@ -370,10 +377,26 @@ impl<P: Payload> Publisher<P> {
         let lane = self.lane_for(header.receivers);
         lane.seq += 1;
         header.lane_seq = lane.seq;
-        let sample = lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
+        let sample = match lane.armed.take() {
+            Some(sample) => sample,
+            None => lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?,
+        };
         let sample = sample.write_payload(Envelope { header, payload: *payload });
         sample.send().map_err(|e| BusError::new("send", e))?;
         self.counters.samples[payload.kind().index()] += 1;
+        Ok(())
+    }
+
+    /// Loan the sample the next send to `receivers` will fill, now, on the lane that send
+    /// will use (no-op if that lane is armed already). A loan is where iceoryx2 reclaims the
+    /// samples every subscriber of the lane handed back since the last send (one queue per
+    /// subscriber, in cold shared memory: 5-12 us on the 24-agent broadcast service here), so an
+    /// agent arms its lanes while it is idle and its next message leaves without that work.
+    pub fn arm(&mut self, receivers: u64) -> Result<(), BusError> {
+        let lane = self.lane_for(receivers);
+        if lane.armed.is_none() {
+            lane.armed = Some(lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?);
+        }
         Ok(())
     }
 

@@ -649,6 +649,47 @@ fn a_unicast_goes_on_the_receivers_direct_lane_only_and_keeps_the_delivery_order
 }
 
 #[test]
+fn an_armed_lane_carries_the_next_message_intact_and_an_idle_arm_leaves_nothing_behind() {
+    let run = unique_run();
+    let a = BusNode::open(run, 0).expect("a");
+    let b = BusNode::open(run, 1).expect("b");
+    let c = BusNode::open(run, 2).expect("c");
+    let mut out = a.publisher::<Coordination>().expect("out");
+    out.open_direct(&a, agent_bit(1) | agent_bit(2)).expect("direct lanes");
+    let mut inbox_b = b.inbox::<Coordination>().expect("inbox b");
+    let mut inbox_c = c.inbox::<Coordination>().expect("inbox c");
+    let mut injector = FaultInjector::new(&FaultModel::none(), 1, 0);
+    let (t0, t1) = (SimTime(0), SimTime(TICK_US));
+    let everyone = agent_bit(1) | agent_bit(2);
+    // Arming an armed lane loans nothing more: iceoryx2 would refuse the fifth loan.
+    for _ in 0..10 {
+        out.arm(everyone).expect("arm the broadcast lane");
+        out.arm(agent_bit(1)).expect("arm the lane to b");
+    }
+    let announce = Coordination::Announce { task: 4, attempt: 1, offer: 9.0 };
+    let ack = Coordination::Ack { task: 4, to: 1, round: 1 };
+    for round in 0..50 {
+        out.send_with_faults(&mut injector, &announce, everyone, t0, t1).unwrap();
+        out.send_with_faults(&mut injector, &ack, agent_bit(1), t0, t1).unwrap();
+        // Every other round the lanes are re-armed while idle, as the agents do.
+        if round % 2 == 0 {
+            out.arm(everyone).unwrap();
+            out.arm(agent_bit(1)).unwrap();
+        }
+        let mut got_b = Vec::new();
+        inbox_b.drain_ready(t1, |m| got_b.push((m.header.sender, m.payload))).unwrap();
+        assert_eq!(got_b, vec![(0, announce), (0, ack)], "round {round}: b gets both, intact, in order");
+        let mut got_c = Vec::new();
+        inbox_c.drain_ready(t1, |m| got_c.push(m.payload)).unwrap();
+        assert_eq!(got_c, vec![announce], "round {round}: c gets the announce only");
+    }
+    assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
+    // The lanes are armed when the publisher goes: its loans go back with it.
+    drop((out, inbox_b, inbox_c, a, b, c));
+    assert_run_left_nothing(run);
+}
+
+#[test]
 fn a_wake_up_carries_the_lanes_the_notifiers_named() {
     let run = unique_run();
     let sleeper = BusNode::open(run, 3).expect("node");

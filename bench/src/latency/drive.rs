@@ -6,6 +6,8 @@ use std::ffi::OsString;
 use std::process::Child;
 use std::time::{Duration, Instant};
 
+use clap::ValueEnum;
+
 use agents::latency::{AgentLatencyRecords, monotonic_ns, round_plan};
 use allocation::graph::CsrGraph;
 use bus::hosts::{HostPlan, MAIN_HOST};
@@ -57,6 +59,9 @@ fn agent_args(cfg: &LatencyConfig, run_id: u64, n: u32, i: u32, folder: &str) ->
     }
     if cfg.all_reply {
         a.push("--all-reply".into());
+    }
+    if let Some(v) = cfg.announcers.to_possible_value() {
+        a.extend(["--announcers".into(), v.get_name().into()]);
     }
     if let Some(p) = cfg.loss {
         a.extend(["--loss".into(), p.to_string()]);
@@ -196,7 +201,7 @@ pub fn negotiations(
 
 fn drive_rounds(cfg: &LatencyConfig, h: &mut Harness, children: &mut [Child]) -> Result<u32, LatencyError> {
     let round_timeout = Duration::from_millis(200) + 4 * cfg.max_delay;
-    let plans = round_plan(&h.graph, h.team.count_ones(), cfg.warmup + cfg.rounds, cfg.seed);
+    let plans = round_plan(&h.graph, h.team.count_ones(), cfg.warmup + cfg.rounds, cfg.seed, cfg.announcers);
     let mut incomplete = 0;
     for r in 0..(cfg.warmup + cfg.rounds) as u64 {
         h.tick(2 * r, false)?;

@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+pub use agents::latency::Announcers;
 use bus::hosts::{HostPlan, MAIN_HOST};
 use clap::Args;
 use hdrhistogram::Histogram;
@@ -59,6 +60,10 @@ pub struct LatencyArgs {
     /// Every agent replies: the announcer's own offer is made the worst.
     #[arg(long)]
     pub all_reply: bool,
+    /// Who announces: one (agent 0 every round, the raw fan-out's shape) or rotate (agent r mod
+    /// N in round r; each announcer's publishers and lanes are then cold when used).
+    #[arg(long, value_enum, default_value_t = Announcers::One)]
+    pub announcers: Announcers,
     /// Also measure each team split across two hosts: the upper half of the agents on host `b`,
     /// its own iceoryx2 domain, behind the Zenoh bridge on loopback (needs patrolbench-bridge).
     #[arg(long)]
@@ -91,6 +96,7 @@ pub struct LatencyConfig {
     pub max_delay: Duration,
     pub spin: bool,
     pub all_reply: bool,
+    pub announcers: Announcers,
     pub cpus: placement::CpuPolicy,
     /// The CPUs the harness was allowed at start (`--cpus auto` and `all` choose from these).
     pub allowed_cpus: Vec<usize>,
@@ -180,6 +186,7 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
         max_delay,
         spin: a.spin,
         all_reply: a.all_reply,
+        announcers: a.announcers,
         cpus,
         allowed_cpus,
         seed: a.seed,
@@ -415,8 +422,12 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
     };
     let mut teams = Vec::new();
     for &n in &cfg.teams {
+        let who = match cfg.announcers {
+            Announcers::One => "agent 0 announcing",
+            Announcers::Rotate => "announcers rotating",
+        };
         eprintln!(
-            "patrolbench latency: {n} agents: raw ping-pong, fan-out and {} negotiations, in {} blocks",
+            "patrolbench latency: {n} agents: raw ping-pong, fan-out and {} negotiations ({who}), in {} blocks",
             cfg.rounds, cfg.blocks
         );
         let pingpong_cpus = cfg.cpus.cpus_for(&cfg.allowed_cpus, true);

@@ -275,6 +275,7 @@ struct Options<'a> {
     latency: Option<&'a str>,
     spin: bool,
     all_reply: bool,
+    announcers: agents::latency::Announcers,
     seed: u64,
 }
 
@@ -340,6 +341,7 @@ pub fn write_all(cfg: &LatencyConfig, m: &LatencyMeasurement, rows: &[Row]) -> R
             latency: cfg.latency.as_deref(),
             spin: cfg.spin,
             all_reply: cfg.all_reply,
+            announcers: cfg.announcers,
             seed: cfg.seed,
         },
         teams: m
