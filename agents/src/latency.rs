@@ -6,12 +6,13 @@
 //! One round (harness = the clock-only world, participant `HARNESS`):
 //! 1. prepare tick `2r`: every agent builds a fresh SAUDE strategy with [`allocation::build`],
 //!    places it at its start vertex of the round plan ([`round_plan`]), warms its shortest-path
-//!    tree, and answers "tick done";
-//! 2. go tick `2r+1`: the round's announcer calls `start` (SAUDE selects the round's task, the
-//!    only never-visited target, and announces it with its own offer); the others answer
-//!    through the real `on_message`; every message crosses the bus through
-//!    [`crate::wire_map`] and `send_with_faults` (offers and acks on the receiver's direct
-//!    lane); receivers are woken once per batch, with a hint naming the lanes to poll;
+//!    tree, arms the lane of its first message (`bus::Publisher::arm`), and answers "tick done";
+//! 2. go tick `2r+1`: the round's announcer (agent 0, or agent r mod N: [`Announcers`]) calls
+//!    `start` (SAUDE selects the round's task, the only never-visited target, and announces it
+//!    with its own offer); the others answer through the real `on_message`; every message
+//!    crosses the bus through [`crate::wire_map`] and `send_with_faults` (offers and acks on the
+//!    receiver's direct lane); receivers are woken once per batch, with a hint naming the lanes
+//!    to poll;
 //! 3. the announcer decides as soon as every other agent answered (an offer, or a heartbeat
 //!    saying "no offer"), by running its SAUDE clock to the window's deadline, and sends the
 //!    ack and the "not you"s; the winner, on the ack, drives the path (arc observations with

@@ -15,6 +15,16 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// Run `patrolbench latency ARGS --out OUT`, require success, and return its latency.json.
+fn latency_json(args: &[&str], out: &Path) -> serde_json::Value {
+    let out_s = out.display().to_string();
+    let run = patrolbench(&[&["latency"], args, &["--out", &out_s]].concat());
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{args:?}: {stdout}\n{}", String::from_utf8_lossy(&run.stderr));
+    let text = std::fs::read_to_string(out.join("latency.json")).expect("latency.json");
+    serde_json::from_str(&text).expect("latency.json parses")
+}
+
 fn row<'a>(rows: &'a [serde_json::Value], metric: &str, agents: u64) -> &'a serde_json::Value {
     rows.iter()
         .find(|r| r["metric"] == metric && r["agents"] == agents)
@@ -146,27 +156,9 @@ fn announces(file: &Path) -> usize {
 #[test]
 fn rotating_announcers_take_turns_and_every_negotiation_completes() {
     let out = scratch("rotate");
-    let o = out.display().to_string();
-    let run = patrolbench(&[
-        "latency",
-        "--agents",
-        "3",
-        "--rounds",
-        "12",
-        "--warmup",
-        "0",
-        "--blocks",
-        "1",
-        "--announcers",
-        "rotate",
-        "--out",
-        &o,
-    ]);
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).expect("latency.json"))
-            .expect("json");
+    let args =
+        ["--agents", "3", "--rounds", "12", "--warmup", "0", "--blocks", "1", "--announcers", "rotate"];
+    let json = latency_json(&args, &out);
     assert_eq!(json["options"]["announcers"], "rotate");
     let per_agent = [0, 1, 2].map(|i| announces(&out.join(format!("agents-n3/latency-agent-{i}.json"))));
     assert_eq!(per_agent, [4, 4, 4], "round r is announced by agent r mod 3");
@@ -211,25 +203,7 @@ fn bad_options_are_named_with_exit_code_2() {
 #[test]
 fn lost_acknowledgements_leave_winners_without_an_ack_and_the_run_still_ends() {
     let out = scratch("ackloss");
-    let o = out.display().to_string();
-    let run = patrolbench(&[
-        "latency",
-        "--agents",
-        "2",
-        "--rounds",
-        "10",
-        "--warmup",
-        "0",
-        "--ack-loss",
-        "1",
-        "--out",
-        &o,
-    ]);
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).expect("latency.json"))
-            .expect("json");
+    let json = latency_json(&["--agents", "2", "--rounds", "10", "--warmup", "0", "--ack-loss", "1"], &out);
     let team = &json["teams"][0];
     assert_eq!(team["with_winner"], 10, "{team}");
     assert_eq!(team["acks_received"], 0, "every ack (and its retransmissions) is dropped: {team}");

@@ -616,17 +616,32 @@ fn an_inbox_counts_samples_lost_to_queue_overflow() {
     }
 }
 
+/// Agent 0 publishing coordination, with direct lanes to agents 1 and 2, and their inboxes.
+struct Trio {
+    out: Publisher<Coordination>,
+    inbox_b: bus::Inbox<Coordination>,
+    inbox_c: bus::Inbox<Coordination>,
+    injector: FaultInjector,
+    /// Dropped last (after every port).
+    nodes: [BusNode; 3],
+}
+
+impl Trio {
+    fn open(run: u64) -> Trio {
+        let nodes = [0, 1, 2].map(|me| BusNode::open(run, me).expect("node"));
+        let mut out = nodes[0].publisher::<Coordination>().expect("out");
+        out.open_direct(&nodes[0], agent_bit(1) | agent_bit(2)).expect("direct lanes");
+        let inbox_b = nodes[1].inbox::<Coordination>().expect("inbox b");
+        let inbox_c = nodes[2].inbox::<Coordination>().expect("inbox c");
+        let injector = FaultInjector::new(&FaultModel::none(), 1, 0);
+        Trio { out, inbox_b, inbox_c, injector, nodes }
+    }
+}
+
 #[test]
 fn a_unicast_goes_on_the_receivers_direct_lane_only_and_keeps_the_delivery_order() {
     let run = unique_run();
-    let a = BusNode::open(run, 0).expect("a");
-    let b = BusNode::open(run, 1).expect("b");
-    let c = BusNode::open(run, 2).expect("c");
-    let mut out = a.publisher::<Coordination>().expect("out");
-    out.open_direct(&a, agent_bit(1) | agent_bit(2)).expect("direct lanes");
-    let mut inbox_b = b.inbox::<Coordination>().expect("inbox b");
-    let mut inbox_c = c.inbox::<Coordination>().expect("inbox c");
-    let mut injector = FaultInjector::new(&FaultModel::none(), 1, 0);
+    let Trio { mut out, mut inbox_b, mut inbox_c, mut injector, nodes } = Trio::open(run);
     let (t0, t1) = (SimTime(0), SimTime(TICK_US));
     let announce = Coordination::Announce { task: 4, attempt: 1, offer: 9.0 };
     let ack = Coordination::Ack { task: 4, to: 1, round: 1 };
@@ -644,21 +659,14 @@ fn a_unicast_goes_on_the_receivers_direct_lane_only_and_keeps_the_delivery_order
     assert_eq!(inbox_c.poll().unwrap(), 1);
     assert_eq!(inbox_c.counters().received(MessageKind::Ack), 0);
     assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
-    drop((out, inbox_b, inbox_c, a, b, c));
+    drop((out, inbox_b, inbox_c, nodes));
     assert_run_left_nothing(run);
 }
 
 #[test]
 fn an_armed_lane_carries_the_next_message_intact_and_an_idle_arm_leaves_nothing_behind() {
     let run = unique_run();
-    let a = BusNode::open(run, 0).expect("a");
-    let b = BusNode::open(run, 1).expect("b");
-    let c = BusNode::open(run, 2).expect("c");
-    let mut out = a.publisher::<Coordination>().expect("out");
-    out.open_direct(&a, agent_bit(1) | agent_bit(2)).expect("direct lanes");
-    let mut inbox_b = b.inbox::<Coordination>().expect("inbox b");
-    let mut inbox_c = c.inbox::<Coordination>().expect("inbox c");
-    let mut injector = FaultInjector::new(&FaultModel::none(), 1, 0);
+    let Trio { mut out, mut inbox_b, mut inbox_c, mut injector, nodes } = Trio::open(run);
     let (t0, t1) = (SimTime(0), SimTime(TICK_US));
     let everyone = agent_bit(1) | agent_bit(2);
     // Arming an armed lane loans nothing more: iceoryx2 would refuse the fifth loan.
@@ -685,7 +693,7 @@ fn an_armed_lane_carries_the_next_message_intact_and_an_idle_arm_leaves_nothing_
     }
     assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
     // The lanes are armed when the publisher goes: its loans go back with it.
-    drop((out, inbox_b, inbox_c, a, b, c));
+    drop((out, inbox_b, inbox_c, nodes));
     assert_run_left_nothing(run);
 }
 
