@@ -338,32 +338,43 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut ctx = Sender { coord_out: &mut coord_out, injector: &mut injector, others, team_mask };
     SPIN.store(args.spin, Ordering::Relaxed);
     let mut spins = 0u32;
+    // Poll the clock on the next pass whatever the wake-up's hint (set after a go tick).
+    let mut clock_due = false;
     'run: loop {
-        let now_ns = monotonic_ns();
         let mut timeout = Duration::from_millis(50);
         if let Some(at) = coord_in.next_delivery() {
-            timeout = timeout.min(Duration::from_micros(at.micros().saturating_sub(now_ns / 1000)));
+            let now_us = monotonic_ns() / 1000;
+            timeout = timeout.min(Duration::from_micros(at.micros().saturating_sub(now_us)));
         }
         if let Some(r) = &round
             && let Some(rec) = &r.record
             && !r.decided
         {
-            let left = (rec.announced_ns + fallback.as_nanos() as u64).saturating_sub(now_ns);
+            let left = (rec.announced_ns + fallback.as_nanos() as u64).saturating_sub(monotonic_ns());
             timeout = timeout.min(Duration::from_nanos(left));
         }
         // What to poll: everything, unless every wake-up named the coordination lanes it was for.
         let mut hint = WakeHint::EVERYTHING;
+        // Whether this pass may check on the harness (a quiet wait, or every 4096 spins): not on
+        // every pass, which would read the clock once more on the measured path.
+        let idle;
         if args.spin {
             // Spin mode polls the subscribers themselves, like the raw baseline's spin mode: no
             // notifications between agents at all (see `wake_all`).
             spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(4096) && bus.shutdown_requested() {
+            idle = spins.is_multiple_of(4096);
+            if idle && bus.shutdown_requested() {
                 break 'run;
             }
             core::hint::spin_loop();
         } else {
-            if waiter.wait(timeout).map_err(|e| e.to_string())? == WaitOutcome::Shutdown {
-                break 'run;
+            // Held (delayed) messages are due at their delivery time: wait precisely for them;
+            // otherwise the timeout is a safety net (fallback, the harness's liveness).
+            let outcome =
+                if coord_in.pending() > 0 { waiter.wait(timeout) } else { waiter.wait_coarse(timeout) };
+            match outcome.map_err(|e| e.to_string())? {
+                WaitOutcome::Shutdown => break 'run,
+                outcome => idle = outcome == WaitOutcome::Timeout,
             }
             hint = waiter.hint();
         }
@@ -373,7 +384,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         // Receipt: the moment the samples are taken from shared memory.
         let received_ns = monotonic_ns();
         coord_in
-            .drain_ready_hinted(monotonic_sim(), hint, |env| batch.push(*env))
+            .drain_ready_hinted(SimTime(received_ns / 1000), hint, |env| batch.push(*env))
             .map_err(|e| e.to_string())?;
         if let Some(r) = round.as_mut() {
             for env in &batch {
@@ -439,9 +450,8 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         // Harness ticks: prepare (even) and go (odd); the harness's wake-ups carry no hint. After
         // the coordination above, so that the announcer blocks right after announcing instead of
         // polling its lanes first while the responders wait for the CPU.
-        while hint.everything()
-            && let Some(sample) = clock.receive().map_err(|e| e.to_string())?
-        {
+        let poll_clock = hint.everything() || std::mem::take(&mut clock_due);
+        while poll_clock && let Some(sample) = clock.receive().map_err(|e| e.to_string())? {
             let tick = sample.payload().payload;
             last_heard = std::time::Instant::now();
             if tick.is_final {
@@ -486,10 +496,15 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
                     r.done = true;
                     report(&bus, &mut done_out, &mut wakers, me, 2 * index as u64 + 1)?;
                 }
+                // The harness sends nothing more until this round is done: wait for the answers
+                // now, and look at the clock again on the next pass.
+                clock_due = true;
+                break;
             }
         }
 
-        if last_heard.elapsed() > Duration::from_secs(10)
+        if idle
+            && last_heard.elapsed() > Duration::from_secs(10)
             && !bus::cleanup::participant_alive(args.run_id, HARNESS)
         {
             break 'run;
@@ -757,7 +772,8 @@ fn handle(
     }
     let Some(mut msg) = wire_map::from_wire(env) else { return Ok(()) };
     untag_round(&mut msg.body);
-    let now = monotonic_sim() + r.clock_offset;
+    // SAUDE's clock: the moment the batch was taken from shared memory.
+    let now = SimTime(received_ns / 1000) + r.clock_offset;
     out.clear();
     match msg.body {
         Body::Offer { .. } if r.plan.announcer == me => {

@@ -92,4 +92,4 @@ pub use endpoint::{
 };
 pub use scenario::faults;
 pub use services::BusError;
-pub use waiter::{WaitOutcome, Waiter};
+pub use waiter::{COARSE_PERIOD, WaitOutcome, Waiter};

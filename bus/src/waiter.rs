@@ -21,7 +21,16 @@
 //!
 //! The event ids of the drained notifications make the waiter's [`WakeHint`]: which queues the
 //! notifiers published in, so a receiver can skip polling the others.
+//!
+//! Coarse waits ([`Waiter::wait_coarse`]): a timeout given to ppoll is a high-resolution timer
+//! armed before every sleep and cancelled after every wake-up, about 0.3 us of each 2-agent
+//! round trip here (measured: 6.8-6.9 us p50 with it, 6.5 us without). Where a timeout is only
+//! a safety net (a peer's liveness, a lost message's fallback) the sleep arms no timer of its
+//! own: a periodic timer of the waiter ([`COARSE_PERIOD`], a timerfd armed once) bounds it, so
+//! such a timeout may run late by up to one period. Pacing (the world's real-time clock, held
+//! messages' delivery times) keeps the precise [`Waiter::wait`].
 
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -30,6 +39,9 @@ use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::endpoint::{BusNode, WakeHint, latch_shutdown, shutdown_latched};
 use crate::services::{self, BusError, EventService};
+
+/// The longest single wait (a larger timeout is cut to this; callers loop anyway).
+const LONGEST_WAIT: Duration = Duration::from_secs(24 * 3600);
 
 /// Why [`Waiter::wait`] returned.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,19 +54,24 @@ pub enum WaitOutcome {
     Shutdown,
 }
 
+/// The period of a waiter's coarse timer: how late a [`Waiter::wait_coarse`] timeout may be.
+pub const COARSE_PERIOD: Duration = Duration::from_millis(50);
+
 /// Waits for wake-ups of one participant. One per process.
 pub struct Waiter {
     listener: Listener<ipc::Service>,
     _service: EventService,
     spin: bool,
     hint: WakeHint,
+    /// Coarse waits' epoll set (the listener and a periodic timerfd), made by the first one.
+    coarse: Option<Coarse>,
 }
 
 impl Waiter {
     pub(crate) fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
         let service = services::open_wake_service(bus.node(), bus.run_id(), bus.me())?;
         let listener = services::listener(&service, "own wake-up service")?;
-        Ok(Waiter { listener, _service: service, spin, hint: WakeHint::EVERYTHING })
+        Ok(Waiter { listener, _service: service, spin, hint: WakeHint::EVERYTHING, coarse: None })
     }
 
     /// What the notifications of the last [`Waiter::wait`] announced: the union of their hints,
@@ -71,23 +88,41 @@ impl Waiter {
     /// Block until woken, `timeout` passes, or a termination signal arrives. In spin mode it
     /// polls the listener without sleeping (latency measurements only: it burns a core).
     pub fn wait(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
+        self.wait_with(timeout, false)
+    }
+
+    /// [`Waiter::wait`] for a timeout that is only a safety net: it may come up to
+    /// [`COARSE_PERIOD`] late, and in exchange the sleep arms no timer of its own (see the
+    /// module doc). A wake-up or a signal ends it as promptly as [`Waiter::wait`].
+    pub fn wait_coarse(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
+        if self.coarse.is_none() && !self.spin {
+            // SAFETY: the descriptor belongs to `self.listener`, which outlives the epoll set.
+            let fd = unsafe { self.listener.file_descriptor().native_handle() };
+            self.coarse = Some(Coarse::new(fd, COARSE_PERIOD)?);
+        }
+        self.wait_with(timeout, true)
+    }
+
+    fn wait_with(&mut self, timeout: Duration, coarse: bool) -> Result<WaitOutcome, BusError> {
         if shutdown_latched() {
             return Ok(WaitOutcome::Shutdown);
         }
         if self.spin {
             let start = Instant::now();
             loop {
-                match self.wait_once(Duration::ZERO)? {
+                match self.wait_once(Duration::ZERO, false)? {
                     WaitOutcome::Timeout if start.elapsed() < timeout => core::hint::spin_loop(),
                     outcome => return Ok(outcome),
                 }
             }
         }
-        self.wait_once(timeout)
+        self.wait_once(timeout, coarse)
     }
 
-    fn wait_once(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
-        let start = Instant::now();
+    fn wait_once(&mut self, timeout: Duration, coarse: bool) -> Result<WaitOutcome, BusError> {
+        // Read the clock only once the first drain found nothing: a wake-up that is already
+        // pending (the common case on a busy team) costs no clock read.
+        let mut deadline: Option<Instant> = None;
         loop {
             // A signal that came while this process was busy or interrupted the sleep.
             if SignalHandler::termination_requested() {
@@ -107,12 +142,17 @@ impl Waiter {
                 self.hint = hint;
                 return Ok(WaitOutcome::Woken);
             }
-            let left = timeout.saturating_sub(start.elapsed());
+            let now = Instant::now();
+            let end = *deadline.get_or_insert_with(|| now.checked_add(timeout).unwrap_or(now + LONGEST_WAIT));
+            let left = end.saturating_duration_since(now);
             if left.is_zero() {
                 self.hint = WakeHint::EVERYTHING;
                 return Ok(WaitOutcome::Timeout);
             }
-            self.sleep_until_readable(left)?;
+            match self.coarse.as_ref().filter(|_| coarse) {
+                Some(set) => set.sleep()?,
+                None => self.sleep_until_readable(left)?,
+            }
         }
     }
 
@@ -134,5 +174,80 @@ impl Waiter {
             }
         }
         Ok(())
+    }
+}
+
+/// The epoll set of coarse waits: the listener's socket and a timer ticking every period,
+/// registered once, so a sleep is one `epoll_wait` with no timeout (no timer armed per sleep).
+struct Coarse {
+    epoll: OwnedFd,
+    ticker: OwnedFd,
+}
+
+/// The epoll token of the ticker (the listener's is 0).
+const TICKER: u64 = 1;
+
+impl Coarse {
+    fn new(listener_fd: i32, period: Duration) -> Result<Coarse, BusError> {
+        let ticker = periodic_timer(period)?;
+        // SAFETY: plain syscalls on descriptors we own or borrow for the waiter's lifetime.
+        unsafe {
+            let epoll = libc::epoll_create1(libc::EPOLL_CLOEXEC);
+            if epoll < 0 {
+                return Err(BusError::new("coarse wait (epoll_create1)", std::io::Error::last_os_error()));
+            }
+            let epoll = OwnedFd::from_raw_fd(epoll);
+            for (fd, token) in [(listener_fd, 0), (ticker.as_raw_fd(), TICKER)] {
+                let mut event = libc::epoll_event { events: libc::EPOLLIN as u32, u64: token };
+                if libc::epoll_ctl(epoll.as_raw_fd(), libc::EPOLL_CTL_ADD, fd, &mut event) != 0 {
+                    return Err(BusError::new("coarse wait (epoll_ctl)", std::io::Error::last_os_error()));
+                }
+            }
+            Ok(Coarse { epoll, ticker })
+        }
+    }
+
+    /// Sleep until the listener is readable, the ticker ticks or a signal arrives.
+    fn sleep(&self) -> Result<(), BusError> {
+        let mut events = [libc::epoll_event { events: 0, u64: 0 }; 2];
+        // SAFETY: a valid epoll descriptor and room for two events.
+        let n = unsafe { libc::epoll_wait(self.epoll.as_raw_fd(), events.as_mut_ptr(), 2, -1) };
+        if n < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() != std::io::ErrorKind::Interrupted {
+                return Err(BusError::new("wait for a wake-up (epoll_wait)", e));
+            }
+        }
+        if events[..n.max(0) as usize].iter().any(|e| e.u64 == TICKER) {
+            // A tick: take its expiration count so the timer is not readable until the next.
+            let mut expirations = 0u64;
+            // SAFETY: reads 8 bytes into a u64 from the non-blocking timerfd we own.
+            let _ = unsafe { libc::read(self.ticker.as_raw_fd(), (&mut expirations as *mut u64).cast(), 8) };
+        }
+        Ok(())
+    }
+}
+
+/// A non-blocking timerfd on CLOCK_MONOTONIC that ticks every `period`.
+fn periodic_timer(period: Duration) -> Result<OwnedFd, BusError> {
+    // SAFETY: plain syscalls; the descriptor is owned by the returned OwnedFd.
+    unsafe {
+        let fd = libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_NONBLOCK | libc::TFD_CLOEXEC);
+        if fd < 0 {
+            return Err(BusError::new("coarse wait timer (timerfd_create)", std::io::Error::last_os_error()));
+        }
+        let fd = OwnedFd::from_raw_fd(fd);
+        let every = libc::timespec {
+            tv_sec: period.as_secs() as libc::time_t,
+            tv_nsec: period.subsec_nanos() as libc::c_long,
+        };
+        let spec = libc::itimerspec { it_interval: every, it_value: every };
+        if libc::timerfd_settime(fd.as_raw_fd(), 0, &spec, core::ptr::null_mut()) != 0 {
+            return Err(BusError::new(
+                "coarse wait timer (timerfd_settime)",
+                std::io::Error::last_os_error(),
+            ));
+        }
+        Ok(fd)
     }
 }

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use bus::cleanup::{cleanup_dead_nodes, node_counts, remove_run, run_leftovers};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel, MessageKind};
 use bus::wire::*;
-use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, WakeHint, Wakers};
+use bus::{BusNode, COARSE_PERIOD, Publisher, Subscriber, WaitOutcome, Waiter, WakeHint, Wakers};
 use scenario::time::SimTime;
 
 const TICK_US: u64 = 100_000;
@@ -489,11 +489,44 @@ fn a_waiter_wakes_on_notification_times_out_otherwise_in_both_modes() {
     assert_run_left_nothing(run);
 }
 
+/// A coarse wait (the latency agents': no timer armed per sleep) ends on a wake-up as a precise
+/// one does, including one from another process while it sleeps, and its timeout comes no
+/// earlier than asked and at most about one period of its ticker later.
+#[test]
+fn a_coarse_wait_wakes_on_notification_and_times_out_within_one_period() {
+    let run = unique_run();
+    let me = 42;
+    let sleeper = BusNode::open(run, me).expect("node");
+    let mut waiter = sleeper.waiter(false).expect("waiter");
+    let timeout = Duration::from_millis(30);
+    for _ in 0..3 {
+        let start = Instant::now();
+        assert_eq!(waiter.wait_coarse(timeout).expect("wait"), WaitOutcome::Timeout);
+        let took = start.elapsed();
+        assert!(took >= timeout, "a coarse timeout came early: {took:?}");
+        assert!(took < timeout + COARSE_PERIOD + Duration::from_millis(100), "it came too late: {took:?}");
+    }
+    let mut notifier = Command::new(PEER)
+        .args(["notifier", "--run", &run.to_string(), "--me", "0"])
+        .args(["--target", &me.to_string(), "--for-ms", "400"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn bus-peer notifier");
+    let mut line = String::new();
+    BufReader::new(notifier.stdout.take().expect("stdout")).read_line(&mut line).expect("ready");
+    let start = Instant::now();
+    assert_eq!(waiter.wait_coarse(Duration::from_secs(5)).expect("wait"), WaitOutcome::Woken);
+    assert!(start.elapsed() < Duration::from_secs(1), "woken late: {:?}", start.elapsed());
+    assert!(notifier.wait().expect("notifier").success());
+    drop((waiter, sleeper));
+    assert_run_left_nothing(run);
+}
+
 /// iceoryx2 0.10 skips a notify's socket write while the listener's state says "notified", and
 /// a drain racing a notifier can leave that state set with the socket empty; a waiter that only
 /// drained when its WaitSet fired then slept through every later wake-up (a lockstep world
 /// advanced only on its timeouts). Four processes wake one waiter in tight loops: while they
-/// run, no wait may sleep through its whole timeout.
+/// run, no wait, precise or coarse, may sleep through its whole timeout.
 #[test]
 fn concurrent_wake_ups_from_four_processes_are_never_lost() {
     let run = unique_run();
@@ -518,7 +551,9 @@ fn concurrent_wake_ups_from_four_processes_are_never_lost() {
     let timeout = Duration::from_millis(300);
     while !children.is_empty() {
         let start = Instant::now();
-        match waiter.wait(timeout).expect("wait") {
+        // Precise and coarse waits alike (they share the drain; only the sleep differs).
+        let outcome = if woken % 2 == 0 { waiter.wait(timeout) } else { waiter.wait_coarse(timeout) };
+        match outcome.expect("wait") {
             WaitOutcome::Woken => woken += 1,
             // (defensive: a wait that returns early without a wake-up proves nothing)
             WaitOutcome::Timeout if start.elapsed() < timeout => {}
