@@ -381,17 +381,7 @@ impl<P: Payload> Publisher<P> {
             Some(sample) => sample,
             None => lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?,
         };
-        // Header and payload straight into shared memory: one copy of the (up to 1.3 KiB)
-        // payload, none through a temporary envelope.
-        let mut sample = sample;
-        let slot = sample.payload_mut().as_mut_ptr();
-        // SAFETY: `slot` points to the loaned, writable envelope; both fields are written
-        // before `assume_init` (padding may stay uninitialised).
-        let sample = unsafe {
-            core::ptr::addr_of_mut!((*slot).header).write(header);
-            core::ptr::copy_nonoverlapping(payload, core::ptr::addr_of_mut!((*slot).payload), 1);
-            sample.assume_init()
-        };
+        let sample = sample.write_payload(Envelope { header, payload: *payload });
         sample.send().map_err(|e| BusError::new("send", e))?;
         self.counters.samples[payload.kind().index()] += 1;
         Ok(())
