@@ -338,7 +338,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut ctx = Sender { coord_out: &mut coord_out, injector: &mut injector, others, team_mask };
     SPIN.store(args.spin, Ordering::Relaxed);
     let mut spins = 0u32;
-    // Poll the clock on the next pass whatever the wake-up's hint (set after a go tick).
+    // Poll the clock on the next pass whatever the wake-up's hint (set after announcing).
     let mut clock_due = false;
     'run: loop {
         let mut timeout = Duration::from_millis(50);

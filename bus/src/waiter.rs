@@ -26,8 +26,10 @@
 //! armed before every sleep and cancelled after every wake-up, about 0.3 us of each 2-agent
 //! round trip here (measured: 6.8-6.9 us p50 with it, 6.5 us without). Where a timeout is only
 //! a safety net (a peer's liveness, a lost message's fallback) the sleep arms no timer of its
-//! own: a periodic timer of the waiter ([`COARSE_PERIOD`], a timerfd armed once) bounds it, so
-//! such a timeout may run late by up to one period. Pacing (the world's real-time clock, held
+//! own: it is one `epoll_wait` without a timeout on the listener's socket and a periodic timer
+//! of the waiter ([`COARSE_PERIOD`], a timerfd armed once; both registered once), so such a
+//! timeout may run late by up to one period. (The timerfd as a second descriptor in ppoll's set
+//! cost half the gain.) Pacing (the world's real-time clock, held
 //! messages' delivery times) keeps the precise [`Waiter::wait`].
 
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};

@@ -489,11 +489,12 @@ fn a_waiter_wakes_on_notification_times_out_otherwise_in_both_modes() {
     assert_run_left_nothing(run);
 }
 
-/// A coarse wait (the latency agents': no timer armed per sleep) ends on a wake-up as a precise
-/// one does, including one from another process while it sleeps, and its timeout comes no
-/// earlier than asked and at most about one period of its ticker later.
+/// A coarse wait (the latency agents': no timer armed per sleep) times out no earlier than asked
+/// and at most about one period of its ticker later, and a wake-up from another participant
+/// ends it while it sleeps as promptly as a precise wait: were only the ticker watched, a
+/// wake-up would wait for the next tick (uniform over the 50 ms period, median 25 ms).
 #[test]
-fn a_coarse_wait_wakes_on_notification_and_times_out_within_one_period() {
+fn a_coarse_wait_times_out_within_one_period_and_wakes_promptly() {
     let run = unique_run();
     let me = 42;
     let sleeper = BusNode::open(run, me).expect("node");
@@ -506,18 +507,33 @@ fn a_coarse_wait_wakes_on_notification_and_times_out_within_one_period() {
         assert!(took >= timeout, "a coarse timeout came early: {took:?}");
         assert!(took < timeout + COARSE_PERIOD + Duration::from_millis(100), "it came too late: {took:?}");
     }
-    let mut notifier = Command::new(PEER)
-        .args(["notifier", "--run", &run.to_string(), "--me", "0"])
-        .args(["--target", &me.to_string(), "--for-ms", "400"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("spawn bus-peer notifier");
-    let mut line = String::new();
-    BufReader::new(notifier.stdout.take().expect("stdout")).read_line(&mut line).expect("ready");
-    let start = Instant::now();
-    assert_eq!(waiter.wait_coarse(Duration::from_secs(5)).expect("wait"), WaitOutcome::Woken);
-    assert!(start.elapsed() < Duration::from_secs(1), "woken late: {:?}", start.elapsed());
-    assert!(notifier.wait().expect("notifier").success());
+    // A waker thread with its own node: each round it sleeps 30 ms (the waiter is asleep by
+    // then), notes the time and wakes the waiter.
+    let (go, rounds) = std::sync::mpsc::channel::<()>();
+    let (sent, notified_at) = std::sync::mpsc::channel::<Instant>();
+    let waker = std::thread::spawn(move || {
+        let node = BusNode::open(run, me + 1).expect("waker node");
+        let mut wakers = node.wakers();
+        wakers.prepare(&node, me).expect("prepare");
+        while rounds.recv().is_ok() {
+            std::thread::sleep(Duration::from_millis(30));
+            let at = Instant::now();
+            wakers.wake(&node, me).expect("wake");
+            sent.send(at).expect("send");
+        }
+    });
+    let mut late: Vec<Duration> = (0..7)
+        .map(|_| {
+            go.send(()).expect("go");
+            assert_eq!(waiter.wait_coarse(Duration::from_secs(5)).expect("wait"), WaitOutcome::Woken);
+            let woken = Instant::now();
+            woken.saturating_duration_since(notified_at.recv().expect("notified"))
+        })
+        .collect();
+    drop(go);
+    waker.join().expect("waker thread");
+    late.sort();
+    assert!(late[3] < Duration::from_millis(10), "coarse wake-ups came late: {late:?}");
     drop((waiter, sleeper));
     assert_run_left_nothing(run);
 }
