@@ -26,7 +26,9 @@
 //! handling and transport), with a wall-clock fallback when answers were lost; the bench tags
 //! the wire `round`/`attempt` field with its round number so late messages of an earlier round
 //! are recognised; follow-on negotiations SAUDE would start after a round (its next task) are
-//! not sent (counted as `suppressed`): every round measures one negotiation alone.
+//! not sent (counted as `suppressed`): every round measures one negotiation alone; an agent
+//! sleeps in a coarse wait (`bus::Waiter::wait_coarse`: no timer armed per sleep, its timeouts
+//! may come up to 50 ms late) unless a delayed message is held, when it waits precisely.
 
 use std::ffi::OsString;
 use std::path::PathBuf;
