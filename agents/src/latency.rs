@@ -452,7 +452,8 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         // Harness ticks: prepare (even) and go (odd); the harness's wake-ups carry no hint. After
         // the coordination above, so that the announcer blocks right after announcing instead of
         // polling its lanes first while the responders wait for the CPU.
-        let poll_clock = hint.everything() || std::mem::take(&mut clock_due);
+        // (`|`, not `||`: the flag is spent on this pass whatever the hint.)
+        let poll_clock = std::mem::take(&mut clock_due) | hint.everything();
         while poll_clock && let Some(sample) = clock.receive().map_err(|e| e.to_string())? {
             let tick = sample.payload().payload;
             last_heard = std::time::Instant::now();
