@@ -116,7 +116,17 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
     for b in 0..5 {
         assert!(out.join(format!("blocks/{b}/agents-n2/latency-agent-1.json")).is_file(), "block {b}");
     }
-    assert_eq!(json["teams"][0]["block_ratios"].as_array().map(Vec::len), Some(5));
+    let blocks = json["teams"][0]["block_ratios"].as_array().expect("block ratios");
+    assert_eq!(blocks.len(), 5);
+    // Each block's ratio is the quotient of the block's own p50s, which are reported beside it.
+    for b in blocks {
+        let [ours, raw] = ["round_trip_p50_us", "raw_pingpong_p50_us"].map(|k| b[k].as_f64().expect(k));
+        let ratio = b["round_trip"].as_f64().expect("round trip ratio");
+        assert!(ours > 0.0 && raw > 0.0 && (ratio - ours / raw).abs() < 1e-9, "{b}");
+        let [ours, raw] = ["all_offers_p50_us", "raw_fanout_p50_us"].map(|k| b[k].as_f64().expect(k));
+        let ratio = b["all_offers"].as_f64().expect("all offers ratio");
+        assert!(ours > 0.0 && raw > 0.0 && (ratio - ours / raw).abs() < 1e-9, "{b}");
+    }
     // One announcer by default (the raw fan-out's shape): agent 0 announced every round.
     assert_eq!(json["options"]["announcers"], "one");
     for b in 0..5 {
@@ -125,6 +135,7 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
         assert_eq!((a0, a1), (30, 0), "block {b}: 20 warm-up + 10 measured rounds, all by agent 0");
     }
     assert!(stdout.contains("N=2: per block (p50 ratios): round trip / ping-pong "), "{stdout}");
+    assert!(stdout.contains("N=2: per block (p50 us, ours/raw): round trip "), "{stdout}");
 
     // Percentile files and the figure.
     for metric in [

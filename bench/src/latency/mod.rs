@@ -219,11 +219,35 @@ pub struct TeamMeasurement {
     pub block_ratios: Vec<BlockRatios>,
 }
 
-/// One block's p50 ratios: round trip / raw ping-pong, all offers / raw fan-out.
+/// One block's p50 ratios: round trip / raw ping-pong, all offers / raw fan-out, with the p50s
+/// they divide (microseconds; 0 when empty): a ratio that moves shows which side moved (the raw
+/// ping-pong's round trips come in a fast and a slow mode, see the README).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct BlockRatios {
     pub round_trip: Option<f64>,
     pub all_offers: Option<f64>,
+    pub round_trip_p50_us: f64,
+    pub raw_pingpong_p50_us: f64,
+    pub all_offers_p50_us: f64,
+    pub raw_fanout_p50_us: f64,
+}
+
+impl BlockRatios {
+    fn of(
+        first_offer: &Histogram<u64>,
+        pingpong: &Histogram<u64>,
+        all_offers: &Histogram<u64>,
+        fanout: &Histogram<u64>,
+    ) -> Self {
+        BlockRatios {
+            round_trip: ratio_p50(first_offer, pingpong),
+            all_offers: ratio_p50(all_offers, fanout),
+            round_trip_p50_us: quantile_us(first_offer, 0.5),
+            raw_pingpong_p50_us: quantile_us(pingpong, 0.5),
+            all_offers_p50_us: quantile_us(all_offers, 0.5),
+            raw_fanout_p50_us: quantile_us(fanout, 0.5),
+        }
+    }
 }
 
 /// Quantile `q` of a nanosecond histogram, in microseconds (0 when empty).
@@ -451,10 +475,7 @@ pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> 
             let records = drive::negotiations(&block, run_id, n, None)?;
             finish_run(run_id)?;
             let m = merge::merge(&records.agents, n, block.warmup, block.all_reply, records.incomplete);
-            block_ratios.push(BlockRatios {
-                round_trip: ratio_p50(&m.first_offer, &block_pingpong),
-                all_offers: ratio_p50(&m.all_offers, &block_fanout),
-            });
+            block_ratios.push(BlockRatios::of(&m.first_offer, &block_pingpong, &m.all_offers, &block_fanout));
             add(&mut pingpong, &block_pingpong);
             add(&mut fanout, &block_fanout);
             match merged.as_mut() {

@@ -189,6 +189,20 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
                 list(|b| b.round_trip),
                 list(|b| b.all_offers)
             );
+            let pairs = |ours: fn(&super::BlockRatios) -> f64, raw: fn(&super::BlockRatios) -> f64| {
+                t.block_ratios
+                    .iter()
+                    .map(|b| format!("{:.2}/{:.2}", ours(b), raw(b)))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            let _ = writeln!(
+                s,
+                "N={}: per block (p50 us, ours/raw): round trip {}; all offers {}",
+                t.agents,
+                pairs(|b| b.round_trip_p50_us, |b| b.raw_pingpong_p50_us),
+                pairs(|b| b.all_offers_p50_us, |b| b.raw_fanout_p50_us)
+            );
         }
     }
     for (metric, n, raw, bound) in TARGETS {
