@@ -235,6 +235,9 @@ pub struct LatencyAgentArgs {
     /// Decide after this long without every answer (wall clock, ms).
     #[arg(long, default_value_t = 50)]
     pub fallback_ms: u64,
+    /// Notify every receiver, awake or not (no presence table; see `bus::presence`).
+    #[arg(long)]
+    pub notify_always: bool,
 }
 
 /// Parse `args` (program name first) and run the role; errors go to stderr with exit code 2.
@@ -311,6 +314,12 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut coord_in = bus.inbox::<Coordination>().map_err(|e| e.to_string())?;
     let mut waiter = bus.waiter(args.spin).map_err(|e| e.to_string())?;
     let mut wakers = bus.wakers();
+    if !args.notify_always && !args.spin {
+        // Agents of the team skip wake-ups of each other while awake (the harness notifies).
+        let presence = bus.presence().map_err(|e| e.to_string())?;
+        waiter.take_part(presence.clone(), me);
+        wakers.use_presence(presence);
+    }
     wakers.prepare(&bus, HARNESS).map_err(|e| e.to_string())?;
     for j in 0..args.agents {
         if j != me {

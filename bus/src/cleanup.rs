@@ -141,6 +141,7 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
         let r = cleanup_dead_nodes_in(run, &host)?;
         if r.alive == 0 && r.failed == 0 {
             remove_management_segment(run, &host)?;
+            crate::presence::remove(run, &host)?;
         }
         total.alive += r.alive;
         total.cleaned += r.cleaned;
@@ -207,6 +208,7 @@ pub fn remove_run_in(run_id: u64, host: &str) -> Result<Vec<PathBuf>, BusError> 
     let report = cleanup_dead_nodes_in(run_id, host)?;
     if report.alive == 0 && report.failed == 0 {
         remove_management_segment(run_id, host)?;
+        crate::presence::remove(run_id, host)?;
     }
     Ok(run_leftovers_in(run_id, host))
 }

@@ -4,6 +4,7 @@
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering as AtomicOrdering};
 use std::time::Duration;
 
@@ -18,6 +19,7 @@ use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use scenario::faults::{Delivery, FaultInjector, MessageKind};
 use scenario::time::SimTime;
 
+use crate::presence::Presence;
 use crate::services::{self, BusError, Channel, EventService, PubSubService, PubSubSpec, run_config};
 use crate::waiter::Waiter;
 use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, WORLD};
@@ -150,6 +152,11 @@ impl BusNode {
         Ok(inbox)
     }
 
+    /// The run's presence table on this host (opened once per call; share it with an `Arc`).
+    pub fn presence(&self) -> Result<Arc<Presence>, BusError> {
+        Presence::open(self.run_id).map(Arc::new)
+    }
+
     /// This process's waiter: blocks until some participant wakes it, a timeout passes, or a
     /// termination signal arrives. `spin` polls instead of blocking (latency runs only).
     pub fn waiter(&self, spin: bool) -> Result<Waiter, BusError> {
@@ -159,8 +166,11 @@ impl BusNode {
     /// Notifiers to other participants' wake-up services, opened on first use; an agent's
     /// notifier to the world is opened right away (see [`Wakers::prepare`]).
     pub fn wakers(&self) -> Wakers {
-        let mut wakers =
-            Wakers { run_id: self.run_id, targets: (0..MAX_PARTICIPANTS).map(|_| None).collect() };
+        let mut wakers = Wakers {
+            run_id: self.run_id,
+            targets: (0..MAX_PARTICIPANTS).map(|_| None).collect(),
+            presence: None,
+        };
         if (self.me as usize) < MAX_AGENTS {
             // Best effort: on failure the first `wake` opens it (and reports the error).
             let _ = wakers.prepare(self, WORLD);
@@ -250,6 +260,14 @@ impl WakeHint {
             1..=3 => WakeHint(id as u8),
             _ => Self::EVERYTHING,
         }
+    }
+    /// The raw bits (for the presence table).
+    pub(crate) fn bits(self) -> u8 {
+        self.0
+    }
+    /// From [`WakeHint::bits`]; unions of hints stay what they were.
+    pub(crate) fn from_bits(bits: u8) -> WakeHint {
+        WakeHint(bits)
     }
     /// The event id that carries this hint.
     pub fn event_id(self) -> usize {
@@ -735,6 +753,8 @@ fn poll_lane<P: Payload>(
 pub struct Wakers {
     run_id: u64,
     targets: Vec<Option<(EventService, Notifier<ipc::Service>)>>,
+    /// With the run's presence table, a wake-up of an awake receiver is a post to the table.
+    presence: Option<Arc<Presence>>,
 }
 
 impl Wakers {
@@ -755,6 +775,12 @@ impl Wakers {
         Ok(())
     }
 
+    /// Use the run's presence table ([`crate::presence`]): a receiver that is awake (between two
+    /// of its waits) gets a post in the table instead of a notification; asleep, it is notified.
+    pub fn use_presence(&mut self, presence: Arc<Presence>) {
+        self.presence = Some(presence);
+    }
+
     /// Wake participant `who` (opens its wake-up service on first use).
     pub fn wake(&mut self, bus: &BusNode, who: ParticipantId) -> Result<(), BusError> {
         self.wake_hinted(bus, who, WakeHint::EVERYTHING)
@@ -763,6 +789,9 @@ impl Wakers {
     /// Wake participant `who` with `hint` (what it should poll).
     pub fn wake_hinted(&mut self, bus: &BusNode, who: ParticipantId, hint: WakeHint) -> Result<(), BusError> {
         self.prepare(bus, who)?;
+        if self.presence.as_ref().is_some_and(|p| !p.post(who, hint)) {
+            return Ok(());
+        }
         if let Some((_, notifier)) = self.targets.get(who as usize).and_then(Option::as_ref) {
             notifier
                 .notify_with_custom_event_id(EventId::new(hint.event_id()))

@@ -82,6 +82,7 @@
 pub mod cleanup;
 pub mod endpoint;
 pub mod hosts;
+pub mod presence;
 pub mod raw;
 pub mod services;
 pub mod waiter;

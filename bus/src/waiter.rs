@@ -31,8 +31,13 @@
 //! timeout may run late by up to one period. (The timerfd as a second descriptor in ppoll's set
 //! cost half the gain.) Pacing (the world's real-time clock, held
 //! messages' delivery times) keeps the precise [`Waiter::wait`].
+//!
+//! Presence ([`Waiter::take_part`], [`crate::presence`]): a waiter taking part counts as awake
+//! between its waits, senders using the table post to it instead of notifying, and every wait
+//! takes those posts (as its hint) before it sleeps. Drains and sleeps are unchanged.
 
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -40,7 +45,9 @@ use iceoryx2::prelude::{EventActivation, FileDescriptorBased, ipc};
 use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::endpoint::{BusNode, WakeHint, latch_shutdown, shutdown_latched};
+use crate::presence::Presence;
 use crate::services::{self, BusError, EventService};
+use crate::wire::ParticipantId;
 
 /// The longest single wait (a larger timeout is cut to this; callers loop anyway).
 const LONGEST_WAIT: Duration = Duration::from_secs(24 * 3600);
@@ -67,13 +74,30 @@ pub struct Waiter {
     hint: WakeHint,
     /// Coarse waits' epoll set (the listener and a periodic timerfd), made by the first one.
     coarse: Option<Coarse>,
+    /// The run's presence table, if this participant takes part (see [`Waiter::take_part`]).
+    presence: Option<(Arc<Presence>, ParticipantId)>,
 }
 
 impl Waiter {
     pub(crate) fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
         let service = services::open_wake_service(bus.node(), bus.run_id(), bus.me())?;
         let listener = services::listener(&service, "own wake-up service")?;
-        Ok(Waiter { listener, _service: service, spin, hint: WakeHint::EVERYTHING, coarse: None })
+        Ok(Waiter {
+            listener,
+            _service: service,
+            spin,
+            hint: WakeHint::EVERYTHING,
+            coarse: None,
+            presence: None,
+        })
+    }
+
+    /// Take part in the run's presence table ([`crate::presence`]): between waits this
+    /// participant counts as awake, and senders whose [`crate::Wakers`] use the table skip its
+    /// wake-ups, posting to the table instead; every wait looks at the table before sleeping.
+    /// So the caller must look at all of its queues after every wait (it does anyway).
+    pub fn take_part(&mut self, presence: Arc<Presence>, me: ParticipantId) {
+        self.presence = Some((presence, me));
     }
 
     /// What the notifications of the last [`Waiter::wait`] announced: the union of their hints,
@@ -129,6 +153,7 @@ impl Waiter {
             // A signal that came while this process was busy or interrupted the sleep.
             if SignalHandler::termination_requested() {
                 latch_shutdown();
+                self.woke();
                 return Ok(WaitOutcome::Shutdown);
             }
             // Drain every pending notification: one wake-up may stand for many.
@@ -141,21 +166,35 @@ impl Waiter {
                 })
                 .map_err(|e| BusError::new("drain wake-up listener", e))?;
             if woken {
-                self.hint = hint;
+                self.hint = hint.union(self.woke());
                 return Ok(WaitOutcome::Woken);
             }
             let now = Instant::now();
             let end = *deadline.get_or_insert_with(|| now.checked_add(timeout).unwrap_or(now + LONGEST_WAIT));
             let left = end.saturating_duration_since(now);
             if left.is_zero() {
+                self.woke();
                 self.hint = WakeHint::EVERYTHING;
                 return Ok(WaitOutcome::Timeout);
+            }
+            // Senders that saw this participant awake posted instead of notifying: look first.
+            if let Some((presence, me)) = &self.presence
+                && let Some(posted) = presence.going_to_sleep(*me)
+            {
+                self.hint = posted;
+                return Ok(WaitOutcome::Woken);
             }
             match self.coarse.as_ref().filter(|_| coarse) {
                 Some(set) => set.sleep()?,
                 None => self.sleep_until_readable(left)?,
             }
         }
+    }
+
+    /// Back from a sleep (or not sleeping): awake in the presence table again; what senders
+    /// posted meanwhile.
+    fn woke(&self) -> WakeHint {
+        self.presence.as_ref().map_or(WakeHint::NONE, |(presence, me)| presence.woke(*me))
     }
 
     /// Sleep until the listener's socket is readable, `left` passes or a signal arrives.
@@ -176,6 +215,15 @@ impl Waiter {
             }
         }
         Ok(())
+    }
+}
+
+impl Drop for Waiter {
+    fn drop(&mut self) {
+        // No one waits here any more: senders notify again (whoever listens next).
+        if let Some((presence, me)) = &self.presence {
+            presence.leave(*me);
+        }
     }
 }
 

@@ -593,6 +593,84 @@ fn concurrent_wake_ups_from_four_processes_are_never_lost() {
     assert_run_left_nothing(run);
 }
 
+/// The presence table (`bus::presence`): two processes ping-pong 3 000 times, each posting to
+/// the table instead of notifying when the other is awake, with uneven work on both sides so
+/// that a reply lands before, during and after the other's decision to sleep. A lost wake-up
+/// would leave a side asleep until its timeout: no wait may time out.
+#[test]
+fn wake_ups_skipped_for_awake_peers_are_never_lost() {
+    let run = unique_run();
+    let (me, peer) = (41u32, 42u32);
+    let bus = BusNode::open(run, me).expect("node");
+    let presence = bus.presence().expect("presence table");
+    let mut waiter = bus.waiter(false).expect("waiter");
+    waiter.take_part(presence.clone(), me);
+    let mut wakers = bus.wakers();
+    wakers.use_presence(presence.clone());
+    let mut ticks = bus.publisher::<ClockTick>().expect("publisher");
+    let mut replies = bus.subscriber::<TickDone>().expect("subscriber");
+    let mut child = Command::new(PEER)
+        .args(["presence-pong", "--run", &run.to_string(), "--me", &peer.to_string()])
+        .args(["--target", &me.to_string()])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn bus-peer presence-pong");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout")).read_line(&mut line).expect("ready");
+    assert_eq!(line.trim(), "ready");
+    let mut lost_at = None;
+    let mut skipped = 0u32;
+    let mut spin = 7u64;
+    'rounds: for i in 1..=3_000u64 {
+        let now = SimTime(i);
+        ticks
+            .send(
+                &ClockTick { tick: i, sim_time_us: i, is_control_tick: false, is_final: false },
+                0,
+                now,
+                now,
+            )
+            .expect("send");
+        skipped += u32::from(!presence.post(peer, WakeHint::NONE));
+        wakers.wake(&bus, peer).expect("wake");
+        spin = spin.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let until = Instant::now() + Duration::from_nanos((spin >> 33) % 20_000);
+        while Instant::now() < until {}
+        'reply: loop {
+            while let Some(s) = replies.receive().expect("receive") {
+                if s.payload().payload.tick == i {
+                    break 'reply;
+                }
+            }
+            match waiter.wait_coarse(Duration::from_millis(500)).expect("wait") {
+                WaitOutcome::Woken => {}
+                WaitOutcome::Timeout => {
+                    lost_at = Some(i);
+                    break 'rounds;
+                }
+                WaitOutcome::Shutdown => panic!("shutdown"),
+            }
+        }
+    }
+    if let Some(i) = lost_at {
+        let _ = child.kill();
+        let _ = child.wait();
+        drop((waiter, wakers, presence, ticks, replies, bus));
+        let _ = remove_run(run);
+        panic!("round {i}: no reply within 500 ms: a wake-up was lost (pinger or pong slept through it)");
+    }
+    let now = SimTime(0);
+    ticks
+        .send(&ClockTick { tick: 0, sim_time_us: 0, is_control_tick: false, is_final: true }, 0, now, now)
+        .expect("send");
+    wakers.wake(&bus, peer).expect("wake");
+    assert!(child.wait().expect("wait pong").success(), "the pong saw every tick");
+    // The table did its job: the peer was often awake when a tick went out.
+    assert!(skipped > 100, "only {skipped} of 3000 ticks found the peer awake");
+    drop((waiter, wakers, presence, ticks, replies, bus));
+    assert_run_left_nothing(run);
+}
+
 /// Injected latencies and the realtime world's pacing rest on short waits ending on time. (A
 /// socket receive timeout, iceoryx2's `timed_wait`, counts in scheduler ticks: 1 ms took 4 to
 /// 8 ms here, never less.) The bound is on the fastest quarter of the waits, not the median: on

@@ -57,6 +57,9 @@ fn agent_args(cfg: &LatencyConfig, run_id: u64, n: u32, i: u32, folder: &str) ->
     if cfg.spin {
         a.push("--spin".into());
     }
+    if cfg.notify_always {
+        a.push("--notify-always".into());
+    }
     if cfg.all_reply {
         a.push("--all-reply".into());
     }

@@ -26,7 +26,7 @@ use bus::wire::{
 use bus::{BusError, BusNode, WaitOutcome};
 use scenario::time::SimTime;
 
-const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin] | notifier --run R --me ID --target T --for-ms MS | cleanup [--run R]";
+const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin] | notifier --run R --me ID --target T --for-ms MS | presence-pong --run R --me ID --target T | cleanup [--run R]";
 
 struct Args {
     role: String,
@@ -186,6 +186,40 @@ fn notifier(run: u64, me: u32, target: u32, for_ms: u64) -> Result<(), BusError>
     Ok(())
 }
 
+/// Echo every clock tick from `target` as a tick-done, through the run's presence table (a
+/// wake-up only when the pinger sleeps), until the final tick or 10 s of silence.
+fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
+    let bus = BusNode::open(run, me)?;
+    let presence = bus.presence()?;
+    let mut waiter = bus.waiter(false)?;
+    waiter.take_part(presence.clone(), me);
+    let mut wakers = bus.wakers();
+    wakers.use_presence(presence);
+    wakers.prepare(&bus, target)?;
+    let mut ticks = bus.subscriber::<ClockTick>()?;
+    let mut done = bus.publisher::<TickDone>()?;
+    println!("ready");
+    let mut spin = 0u64;
+    loop {
+        if waiter.wait_coarse(Duration::from_secs(10))? != WaitOutcome::Woken {
+            return Err(BusError::new("presence-pong", "no tick for 10 s"));
+        }
+        while let Some(s) = ticks.receive()? {
+            let tick = s.payload().payload;
+            if tick.is_final {
+                return Ok(());
+            }
+            // Uneven work before the reply, so that the pinger is sometimes still awake.
+            spin = spin.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let until = std::time::Instant::now() + Duration::from_nanos((spin >> 33) % 20_000);
+            while std::time::Instant::now() < until {}
+            let now = SimTime(tick.sim_time_us);
+            done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
+            wakers.wake(&bus, target)?;
+        }
+    }
+}
+
 fn cleanup(run: Option<u64>) -> Result<(), BusError> {
     match run {
         Some(run) => {
@@ -214,6 +248,7 @@ fn main() -> ExitCode {
         "agent" => agent(run, args.me, args.team),
         "cleanup" => cleanup(args.run),
         "notifier" => notifier(run, args.me, args.target, args.for_ms),
+        "presence-pong" => presence_pong(run, args.me, args.target),
         "pong" => run_pong(&options),
         "fanout-leaf" => run_fanout_leaf(&options, args.leaves),
         other => {

@@ -1,0 +1,191 @@
+//! Who is awake: a run-wide table in shared memory that lets a sender skip the wake-up of a
+//! receiver that is awake and will look at its queues before it sleeps (an eventcount).
+//!
+//! Why: a wake-up is a datagram on the receiver's iceoryx2 listener socket; the sender pays the
+//! write and the receiver pays draining it, both on the measured path of a negotiation, even
+//! when the receiver was running anyway (in the 2-agent round trip the announcer usually is:
+//! the woken responder preempts it). See the README, "Why: the raw ping-pong has two speeds".
+//!
+//! Protocol, per participant (one cache line each): `awake` (1 = awake and watching, 0 = asleep
+//! or not taking part) and `pending` (the lanes senders posted to since the owner last looked,
+//! as [`WakeHint`] bits, with a marker bit so that any post is non-zero).
+//! - A sender publishes its samples, then [`Presence::post`]s: `pending |= hint` and, only if
+//!   `awake` is 0, it notifies as before.
+//! - A receiver going to sleep stores `awake = 0` and then takes `pending`: anything posted is
+//!   handled first instead of sleeping ([`Presence::going_to_sleep`]). When it wakes (or does
+//!   not sleep) it takes `pending` and stores `awake = 1` ([`Presence::woke`]).
+//!
+//! All four accesses are sequentially consistent, so either the sleeper's take sees a post or
+//! the poster sees `awake == 0` and notifies: no wake-up is lost. The table starts zeroed, so a
+//! participant that never takes part (the world, the harness) is always notified, and a waker
+//! that does not use the table (the harness) simply always notifies.
+//!
+//! The table is one file per run and host domain, `/dev/shm/<run prefix>presence`, removed
+//! with the run's other resources by [`crate::cleanup::remove_run`].
+
+use core::sync::atomic::{AtomicU32, Ordering};
+use std::ffi::CString;
+
+use crate::endpoint::WakeHint;
+use crate::services::{BusError, run_prefix_in};
+use crate::wire::{MAX_PARTICIPANTS, ParticipantId};
+
+/// One participant's entry, alone on its cache line (senders write other entries).
+#[repr(C, align(64))]
+struct Entry {
+    awake: AtomicU32,
+    pending: AtomicU32,
+}
+
+/// Marks a post in `pending` whatever its hint.
+const POSTED: u32 = 0x100;
+
+const SIZE: usize = MAX_PARTICIPANTS * core::mem::size_of::<Entry>();
+
+/// The shared-memory name of run `run_id`'s table in `host`'s domain (the file under /dev/shm).
+pub fn presence_name(run_id: u64, host: &str) -> String {
+    format!("{}presence", run_prefix_in(run_id, host))
+}
+
+/// A mapping of a run's presence table.
+pub struct Presence {
+    entries: *const Entry,
+}
+
+// SAFETY: the mapping is shared memory accessed only through atomics.
+unsafe impl Send for Presence {}
+unsafe impl Sync for Presence {}
+
+impl Presence {
+    /// Open (or create) run `run_id`'s table.
+    pub fn open(run_id: u64) -> Result<Presence, BusError> {
+        let name = presence_name(run_id, crate::hosts::local_host());
+        let what = || format!("presence table /dev/shm/{name}");
+        let c_name = CString::new(format!("/{name}")).map_err(|e| BusError::new(what(), e))?;
+        // SAFETY: plain syscalls; the descriptor is closed before returning (the mapping stays).
+        unsafe {
+            let fd = libc::shm_open(c_name.as_ptr(), libc::O_CREAT | libc::O_RDWR | libc::O_CLOEXEC, 0o600);
+            if fd < 0 {
+                return Err(BusError::new(what(), std::io::Error::last_os_error()));
+            }
+            let mut stat: libc::stat = core::mem::zeroed();
+            let ok = libc::fstat(fd, &mut stat) == 0
+                && (stat.st_size as usize >= SIZE || libc::ftruncate(fd, SIZE as libc::off_t) == 0);
+            let map = if ok {
+                libc::mmap(
+                    core::ptr::null_mut(),
+                    SIZE,
+                    libc::PROT_READ | libc::PROT_WRITE,
+                    libc::MAP_SHARED,
+                    fd,
+                    0,
+                )
+            } else {
+                libc::MAP_FAILED
+            };
+            let error = std::io::Error::last_os_error();
+            libc::close(fd);
+            if map == libc::MAP_FAILED {
+                return Err(BusError::new(what(), error));
+            }
+            Ok(Presence { entries: map.cast() })
+        }
+    }
+
+    fn entry(&self, who: ParticipantId) -> &Entry {
+        assert!((who as usize) < MAX_PARTICIPANTS, "participant {who} out of range");
+        // SAFETY: in range of the mapping, which lives as long as `self`.
+        unsafe { &*self.entries.add(who as usize) }
+    }
+
+    /// After publishing to `to` on the lanes of `hint`: whether `to` must still be notified
+    /// (it is asleep, or does not take part).
+    pub fn post(&self, to: ParticipantId, hint: WakeHint) -> bool {
+        let e = self.entry(to);
+        e.pending.fetch_or(POSTED | hint.bits() as u32, Ordering::SeqCst);
+        e.awake.load(Ordering::SeqCst) == 0
+    }
+
+    /// `me` is about to sleep: from now on senders notify it. If something was posted since it
+    /// last looked, it should not sleep: returns what was posted (and `me` is awake again).
+    pub fn going_to_sleep(&self, me: ParticipantId) -> Option<WakeHint> {
+        let e = self.entry(me);
+        e.awake.store(0, Ordering::SeqCst);
+        let posted = e.pending.swap(0, Ordering::SeqCst);
+        if posted == 0 {
+            return None;
+        }
+        e.awake.store(1, Ordering::SeqCst);
+        Some(WakeHint::from_bits(posted as u8))
+    }
+
+    /// `me` is awake and will look at its queues: senders may skip notifying it until it next
+    /// goes to sleep. Returns what was posted since it last looked.
+    pub fn woke(&self, me: ParticipantId) -> WakeHint {
+        let e = self.entry(me);
+        let posted = e.pending.swap(0, Ordering::SeqCst);
+        e.awake.store(1, Ordering::SeqCst);
+        if posted == 0 { WakeHint::NONE } else { WakeHint::from_bits(posted as u8) }
+    }
+
+    /// `me` stops taking part (senders notify it again), e.g. before it exits.
+    pub fn leave(&self, me: ParticipantId) {
+        self.entry(me).awake.store(0, Ordering::SeqCst);
+    }
+}
+
+impl Drop for Presence {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `open`, unmapped once.
+        unsafe { libc::munmap(self.entries as *mut libc::c_void, SIZE) };
+    }
+}
+
+/// Remove run `run_id`'s table in `host`'s domain (no-op if there is none).
+pub(crate) fn remove(run_id: u64, host: &str) -> Result<(), BusError> {
+    let name = presence_name(run_id, host);
+    let c_name =
+        CString::new(format!("/{name}")).map_err(|e| BusError::new(format!("presence {name}"), e))?;
+    // SAFETY: plain syscall on a name we built.
+    if unsafe { libc::shm_unlink(c_name.as_ptr()) } != 0 {
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::NotFound {
+            return Err(BusError::new(format!("remove presence table /dev/shm/{name}"), e));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run() -> u64 {
+        (std::process::id() as u64) << 20 | 0x5a5
+    }
+
+    #[test]
+    fn a_post_to_an_awake_participant_needs_no_notify_and_is_seen_before_it_sleeps() {
+        let id = run();
+        let (sleeper, sender) = (Presence::open(id).unwrap(), Presence::open(id).unwrap());
+        // Not taking part yet: always notified.
+        assert!(sender.post(3, WakeHint::DIRECT));
+        assert_eq!(sleeper.woke(3), WakeHint::DIRECT);
+        // Awake: the post is recorded, no notify needed, and going to sleep finds it.
+        assert!(!sender.post(3, WakeHint::BROADCAST));
+        assert!(!sender.post(3, WakeHint::DIRECT));
+        assert_eq!(sleeper.going_to_sleep(3), Some(WakeHint::BROADCAST.union(WakeHint::DIRECT)));
+        // Nothing posted: it sleeps, and from then on a post must notify.
+        assert_eq!(sleeper.going_to_sleep(3), None);
+        assert!(sender.post(3, WakeHint::EVERYTHING));
+        assert!(sender.post(4, WakeHint::DIRECT), "other entries are independent");
+        assert_eq!(sleeper.woke(3), WakeHint::EVERYTHING);
+        sleeper.leave(3);
+        assert!(sender.post(3, WakeHint::DIRECT), "left: notified again");
+        drop((sleeper, sender));
+        let host = crate::hosts::local_host();
+        remove(id, host).unwrap();
+        assert!(!std::path::Path::new(&format!("/dev/shm/{}", presence_name(id, host))).exists());
+        remove(id, host).unwrap();
+    }
+}
