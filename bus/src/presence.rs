@@ -116,7 +116,7 @@ impl Presence {
             return None;
         }
         e.awake.store(1, Ordering::SeqCst);
-        Some(WakeHint::from_bits(posted as u8))
+        Some(hint_of(posted))
     }
 
     /// `me` is awake and will look at its queues: senders may skip notifying it until it next
@@ -125,12 +125,21 @@ impl Presence {
         let e = self.entry(me);
         let posted = e.pending.swap(0, Ordering::SeqCst);
         e.awake.store(1, Ordering::SeqCst);
-        if posted == 0 { WakeHint::NONE } else { WakeHint::from_bits(posted as u8) }
+        if posted == 0 { WakeHint::NONE } else { hint_of(posted) }
     }
 
     /// `me` stops taking part (senders notify it again), e.g. before it exits.
     pub fn leave(&self, me: ParticipantId) {
         self.entry(me).awake.store(0, Ordering::SeqCst);
+    }
+}
+
+/// The hint of a non-zero `pending` word: the lanes posted, or everything if a post named none
+/// (a wake-up always means "look", never "look nowhere").
+fn hint_of(posted: u32) -> WakeHint {
+    match posted as u8 {
+        0 => WakeHint::EVERYTHING,
+        bits => WakeHint::from_bits(bits),
     }
 }
 
@@ -180,6 +189,9 @@ mod tests {
         assert!(sender.post(3, WakeHint::EVERYTHING));
         assert!(sender.post(4, WakeHint::DIRECT), "other entries are independent");
         assert_eq!(sleeper.woke(3), WakeHint::EVERYTHING);
+        // A post that names no lane still means "look everywhere".
+        assert!(!sender.post(3, WakeHint::NONE));
+        assert_eq!(sleeper.going_to_sleep(3), Some(WakeHint::EVERYTHING));
         sleeper.leave(3);
         assert!(sender.post(3, WakeHint::DIRECT), "left: notified again");
         drop((sleeper, sender));
