@@ -140,8 +140,7 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
     for (run, host) in runs_with_leftovers() {
         let r = cleanup_dead_nodes_in(run, &host)?;
         if r.alive == 0 && r.failed == 0 {
-            remove_management_segment(run, &host)?;
-            crate::presence::remove(run, &host)?;
+            remove_run_wide_state(run, &host)?;
         }
         total.alive += r.alive;
         total.cleaned += r.cleaned;
@@ -207,19 +206,21 @@ pub fn remove_run(run_id: u64) -> Result<Vec<PathBuf>, BusError> {
 pub fn remove_run_in(run_id: u64, host: &str) -> Result<Vec<PathBuf>, BusError> {
     let report = cleanup_dead_nodes_in(run_id, host)?;
     if report.alive == 0 && report.failed == 0 {
-        remove_management_segment(run_id, host)?;
-        crate::presence::remove(run_id, host)?;
+        remove_run_wide_state(run_id, host)?;
     }
     Ok(run_leftovers_in(run_id, host))
 }
 
-fn remove_management_segment(run_id: u64, host: &str) -> Result<(), BusError> {
+/// What a run keeps beside its nodes' resources, once no node of it is alive: iceoryx2's
+/// management segment of the domain and the run's presence table.
+fn remove_run_wide_state(run_id: u64, host: &str) -> Result<(), BusError> {
     let config = run_config_in(run_id, host)?;
     // SAFETY: iceoryx2 requires that no process uses this domain (the run's prefix): the node
     // list just showed none alive, and a run's processes are not restarted after it ended.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
         .map(|_| ())
-        .map_err(|e| BusError::new(format!("remove management segment of run {run_id}"), e))
+        .map_err(|e| BusError::new(format!("remove management segment of run {run_id}"), e))?;
+    crate::presence::remove(run_id, host)
 }
 
 fn all_entries() -> Vec<PathBuf> {

@@ -23,7 +23,7 @@ use bus::wire::{
     ALL_AGENTS, ClockTick, Coordination, IdlenessBroadcast, Payload, RobotPoses, TickDone, VelocityCommand,
     WORLD, agent_bit,
 };
-use bus::{BusError, BusNode, WaitOutcome};
+use bus::{BusError, BusNode, WaitOutcome, WakeHint};
 use scenario::time::SimTime;
 
 const USAGE: &str = "usage: bus-peer agent --run R --me ID [--team N] | pong --run R [--spin] | fanout-leaf --run R --leaves N [--spin] | notifier --run R --me ID --target T --for-ms MS | presence-pong --run R --me ID --target T | cleanup [--run R]";
@@ -187,14 +187,16 @@ fn notifier(run: u64, me: u32, target: u32, for_ms: u64) -> Result<(), BusError>
 }
 
 /// Echo every clock tick from `target` as a tick-done, through the run's presence table (a
-/// wake-up only when the pinger sleeps), until the final tick or 10 s of silence.
+/// wake-up only when the pinger sleeps), until the final tick or 10 s of silence; prints how
+/// many replies found the pinger awake (`skipped N`).
 fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
     let bus = BusNode::open(run, me)?;
     let presence = bus.presence()?;
     let mut waiter = bus.waiter(false)?;
     waiter.take_part(presence.clone(), me);
     let mut wakers = bus.wakers();
-    wakers.use_presence(presence);
+    wakers.use_presence(presence.clone());
+    let mut skipped = 0u64;
     wakers.prepare(&bus, target)?;
     let mut ticks = bus.subscriber::<ClockTick>()?;
     let mut done = bus.publisher::<TickDone>()?;
@@ -207,6 +209,7 @@ fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
         while let Some(s) = ticks.receive()? {
             let tick = s.payload().payload;
             if tick.is_final {
+                println!("skipped {skipped}");
                 return Ok(());
             }
             // Uneven work before the reply, so that the pinger is sometimes still awake.
@@ -215,6 +218,7 @@ fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
             while std::time::Instant::now() < until {}
             let now = SimTime(tick.sim_time_us);
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
+            skipped += u64::from(!presence.post(target, WakeHint::NONE));
             wakers.wake(&bus, target)?;
         }
     }
