@@ -13,7 +13,9 @@
 //!   `awake` is 0, it notifies as before.
 //! - A receiver going to sleep stores `awake = 0` and then takes `pending`: anything posted is
 //!   handled first instead of sleeping ([`Presence::going_to_sleep`]). When it wakes (or does
-//!   not sleep) it takes `pending` and stores `awake = 1` ([`Presence::woke`]).
+//!   not sleep) it takes `pending` and stores `awake = 1` ([`Presence::woke`]). An awake
+//!   receiver may also take `pending` at any time ([`Presence::take_posted`]: a wait's first
+//!   look, before any system call).
 //!
 //! All four accesses are sequentially consistent, so either the sleeper's take sees a post or
 //! the poster sees `awake == 0` and notifies: no wake-up is lost. The table starts zeroed, so a
@@ -119,6 +121,19 @@ impl Presence {
         Some(hint_of(posted))
     }
 
+    /// `me`, awake, takes what was posted since it last looked, if anything (no write to the
+    /// shared line when nothing was). For a waiter's first look, before any system call.
+    pub fn take_posted(&self, me: ParticipantId) -> Option<WakeHint> {
+        let e = self.entry(me);
+        if e.pending.load(Ordering::SeqCst) == 0 {
+            return None;
+        }
+        match e.pending.swap(0, Ordering::SeqCst) {
+            0 => None,
+            posted => Some(hint_of(posted)),
+        }
+    }
+
     /// `me` is awake and will look at its queues: senders may skip notifying it until it next
     /// goes to sleep. Returns what was posted since it last looked.
     pub fn woke(&self, me: ParticipantId) -> WakeHint {
@@ -189,6 +204,13 @@ mod tests {
         assert!(sender.post(3, WakeHint::EVERYTHING));
         assert!(sender.post(4, WakeHint::DIRECT), "other entries are independent");
         assert_eq!(sleeper.woke(3), WakeHint::EVERYTHING);
+        // Awake and looking again before sleeping: the posts are taken once, awake unchanged.
+        assert_eq!(sleeper.take_posted(3), None);
+        assert!(!sender.post(3, WakeHint::DIRECT));
+        assert_eq!(sleeper.take_posted(3), Some(WakeHint::DIRECT));
+        assert_eq!(sleeper.take_posted(3), None);
+        assert!(!sender.post(3, WakeHint::BROADCAST), "still awake");
+        assert_eq!(sleeper.going_to_sleep(3), Some(WakeHint::BROADCAST));
         // A post that names no lane still means "look everywhere".
         assert!(!sender.post(3, WakeHint::NONE));
         assert_eq!(sleeper.going_to_sleep(3), Some(WakeHint::EVERYTHING));

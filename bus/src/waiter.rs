@@ -34,7 +34,10 @@
 //!
 //! Presence ([`Waiter::take_part`], [`crate::presence`]): a waiter taking part counts as awake
 //! between its waits, senders using the table post to it instead of notifying, and every wait
-//! takes those posts (as its hint) before it sleeps. Drains and sleeps are unchanged.
+//! takes those posts (as its hint) before it sleeps. A wait that finds posts on entry returns
+//! with them before any system call (no drain, no clock read: in a 2-agent round trip that is
+//! the announcer reading an offer its preempting responder posted). Drains and sleeps are
+//! otherwise unchanged.
 
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::sync::Arc;
@@ -149,6 +152,19 @@ impl Waiter {
         // Read the clock only once the first drain found nothing: a wake-up that is already
         // pending (the common case on a busy team) costs no clock read.
         let mut deadline: Option<Instant> = None;
+        // Peers that saw this participant awake since its last wait posted instead of
+        // notifying: take their posts before any system call. Only on entry: after a sleep the
+        // listener is drained first, as the loop does (its datagram would otherwise wake the
+        // next wait for nothing). A notification also waiting in the socket (a peer that saw
+        // this participant asleep just before it woke, or a waker outside the table) stays
+        // there for the next wait, whose drain takes it.
+        if let Some((presence, me)) = &self.presence
+            && !shutdown_latched()
+            && let Some(posted) = presence.take_posted(*me)
+        {
+            self.hint = posted;
+            return Ok(WaitOutcome::Woken);
+        }
         loop {
             // A signal that came while this process was busy or interrupted the sleep.
             if SignalHandler::termination_requested() {

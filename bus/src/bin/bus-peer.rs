@@ -220,6 +220,11 @@ fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
             skipped += u64::from(!presence.post(target, WakeHint::NONE));
             wakers.wake(&bus, target)?;
+            // And after it, so that the next tick is often posted while the pong is still
+            // awake, before its next wait: taken at that wait's entry, before any system call.
+            spin = spin.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let until = std::time::Instant::now() + Duration::from_nanos((spin >> 33) % 20_000);
+            while std::time::Instant::now() < until {}
         }
     }
 }
