@@ -109,15 +109,15 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
     }
     assert_eq!(row(rows, "raw_fanout", 2)["cpus"], row(rows, "announce_to_all_offers", 2)["cpus"]);
     assert_eq!(json["teams"][0]["overflowed"], 0);
-    // Five blocks by default, pooled: every raw round trip of every block is in the figure,
+    // Ten blocks by default, pooled: every raw round trip of every block is in the figure,
     // each block left its own records, and each block's ratios are reported.
-    assert_eq!(json["options"]["blocks"], 5);
-    assert_eq!(row(rows, "raw_pingpong", 2)["count"], 50, "10 per block, pooled");
-    for b in 0..5 {
+    assert_eq!(json["options"]["blocks"], 10);
+    assert_eq!(row(rows, "raw_pingpong", 2)["count"], 50, "5 per block, pooled");
+    for b in 0..10 {
         assert!(out.join(format!("blocks/{b}/agents-n2/latency-agent-1.json")).is_file(), "block {b}");
     }
     let blocks = json["teams"][0]["block_ratios"].as_array().expect("block ratios");
-    assert_eq!(blocks.len(), 5);
+    assert_eq!(blocks.len(), 10);
     // Each block's ratio is the quotient of the block's own p50s, which are reported beside it.
     for b in blocks {
         let [ours, raw] = ["round_trip_p50_us", "raw_pingpong_p50_us"].map(|k| b[k].as_f64().expect(k));
@@ -129,10 +129,10 @@ fn two_agent_latency_run_writes_every_figure_beside_the_raw_transport() {
     }
     // One announcer by default (the raw fan-out's shape): agent 0 announced every round.
     assert_eq!(json["options"]["announcers"], "one");
-    for b in 0..5 {
+    for b in 0..10 {
         let [a0, a1] =
             [0, 1].map(|i| announces(&out.join(format!("blocks/{b}/agents-n2/latency-agent-{i}.json"))));
-        assert_eq!((a0, a1), (30, 0), "block {b}: 20 warm-up + 10 measured rounds, all by agent 0");
+        assert_eq!((a0, a1), (25, 0), "block {b}: 20 warm-up + 5 measured rounds, all by agent 0");
     }
     assert!(stdout.contains("N=2: per block (p50 ratios): round trip / ping-pong "), "{stdout}");
     assert!(stdout.contains("N=2: per block (p50 us, ours/raw): round trip "), "{stdout}");
@@ -214,7 +214,10 @@ fn bad_options_are_named_with_exit_code_2() {
 #[test]
 fn lost_acknowledgements_leave_winners_without_an_ack_and_the_run_still_ends() {
     let out = scratch("ackloss");
-    let json = latency_json(&["--agents", "2", "--rounds", "10", "--warmup", "0", "--ack-loss", "1"], &out);
+    let json = latency_json(
+        &["--agents", "2", "--rounds", "10", "--blocks", "5", "--warmup", "0", "--ack-loss", "1"],
+        &out,
+    );
     let team = &json["teams"][0];
     assert_eq!(team["with_winner"], 10, "{team}");
     assert_eq!(team["acks_received"], 0, "every ack (and its retransmissions) is dropped: {team}");
@@ -240,7 +243,19 @@ fn bridged_latency_run_reports_the_round_trip_across_the_bridge_beside_the_local
     }
     let out = scratch("bridged");
     let child = Command::new(env!("CARGO_BIN_EXE_patrolbench"))
-        .args(["latency", "--agents", "2", "--rounds", "30", "--warmup", "5", "--bridged", "--out"])
+        .args([
+            "latency",
+            "--agents",
+            "2",
+            "--rounds",
+            "30",
+            "--blocks",
+            "5",
+            "--warmup",
+            "5",
+            "--bridged",
+            "--out",
+        ])
         .arg(&out)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())

@@ -35,7 +35,7 @@ pub struct LatencyArgs {
     #[arg(long, default_value = "2,8,24")]
     pub agents: String,
     /// Measured negotiations per team size (also the raw round trips measured).
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 1000)]
     pub rounds: u32,
     /// Rounds run before measuring (in every block).
     #[arg(long, default_value_t = 20)]
@@ -43,7 +43,9 @@ pub struct LatencyArgs {
     /// Alternate the raw baselines and the negotiations in this many blocks of rounds/blocks
     /// each, every block with fresh processes, and pool the blocks: a ratio then compares
     /// figures taken in the same stretches of time (and process placements), not minutes apart.
-    #[arg(long, default_value_t = 5)]
+    /// Ten by default: a block's raw ping-pong is short enough to fall in one of its two speeds
+    /// (see the README), so a run needs several blocks for a stable baseline.
+    #[arg(long, default_value_t = 10)]
     pub blocks: u32,
     /// Loss probability of every coordination message.
     #[arg(long)]
