@@ -81,8 +81,8 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// Entries of /dev/shm and /tmp/iceoryx2 whose name contains the hex run id (a run's
-/// leftovers in shared memory).
+/// Entries of /dev/shm (the bus's iceoryx2 root lies in it) and of iceoryx2's default root
+/// /tmp/iceoryx2 whose name contains the hex run id (a run's leftovers in shared memory).
 pub fn shared_memory_entries_containing(needle: &str) -> Vec<PathBuf> {
     let mut out = Vec::new();
     for root in ["/dev/shm", "/tmp/iceoryx2"] {

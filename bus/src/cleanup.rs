@@ -1,9 +1,10 @@
 //! Cleaning up after processes: remove what dead nodes (crashed or SIGKILLed processes) left in
-//! shared memory, and list what a run still has in `/dev/shm` and `/tmp/iceoryx2`.
+//! shared memory, and list what a run still has in `/dev/shm` (its segments and its files in
+//! the iceoryx2 root, [`crate::services::iceoryx_root`], which lies there).
 //!
 //! Each run has its own iceoryx2 file prefix (`pb<run_id>_`, see [`crate::services`]), so a
 //! run's entries can be found by name. Entries are only ever removed through iceoryx2's
-//! dead-node cleanup: deleting files by hand (e.g. only `/tmp/iceoryx2`) leaks shared-memory
+//! dead-node cleanup: deleting files by hand (e.g. only the iceoryx2 root's) leaks shared-memory
 //! segments for good.
 
 use std::collections::BTreeSet;
@@ -150,8 +151,8 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
     Ok(total)
 }
 
-/// Every entry of run `run_id` still present in `/dev/shm` and the iceoryx2 root
-/// (`/tmp/iceoryx2`). Empty after a run whose processes all exited or were cleaned up.
+/// Every entry of run `run_id` still present in `/dev/shm`, the iceoryx2 root included. Empty
+/// after a run whose processes all exited or were cleaned up.
 pub fn run_leftovers(run_id: u64) -> Vec<PathBuf> {
     run_leftovers_in(run_id, local_host())
 }
@@ -226,11 +227,15 @@ fn remove_run_wide_state(run_id: u64, host: &str) -> Result<(), BusError> {
 fn all_entries() -> Vec<PathBuf> {
     crate::services::quiet_logs();
     let mut out = Vec::new();
-    let root = iceoryx2::config::Config::global_config().global.root_path().to_string();
-    for dir in ["/dev/shm".to_string(), root] {
+    // The iceoryx2 root is a directory of /dev/shm (its node and service files three levels
+    // down); iceoryx2's default root, where builds before 2026-12-13 kept those files, is
+    // listed too, so that their leftovers are still reported.
+    let legacy = iceoryx2::config::Config::global_config().global.root_path().to_string();
+    for dir in ["/dev/shm".to_string(), legacy] {
         walk(Path::new(&dir), 4, &mut out);
     }
     out.sort();
+    out.dedup();
     out
 }
 

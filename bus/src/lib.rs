@@ -68,7 +68,7 @@
 //!   endpoints and the node then removes everything the process created.
 //! - The harness calls [`cleanup::cleanup_stale_runs`] at start-up, [`cleanup::cleanup_dead_nodes`]
 //!   when it notices a child died (before restarting it), and [`cleanup::remove_run`] after a
-//!   run; [`cleanup::leftovers`] then lists anything still in `/dev/shm` or `/tmp/iceoryx2`.
+//!   run; [`cleanup::leftovers`] then lists anything still in `/dev/shm` (the iceoryx2 root included).
 //! - Agents call [`Wakers::prepare`] for the world at start-up, so no service is opened in the
 //!   steady state (a SIGKILL in the middle of opening one can leave a dead node iceoryx2
 //!   cannot fully remove).

@@ -3,8 +3,16 @@
 //! creator's values win and an opener asking for more fails).
 //!
 //! Names are `patrolbench/<run_id>/<name>`. Each run also uses its own iceoryx2 file prefix
-//! (`pb<run_id>_`, or `pb<run_id>h<host>_` on another host's domain, see [`crate::hosts`]), so everything a run leaves in `/dev/shm` and `/tmp/iceoryx2` can be found
-//! (and tested for) by that prefix, and runs never see each other.
+//! (`pb<run_id>_`, or `pb<run_id>h<host>_` on another host's domain, see [`crate::hosts`]), so
+//! everything a run leaves in `/dev/shm` (its segments, and its files in the iceoryx2 root,
+//! [`iceoryx_root`]) can be found (and tested for) by that prefix, and runs never see each other.
+//!
+//! The iceoryx2 root (node and service files) is `/dev/shm/patrolbench-iox2-<uid>/`, not
+//! iceoryx2's default `/tmp/iceoryx2/`: iceoryx2 `fsync`s every static file it creates, and a
+//! run creates hundreds (services and nodes of every process, fresh ones in every latency
+//! block); on an ext4 `/tmp` those syncs and inode allocations were most of a run's system
+//! time (`patrolbench latency --agents 2,8,24`: 18.5 s system, 29 s wall, against 6.7 s and
+//! 23 s on tmpfs). One directory per user, so that users of one machine do not share it.
 //!
 //! Overflow policy: every publish-subscribe service uses iceoryx2's *safe overflow* (a full
 //! receiver queue drops its oldest sample). A sender therefore never blocks, not even on a
@@ -70,7 +78,17 @@ pub fn run_config_in(run_id: u64, host: &str) -> Result<Config, BusError> {
     let prefix = run_prefix_in(run_id, host);
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(|e| BusError::new(format!("file prefix '{prefix}'"), e))?;
+    let root = iceoryx_root();
+    let path = iceoryx2::prelude::Path::new(root.as_bytes())
+        .map_err(|e| BusError::new(format!("iceoryx2 root '{root}'"), e))?;
+    config.global.set_root_path(&path);
     Ok(config)
+}
+
+/// The iceoryx2 root of every run (see the module doc): on tmpfs, one per user.
+pub fn iceoryx_root() -> String {
+    // SAFETY: getuid cannot fail.
+    format!("/dev/shm/patrolbench-iox2-{}/", unsafe { libc::getuid() })
 }
 
 /// iceoryx2 logs warnings (e.g. "no config file was loaded") on stderr of every process; keep
@@ -80,7 +98,7 @@ pub(crate) fn quiet_logs() {
     ONCE.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error));
 }
 
-/// The file prefix of a run's shared-memory and `/tmp/iceoryx2` entries on this process's host.
+/// The file prefix of a run's shared-memory and iceoryx2-root entries on this process's host.
 pub fn run_prefix(run_id: u64) -> String {
     run_prefix_in(run_id, crate::hosts::local_host())
 }

@@ -59,8 +59,8 @@ pub struct ProcessCounters {
     pub died: u32,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub deaths: Vec<ProcessDeath>,
-    /// Shared-memory entries of the trial's run (`pb<run_id>_...` in /dev/shm and
-    /// /tmp/iceoryx2) still present after the harness cleaned up; empty is the healthy case.
+    /// Shared-memory entries of the trial's run (`pb<run_id>_...` in /dev/shm, the iceoryx2 root
+    /// included) still present after the harness cleaned up; empty is the healthy case.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub shared_memory_leftovers: Vec<String>,
 }
