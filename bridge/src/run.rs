@@ -16,7 +16,10 @@
 //!   participant's own name), so local processes see remote peers as alive exactly as local ones.
 //!   When a host's token goes (its bridge died, or the link broke), the proxies go: the world
 //!   drops the agents behind it as it drops a crashed agent, and that host's agents see the world
-//!   gone. That is the partition, reported in `bridge-<host>.json` and by the harness.
+//!   gone. That is the partition, reported in `bridge-<host>.json` and by the harness. A host
+//!   whose token goes after the run's final clock tick crossed this bridge is the run ending
+//!   (the harness stops every bridge at once, and the first to exit would otherwise look like
+//!   a partition to the others): it is logged, not reported.
 //!
 //! Fault injection happens at the sender ([`bus::Publisher::send_with_faults`]): a sample's fate
 //! and delivery time are decided before it reaches the bridge, so bridged traffic is lost,
@@ -195,13 +198,15 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
         .map_err(|e| format!("declare the Zenoh liveliness subscriber: {e}"))?;
 
     let stop = Arc::new(AtomicBool::new(false));
+    // Set once the run's final clock tick crossed this bridge, either way.
+    let run_over = Arc::new(AtomicBool::new(false));
     let inbound = {
-        let (opts, stop) = (opts.clone(), Arc::clone(&stop));
+        let (opts, stop, run_over) = (opts.clone(), Arc::clone(&stop), Arc::clone(&run_over));
         let (local, local_agents) = (local.clone(), local_agents.clone());
         std::thread::Builder::new()
             .name("bridge-in".into())
             .spawn(move || {
-                let r = inbound_loop(&opts, &local, &local_agents, &rx, &stop);
+                let r = inbound_loop(&opts, &local, &local_agents, &rx, &stop, &run_over);
                 stop.store(true, Ordering::SeqCst);
                 r
             })
@@ -209,7 +214,8 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
     };
 
     let mut sent = RouteCounts::default();
-    let outbound = outbound_loop(opts, &local, &remote, &remote_agents, &publisher, &stop, &mut sent);
+    let outbound =
+        outbound_loop(opts, &local, &remote, &remote_agents, &publisher, &stop, &run_over, &mut sent);
     stop.store(true, Ordering::SeqCst);
     let inbound = inbound.join().map_err(|_| "the inbound thread panicked".to_string())?;
     let _ = session.close().wait();
@@ -247,6 +253,7 @@ fn bridge_node(run_id: u64, host: &str, role: &str) -> Result<Node<ipc::Service>
 }
 
 /// Local -> Zenoh. Returns why it stopped.
+#[allow(clippy::too_many_arguments)]
 fn outbound_loop(
     opts: &BridgeOptions,
     local: &[ParticipantId],
@@ -254,6 +261,7 @@ fn outbound_loop(
     remote_agents: &[ParticipantId],
     publisher: &zenoh::pubsub::Publisher<'_>,
     stop: &AtomicBool,
+    run_over: &AtomicBool,
     sent: &mut RouteCounts,
 ) -> Result<String, String> {
     let node = bridge_node(opts.run_id, &opts.host, "out")?;
@@ -330,6 +338,9 @@ fn outbound_loop(
             outlet
                 .drain(&mut |bytes| {
                     if is_local(header_sender(bytes)) {
+                        if route == Route::Clock && is_final_tick(bytes) {
+                            run_over.store(true, Ordering::SeqCst);
+                        }
                         if barrier_count == barriers.len() {
                             barriers.push((route, Vec::with_capacity(128)));
                         }
@@ -394,6 +405,19 @@ fn outbound_loop(
     }
 }
 
+/// Whether a clock sample's bytes are the run's final tick.
+fn is_final_tick(bytes: &[u8]) -> bool {
+    use bus::wire::{ClockTick, Envelope};
+    if bytes.len() < core::mem::size_of::<Envelope<ClockTick>>() {
+        return false;
+    }
+    // SAFETY: long enough for a whole clock envelope, which is plain integers and booleans
+    // written by a `ClockTick` publisher of this wire layout (the bridges check the layout's
+    // fingerprint); a bool byte other than 0 or 1 cannot come from one.
+    let envelope = unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Envelope<ClockTick>>()) };
+    envelope.payload.is_final
+}
+
 fn header_sender(bytes: &[u8]) -> ParticipantId {
     // SAFETY: every envelope starts with a whole `Header` of plain integers.
     unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<bus::wire::Header>()) }.sender
@@ -408,6 +432,7 @@ fn inbound_loop(
     local_agents: &[ParticipantId],
     rx: &Receiver<Event>,
     stop: &AtomicBool,
+    run_over: &AtomicBool,
 ) -> Result<InboundResult, String> {
     let started = Instant::now();
     let node = bridge_node(opts.run_id, &opts.host, "in")?;
@@ -475,6 +500,9 @@ fn inbound_loop(
                         refused += 1;
                         continue;
                     }
+                    if f.route == Route::Clock && is_final_tick(f.bytes) {
+                        run_over.store(true, Ordering::SeqCst);
+                    }
                     inlets[i].publish(f.bytes).map_err(|e| e.to_string())?;
                     received.add(f.route);
                 }
@@ -494,6 +522,9 @@ fn inbound_loop(
                     }
                     eprintln!("bridge {}: host {host} is connected", opts.host);
                     proxies.insert(host, nodes);
+                }
+                Event::Gone(host) if run_over.load(Ordering::SeqCst) && proxies.remove(&host).is_some() => {
+                    eprintln!("bridge {}: host {host} left after the run's final tick", opts.host);
                 }
                 Event::Gone(host) if proxies.remove(&host).is_some() => {
                     let agents: Vec<ParticipantId> = opts
