@@ -10,6 +10,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
+use iceoryx2::config::Config;
 use iceoryx2::node::{DeadNodeView, Node, NodeCleanupFailure, NodeDetails, NodeState, NodeView};
 use iceoryx2::prelude::{CallbackProgression, ipc};
 
@@ -38,10 +39,14 @@ pub fn cleanup_dead_nodes(run_id: u64) -> Result<CleanupReport, BusError> {
 
 /// [`cleanup_dead_nodes`] in the domain of host `host` (see [`crate::hosts`]).
 pub fn cleanup_dead_nodes_in(run_id: u64, host: &str) -> Result<CleanupReport, BusError> {
-    let config = run_config_in(run_id, host)?;
+    cleanup_dead_nodes_with(run_id, &run_config_in(run_id, host)?)
+}
+
+/// The dead-node cleanup of run `run_id` with the nodes listed under `config`'s root.
+fn cleanup_dead_nodes_with(run_id: u64, config: &Config) -> Result<CleanupReport, BusError> {
     let mut report = CleanupReport::default();
     let mut dead = Vec::new();
-    Node::<ipc::Service>::list(&config, |state| {
+    Node::<ipc::Service>::list(config, |state| {
         match state {
             NodeState::Alive(_) => report.alive += 1,
             NodeState::Dead(view) => dead.push(view),
@@ -70,7 +75,7 @@ pub fn cleanup_dead_nodes_in(run_id: u64, host: &str) -> Result<CleanupReport, B
                 // lists as Dead, but iceoryx2 would clean it with the *global* config (wrong file
                 // prefix), report "already cleaned up" and leave it there for good. Clean it with
                 // the run's config instead.
-                let details = NodeDetails::__internal_new(&None, &config);
+                let details = NodeDetails::__internal_new(&None, config);
                 DeadNodeView::<ipc::Service>::__internal_try_remove_stale_resources(*view.id(), details)
             };
             match r {
@@ -139,7 +144,17 @@ fn run_of_entry(name: &str) -> Option<(u64, String)> {
 pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
     let mut total = CleanupReport::default();
     for (run, host) in runs_with_leftovers() {
-        let r = cleanup_dead_nodes_in(run, &host)?;
+        // A run of a build from before the iceoryx2 root moved keeps its nodes in iceoryx2's
+        // default root: clean those there too, and count them (alive or not) before removing
+        // anything run-wide.
+        let mut r = cleanup_dead_nodes_in(run, &host)?;
+        let mut legacy = run_config_in(run, &host)?;
+        legacy.global.set_root_path(Config::global_config().global.root_path());
+        let old = cleanup_dead_nodes_with(run, &legacy)?;
+        r.alive += old.alive;
+        r.cleaned += old.cleaned;
+        r.failed += old.failed;
+        r.failures.extend(old.failures);
         if r.alive == 0 && r.failed == 0 {
             remove_run_wide_state(run, &host)?;
         }
@@ -230,7 +245,7 @@ fn all_entries() -> Vec<PathBuf> {
     // The iceoryx2 root is a directory of /dev/shm (its node and service files three levels
     // down); iceoryx2's default root, where builds before 2026-12-13 kept those files, is
     // listed too, so that their leftovers are still reported.
-    let legacy = iceoryx2::config::Config::global_config().global.root_path().to_string();
+    let legacy = Config::global_config().global.root_path().to_string();
     for dir in ["/dev/shm".to_string(), legacy] {
         walk(Path::new(&dir), 4, &mut out);
     }

@@ -675,15 +675,17 @@ fn wake_ups_skipped_for_awake_peers_are_never_lost() {
 
 /// Injected latencies and the realtime world's pacing rest on short waits ending on time. (A
 /// socket receive timeout, iceoryx2's `timed_wait`, counts in scheduler ticks: 1 ms took 4 to
-/// 8 ms here, never less.) The bound is on the fastest quarter of the waits, not the median: on
-/// a loaded 2-core machine (tests running beside this one) the median of good waits reached
-/// 3 ms, while their fastest quarter stays near 1 ms.
+/// 8 ms here, never less.) The bound is on the fastest of 30 waits, not the median nor the
+/// fastest quarter: on a loaded 2-core machine (test suites running beside this one) most good
+/// waits took 3-4 ms (the process waits for a CPU after its timer fired; fastest quarter up to
+/// 3.4 ms seen), while a tick-based wait is never under 4 ms, so the fastest one tells them
+/// apart.
 #[test]
 fn a_one_millisecond_wait_ends_after_about_one_millisecond() {
     let run = unique_run();
     let node = BusNode::open(run, 41).expect("node");
     let mut waiter = node.waiter(false).expect("waiter");
-    let mut took: Vec<Duration> = (0..15)
+    let mut took: Vec<Duration> = (0..30)
         .map(|_| {
             let start = Instant::now();
             assert_eq!(waiter.wait(Duration::from_millis(1)).expect("wait"), WaitOutcome::Timeout);
@@ -692,7 +694,7 @@ fn a_one_millisecond_wait_ends_after_about_one_millisecond() {
         .collect();
     took.sort();
     assert!(took[0] >= Duration::from_millis(1), "a wait ended early: {took:?}");
-    assert!(took[3] < Duration::from_micros(2500), "fastest quarter up to {:?} of {took:?}", took[3]);
+    assert!(took[0] < Duration::from_micros(2500), "the fastest wait took {:?}: {took:?}", took[0]);
     drop((waiter, node));
     assert_run_left_nothing(run);
 }
