@@ -405,17 +405,12 @@ fn outbound_loop(
     }
 }
 
-/// Whether a clock sample's bytes are the run's final tick.
+/// Whether a clock sample's bytes are the run's final tick (its `is_final` byte, read as a
+/// byte: no unsafe view of foreign bytes as a `bool`).
 fn is_final_tick(bytes: &[u8]) -> bool {
     use bus::wire::{ClockTick, Envelope};
-    if bytes.len() < core::mem::size_of::<Envelope<ClockTick>>() {
-        return false;
-    }
-    // SAFETY: long enough for a whole clock envelope, which is plain integers and booleans
-    // written by a `ClockTick` publisher of this wire layout (the bridges check the layout's
-    // fingerprint); a bool byte other than 0 or 1 cannot come from one.
-    let envelope = unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Envelope<ClockTick>>()) };
-    envelope.payload.is_final
+    let at = core::mem::offset_of!(Envelope<ClockTick>, payload) + core::mem::offset_of!(ClockTick, is_final);
+    bytes.get(at).is_some_and(|&b| b != 0)
 }
 
 fn header_sender(bytes: &[u8]) -> ParticipantId {

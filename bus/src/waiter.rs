@@ -151,20 +151,20 @@ impl Waiter {
     fn wait_once(&mut self, timeout: Duration, coarse: bool) -> Result<WaitOutcome, BusError> {
         // Read the clock only once the first drain found nothing: a wake-up that is already
         // pending (the common case on a busy team) costs no clock read.
-        let mut deadline: Option<Instant> = None;
         // Peers that saw this participant awake since its last wait posted instead of
         // notifying: take their posts before any system call. Only on entry: after a sleep the
         // listener is drained first, as the loop does (its datagram would otherwise wake the
         // next wait for nothing). A notification also waiting in the socket (a peer that saw
         // this participant asleep just before it woke, or a waker outside the table) stays
-        // there for the next wait, whose drain takes it.
+        // there for the next wait, whose drain takes it. (A latched shutdown was answered by
+        // the caller, `wait_with`, before this.)
         if let Some((presence, me)) = &self.presence
-            && !shutdown_latched()
             && let Some(posted) = presence.take_posted(*me)
         {
             self.hint = posted;
             return Ok(WaitOutcome::Woken);
         }
+        let mut deadline: Option<Instant> = None;
         loop {
             // A signal that came while this process was busy or interrupted the sleep.
             if SignalHandler::termination_requested() {

@@ -679,22 +679,36 @@ fn wake_ups_skipped_for_awake_peers_are_never_lost() {
 /// fastest quarter: on a loaded 2-core machine (test suites running beside this one) most good
 /// waits took 3-4 ms (the process waits for a CPU after its timer fired; fastest quarter up to
 /// 3.4 ms seen), while a tick-based wait is never under 4 ms, so the fastest one tells them
-/// apart.
+/// apart. Once in a suite run beside the integration tests even the fastest of 30 was over
+/// 2.5 ms (the test took 6 s: the process starved for seconds), so a batch that misses is
+/// measured again, up to five times; a tick-based wait misses in every batch.
 #[test]
 fn a_one_millisecond_wait_ends_after_about_one_millisecond() {
     let run = unique_run();
     let node = BusNode::open(run, 41).expect("node");
     let mut waiter = node.waiter(false).expect("waiter");
-    let mut took: Vec<Duration> = (0..30)
-        .map(|_| {
-            let start = Instant::now();
-            assert_eq!(waiter.wait(Duration::from_millis(1)).expect("wait"), WaitOutcome::Timeout);
-            start.elapsed()
-        })
-        .collect();
-    took.sort();
-    assert!(took[0] >= Duration::from_millis(1), "a wait ended early: {took:?}");
-    assert!(took[0] < Duration::from_micros(2500), "the fastest wait took {:?}: {took:?}", took[0]);
+    let mut batches = Vec::new();
+    for _ in 0..5 {
+        let mut took: Vec<Duration> = (0..30)
+            .map(|_| {
+                let start = Instant::now();
+                assert_eq!(waiter.wait(Duration::from_millis(1)).expect("wait"), WaitOutcome::Timeout);
+                start.elapsed()
+            })
+            .collect();
+        took.sort();
+        assert!(took[0] >= Duration::from_millis(1), "a wait ended early: {took:?}");
+        let fastest = took[0];
+        batches.push(took);
+        if fastest < Duration::from_micros(2500) {
+            break;
+        }
+    }
+    let best = batches.iter().map(|b| b[0]).min().expect("a batch");
+    assert!(
+        best < Duration::from_micros(2500),
+        "the fastest wait of each batch took 2.5 ms or more: {batches:?}"
+    );
     drop((waiter, node));
     assert_run_left_nothing(run);
 }

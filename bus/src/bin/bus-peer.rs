@@ -213,20 +213,23 @@ fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
                 return Ok(());
             }
             // Uneven work before the reply, so that the pinger is sometimes still awake.
-            spin = spin.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let until = std::time::Instant::now() + Duration::from_nanos((spin >> 33) % 20_000);
-            while std::time::Instant::now() < until {}
+            busy_pause(&mut spin);
             let now = SimTime(tick.sim_time_us);
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
             skipped += u64::from(!presence.post(target, WakeHint::NONE));
             wakers.wake(&bus, target)?;
             // And after it, so that the next tick is often posted while the pong is still
             // awake, before its next wait: taken at that wait's entry, before any system call.
-            spin = spin.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let until = std::time::Instant::now() + Duration::from_nanos((spin >> 33) % 20_000);
-            while std::time::Instant::now() < until {}
+            busy_pause(&mut spin);
         }
     }
+}
+
+/// Busy for 0-20 us, drawn from the LCG state `spin` (deterministic, no allocation).
+fn busy_pause(spin: &mut u64) {
+    *spin = spin.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let until = std::time::Instant::now() + Duration::from_nanos((*spin >> 33) % 20_000);
+    while std::time::Instant::now() < until {}
 }
 
 fn cleanup(run: Option<u64>) -> Result<(), BusError> {
