@@ -311,14 +311,21 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut clock = bus.subscriber::<ClockTick>().map_err(|e| e.to_string())?;
     let mut done_out = bus.publisher::<TickDone>().map_err(|e| e.to_string())?;
     let mut coord_out = bus.publisher::<Coordination>().map_err(|e| e.to_string())?;
-    let mut coord_in = bus.inbox::<Coordination>().map_err(|e| e.to_string())?;
+    // Agents never send to themselves here: their own broadcast lane is not read.
+    let mut coord_in = bus.inbox::<Coordination>(others).map_err(|e| e.to_string())?;
     let mut waiter = bus.waiter(args.spin).map_err(|e| e.to_string())?;
     let mut wakers = bus.wakers();
-    if !args.notify_always && !args.spin {
-        // Agents of the team skip wake-ups of each other while awake (the harness notifies).
+    if !args.spin {
         let presence = bus.presence().map_err(|e| e.to_string())?;
-        waiter.take_part(presence.clone(), me);
-        wakers.use_presence(presence);
+        if args.notify_always {
+            // Every receiver notified; the table only carries the hints' senders.
+            waiter.read_posts(presence.clone(), me);
+            wakers.post_and_notify(presence);
+        } else {
+            // Agents of the team skip wake-ups of each other while awake (the harness notifies).
+            waiter.take_part(presence.clone(), me);
+            wakers.use_presence(presence);
+        }
     }
     wakers.prepare(&bus, HARNESS).map_err(|e| e.to_string())?;
     for j in 0..args.agents {

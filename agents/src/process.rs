@@ -290,14 +290,14 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let mut commands = bus.publisher::<VelocityCommand>().map_err(|e| fail!("bus: {e}"))?;
     let mut done = bus.publisher::<TickDone>().map_err(|e| fail!("bus: {e}"))?;
     let mut coord_out = bus.publisher::<Coordination>().map_err(|e| fail!("bus: {e}"))?;
-    let mut coord_in = bus.inbox::<Coordination>().map_err(|e| fail!("bus: {e}"))?;
+    let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
+    let others_mask = team_mask & !wire::agent_bit(opts.agent);
+    let mut coord_in = bus.inbox::<Coordination>(team_mask).map_err(|e| fail!("bus: {e}"))?;
     let mut idle_out = bus.publisher::<IdlenessBroadcast>().map_err(|e| fail!("bus: {e}"))?;
-    let mut idle_in = bus.inbox::<IdlenessBroadcast>().map_err(|e| fail!("bus: {e}"))?;
+    let mut idle_in = bus.inbox::<IdlenessBroadcast>(team_mask).map_err(|e| fail!("bus: {e}"))?;
     let mut waiter = bus.waiter(opts.spin).map_err(|e| fail!("bus: {e}"))?;
     let mut wakers = bus.wakers();
 
-    let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
-    let others_mask = team_mask & !wire::agent_bit(opts.agent);
     let realtime = matches!(opts.clock, ClockMode::Realtime(_));
     // Open every notifier and direct lane now: opening a service later, mid-run, is where a
     // SIGKILL could leave a dead node iceoryx2 cannot remove.

@@ -25,6 +25,8 @@ pub enum Route {
     Wake = 8,
     /// `coordination-to/<agent>`: an agent's direct lane (single-receiver coordination).
     CoordinationTo = 9,
+    /// `coordination-lane/<lane>`: agents' broadcast lanes.
+    CoordinationLane = 10,
 }
 
 impl Route {
@@ -45,7 +47,7 @@ impl Route {
     }
 
     /// Every route, for per-route counters indexed by [`Route::index`].
-    pub const ALL: [Route; 9] = [
+    pub const ALL: [Route; 10] = [
         Route::Clock,
         Route::TickDone,
         Route::Poses,
@@ -55,11 +57,13 @@ impl Route {
         Route::Scan,
         Route::Wake,
         Route::CoordinationTo,
+        Route::CoordinationLane,
     ];
 
-    /// Routes with one service per agent (`scan/<agent>`, `coordination-to/<agent>`).
+    /// Routes with one service per agent or lane (`scan/<agent>`, `coordination-to/<agent>`,
+    /// `coordination-lane/<lane>`): the frame's second byte says which.
     pub fn is_per_agent(self) -> bool {
-        matches!(self, Route::Scan | Route::CoordinationTo)
+        matches!(self, Route::Scan | Route::CoordinationTo | Route::CoordinationLane)
     }
 
     /// 0-based index of the route (tag - 1).
@@ -78,13 +82,14 @@ impl Route {
             Route::Scan => "scan",
             Route::Wake => "wake",
             Route::CoordinationTo => "coordination-to",
+            Route::CoordinationLane => "coordination-lane",
         }
     }
 }
 
 /// Counts per route, without allocating in the forwarding loops.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct RouteCounts([u64; 9]);
+pub struct RouteCounts([u64; Route::ALL.len()]);
 
 impl RouteCounts {
     pub fn add(&mut self, route: Route) {

@@ -20,7 +20,8 @@ use crate::frame::Route;
 /// The local side of one service: drains what local processes published.
 pub trait Outlet {
     fn route(&self) -> Route;
-    /// The agent of a per-agent service (`scan/<agent>`, `coordination-to/<agent>`; 0 otherwise).
+    /// The agent or lane of a per-agent service (`scan/<agent>`, `coordination-to/<agent>`,
+    /// `coordination-lane/<lane>`; 0 otherwise).
     fn scan_agent(&self) -> u8;
     /// Hand every waiting sample's envelope bytes to `f`, oldest first.
     fn drain(&mut self, f: &mut dyn FnMut(&[u8])) -> Result<(), BusError>;
@@ -114,14 +115,13 @@ fn service<P: Channel>(
 ) -> Result<PubSubService<P>, BusError> {
     match route {
         Route::Scan => open_pubsub::<P>(node, run_id, &format!("scan/{scan_agent}"), &P::SPEC),
-        Route::CoordinationTo => {
-            let spec = bus::services::COORDINATION_TO;
-            open_pubsub::<P>(
-                node,
-                run_id,
-                &bus::services::direct_name(&spec, scan_agent as ParticipantId),
-                &spec,
-            )
+        Route::CoordinationTo | Route::CoordinationLane => {
+            let spec = if route == Route::CoordinationTo {
+                bus::services::COORDINATION_TO
+            } else {
+                bus::services::COORDINATION_LANE
+            };
+            open_pubsub::<P>(node, run_id, &bus::services::lane_name(&spec, scan_agent as u32), &spec)
         }
         _ => open_pubsub::<P>(node, run_id, P::SPEC.name, &P::SPEC),
     }
@@ -178,7 +178,7 @@ fn open(
         Route::TickDone => by_type!(TickDone),
         Route::Poses => by_type!(RobotPoses),
         Route::Commands => by_type!(VelocityCommand),
-        Route::Coordination | Route::CoordinationTo => by_type!(Coordination),
+        Route::Coordination | Route::CoordinationTo | Route::CoordinationLane => by_type!(Coordination),
         Route::Idleness => by_type!(IdlenessBroadcast),
         Route::Scan => by_type!(LaserScan),
         Route::Wake => return Err(BusError::new("bridge", "wake-ups are events, not a pub-sub service")),
@@ -190,15 +190,18 @@ enum Either {
     In(Box<dyn Inlet>),
 }
 
-/// Subscribers to every service local processes publish on: all shared services, and the scans
-/// and direct coordination lanes of the agents that live elsewhere (`remote_agents`).
+/// Subscribers to every service local processes publish on: all shared services, the scans
+/// and direct coordination lanes of the agents that live elsewhere (`remote_agents`), and the
+/// broadcast lanes of the agents that live here (`local_agents`; a lane with agents of both
+/// hosts has an outlet and an inlet, and the outbound loop forwards local senders only).
 pub fn outlets(
     node: &Node<ipc::Service>,
     run_id: u64,
     remote_agents: &[ParticipantId],
+    local_agents: &[ParticipantId],
 ) -> Result<Vec<Box<dyn Outlet>>, BusError> {
     let mut out = Vec::new();
-    for (route, agent) in routes(remote_agents) {
+    for (route, agent) in routes(remote_agents, broadcast_lanes_of(local_agents)) {
         if let Either::Out(o) = open(node, run_id, route, agent, true)? {
             out.push(o);
         }
@@ -206,15 +209,17 @@ pub fn outlets(
     Ok(out)
 }
 
-/// Publishers for every service samples from other hosts arrive on: all shared services, and the
-/// scans and direct coordination lanes of the agents that live here (`local_agents`).
+/// Publishers for every service samples from other hosts arrive on: all shared services, the
+/// scans and direct coordination lanes of the agents that live here (`local_agents`), and the
+/// broadcast lanes of the agents that live elsewhere (`remote_agents`).
 pub fn inlets(
     node: &Node<ipc::Service>,
     run_id: u64,
     local_agents: &[ParticipantId],
+    remote_agents: &[ParticipantId],
 ) -> Result<Vec<Box<dyn Inlet>>, BusError> {
     let mut out = Vec::new();
-    for (route, agent) in routes(local_agents) {
+    for (route, agent) in routes(local_agents, broadcast_lanes_of(remote_agents)) {
         if let Either::In(i) = open(node, run_id, route, agent, false)? {
             out.push(i);
         }
@@ -222,11 +227,20 @@ pub fn inlets(
     Ok(out)
 }
 
-fn routes(scan_agents: &[ParticipantId]) -> Vec<(Route, u8)> {
-    let per_agent = |r: &Route| matches!(r, Route::Scan | Route::CoordinationTo);
-    let mut routes: Vec<(Route, u8)> = Route::services().filter(|r| !per_agent(r)).map(|r| (r, 0)).collect();
-    for &a in scan_agents {
+/// The shared services, the scans and direct lanes of the agents `to`, and the broadcast lanes
+/// `lanes` (bit k = lane k).
+fn routes(to: &[ParticipantId], lanes: u64) -> Vec<(Route, u8)> {
+    let mut routes: Vec<(Route, u8)> =
+        Route::services().filter(|r| !r.is_per_agent()).map(|r| (r, 0)).collect();
+    for &a in to {
         routes.extend([(Route::Scan, a as u8), (Route::CoordinationTo, a as u8)]);
     }
     routes
+        .extend((0..u64::BITS as u8).filter(|k| lanes & (1 << k) != 0).map(|k| (Route::CoordinationLane, k)));
+    routes
+}
+
+/// The broadcast lanes of `agents` (bit k = lane k).
+fn broadcast_lanes_of(agents: &[ParticipantId]) -> u64 {
+    bus::services::broadcast_lanes_of(agents.iter().fold(0, |m, &a| m | bus::wire::agent_bit(a)))
 }

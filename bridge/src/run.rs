@@ -267,7 +267,10 @@ fn outbound_loop(
     let node = bridge_node(opts.run_id, &opts.host, "out")?;
     // Install iceoryx2's SIGINT/SIGTERM handling now (it is lazy otherwise).
     let _ = node.wait(Duration::ZERO);
-    let mut outlets = ports::outlets(&node, opts.run_id, remote_agents).map_err(|e| e.to_string())?;
+    let local_agents: Vec<ParticipantId> =
+        local.iter().copied().filter(|&p| (p as usize) < MAX_AGENTS).collect();
+    let mut outlets =
+        ports::outlets(&node, opts.run_id, remote_agents, &local_agents).map_err(|e| e.to_string())?;
     let mut wake_services = Vec::new();
     let mut listeners = Vec::new();
     for &p in remote {
@@ -431,7 +434,12 @@ fn inbound_loop(
 ) -> Result<InboundResult, String> {
     let started = Instant::now();
     let node = bridge_node(opts.run_id, &opts.host, "in")?;
-    let mut inlets = ports::inlets(&node, opts.run_id, local_agents).map_err(|e| e.to_string())?;
+    let remote_agents: Vec<ParticipantId> = all_participants(&opts.plan)
+        .into_iter()
+        .filter(|&p| (p as usize) < MAX_AGENTS && !local_agents.contains(&p))
+        .collect();
+    let mut inlets =
+        ports::inlets(&node, opts.run_id, local_agents, &remote_agents).map_err(|e| e.to_string())?;
     let mut inlet_index: BTreeMap<(Route, u8), usize> = BTreeMap::new();
     for (i, inlet) in inlets.iter().enumerate() {
         inlet_index.insert((inlet.route(), inlet.scan_agent()), i);

@@ -30,7 +30,8 @@ fn broadcast(c: &mut Criterion) {
     let sender = BusNode::open(run, 0).expect("node");
     let mut out = sender.publisher::<Coordination>().expect("publisher");
     let receivers: Vec<BusNode> = (1..=8).map(|me| BusNode::open(run, me).expect("node")).collect();
-    let mut inboxes: Vec<_> = receivers.iter().map(|r| r.inbox::<Coordination>().expect("inbox")).collect();
+    let mut inboxes: Vec<_> =
+        receivers.iter().map(|r| r.inbox::<Coordination>(agent_bit(0)).expect("inbox")).collect();
     let mask = (1..=8).fold(0u64, |m, a| m | agent_bit(a)) & ALL_AGENTS;
     let msg = Coordination::Announce { task: 3, attempt: 1, offer: 2.5 };
     let mut t = 0u64;

@@ -114,10 +114,20 @@ impl BusNode {
         }
     }
 
-    /// A publisher on the service of `P` (see [`Channel`]). Types with direct lanes publish
-    /// single-receiver samples on the receiver's lane once [`Publisher::open_direct`] opened it.
+    /// A publisher on the service of `P` (see [`Channel`]); an agent's publisher of a type with
+    /// broadcast lanes publishes on its lane instead ([`Channel::LANES`]). Types with direct
+    /// lanes publish single-receiver samples on the receiver's lane once
+    /// [`Publisher::open_direct`] opened it.
     pub fn publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
-        let mut publisher = self.publisher_on(P::SPEC.name, &P::SPEC)?;
+        let mut publisher = match P::LANES {
+            Some(spec) if (self.me as usize) < MAX_AGENTS => {
+                let lane = services::broadcast_lane(self.me);
+                let mut publisher = self.publisher_on(&services::lane_name(&spec, lane), &spec)?;
+                publisher.broadcast_hint = WakeHint::from_agent(self.me);
+                publisher
+            }
+            _ => self.publisher_on(P::SPEC.name, &P::SPEC)?,
+        };
         if let Some(spec) = P::DIRECT {
             publisher.direct_spec = Some(spec);
             publisher.direct = (0..MAX_AGENTS).map(|_| None).collect();
@@ -141,13 +151,27 @@ impl BusNode {
     }
 
     /// An inbox for faulted messages of `P`, accepting samples addressed to this participant;
-    /// an agent's inbox also reads its own direct lane of `P`, if the type has them.
-    pub fn inbox<P: Channel>(&self) -> Result<Inbox<P>, BusError> {
+    /// an agent's inbox also reads its own direct lane of `P`, if the type has them. For a type
+    /// with broadcast lanes ([`Channel::LANES`]) it reads the lanes of the agents in `peers` (bit
+    /// a = agent a): broadcasts of an agent on none of those lanes are not heard. Other types
+    /// ignore `peers`.
+    pub fn inbox<P: Channel>(&self, peers: u64) -> Result<Inbox<P>, BusError> {
         let mut inbox = Inbox::new(self.subscriber::<P>()?, self.me);
         if let Some(spec) = P::DIRECT
             && (self.me as usize) < MAX_AGENTS
         {
-            inbox.direct = Some(self.subscriber_on(&services::direct_name(&spec, self.me), &spec)?);
+            inbox.direct = Some(self.subscriber_on(&services::lane_name(&spec, self.me), &spec)?);
+        }
+        if let Some(spec) = P::LANES {
+            inbox.lanes = (0..services::BROADCAST_LANES).map(|_| None).collect();
+            let mut lanes = services::broadcast_lanes_of(peers);
+            while lanes != 0 {
+                let lane = lanes.trailing_zeros();
+                lanes &= lanes - 1;
+                inbox.lanes[lane as usize] =
+                    Some(self.subscriber_on(&services::lane_name(&spec, lane), &spec)?);
+            }
+            inbox.lanes_open = services::broadcast_lanes_of(peers);
         }
         Ok(inbox)
     }
@@ -170,6 +194,7 @@ impl BusNode {
             run_id: self.run_id,
             targets: (0..MAX_PARTICIPANTS).map(|_| None).collect(),
             presence: None,
+            skip_awake: false,
         };
         if (self.me as usize) < MAX_AGENTS {
             // Best effort: on failure the first `wake` opens it (and reports the error).
@@ -193,6 +218,7 @@ impl BusNode {
             lane: self.lane(name, spec)?,
             direct: Vec::new(),
             direct_spec: None,
+            broadcast_hint: WakeHint::BROADCAST,
             run_id: self.run_id,
             sender: self.me,
             seq: 0,
@@ -222,57 +248,91 @@ pub struct SendReport {
     pub hint: WakeHint,
 }
 
-/// What a wake-up announces, carried as its iceoryx2 event id: which coordination lanes of the
-/// receiver (its broadcast queue, its direct lane) the notifier published in, so the receiver
-/// polls only those. A plain notify (event id 0, what the world and the harness send) gives no
-/// hint: poll everything, the clock included.
+/// What a wake-up announces: which coordination lanes of the receiver the notifier published
+/// in (the shared broadcast service, its direct lane, the broadcast lanes of some agents), so the
+/// receiver polls only those. It travels as the wake-up's iceoryx2 event id (the lanes) and, for
+/// agents' broadcast lanes, in the run's presence table (which agents: 64 bits do not fit an
+/// event id; see [`crate::presence`]). A plain notify (event id 0, what the world and the harness
+/// send) gives no hint: poll everything, the clock included.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct WakeHint(u8);
+pub struct WakeHint {
+    lanes: u8,
+    /// Agents whose broadcast lanes ([`WakeHint::FROM`]) may hold new samples.
+    senders: u64,
+}
 
 impl WakeHint {
     /// No lane (nothing published).
-    pub const NONE: WakeHint = WakeHint(0);
-    /// The receiver's queue on the broadcast service of a type.
-    pub const BROADCAST: WakeHint = WakeHint(1);
+    pub const NONE: WakeHint = WakeHint { lanes: 0, senders: 0 };
+    /// The receiver's queue on the shared broadcast service of a type (non-agent senders; for a
+    /// type without per-agent lanes, every sender).
+    pub const BROADCAST: WakeHint = WakeHint { lanes: 1, senders: 0 };
     /// The receiver's direct lane of a type.
-    pub const DIRECT: WakeHint = WakeHint(2);
+    pub const DIRECT: WakeHint = WakeHint { lanes: 2, senders: 0 };
+    /// Lane bit of agents' broadcast lanes (whose: [`WakeHint::senders`]).
+    pub(crate) const FROM: u8 = 4;
     /// No hint: poll everything.
-    pub const EVERYTHING: WakeHint = WakeHint(0xff);
+    pub const EVERYTHING: WakeHint = WakeHint { lanes: 0xff, senders: u64::MAX };
 
-    pub fn union(self, other: WakeHint) -> WakeHint {
-        WakeHint(self.0 | other.0)
+    /// Agent `sender`'s broadcast lane (see [`crate::services::COORDINATION_LANE`]).
+    pub fn from_agent(sender: ParticipantId) -> WakeHint {
+        WakeHint { lanes: Self::FROM, senders: crate::wire::agent_bit(sender) }
     }
-    /// Whether the broadcast queue may hold new samples.
+    pub fn union(self, other: WakeHint) -> WakeHint {
+        WakeHint { lanes: self.lanes | other.lanes, senders: self.senders | other.senders }
+    }
+    /// Whether the shared broadcast queue may hold new samples.
     pub fn broadcast(self) -> bool {
-        self.0 & Self::BROADCAST.0 != 0
+        self.lanes & Self::BROADCAST.lanes != 0
     }
     /// Whether the direct lane may hold new samples.
     pub fn direct(self) -> bool {
-        self.0 & Self::DIRECT.0 != 0
+        self.lanes & Self::DIRECT.lanes != 0
+    }
+    /// The agents whose broadcast lanes may hold new samples (bit a = agent a).
+    pub fn senders(self) -> u64 {
+        if self.lanes & Self::FROM != 0 { self.senders } else { 0 }
     }
     /// Whether anything beyond the coordination lanes (the clock, other streams) may be new.
     pub fn everything(self) -> bool {
         self == Self::EVERYTHING
     }
-    /// The hint of a received event id (unknown ids mean "everything").
+    /// The hint of a received event id, for a receiver that does not read the presence table:
+    /// agents' broadcast lanes are then named without their senders, so all of them (unknown
+    /// ids mean "everything").
     pub fn from_event_id(id: usize) -> WakeHint {
+        Self::from_posted_event_id(id).union(if id & Self::FROM as usize != 0 {
+            WakeHint { lanes: 0, senders: u64::MAX }
+        } else {
+            WakeHint::NONE
+        })
+    }
+    /// The hint of a received event id, for a receiver that takes the senders from its entry of
+    /// the presence table (the notifier posted them there before notifying).
+    pub fn from_posted_event_id(id: usize) -> WakeHint {
         match id {
-            1..=3 => WakeHint(id as u8),
+            1..=7 => WakeHint { lanes: id as u8, senders: 0 },
             _ => Self::EVERYTHING,
         }
     }
-    /// The raw bits (for the presence table).
-    pub(crate) fn bits(self) -> u8 {
-        self.0
+    /// The lane bits (for the presence table).
+    pub(crate) fn lane_bits(self) -> u8 {
+        self.lanes
     }
-    /// From [`WakeHint::bits`]; unions of hints stay what they were.
-    pub(crate) fn from_bits(bits: u8) -> WakeHint {
-        WakeHint(bits)
+    /// From [`WakeHint::lane_bits`] and a senders mask; unions of hints stay what they were.
+    pub(crate) fn from_parts(lanes: u8, senders: u64) -> WakeHint {
+        WakeHint { lanes, senders }
     }
-    /// The event id that carries this hint.
+    /// The event id that carries this hint for a notifier that did not post the senders to the
+    /// receiver's presence entry: agents' broadcast lanes cannot be named without them, so such
+    /// a hint is sent as a plain notify (poll everything).
     pub fn event_id(self) -> usize {
-        match self.0 {
-            1..=3 => self.0 as usize,
+        if self.lanes & Self::FROM != 0 { 0 } else { self.posted_event_id() }
+    }
+    /// The event id of this hint once its senders were posted to the receiver's presence entry.
+    pub fn posted_event_id(self) -> usize {
+        match self.lanes {
+            1..=7 => self.lanes as usize,
             _ => 0,
         }
     }
@@ -305,7 +365,8 @@ impl<P: Payload> Loan<'_, P> {
 /// A sample loaned ahead of its send (see [`Publisher::arm`]).
 type ArmedSample<P> = SampleMutUninit<ipc::Service, core::mem::MaybeUninit<Envelope<P>>, ()>;
 
-/// One service a publisher sends on: its broadcast service, or one receiver's direct lane.
+/// One service a publisher sends on: its broadcast service (an agent's: its broadcast lane), or one
+/// receiver's direct lane.
 struct Lane<P: Payload> {
     /// Loaned ahead, taken by the next send on this lane (declared first: dropped, i.e. handed
     /// back, before the port).
@@ -322,6 +383,9 @@ pub struct Publisher<P: Payload> {
     /// Direct lanes by receiver (empty for types without them; `None` until opened).
     direct: Vec<Option<Lane<P>>>,
     direct_spec: Option<PubSubSpec>,
+    /// What a receiver of a sample on `lane` is told to poll: the shared service, or this
+    /// agent's broadcast lane.
+    broadcast_hint: WakeHint,
     run_id: u64,
     sender: ParticipantId,
     seq: u64,
@@ -343,7 +407,7 @@ impl<P: Payload> Publisher<P> {
             if let Some(slot) = self.direct.get_mut(agent)
                 && slot.is_none()
             {
-                *slot = Some(bus.lane(&services::direct_name(&spec, agent as ParticipantId), &spec)?);
+                *slot = Some(bus.lane(&services::lane_name(&spec, agent as u32), &spec)?);
             }
         }
         Ok(())
@@ -381,7 +445,7 @@ impl<P: Payload> Publisher<P> {
     }
 
     fn hint_for(&self, receivers: u64) -> WakeHint {
-        if self.direct_receiver(receivers).is_some() { WakeHint::DIRECT } else { WakeHint::BROADCAST }
+        if self.direct_receiver(receivers).is_some() { WakeHint::DIRECT } else { self.broadcast_hint }
     }
 
     fn lane_for(&mut self, receivers: u64) -> &mut Lane<P> {
@@ -606,10 +670,15 @@ pub struct Inbox<P: Payload> {
     subscriber: Subscriber<P>,
     /// This agent's direct lane of `P`, if the type has them.
     direct: Option<Subscriber<P>>,
+    /// The broadcast lanes of `P` (empty for types without them; `None` if no peer is on it).
+    lanes: Vec<Option<Subscriber<P>>>,
+    /// The lanes open in `lanes` (bit k = lane k).
+    lanes_open: u64,
     me: ParticipantId,
     heap: BinaryHeap<Held>,
     slab: Slab<P>,
-    /// Last lane sequence number seen per sender, broadcast and direct lane (0 = none yet).
+    /// Last lane sequence number seen per sender, broadcast (shared or the sender's lane) and
+    /// direct lane (0 = none yet).
     last_seq: Vec<u64>,
     last_direct_seq: Vec<u64>,
     overflowed: u64,
@@ -620,6 +689,8 @@ impl<P: Payload> Inbox<P> {
         Inbox {
             subscriber,
             direct: None,
+            lanes: Vec::new(),
+            lanes_open: 0,
             me,
             heap: BinaryHeap::with_capacity(1024),
             slab: Slab::with_capacity(1024),
@@ -640,7 +711,18 @@ impl<P: Payload> Inbox<P> {
     /// lane's poll scans every publisher of its service, so skipping an idle one saves that
     /// scan. Samples on a lane that is not polled stay queued for a later poll.
     pub fn poll_hinted(&mut self, hint: WakeHint) -> Result<usize, BusError> {
-        let Inbox { subscriber, direct, me, heap, slab, last_seq, last_direct_seq, overflowed } = self;
+        let Inbox {
+            subscriber,
+            direct,
+            lanes,
+            lanes_open,
+            me,
+            heap,
+            slab,
+            last_seq,
+            last_direct_seq,
+            overflowed,
+        } = self;
         let run_id = subscriber.run_id;
         let counters = &mut subscriber.counters;
         let mut held = Holder { heap, slab, counters };
@@ -653,6 +735,14 @@ impl<P: Payload> Inbox<P> {
         // A type without direct lanes has everything on its broadcast service.
         if hint.broadcast() || direct.is_none() {
             accepted += poll_lane(&subscriber.port, run_id, *me, last_seq, overflowed, &mut held)?;
+        }
+        let mut polled = services::broadcast_lanes_of(hint.senders()) & *lanes_open;
+        while polled != 0 {
+            let lane = polled.trailing_zeros() as usize;
+            polled &= polled - 1;
+            if let Some(lane) = &lanes[lane] {
+                accepted += poll_lane(&lane.port, run_id, *me, last_seq, overflowed, &mut held)?;
+            }
         }
         Ok(accepted)
     }
@@ -753,8 +843,10 @@ fn poll_lane<P: Payload>(
 pub struct Wakers {
     run_id: u64,
     targets: Vec<Option<(EventService, Notifier<ipc::Service>)>>,
-    /// With the run's presence table, a wake-up of an awake receiver is a post to the table.
+    /// With the run's presence table, a wake-up posts its hint to the table, and ...
     presence: Option<Arc<Presence>>,
+    /// ... a wake-up of an awake receiver is only that post.
+    skip_awake: bool,
 }
 
 impl Wakers {
@@ -779,6 +871,15 @@ impl Wakers {
     /// of its waits) gets a post in the table instead of a notification; asleep, it is notified.
     pub fn use_presence(&mut self, presence: Arc<Presence>) {
         self.presence = Some(presence);
+        self.skip_awake = true;
+    }
+
+    /// Post every wake-up's hint to the run's presence table and notify the receiver, awake
+    /// or not (for receivers that read their posts without taking part, [`Waiter::read_posts`]:
+    /// the table carries the senders an event id cannot).
+    pub fn post_and_notify(&mut self, presence: Arc<Presence>) {
+        self.presence = Some(presence);
+        self.skip_awake = false;
     }
 
     /// Wake participant `who` (opens its wake-up service on first use).
@@ -789,12 +890,14 @@ impl Wakers {
     /// Wake participant `who` with `hint` (what it should poll).
     pub fn wake_hinted(&mut self, bus: &BusNode, who: ParticipantId, hint: WakeHint) -> Result<(), BusError> {
         self.prepare(bus, who)?;
-        if self.presence.as_ref().is_some_and(|p| !p.post(who, hint)) {
-            return Ok(());
-        }
+        let id = match &self.presence {
+            Some(presence) if !presence.post(who, hint) && self.skip_awake => return Ok(()),
+            Some(_) => hint.posted_event_id(),
+            None => hint.event_id(),
+        };
         if let Some((_, notifier)) = self.targets.get(who as usize).and_then(Option::as_ref) {
             notifier
-                .notify_with_custom_event_id(EventId::new(hint.event_id()))
+                .notify_with_custom_event_id(EventId::new(id))
                 .map_err(|e| BusError::new(format!("notify wake/{who}"), e))?;
         }
         Ok(())
@@ -829,14 +932,36 @@ mod tests {
     fn wake_hints_survive_their_event_ids_and_a_plain_notify_means_everything() {
         for hint in [WakeHint::BROADCAST, WakeHint::DIRECT, WakeHint::BROADCAST.union(WakeHint::DIRECT)] {
             assert_eq!(WakeHint::from_event_id(hint.event_id()), hint);
+            assert_eq!(WakeHint::from_posted_event_id(hint.posted_event_id()), hint);
             assert!(hint.event_id() <= crate::services::WAKE_EVENT_ID_MAX, "the wake services reject it");
             assert!(!hint.everything());
         }
         assert_eq!(WakeHint::EVERYTHING.event_id(), 0);
         assert_eq!(WakeHint::NONE.event_id(), 0, "no lane named: the receiver polls everything");
-        for id in [0, 4, 255] {
+        for id in [0, 8, 255] {
             let hint = WakeHint::from_event_id(id);
             assert!(hint.everything() && hint.broadcast() && hint.direct());
+            assert_eq!(WakeHint::from_posted_event_id(id), hint);
         }
+    }
+
+    #[test]
+    fn an_agents_broadcast_lane_is_named_by_id_only_with_its_senders_posted() {
+        let hint = WakeHint::from_agent(5).union(WakeHint::DIRECT);
+        assert_eq!(hint.senders(), 1 << 5);
+        assert!(hint.direct() && !hint.broadcast() && !hint.everything());
+        // Without the table the event id cannot carry the sender: a plain notify.
+        assert_eq!(hint.event_id(), 0);
+        // Posted: the id names the lanes, the receiver takes the senders from its table entry.
+        let id = hint.posted_event_id();
+        assert!((1..=crate::services::WAKE_EVENT_ID_MAX).contains(&id));
+        let by_id = WakeHint::from_posted_event_id(id);
+        assert!(by_id.direct() && by_id.senders() == 0);
+        assert_eq!(by_id.union(WakeHint::from_agent(5)), hint);
+        // A receiver that does not read the table hears every agent's lane named.
+        let blind = WakeHint::from_event_id(id);
+        assert!(blind.direct() && blind.senders() == u64::MAX && !blind.everything());
+        assert_eq!(WakeHint::EVERYTHING.senders(), u64::MAX);
+        assert_eq!(WakeHint::BROADCAST.union(WakeHint::DIRECT).senders(), 0);
     }
 }

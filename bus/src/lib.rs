@@ -27,7 +27,7 @@
 //! let mut done = bus.publisher::<TickDone>()?;         // agents -> world
 //! let mut coord_out = bus.publisher::<Coordination>()?;
 //! coord_out.open_direct(&bus, 0b1111 & !agent_bit(me))?; // unicasts to agents 0..4 go direct
-//! let mut coord_in = bus.inbox::<Coordination>()?;     // only samples addressed to `me`
+//! let mut coord_in = bus.inbox::<Coordination>(0b1111)?; // agents 0..4's broadcasts to `me`
 //! let mut waiter = bus.waiter(false)?;                 // blocks; `true` = spin (latency runs)
 //! let mut wakers = bus.wakers();
 //! let model = FaultConfig::from_options(None, Some(0.3), None)?.validate()?;

@@ -7,25 +7,31 @@
 //! the woken responder preempts it). See the README, "Why: the raw ping-pong has two speeds".
 //!
 //! Protocol, per participant (one cache line each): `awake` (1 = awake and watching, 0 = asleep
-//! or not taking part) and `pending` (the lanes senders posted to since the owner last looked,
-//! as [`WakeHint`] bits, with a marker bit so that any post is non-zero).
-//! - A sender publishes its samples, then [`Presence::post`]s: `pending |= hint` and, only if
-//!   `awake` is 0, it notifies as before.
+//! or not taking part), `pending` (the lanes senders posted to since the owner last looked,
+//! as [`WakeHint`] bits, with a marker bit so that any post is non-zero) and `senders` (the
+//! agents whose broadcasts those posts were for: a receiver polls only their broadcast lanes,
+//! [`crate::services::COORDINATION_LANE`]).
+//! - A sender publishes its samples, then [`Presence::post`]s: `senders |= its bit` (for its
+//!   broadcast lane), `pending |= hint` and, only if `awake` is 0, it notifies as before.
 //! - A receiver going to sleep stores `awake = 0` and then takes `pending`: anything posted is
 //!   handled first instead of sleeping ([`Presence::going_to_sleep`]). When it wakes (or does
 //!   not sleep) it takes `pending` and stores `awake = 1` ([`Presence::woke`]). An awake
 //!   receiver may also take `pending` at any time ([`Presence::take_posted`]: a wait's first
 //!   look, before any system call).
+//! - A receiver that does not take part may still read its posts, hints only
+//!   ([`Presence::take`]: senders then notify it every time; `--notify-always`).
 //!
 //! All four accesses are sequentially consistent, so either the sleeper's take sees a post or
-//! the poster sees `awake == 0` and notifies: no wake-up is lost. The table starts zeroed, so a
+//! the poster sees `awake == 0` and notifies: no wake-up is lost. `senders` is set before
+//! `pending` and taken after it, so a take that sees a post sees its sender too (or an
+//! earlier take already had it, and polled that lane then). The table starts zeroed, so a
 //! participant that never takes part (the world, the harness) is always notified, and a waker
 //! that does not use the table (the harness) simply always notifies.
 //!
 //! The table is one file per run and host domain, `/dev/shm/<run prefix>presence`, removed
 //! with the run's other resources by [`crate::cleanup::remove_run`].
 
-use core::sync::atomic::{AtomicU32, Ordering};
+use core::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::ffi::CString;
 
 use crate::endpoint::WakeHint;
@@ -37,6 +43,7 @@ use crate::wire::{MAX_PARTICIPANTS, ParticipantId};
 struct Entry {
     awake: AtomicU32,
     pending: AtomicU32,
+    senders: AtomicU64,
 }
 
 /// Marks a post in `pending` whatever its hint.
@@ -104,8 +111,23 @@ impl Presence {
     /// (it is asleep, or does not take part).
     pub fn post(&self, to: ParticipantId, hint: WakeHint) -> bool {
         let e = self.entry(to);
-        e.pending.fetch_or(POSTED | hint.bits() as u32, Ordering::SeqCst);
+        if hint.senders() != 0 {
+            e.senders.fetch_or(hint.senders(), Ordering::SeqCst);
+        }
+        e.pending.fetch_or(POSTED | hint.lane_bits() as u32, Ordering::SeqCst);
         e.awake.load(Ordering::SeqCst) == 0
+    }
+
+    /// The hint of `posted` (a non-zero `pending` word just taken from `e`), with the senders
+    /// of its posts taken too if it names agents' broadcast lanes.
+    fn hint_taken(e: &Entry, posted: u32) -> WakeHint {
+        let lanes = match posted as u8 {
+            // A post that named no lane still means "look everywhere".
+            0 => return WakeHint::EVERYTHING,
+            lanes => lanes,
+        };
+        let senders = if lanes & WakeHint::FROM != 0 { e.senders.swap(0, Ordering::SeqCst) } else { 0 };
+        WakeHint::from_parts(lanes, senders)
     }
 
     /// `me` is about to sleep: from now on senders notify it. If something was posted since it
@@ -118,7 +140,7 @@ impl Presence {
             return None;
         }
         e.awake.store(1, Ordering::SeqCst);
-        Some(hint_of(posted))
+        Some(Self::hint_taken(e, posted))
     }
 
     /// `me`, awake, takes what was posted since it last looked, if anything (no write to the
@@ -130,7 +152,17 @@ impl Presence {
         }
         match e.pending.swap(0, Ordering::SeqCst) {
             0 => None,
-            posted => Some(hint_of(posted)),
+            posted => Some(Self::hint_taken(e, posted)),
+        }
+    }
+
+    /// `me`, not taking part, takes what was posted since it last looked (hints only: `awake`
+    /// stays 0, so every sender notifies it anyway).
+    pub fn take(&self, me: ParticipantId) -> WakeHint {
+        let e = self.entry(me);
+        match e.pending.swap(0, Ordering::SeqCst) {
+            0 => WakeHint::NONE,
+            posted => Self::hint_taken(e, posted),
         }
     }
 
@@ -140,21 +172,12 @@ impl Presence {
         let e = self.entry(me);
         let posted = e.pending.swap(0, Ordering::SeqCst);
         e.awake.store(1, Ordering::SeqCst);
-        if posted == 0 { WakeHint::NONE } else { hint_of(posted) }
+        if posted == 0 { WakeHint::NONE } else { Self::hint_taken(e, posted) }
     }
 
     /// `me` stops taking part (senders notify it again), e.g. before it exits.
     pub fn leave(&self, me: ParticipantId) {
         self.entry(me).awake.store(0, Ordering::SeqCst);
-    }
-}
-
-/// The hint of a non-zero `pending` word: the lanes posted, or everything if a post named none
-/// (a wake-up always means "look", never "look nowhere").
-fn hint_of(posted: u32) -> WakeHint {
-    match posted as u8 {
-        0 => WakeHint::EVERYTHING,
-        bits => WakeHint::from_bits(bits),
     }
 }
 

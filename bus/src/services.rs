@@ -35,8 +35,8 @@ use iceoryx2::prelude::{FileName, SemanticString, ServiceName, ipc};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::wire::{
-    ClockTick, Coordination, Envelope, IdlenessBroadcast, LaserScan, MAX_PARTICIPANTS, ParticipantId,
-    Payload, RobotPoses, TickDone, VelocityCommand,
+    ClockTick, Coordination, Envelope, IdlenessBroadcast, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS,
+    ParticipantId, Payload, RobotPoses, TickDone, VelocityCommand,
 };
 
 /// Most nodes (processes) that may open one service: every participant plus a few helpers
@@ -141,7 +141,8 @@ pub const POSES: PubSubSpec =
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec =
     PubSubSpec { name: "commands", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
-/// Coordination: every agent -> every agent.
+/// Coordination broadcast by participants that are not agents (tools, tests): every agent reads
+/// it. Agents broadcast on their broadcast lanes ([`COORDINATION_LANE`]).
 pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",
     max_publishers: MAX_PARTICIPANTS,
@@ -157,6 +158,46 @@ pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
     max_subscribers: 2,
     buffer_size: 256,
 };
+/// Agents' broadcast lanes: [`BROADCAST_LANES`] services, `coordination-lane/<k>`, agent `a`
+/// broadcasting on lane `a % BROADCAST_LANES` (announces, awards, task-completes: samples with
+/// several receivers). Why not one service for all: iceoryx2 looks at every publisher's queue
+/// of a service on each `receive`, so on one shared service a receiver's poll for one announce
+/// looked at the queues of the whole team (a raw 24-way fan-out whose leaves each also held an
+/// idle publisher on the fan-out service: 214 -> 244 us, median of nine alternating runs). A
+/// wake-up names its senders ([`crate::WakeHint::senders`]), and the receiver polls their lanes
+/// only: one publisher each in a team of up to 32, two in a team of 64. Why not always one per
+/// agent: every service a process opens costs it milliseconds at start-up (iceoryx2 parses the
+/// service's TOML description and formats its whole configuration for each port), and a team
+/// opens team x lanes of them: the bus test's 64-agent team started in 6 s on one shared
+/// service, 12 s with 64 lanes, 10-11 s with 32. Publishers: the agents of the lane, a bridge.
+pub const COORDINATION_LANE: PubSubSpec = PubSubSpec {
+    name: "coordination-lane",
+    max_publishers: MAX_AGENTS / BROADCAST_LANES as usize + 2,
+    max_subscribers: MAX_PARTICIPANTS,
+    buffer_size: 256,
+};
+
+/// How many broadcast lanes a type with them has (see [`COORDINATION_LANE`]).
+pub const BROADCAST_LANES: u32 = 32;
+
+/// The broadcast lane agent `agent` publishes on.
+pub const fn broadcast_lane(agent: ParticipantId) -> u32 {
+    agent % BROADCAST_LANES
+}
+
+/// The broadcast lanes of the agents in `agents` (bit k = lane k): lane k holds the agents whose
+/// id is k modulo [`BROADCAST_LANES`] (a power of two), i.e. the mask folded onto its low
+/// `BROADCAST_LANES` bits.
+pub const fn broadcast_lanes_of(agents: u64) -> u64 {
+    let mut lanes = agents;
+    let mut width = u64::BITS;
+    while width > BROADCAST_LANES {
+        width /= 2;
+        lanes = (lanes | (lanes >> width)) & ((1 << width) - 1);
+    }
+    lanes
+}
+
 /// Idleness broadcasts (baselines): every agent -> every agent, one per agent per tick at most.
 pub const IDLENESS: PubSubSpec = PubSubSpec {
     name: "idleness",
@@ -170,11 +211,15 @@ pub trait Channel: Payload {
     const SPEC: PubSubSpec;
     /// Per-receiver services (`<name>/<agent>`) for single-receiver samples, if the type has them.
     const DIRECT: Option<PubSubSpec> = None;
+    /// Broadcast lanes (`<name>/<lane>`, see [`COORDINATION_LANE`]) agents broadcast on instead
+    /// of [`Channel::SPEC`], if the type has them.
+    const LANES: Option<PubSubSpec> = None;
 }
 
-/// The name of `agent`'s direct service of `spec` (`coordination-to/<agent>`).
-pub fn direct_name(spec: &PubSubSpec, agent: ParticipantId) -> String {
-    format!("{}/{agent}", spec.name)
+/// The name of service `index` of a per-agent or per-lane `spec` (`coordination-to/<agent>`,
+/// `coordination-lane/<lane>`).
+pub fn lane_name(spec: &PubSubSpec, index: u32) -> String {
+    format!("{}/{index}", spec.name)
 }
 
 impl Channel for ClockTick {
@@ -192,6 +237,7 @@ impl Channel for VelocityCommand {
 impl Channel for Coordination {
     const SPEC: PubSubSpec = COORDINATION;
     const DIRECT: Option<PubSubSpec> = Some(COORDINATION_TO);
+    const LANES: Option<PubSubSpec> = Some(COORDINATION_LANE);
 }
 impl Channel for IdlenessBroadcast {
     const SPEC: PubSubSpec = IDLENESS;
@@ -232,7 +278,7 @@ pub type EventService = event::PortFactory<ipc::Service>;
 /// The wake-up service of one receiving process: `wake/<participant>`. Any participant may
 /// notify it; only its owner listens.
 /// The largest event id a wake-up carries (a [`crate::WakeHint`]).
-pub const WAKE_EVENT_ID_MAX: usize = 3;
+pub const WAKE_EVENT_ID_MAX: usize = 7;
 
 pub fn open_wake_service(
     node: &Node<ipc::Service>,
@@ -243,7 +289,7 @@ pub fn open_wake_service(
     node.service_builder(&service_name(run_id, &name)?)
         .event()
         // The listener drains one counter per possible event id on every wake-up: iceoryx2's
-        // default of 256 ids made that drain ~2 us (256 atomic swaps); we send ids 0..=3.
+        // default of 256 ids made that drain ~2 us (256 atomic swaps); we send ids 0..=7.
         .event_id_max_value(WAKE_EVENT_ID_MAX)
         .max_listeners(2)
         .max_notifiers(MAX_PARTICIPANTS + 2)
@@ -258,4 +304,24 @@ pub(crate) fn listener(service: &EventService, what: &str) -> Result<Listener<ip
 
 pub(crate) fn notifier(service: &EventService, what: &str) -> Result<Notifier<ipc::Service>, BusError> {
     service.notifier_builder().create().map_err(|e| BusError::new(format!("notifier on {what}"), e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_agent_is_on_the_lane_of_its_id_modulo_the_lane_count() {
+        assert!(BROADCAST_LANES.is_power_of_two() && BROADCAST_LANES <= u64::BITS);
+        for agent in 0..MAX_AGENTS as u32 {
+            assert_eq!(broadcast_lanes_of(1 << agent), 1 << broadcast_lane(agent), "agent {agent}");
+        }
+        assert_eq!(broadcast_lanes_of(0), 0);
+        assert_eq!(broadcast_lanes_of(u64::MAX).count_ones(), BROADCAST_LANES);
+        let three = (1 << 3) | (1 << 11) | (1 << 63);
+        let lanes = [3, 11, 63].iter().fold(0, |m, &a| m | 1 << broadcast_lane(a));
+        assert_eq!(broadcast_lanes_of(three), lanes);
+        let needed = MAX_AGENTS.div_ceil(BROADCAST_LANES as usize);
+        assert!(COORDINATION_LANE.max_publishers > needed, "every agent of a lane and a bridge");
+    }
 }

@@ -77,8 +77,11 @@ pub struct Waiter {
     hint: WakeHint,
     /// Coarse waits' epoll set (the listener and a periodic timerfd), made by the first one.
     coarse: Option<Coarse>,
-    /// The run's presence table, if this participant takes part (see [`Waiter::take_part`]).
+    /// The run's presence table, if this participant reads its posts: taking part (see
+    /// [`Waiter::take_part`]) or hints only ([`Waiter::read_posts`]).
     presence: Option<(Arc<Presence>, ParticipantId)>,
+    /// Whether this participant takes part (counts as awake between waits).
+    takes_part: bool,
 }
 
 impl Waiter {
@@ -92,6 +95,7 @@ impl Waiter {
             hint: WakeHint::EVERYTHING,
             coarse: None,
             presence: None,
+            takes_part: false,
         })
     }
 
@@ -101,6 +105,15 @@ impl Waiter {
     /// So the caller must look at all of its queues after every wait (it does anyway).
     pub fn take_part(&mut self, presence: Arc<Presence>, me: ParticipantId) {
         self.presence = Some((presence, me));
+        self.takes_part = true;
+    }
+
+    /// Read the posts of the run's presence table without taking part: senders notify this
+    /// participant every time, and each wake-up's hint also names the agents whose broadcast
+    /// lanes were posted (which the event id cannot carry). For `--notify-always`.
+    pub fn read_posts(&mut self, presence: Arc<Presence>, me: ParticipantId) {
+        self.presence = Some((presence, me));
+        self.takes_part = false;
     }
 
     /// What the notifications of the last [`Waiter::wait`] announced: the union of their hints,
@@ -158,7 +171,7 @@ impl Waiter {
         // this participant asleep just before it woke, or a waker outside the table) stays
         // there for the next wait, whose drain takes it. (A latched shutdown was answered by
         // the caller, `wait_with`, before this.)
-        if let Some((presence, me)) = &self.presence
+        if let Some((presence, me)) = self.presence.as_ref().filter(|_| self.takes_part)
             && let Some(posted) = presence.take_posted(*me)
         {
             self.hint = posted;
@@ -175,10 +188,16 @@ impl Waiter {
             // Drain every pending notification: one wake-up may stand for many.
             let mut woken = false;
             let mut hint = WakeHint::NONE;
+            // With the table, a notifier that posted senders there says so in its event id.
+            let of_id = if self.presence.is_some() {
+                WakeHint::from_posted_event_id
+            } else {
+                WakeHint::from_event_id
+            };
             self.listener
                 .try_wait(|event: EventActivation| {
                     woken = true;
-                    hint = hint.union(WakeHint::from_event_id(event.id.as_value()));
+                    hint = hint.union(of_id(event.id.as_value()));
                 })
                 .map_err(|e| BusError::new("drain wake-up listener", e))?;
             if woken {
@@ -194,7 +213,7 @@ impl Waiter {
                 return Ok(WaitOutcome::Timeout);
             }
             // Senders that saw this participant awake posted instead of notifying: look first.
-            if let Some((presence, me)) = &self.presence
+            if let Some((presence, me)) = self.presence.as_ref().filter(|_| self.takes_part)
                 && let Some(posted) = presence.going_to_sleep(*me)
             {
                 self.hint = posted;
@@ -210,7 +229,11 @@ impl Waiter {
     /// Back from a sleep (or not sleeping): awake in the presence table again; what senders
     /// posted meanwhile.
     fn woke(&self) -> WakeHint {
-        self.presence.as_ref().map_or(WakeHint::NONE, |(presence, me)| presence.woke(*me))
+        match &self.presence {
+            Some((presence, me)) if self.takes_part => presence.woke(*me),
+            Some((presence, me)) => presence.take(*me),
+            None => WakeHint::NONE,
+        }
     }
 
     /// Sleep until the listener's socket is readable, `left` passes or a signal arrives.
@@ -237,7 +260,7 @@ impl Waiter {
 impl Drop for Waiter {
     fn drop(&mut self) {
         // No one waits here any more: senders notify again (whoever listens next).
-        if let Some((presence, me)) = &self.presence {
+        if let Some((presence, me)) = self.presence.as_ref().filter(|_| self.takes_part) {
             presence.leave(*me);
         }
     }

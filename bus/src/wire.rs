@@ -11,13 +11,15 @@
 //!   bids, heartbeats, target-reached and interference notices;
 //! - [`IdlenessBroadcast`]: the baselines' idleness table (agent -> agents).
 //!
-//! Choice: coordination messages share ONE `#[repr(C)]` enum and one broadcast service, so a team
-//! of 64 agents needs 64 publishers and 64 subscribers on one service instead of one service per
-//! message kind (fewer shared-memory segments, one queue per receiver, and the receiver drains
-//! messages in delivery order across kinds). A sample for exactly one agent (an offer, an ack, a
-//! bid) goes on that agent's direct lane `coordination-to/<agent>` instead, so it reaches one
-//! queue rather than every agent's ([`crate::services::COORDINATION_TO`]); one sequence number
-//! per sender spans both, so the delivery order is the same either way. The idleness table
+//! Choice: coordination messages share ONE `#[repr(C)]` enum, so a team needs one set of
+//! services for every message kind rather than one per kind (fewer shared-memory segments, and
+//! the receiver drains messages in delivery order across kinds). A sample for several agents
+//! (an announce, an award) goes on its sender's broadcast lane `coordination-lane/<lane>`
+//! ([`crate::services::COORDINATION_LANE`]: one lane per agent in a team of up to 32), so a
+//! receiver woken for it looks at that sender's queue only; a sample for exactly one agent (an
+//! offer, an ack, a bid) goes on that agent's direct lane `coordination-to/<agent>`, so it
+//! reaches one queue rather than every agent's ([`crate::services::COORDINATION_TO`]). One
+//! sequence number per sender spans all, so the delivery order is the same either way. The idleness table
 //! (2 KiB) has its own service so the common coordination sample stays small (about 1.3 KiB,
 //! most of it the 32 arc updates of a task-complete message).
 //!

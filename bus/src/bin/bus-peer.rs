@@ -104,15 +104,15 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     let bus = BusNode::open(run, me)?;
     let mut clock = bus.subscriber::<ClockTick>()?;
     let mut done = bus.publisher::<TickDone>()?;
-    let mut inbox = bus.inbox::<Coordination>()?;
     let mut coord_out = bus.publisher::<Coordination>()?;
     let mut poses = bus.subscriber::<RobotPoses>()?;
     let mut scan = bus.scan_subscriber(me)?;
     let _commands = bus.publisher::<VelocityCommand>()?;
     let _idleness_out = bus.publisher::<IdlenessBroadcast>()?;
-    let _idleness_in = bus.inbox::<IdlenessBroadcast>()?;
     let mut injector = FaultInjector::new(&FaultModel::none(), 1, me);
     let team_mask = if team >= 64 { ALL_AGENTS } else { (1u64 << team) - 1 };
+    let mut inbox = bus.inbox::<Coordination>(team_mask)?;
+    let _idleness_in = bus.inbox::<IdlenessBroadcast>(team_mask)?;
     let others = team_mask & !agent_bit(me);
     coord_out.open_direct(&bus, others)?;
     let mut waiter = bus.waiter(false)?;
@@ -121,14 +121,17 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     let mut stats = Stats { min_lag_us: u64::MAX, digest: 0xcbf2_9ce4_8422_2325, ..Stats::default() };
     println!("ready");
     loop {
-        match waiter.wait(Duration::from_secs(20))? {
+        // The first tick comes once the whole team has started: a 64-agent team of these on two
+        // loaded CPUs takes tens of seconds to open its endpoints.
+        let patience = Duration::from_secs(if stats.ticks == 0 { 120 } else { 20 });
+        match waiter.wait(patience)? {
             WaitOutcome::Shutdown => {
                 println!("{}", stats.line("shutdown"));
                 return Ok(());
             }
             WaitOutcome::Timeout => {
                 println!("{}", stats.line("timeout"));
-                return Err(BusError::new("agent", "no clock tick for 20 s"));
+                return Err(BusError::new("agent", format!("no clock tick for {} s", patience.as_secs())));
             }
             WaitOutcome::Woken => {}
         }
