@@ -237,6 +237,24 @@ mod tests {
         // A post that names no lane still means "look everywhere".
         assert!(!sender.post(3, WakeHint::NONE));
         assert_eq!(sleeper.going_to_sleep(3), Some(WakeHint::EVERYTHING));
+        // Posts for agents' broadcast lanes name their senders, taken with them, once.
+        assert!(!sender.post(3, WakeHint::from_agent(5)));
+        assert!(!sender.post(3, WakeHint::from_agent(9).union(WakeHint::DIRECT)));
+        let taken = sleeper.take_posted(3).expect("posted");
+        assert_eq!((taken.senders(), taken.direct()), ((1 << 5) | (1 << 9), true));
+        assert!(!sender.post(3, WakeHint::DIRECT));
+        assert_eq!(
+            sleeper.take_posted(3).map(WakeHint::senders),
+            Some(0),
+            "the senders went with their posts"
+        );
+        // Hints only (not taking part): the same posts, awake untouched.
+        sleeper.leave(3);
+        assert!(sender.post(3, WakeHint::from_agent(7)), "not awake: notified");
+        assert_eq!(sleeper.take(3).senders(), 1 << 7);
+        assert_eq!(sleeper.take(3), WakeHint::NONE);
+        assert!(sender.post(3, WakeHint::DIRECT), "still not awake");
+        assert_eq!(sleeper.woke(3), WakeHint::DIRECT);
         sleeper.leave(3);
         assert!(sender.post(3, WakeHint::DIRECT), "left: notified again");
         drop((sleeper, sender));
