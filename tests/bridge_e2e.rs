@@ -107,11 +107,11 @@ fn a_lockstep_run_split_across_two_hosts_gives_the_same_visits_as_on_one() {
         assert!(b["sent"][kind].as_u64().unwrap_or(0) > 10, "b sent no {kind}: {b}");
         assert_eq!(b["sent"][kind], main["received"][kind], "{main} {b}");
     }
-    // coordination: on the sender's broadcast lane, or on the receiver's direct lane when it
-    // has a single receiver (with latency jitter every receiver's copy is its own sample)
-    let count = |v: &Value| {
-        ["coordination-lane", "coordination-to"].iter().map(|k| v[*k].as_u64().unwrap_or(0)).sum::<u64>()
-    };
+    // coordination: on the shared service (the simulation agents broadcast there), or on the
+    // receiver's direct lane when it has a single receiver (with latency jitter every receiver's
+    // copy is its own sample)
+    let count =
+        |v: &Value| v["coordination"].as_u64().unwrap_or(0) + v["coordination-to"].as_u64().unwrap_or(0);
     assert!(count(&b["sent"]) > 10 && count(&main["sent"]) > 10, "{main} {b}");
     for kind in ["coordination", "coordination-lane", "coordination-to", "wake"] {
         assert_eq!(b["sent"][kind], main["received"][kind], "{kind}: {main} {b}");

@@ -289,10 +289,13 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let mut scans = bus.scan_subscriber(opts.agent).map_err(|e| fail!("bus: {e}"))?;
     let mut commands = bus.publisher::<VelocityCommand>().map_err(|e| fail!("bus: {e}"))?;
     let mut done = bus.publisher::<TickDone>().map_err(|e| fail!("bus: {e}"))?;
-    let mut coord_out = bus.publisher::<Coordination>().map_err(|e| fail!("bus: {e}"))?;
+    // This loop polls every queue on every tick: one shared broadcast service is one poll, the
+    // broadcast lanes the latency agents use would be one per team mate (measured at 48 agents:
+    // +19% agent CPU, +10% wall time).
+    let mut coord_out = bus.shared_publisher::<Coordination>().map_err(|e| fail!("bus: {e}"))?;
     let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
     let others_mask = team_mask & !wire::agent_bit(opts.agent);
-    let mut coord_in = bus.inbox::<Coordination>(team_mask).map_err(|e| fail!("bus: {e}"))?;
+    let mut coord_in = bus.inbox::<Coordination>(0).map_err(|e| fail!("bus: {e}"))?;
     let mut idle_out = bus.publisher::<IdlenessBroadcast>().map_err(|e| fail!("bus: {e}"))?;
     let mut idle_in = bus.inbox::<IdlenessBroadcast>(team_mask).map_err(|e| fail!("bus: {e}"))?;
     let mut waiter = bus.waiter(opts.spin).map_err(|e| fail!("bus: {e}"))?;

@@ -119,8 +119,21 @@ impl BusNode {
     /// lanes publish single-receiver samples on the receiver's lane once
     /// [`Publisher::open_direct`] opened it.
     pub fn publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
+        self.publisher_with(true)
+    }
+
+    /// [`BusNode::publisher`] broadcasting on the type's shared service even from an agent: for
+    /// teams whose receivers poll every queue on every tick anyway (the lockstep simulation
+    /// agents), where one service is one poll and per-sender lanes would be one poll per lane
+    /// (see [`services::COORDINATION_LANE`]). Everyone of a run must make the same choice; their
+    /// inboxes then need no lanes (`peers` = 0).
+    pub fn shared_publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
+        self.publisher_with(false)
+    }
+
+    fn publisher_with<P: Channel>(&self, lanes: bool) -> Result<Publisher<P>, BusError> {
         let mut publisher = match P::LANES {
-            Some(spec) if (self.me as usize) < MAX_AGENTS => {
+            Some(spec) if lanes && (self.me as usize) < MAX_AGENTS => {
                 let lane = services::broadcast_lane(self.me);
                 let mut publisher = self.publisher_on(&services::lane_name(&spec, lane), &spec)?;
                 publisher.broadcast_hint = WakeHint::from_agent(self.me);

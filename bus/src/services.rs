@@ -82,8 +82,20 @@ pub fn run_config_in(run_id: u64, host: &str) -> Result<Config, BusError> {
     let path = iceoryx2::prelude::Path::new(root.as_bytes())
         .map_err(|e| BusError::new(format!("iceoryx2 root '{root}'"), e))?;
     config.global.set_root_path(&path);
+    config.defaults.publish_subscribe.subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
     Ok(config)
 }
+
+/// How many departed publishers' connections a subscriber keeps while they still hold unread
+/// samples (iceoryx2's default: 128). iceoryx2 allocates a subscriber's connection table for
+/// that many plus its service's publishers, at about 4 KiB per entry, whether used or not: with
+/// the default, the 32 broadcast-lane subscribers of an agent in a 48-agent team took 16 MiB of
+/// heap (42.6 instead of 26.1 MiB resident). Eight is plenty: a publisher departs when its
+/// process exits, our subscribers borrow at most two samples at a time (so an eviction always
+/// finds a connection that is not borrowed from), and the samples of a ninth departing
+/// publisher with unread data would be dropped with it (a crashed or finished process's last
+/// messages).
+pub const EXPIRED_CONNECTIONS: usize = 8;
 
 /// The iceoryx2 root of every run (see the module doc): on tmpfs, one per user.
 pub fn iceoryx_root() -> String {
@@ -141,8 +153,10 @@ pub const POSES: PubSubSpec =
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec =
     PubSubSpec { name: "commands", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
-/// Coordination broadcast by participants that are not agents (tools, tests): every agent reads
-/// it. Agents broadcast on their broadcast lanes ([`COORDINATION_LANE`]).
+/// Shared coordination broadcasts: of participants that are not agents (tools, tests), and of
+/// agents of teams that poll every queue each tick (the lockstep simulation agents,
+/// [`crate::BusNode::shared_publisher`]). Every agent reads it. Event-driven agents (the latency
+/// agents) broadcast on broadcast lanes instead ([`COORDINATION_LANE`]).
 pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",
     max_publishers: MAX_PARTICIPANTS,
@@ -170,6 +184,9 @@ pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
 /// service's TOML description and formats its whole configuration for each port), and a team
 /// opens team x lanes of them: the bus test's 64-agent team started in 6 s on one shared
 /// service, 12 s with 64 lanes, 10-11 s with 32. Publishers: the agents of the lane, a bridge.
+/// Lanes pay off for receivers that poll what their wake-ups name; a receiver that polls
+/// everything on every tick pays one poll per lane instead of one, so the lockstep simulation
+/// agents broadcast on the shared service ([`COORDINATION`]).
 pub const COORDINATION_LANE: PubSubSpec = PubSubSpec {
     name: "coordination-lane",
     max_publishers: MAX_AGENTS / BROADCAST_LANES as usize + 2,

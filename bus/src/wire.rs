@@ -16,7 +16,8 @@
 //! the receiver drains messages in delivery order across kinds). A sample for several agents
 //! (an announce, an award) goes on its sender's broadcast lane `coordination-lane/<lane>`
 //! ([`crate::services::COORDINATION_LANE`]: one lane per agent in a team of up to 32), so a
-//! receiver woken for it looks at that sender's queue only; a sample for exactly one agent (an
+//! receiver woken for it looks at that sender's queue only (or, in a lockstep team that polls
+//! everything each tick, on the shared `coordination` service); a sample for exactly one agent (an
 //! offer, an ack, a bid) goes on that agent's direct lane `coordination-to/<agent>`, so it
 //! reaches one queue rather than every agent's ([`crate::services::COORDINATION_TO`]). One
 //! sequence number per sender spans all, so the delivery order is the same either way. The idleness table
