@@ -124,7 +124,7 @@ impl BusNode {
 
     /// [`BusNode::publisher`] broadcasting on the type's shared service even from an agent: for
     /// teams whose receivers poll every queue on every tick anyway (the lockstep simulation
-    /// agents), where one service is one poll and per-sender lanes would be one poll per lane
+    /// agents), where one service is one poll and broadcast lanes would be one poll per lane
     /// (see [`services::COORDINATION_LANE`]). Everyone of a run must make the same choice; their
     /// inboxes then need no lanes (`peers` = 0).
     pub fn shared_publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
