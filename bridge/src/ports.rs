@@ -235,8 +235,8 @@ fn routes(to: &[ParticipantId], lanes: u64) -> Vec<(Route, u8)> {
     for &a in to {
         routes.extend([(Route::Scan, a as u8), (Route::CoordinationTo, a as u8)]);
     }
-    routes
-        .extend((0..u64::BITS as u8).filter(|k| lanes & (1 << k) != 0).map(|k| (Route::CoordinationLane, k)));
+    let lanes = (0..bus::services::BROADCAST_LANES).filter(|k| lanes & (1 << k) != 0);
+    routes.extend(lanes.map(|k| (Route::CoordinationLane, k as u8)));
     routes
 }
 

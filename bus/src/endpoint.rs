@@ -177,14 +177,14 @@ impl BusNode {
         }
         if let Some(spec) = P::LANES {
             inbox.lanes = (0..services::BROADCAST_LANES).map(|_| None).collect();
-            let mut lanes = services::broadcast_lanes_of(peers);
+            inbox.lanes_open = services::broadcast_lanes_of(peers);
+            let mut lanes = inbox.lanes_open;
             while lanes != 0 {
                 let lane = lanes.trailing_zeros();
                 lanes &= lanes - 1;
                 inbox.lanes[lane as usize] =
                     Some(self.subscriber_on(&services::lane_name(&spec, lane), &spec)?);
             }
-            inbox.lanes_open = services::broadcast_lanes_of(peers);
         }
         Ok(inbox)
     }
@@ -314,11 +314,8 @@ impl WakeHint {
     /// agents' broadcast lanes are then named without their senders, so all of them (unknown
     /// ids mean "everything").
     pub fn from_event_id(id: usize) -> WakeHint {
-        Self::from_posted_event_id(id).union(if id & Self::FROM as usize != 0 {
-            WakeHint { lanes: 0, senders: u64::MAX }
-        } else {
-            WakeHint::NONE
-        })
+        let hint = Self::from_posted_event_id(id);
+        if hint.lanes & Self::FROM != 0 { WakeHint { senders: u64::MAX, ..hint } } else { hint }
     }
     /// The hint of a received event id, for a receiver that takes the senders from its entry of
     /// the presence table (the notifier posted them there before notifying).
@@ -751,9 +748,9 @@ impl<P: Payload> Inbox<P> {
         }
         let mut polled = services::broadcast_lanes_of(hint.senders()) & *lanes_open;
         while polled != 0 {
-            let lane = polled.trailing_zeros() as usize;
+            let index = polled.trailing_zeros() as usize;
             polled &= polled - 1;
-            if let Some(lane) = &lanes[lane] {
+            if let Some(lane) = &lanes[index] {
                 accepted += poll_lane(&lane.port, run_id, *me, last_seq, overflowed, &mut held)?;
             }
         }

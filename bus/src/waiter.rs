@@ -171,8 +171,8 @@ impl Waiter {
         // this participant asleep just before it woke, or a waker outside the table) stays
         // there for the next wait, whose drain takes it. (A latched shutdown was answered by
         // the caller, `wait_with`, before this.)
-        if let Some((presence, me)) = self.presence.as_ref().filter(|_| self.takes_part)
-            && let Some(posted) = presence.take_posted(*me)
+        if let Some((presence, me)) = self.taking_part()
+            && let Some(posted) = presence.take_posted(me)
         {
             self.hint = posted;
             return Ok(WaitOutcome::Woken);
@@ -213,8 +213,8 @@ impl Waiter {
                 return Ok(WaitOutcome::Timeout);
             }
             // Senders that saw this participant awake posted instead of notifying: look first.
-            if let Some((presence, me)) = self.presence.as_ref().filter(|_| self.takes_part)
-                && let Some(posted) = presence.going_to_sleep(*me)
+            if let Some((presence, me)) = self.taking_part()
+                && let Some(posted) = presence.going_to_sleep(me)
             {
                 self.hint = posted;
                 return Ok(WaitOutcome::Woken);
@@ -224,6 +224,11 @@ impl Waiter {
                 None => self.sleep_until_readable(left)?,
             }
         }
+    }
+
+    /// The presence table and this participant's id, if it takes part.
+    fn taking_part(&self) -> Option<(&Presence, ParticipantId)> {
+        self.presence.as_ref().filter(|_| self.takes_part).map(|(presence, me)| (&**presence, *me))
     }
 
     /// Back from a sleep (or not sleeping): awake in the presence table again; what senders
@@ -260,8 +265,8 @@ impl Waiter {
 impl Drop for Waiter {
     fn drop(&mut self) {
         // No one waits here any more: senders notify again (whoever listens next).
-        if let Some((presence, me)) = self.presence.as_ref().filter(|_| self.takes_part) {
-            presence.leave(*me);
+        if let Some((presence, me)) = self.taking_part() {
+            presence.leave(me);
         }
     }
 }
