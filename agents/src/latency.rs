@@ -345,7 +345,8 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         ..Default::default()
     };
     let mut out = Outbox::new();
-    let mut batch: Vec<Envelope<Coordination>> = Vec::with_capacity(256);
+    // Kept across passes: a copy out of the inbox takes only a message's used bytes.
+    let mut batch: bus::Batch<Coordination> = bus::Batch::with_capacity(256);
     let mut wake_order: Vec<(u64, WakeHint)> = Vec::with_capacity(64);
     let mut path_buf: Vec<u32> = Vec::with_capacity(graph.vertex_count());
     let mut noise = ChaCha8Rng::seed_from_u64(args.seed.wrapping_mul(31).wrapping_add(me as u64 + 1));
@@ -353,7 +354,15 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut last_tick: Option<u64> = None;
     let mut last_heard = std::time::Instant::now();
 
-    let mut ctx = Sender { coord_out: &mut coord_out, injector: &mut injector, others, team_mask };
+    let mut ctx = Sender {
+        coord_out: &mut coord_out,
+        injector: &mut injector,
+        others,
+        team_mask,
+        wire: Coordination::Heartbeat { tick: 0 },
+    };
+    // The message being handled, mapped in place (see `wire_map::from_wire_into`).
+    let mut received = Message { sender: SETUP_SENDER, to: Recipient::All, body: Body::Interference };
     SPIN.store(args.spin, Ordering::Relaxed);
     let mut spins = 0u32;
     // Poll the clock on the next pass whatever the wake-up's hint (set after announcing).
@@ -402,12 +411,13 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         // Receipt: the moment the samples are taken from shared memory.
         let received_ns = monotonic_ns();
         coord_in
-            .drain_ready_hinted(SimTime(received_ns / 1000), hint, |env| batch.push(*env))
+            .drain_ready_hinted(SimTime(received_ns / 1000), hint, |env| batch.push(env))
             .map_err(|e| e.to_string())?;
         if let Some(r) = round.as_mut() {
-            for env in &batch {
+            for env in batch.as_slice() {
                 handle(
                     env,
+                    &mut received,
                     r,
                     me,
                     received_ns,
@@ -567,18 +577,16 @@ fn prepare(
     out.clear();
     if announcer {
         // Every target but the round's task was just served: SAUDE's utility picks the task.
-        for v in 0..graph.vertex_count() as u32 {
-            if v != plan.task {
-                let tc = TaskComplete {
-                    task: v,
-                    visited_at: now,
-                    waiting_s: 0.0,
-                    arc_count: 0,
-                    arcs: Default::default(),
-                };
-                let msg = Message { sender: SETUP_SENDER, to: Recipient::All, body: Body::TaskComplete(tc) };
-                strategy.on_message(now, &msg, out);
+        // One message, its task changed per vertex (a task complete is 1.3 KiB: building one per
+        // vertex doubled the announcer's set-up time, see the README).
+        let tc =
+            TaskComplete { task: 0, visited_at: now, waiting_s: 0.0, arc_count: 0, arcs: Default::default() };
+        let mut msg = Message { sender: SETUP_SENDER, to: Recipient::All, body: Body::TaskComplete(tc) };
+        for v in (0..graph.vertex_count() as u32).filter(|&v| v != plan.task) {
+            if let Body::TaskComplete(tc) = &mut msg.body {
+                tc.task = v;
             }
+            strategy.on_message(now, &msg, out);
         }
     }
     // Warm the shortest-path tree from where the agent stands, as in the steady state: a
@@ -616,6 +624,8 @@ struct Sender<'a> {
     injector: &'a mut FaultInjector,
     others: u64,
     team_mask: u64,
+    /// The wire message being sent, built in place (see `wire_map::coordination_into`).
+    wire: Coordination,
 }
 
 impl Sender<'_> {
@@ -652,17 +662,17 @@ impl Sender<'_> {
                 Recipient::All => self.others,
                 Recipient::One(j) => wire::agent_bit(j) & self.team_mask,
             };
-            let wire_map::Wire::Coordination(mut c) = wire_map::to_wire(msg) else {
+            if !wire_map::coordination_into(msg, &mut self.wire) {
                 records.suppressed += 1;
                 continue;
-            };
-            tag_round(&mut c, round);
-            if matches!(c, Coordination::Offer { .. }) {
+            }
+            tag_round(&mut self.wire, round);
+            if matches!(self.wire, Coordination::Offer { .. }) {
                 records.offers_sent += 1;
             }
             let report = self
                 .coord_out
-                .send_with_faults(self.injector, &c, receivers, now, monotonic_sim())
+                .send_with_faults(self.injector, &self.wire, receivers, now, monotonic_sim())
                 .map_err(|e| e.to_string())?;
             wake.push((report.delivered_to, report.hint));
             sent += 1;
@@ -768,6 +778,7 @@ fn report(
 #[allow(clippy::too_many_arguments)]
 fn handle(
     env: &Envelope<Coordination>,
+    msg: &mut Message,
     r: &mut Round,
     me: u32,
     received_ns: u64,
@@ -789,7 +800,9 @@ fn handle(
         }
         return Ok(());
     }
-    let Some(mut msg) = wire_map::from_wire(env) else { return Ok(()) };
+    if !wire_map::from_wire_into(env, msg) {
+        return Ok(());
+    }
     untag_round(&mut msg.body);
     // SAUDE's clock: the moment the batch was taken from shared memory.
     let now = SimTime(received_ns / 1000) + r.clock_offset;
@@ -800,11 +813,11 @@ fn handle(
                 rec.offers_ns.push(received_ns);
                 r.answered_by |= wire::agent_bit(from);
             }
-            r.strategy.on_message(now, &msg, out);
+            r.strategy.on_message(now, msg, out);
             out.clear();
         }
         Body::TaskRequest { .. } => {
-            r.strategy.on_message(now, &msg, out);
+            r.strategy.on_message(now, msg, out);
             let offered = out.messages.iter().any(|m| matches!(m.body, Body::Offer { .. }));
             ctx.flush(out, r.index, now, Filter::Reply, wake, records)?;
             if !offered {
@@ -820,14 +833,14 @@ fn handle(
             if !records.acks.iter().any(|a| a.round == r.index) {
                 records.acks.push(RoundTime { round: r.index, ns: received_ns });
             }
-            r.strategy.on_message(now, &msg, out);
+            r.strategy.on_message(now, msg, out);
             records.suppressed += out.messages.len() as u64;
             out.clear();
         }
         Body::TaskComplete(_) => {
-            r.strategy.on_message(now, &msg, out);
+            r.strategy.on_message(now, msg, out);
             let updated_ns = monotonic_ns();
-            if wire_map::carries_costs(&msg) {
+            if wire_map::carries_costs(msg) {
                 records
                     .path_updates
                     .push(RoundTime { round: r.index, ns: updated_ns.saturating_sub(received_ns) });
@@ -836,7 +849,7 @@ fn handle(
             out.clear();
         }
         _ => {
-            r.strategy.on_message(now, &msg, out);
+            r.strategy.on_message(now, msg, out);
             records.suppressed += out.messages.len() as u64;
             out.clear();
         }

@@ -18,18 +18,36 @@ pub enum Wire {
 
 /// Core -> wire.
 pub fn to_wire(msg: &Message) -> Wire {
+    let mut c = Coordination::Heartbeat { tick: 0 };
+    if coordination_into(msg, &mut c) {
+        return Wire::Coordination(c);
+    }
+    let mut b = IdlenessBroadcast::default();
+    if let Body::Idleness(i) = &msg.body {
+        b.next = i.next;
+        b.count = i.vertex_count as u32;
+        b.idleness_ms[..i.values().len()].copy_from_slice(i.values());
+    }
+    Wire::Idleness(b)
+}
+
+/// Core -> wire for every message but the idleness table (false, `dst` untouched), written
+/// into `dst` in place: the hot path of an agent builds no 1.3 KiB `Coordination` to move (an
+/// offer's few fields are all it writes).
+pub fn coordination_into(msg: &Message, dst: &mut Coordination) -> bool {
     let to = match msg.to {
         Recipient::One(j) => j,
         Recipient::All => wire::ALL_PARTICIPANTS,
     };
-    Wire::Coordination(match msg.body {
+    // Each arm is built straight into `*dst`.
+    *dst = match msg.body {
         Body::TaskRequest { round, task, offer } => Coordination::Announce { task, attempt: round, offer },
         Body::Offer { round, task, offer } => Coordination::Offer { task, to, round, offer },
         Body::Ack { round, task } => Coordination::Ack { task, to, round },
         Body::NotYou { round, task, winner, winner_offer } => {
             Coordination::NotYou { task, winner, round, winner_offer }
         }
-        Body::TaskComplete(tc) => {
+        Body::TaskComplete(ref tc) => {
             let mut arcs = [WireArc::default(); wire::MAX_ARC_OBSERVATIONS];
             for (w, a) in arcs.iter_mut().zip(tc.arcs()) {
                 *w = WireArc { arc: a.arc, a: a.a, b: a.b, last: a.last, phi: a.phi };
@@ -42,34 +60,44 @@ pub fn to_wire(msg: &Message) -> Wire {
                 arcs,
             }
         }
-        Body::Idleness(i) => {
-            let mut b =
-                IdlenessBroadcast { next: i.next, count: i.vertex_count as u32, ..Default::default() };
-            b.idleness_ms[..i.values().len()].copy_from_slice(i.values());
-            return Wire::Idleness(b);
-        }
+        Body::Idleness(_) => return false,
         Body::BidRequest { task, bid } => Coordination::BidRequest { task, bid },
         Body::Bid { task, bid } => Coordination::Bid { task, value: bid },
         Body::TargetReached { vertex } => Coordination::TargetReached { vertex },
         Body::Interference => Coordination::Interference { other: to, vertex: u32::MAX },
-    })
+    };
+    true
 }
 
 /// Wire -> core; `None` for wire messages the core does not consume (heartbeats).
 pub fn from_wire(env: &Envelope<Coordination>) -> Option<Message> {
-    let sender = env.header.sender;
+    let mut msg = Message { sender: 0, to: Recipient::All, body: Body::Interference };
+    from_wire_into(env, &mut msg).then_some(msg)
+}
+
+/// [`from_wire`] into `dst` in place (false, `dst` untouched, for heartbeats): the hot path
+/// moves no 1.3 KiB core message around.
+pub fn from_wire_into(env: &Envelope<Coordination>, dst: &mut Message) -> bool {
     let to = |j: u32| if j == wire::ALL_PARTICIPANTS { Recipient::All } else { Recipient::One(j) };
-    let (to, body) = match env.payload {
-        Coordination::Heartbeat { .. } => return None,
-        Coordination::Announce { task, attempt, offer } => {
-            (Recipient::All, Body::TaskRequest { round: attempt, task, offer })
-        }
-        Coordination::Offer { task, to: j, round, offer } => (to(j), Body::Offer { round, task, offer }),
-        Coordination::Ack { task, to: j, round } => (to(j), Body::Ack { round, task }),
+    if let Coordination::Heartbeat { .. } = env.payload {
+        return false;
+    }
+    dst.sender = env.header.sender;
+    dst.to = match env.payload {
+        Coordination::Offer { to: j, .. } | Coordination::Ack { to: j, .. } => to(j),
+        Coordination::Interference { other, .. } => to(other),
+        _ => Recipient::All,
+    };
+    // Each arm is built straight into `dst.body`.
+    dst.body = match env.payload {
+        Coordination::Heartbeat { .. } => return false,
+        Coordination::Announce { task, attempt, offer } => Body::TaskRequest { round: attempt, task, offer },
+        Coordination::Offer { task, round, offer, .. } => Body::Offer { round, task, offer },
+        Coordination::Ack { task, round, .. } => Body::Ack { round, task },
         Coordination::NotYou { task, winner, round, winner_offer } => {
-            (Recipient::All, Body::NotYou { round, task, winner, winner_offer })
+            Body::NotYou { round, task, winner, winner_offer }
         }
-        Coordination::Complete { task, count, visited_at_us, waiting_time, arcs } => {
+        Coordination::Complete { task, count, visited_at_us, waiting_time, ref arcs } => {
             let n = (count as usize).min(MAX_ARCS).min(arcs.len());
             let mut tc = TaskComplete {
                 task,
@@ -81,14 +109,14 @@ pub fn from_wire(env: &Envelope<Coordination>) -> Option<Message> {
             for (c, w) in tc.arcs.iter_mut().zip(&arcs[..n]) {
                 *c = ArcUpdate { arc: w.arc, a: w.a, b: w.b, last: w.last, phi: w.phi };
             }
-            (Recipient::All, Body::TaskComplete(tc))
+            Body::TaskComplete(tc)
         }
-        Coordination::BidRequest { task, bid } => (Recipient::All, Body::BidRequest { task, bid }),
-        Coordination::Bid { task, value } => (Recipient::All, Body::Bid { task, bid: value }),
-        Coordination::TargetReached { vertex } => (Recipient::All, Body::TargetReached { vertex }),
-        Coordination::Interference { other, .. } => (to(other), Body::Interference),
+        Coordination::BidRequest { task, bid } => Body::BidRequest { task, bid },
+        Coordination::Bid { task, value } => Body::Bid { task, bid: value },
+        Coordination::TargetReached { vertex } => Body::TargetReached { vertex },
+        Coordination::Interference { .. } => Body::Interference,
     };
-    Some(Message { sender, to, body })
+    true
 }
 
 /// The baselines' idleness broadcast, wire -> core.
@@ -146,9 +174,25 @@ mod tests {
             (Recipient::All, Body::TargetReached { vertex: 8 }),
             (Recipient::One(1), Body::Interference),
         ];
+        // The in-place mappings write over whatever their buffers held: the task complete.
+        let stale = Message { sender: 9, to: Recipient::One(5), body: Body::TaskComplete(tc) };
         for (to, body) in bodies {
             let msg = Message { sender: 4, to, body };
             assert_eq!(round_trip(msg), msg, "{body:?}");
+            let mut wire = Coordination::complete(1, 2, 3.0, &[WireArc::default(); 3]);
+            if coordination_into(&msg, &mut wire) {
+                let mut got = stale;
+                let env =
+                    Envelope { header: wire::Header { sender: 4, ..Default::default() }, payload: wire };
+                assert!(from_wire_into(&env, &mut got));
+                assert_eq!(got, msg, "in place: {body:?}");
+            } else {
+                assert!(matches!(body, Body::Idleness(_)), "only the idleness table has its own service");
+            }
         }
+        let heartbeat = Envelope { header: Default::default(), payload: Coordination::Heartbeat { tick: 1 } };
+        let mut untouched = stale;
+        assert!(!from_wire_into(&heartbeat, &mut untouched));
+        assert_eq!(untouched, stale);
     }
 }

@@ -56,10 +56,11 @@ impl<P: Channel> Outlet for TypedOutlet<P> {
             let envelope: &Envelope<P> = sample.payload();
             // SAFETY: an envelope is `#[repr(C)]` plain data in shared memory (`Payload`'s
             // contract); its bytes, padding included, are initialised memory of the segment.
+            // Only its used bytes go out: the rest may be an earlier sample's (see `used_len`).
             let bytes = unsafe {
                 core::slice::from_raw_parts(
                     (envelope as *const Envelope<P>).cast::<u8>(),
-                    size_of::<Envelope<P>>(),
+                    envelope.used_len(),
                 )
             };
             f(bytes);

@@ -469,11 +469,26 @@ impl<P: Payload> Publisher<P> {
         let lane = self.lane_for(header.receivers);
         lane.seq += 1;
         header.lane_seq = lane.seq;
-        let sample = match lane.armed.take() {
+        let mut sample = match lane.armed.take() {
             Some(sample) => sample,
             None => lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?,
         };
-        let sample = sample.write_payload(Envelope { header, payload: *payload });
+        // Header and the payload's used bytes straight into shared memory: no envelope built on
+        // the stack first, and an offer writes ~60 bytes, not the 1.3 KiB of a full envelope.
+        let sample = unsafe {
+            let dst = sample.payload_mut().as_mut_ptr();
+            // SAFETY: `dst` points to one loaned, writable envelope. Its bytes past the ones
+            // written are what the segment held: zeros (a fresh segment) or an earlier envelope
+            // of this type; by the `Payload` contract the written bytes followed by either are a
+            // valid envelope that means what `header` and `payload` say.
+            core::ptr::addr_of_mut!((*dst).header).write(header);
+            core::ptr::copy_nonoverlapping(
+                (payload as *const P).cast::<u8>(),
+                core::ptr::addr_of_mut!((*dst).payload).cast::<u8>(),
+                payload.used_len().min(size_of::<P>()),
+            );
+            sample.assume_init()
+        };
         sample.send().map_err(|e| BusError::new("send", e))?;
         self.counters.samples[payload.kind().index()] += 1;
         Ok(())
@@ -659,11 +674,11 @@ impl<P: Payload> Slab<P> {
         Slab { slots: Vec::with_capacity(n), free: Vec::with_capacity(n) }
     }
 
-    /// Copy `envelope` into a free slot; its index.
+    /// Copy `envelope` (its used bytes, into a slot used before) into a free slot; its index.
     fn insert(&mut self, envelope: &Envelope<P>) -> u32 {
         match self.free.pop() {
             Some(slot) => {
-                self.slots[slot as usize] = *envelope;
+                envelope.copy_to(&mut self.slots[slot as usize]);
                 slot
             }
             None => {
@@ -671,6 +686,39 @@ impl<P: Payload> Slab<P> {
                 (self.slots.len() - 1) as u32
             }
         }
+    }
+}
+
+/// Envelopes copied out of an inbox's drain to be handled after it, in slots kept across
+/// batches: a push copies only the envelope's used bytes ([`Envelope::copy_to`]) once the slot
+/// exists, so a batch of offers costs ~60 bytes each, not 1.3 KiB.
+pub struct Batch<P: Payload> {
+    slots: Vec<Envelope<P>>,
+    len: usize,
+}
+
+impl<P: Payload> Batch<P> {
+    pub fn with_capacity(n: usize) -> Self {
+        Batch { slots: Vec::with_capacity(n), len: 0 }
+    }
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+    pub fn push(&mut self, envelope: &Envelope<P>) {
+        match self.slots.get_mut(self.len) {
+            Some(slot) => envelope.copy_to(slot),
+            None => self.slots.push(*envelope),
+        }
+        self.len += 1;
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn as_slice(&self) -> &[Envelope<P>] {
+        &self.slots[..self.len]
     }
 }
 

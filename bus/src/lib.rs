@@ -89,7 +89,7 @@ pub mod waiter;
 pub mod wire;
 
 pub use endpoint::{
-    BusCounters, BusNode, Inbox, Loan, Publisher, Received, SendReport, Subscriber, WakeHint, Wakers,
+    Batch, BusCounters, BusNode, Inbox, Loan, Publisher, Received, SendReport, Subscriber, WakeHint, Wakers,
 };
 pub use scenario::faults;
 pub use services::BusError;

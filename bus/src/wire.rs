@@ -28,6 +28,7 @@
 //! `unsafe trait` for that reason), so a loaned sample can be zeroed in place and filled.
 
 use core::fmt::Debug;
+use core::mem::offset_of;
 
 use iceoryx2::prelude::ZeroCopySend;
 use scenario::faults::MessageKind;
@@ -152,9 +153,47 @@ pub fn layout_fingerprint() -> u64 {
 /// # Safety
 /// The type must be `#[repr(C)]`, contain no pointers, and the all-zero bit pattern must be a
 /// valid value of it (the bus zeroes loaned samples in place before handing them out).
+/// [`Payload::used_len`] must be at most the type's size, and the value's first `used_len`
+/// bytes must hold all of it: those bytes followed by the rest of ANY valid value of the type
+/// must be a valid value that means the same (the bus copies only the used bytes).
 pub unsafe trait Payload: ZeroCopySend + Copy + Debug + Send + 'static {
     /// The fault-filter kind of this value.
     fn kind(&self) -> MessageKind;
+
+    /// How many leading bytes of this value carry it; the rest is the unused tail of a
+    /// fixed-capacity array or of a smaller enum variant. The whole value by default.
+    fn used_len(&self) -> usize {
+        size_of::<Self>()
+    }
+}
+
+/// Where `field` ends, as an address: a variant's last field ends its used bytes.
+fn end_of<T>(field: &T) -> usize {
+    field as *const T as usize + size_of::<T>()
+}
+
+impl<P: Payload> Envelope<P> {
+    /// How many leading bytes of this envelope carry it: the header and the payload's used
+    /// bytes ([`Payload::used_len`]). An offer is about 60 bytes of a 1.3 KiB envelope.
+    pub fn used_len(&self) -> usize {
+        (offset_of!(Envelope<P>, payload) + self.payload.used_len()).min(size_of::<Self>())
+    }
+
+    /// Make `dst` this envelope by copying only its used bytes: `dst` keeps its own tail, which
+    /// the [`Payload`] contract makes meaningless. Copying a whole 1.3 KiB envelope several
+    /// times per hop cost about a microsecond of the 2-agent round trip (see the README).
+    pub fn copy_to(&self, dst: &mut Envelope<P>) {
+        // SAFETY: both are valid envelopes and distinct (a shared and an exclusive borrow);
+        // `used_len` is at most the size; by the `Payload` contract the used bytes of `self`
+        // followed by the tail of `dst` are a valid envelope equal in meaning to `self`.
+        unsafe {
+            core::ptr::copy_nonoverlapping(
+                (self as *const Self).cast::<u8>(),
+                (dst as *mut Self).cast::<u8>(),
+                self.used_len(),
+            );
+        }
+    }
 }
 
 /// One tick of the world clock.
@@ -282,7 +321,7 @@ pub struct WireArc {
 /// a `to` of [`ALL_PARTICIPANTS`] means everyone.
 // A fixed-size wire type: every sample has the size of the largest variant by design.
 #[allow(clippy::large_enum_variant)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
 #[repr(C)]
 pub enum Coordination {
     /// Liveness beacon.
@@ -325,7 +364,65 @@ impl Coordination {
     }
 }
 
+/// Equal as messages: a task complete's arcs past its `count` are not part of it (a receiver's
+/// copy keeps whatever its buffer held there, see [`Payload::used_len`]).
+impl PartialEq for Coordination {
+    fn eq(&self, other: &Self) -> bool {
+        use Coordination::*;
+        match (self, other) {
+            (Heartbeat { tick: a }, Heartbeat { tick: b }) => a == b,
+            (Announce { task, attempt, offer }, Announce { task: t, attempt: a, offer: o }) => {
+                (task, attempt, offer) == (t, a, o)
+            }
+            (Offer { task, to, round, offer }, Offer { task: t, to: w, round: r, offer: o }) => {
+                (task, to, round, offer) == (t, w, r, o)
+            }
+            (Ack { task, to, round }, Ack { task: t, to: w, round: r }) => (task, to, round) == (t, w, r),
+            (
+                NotYou { task, winner, round, winner_offer },
+                NotYou { task: t, winner: w, round: r, winner_offer: o },
+            ) => (task, winner, round, winner_offer) == (t, w, r, o),
+            (
+                Complete { task, count, visited_at_us, waiting_time, arcs },
+                Complete { task: t, count: c, visited_at_us: v, waiting_time: w, arcs: a },
+            ) => {
+                let n = (*count as usize).min(MAX_ARC_OBSERVATIONS);
+                (task, count, visited_at_us, waiting_time) == (t, c, v, w) && arcs[..n] == a[..n]
+            }
+            (BidRequest { task, bid }, BidRequest { task: t, bid: b }) => (task, bid) == (t, b),
+            (Bid { task, value }, Bid { task: t, value: v }) => (task, value) == (t, v),
+            (TargetReached { vertex: a }, TargetReached { vertex: b }) => a == b,
+            (Interference { other, vertex }, Interference { other: o, vertex: v }) => {
+                (other, vertex) == (o, v)
+            }
+            _ => false,
+        }
+    }
+}
+
+// SAFETY: repr(C) (a tag and a union of repr(C) variants), plain numbers, all-zero is
+// `Heartbeat { tick: 0 }`; `used_len` ends at the active variant's last field (a task
+// complete's: its `count` arcs), so the tail is union bytes no field of it reads, or unused arcs.
 unsafe impl Payload for Coordination {
+    fn used_len(&self) -> usize {
+        let end = match self {
+            Coordination::Heartbeat { tick } => end_of(tick),
+            Coordination::Announce { offer, .. } | Coordination::Offer { offer, .. } => end_of(offer),
+            Coordination::Ack { round, .. } => end_of(round),
+            Coordination::NotYou { winner_offer, .. } => end_of(winner_offer),
+            Coordination::Complete { count, arcs, .. } => {
+                end_of(&arcs[0])
+                    + ((*count as usize).clamp(1, MAX_ARC_OBSERVATIONS) - 1) * size_of::<WireArc>()
+            }
+            Coordination::BidRequest { bid, .. } => end_of(bid),
+            Coordination::Bid { value, .. } => end_of(value),
+            Coordination::TargetReached { vertex } | Coordination::Interference { vertex, .. } => {
+                end_of(vertex)
+            }
+        };
+        end - self as *const Self as usize
+    }
+
     fn kind(&self) -> MessageKind {
         match self {
             Coordination::Heartbeat { .. } => MessageKind::Heartbeat,
@@ -380,7 +477,18 @@ payload_kind!(TickDone, MessageKind::TickDone);
 payload_kind!(RobotPoses, MessageKind::Pose);
 payload_kind!(LaserScan, MessageKind::Scan);
 payload_kind!(VelocityCommand, MessageKind::Command);
-payload_kind!(IdlenessBroadcast, MessageKind::Idleness);
+
+// SAFETY: repr(C), plain numbers, all-zero valid; `used_len` ends at the `count`th entry of the
+// table (entries past `count` are never read: `idleness_ms()`).
+unsafe impl Payload for IdlenessBroadcast {
+    fn kind(&self) -> MessageKind {
+        MessageKind::Idleness
+    }
+    fn used_len(&self) -> usize {
+        let n = (self.count as usize).clamp(1, MAX_IDLENESS_VERTICES);
+        end_of(&self.idleness_ms[n - 1]) - self as *const Self as usize
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -409,6 +517,81 @@ mod tests {
         let h = Header { receivers: agent_bit(3) | agent_bit(63), ..Header::default() };
         assert!(h.is_for(3) && h.is_for(63) && !h.is_for(4));
         assert!(h.is_for(WORLD) && h.is_for(HARNESS));
+    }
+
+    /// One value of every coordination variant, a task complete with `n` arcs among them.
+    fn every_variant(n: usize) -> Vec<Coordination> {
+        let arcs: Vec<WireArc> =
+            (0..n as u32).map(|i| WireArc { arc: i, a: 1, b: 2, last: 3, phi: 4 }).collect();
+        vec![
+            Coordination::Heartbeat { tick: 7 },
+            Coordination::Announce { task: 1, attempt: 2, offer: 3.5 },
+            Coordination::Offer { task: 1, to: 2, round: 3, offer: 4.5 },
+            Coordination::Ack { task: 1, to: 2, round: 3 },
+            Coordination::NotYou { task: 1, winner: 2, round: 3, winner_offer: 4.5 },
+            Coordination::complete(5, 6, 7.5, &arcs),
+            Coordination::BidRequest { task: 1, bid: 2.5 },
+            Coordination::Bid { task: 1, value: 2.5 },
+            Coordination::TargetReached { vertex: 9 },
+            Coordination::Interference { other: 3, vertex: 9 },
+        ]
+    }
+
+    #[test]
+    fn copying_only_the_used_bytes_over_any_earlier_envelope_gives_the_same_message() {
+        // The earlier contents of a reused buffer: a full task complete, every arc set.
+        let full = WireArc { arc: u32::MAX, a: u64::MAX, b: u64::MAX, last: u64::MAX, phi: u64::MAX };
+        let stale = Envelope {
+            header: Header { seq: 99, ..Header::default() },
+            payload: Coordination::complete(0, 0, 0.0, &[full; MAX_ARC_OBSERVATIONS]),
+        };
+        for n in [0, 1, 3, MAX_ARC_OBSERVATIONS] {
+            for payload in every_variant(n) {
+                let sent = Envelope { header: Header { seq: 5, sender: 2, ..Header::default() }, payload };
+                assert!(sent.used_len() <= size_of::<Envelope<Coordination>>());
+                let mut buffer = stale;
+                sent.copy_to(&mut buffer);
+                assert_eq!(buffer.header, sent.header);
+                assert_eq!(buffer.payload, sent.payload, "{payload:?} over a stale task complete");
+            }
+        }
+        // What the copy saves: an offer is a header and a few numbers.
+        let offer = Envelope { header: Header::default(), payload: every_variant(0)[2] };
+        assert!(offer.used_len() <= size_of::<Header>() + 32, "{} bytes", offer.used_len());
+        let three = Envelope { header: Header::default(), payload: every_variant(3)[5] };
+        assert!(three.used_len() < offer.used_len() + 4 * size_of::<WireArc>() + 32);
+    }
+
+    #[test]
+    fn a_task_complete_is_equal_whatever_lies_past_its_count() {
+        let obs = [WireArc { arc: 1, a: 1, b: 2, last: 2, phi: 2 }; 2];
+        let a = Coordination::complete(5, 9, 3.0, &obs);
+        let mut b = a;
+        if let Coordination::Complete { arcs, .. } = &mut b {
+            arcs[2].arc = 77; // past count: not part of the message
+        }
+        assert_eq!(a, b);
+        if let Coordination::Complete { arcs, .. } = &mut b {
+            arcs[1].phi = 3; // within count
+        }
+        assert_ne!(a, b);
+        assert_ne!(every_variant(0)[1], every_variant(0)[2], "different variants");
+    }
+
+    #[test]
+    fn an_idleness_table_copies_its_count_entries_only() {
+        let mut table = IdlenessBroadcast { next: 3, count: 40, ..Default::default() };
+        for (i, v) in table.idleness_ms.iter_mut().take(40).enumerate() {
+            *v = i as u32 * 10;
+        }
+        let sent = Envelope { header: Header::default(), payload: table };
+        let mut buffer = Envelope {
+            header: Header::default(),
+            payload: IdlenessBroadcast { next: 0, count: 512, idleness_ms: [9; MAX_IDLENESS_VERTICES] },
+        };
+        sent.copy_to(&mut buffer);
+        assert_eq!((buffer.payload.next, buffer.payload.idleness_ms()), (3, table.idleness_ms()));
+        assert!(sent.used_len() <= size_of::<Header>() + 8 + 40 * 4);
     }
 
     #[test]

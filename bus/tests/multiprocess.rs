@@ -813,6 +813,49 @@ fn a_unicast_goes_on_the_receivers_direct_lane_only_and_keeps_the_delivery_order
 }
 
 #[test]
+fn messages_of_every_size_arrive_intact_in_reused_shared_memory_and_batches() {
+    // Samples and inbox slots are reused and only a message's used bytes are copied: a short
+    // message written over a long one must still arrive as itself, through iceoryx2.
+    let run = unique_run();
+    let Trio { mut out, mut inbox_b, inbox_c, mut injector, nodes } = Trio::open(run);
+    let arc = |i: u32| WireArc { arc: i, a: i as u64, b: 2 * i as u64, last: 3, phi: 4 };
+    let long: Vec<WireArc> = (0..MAX_ARC_OBSERVATIONS as u32).map(|i| arc(i + 100)).collect();
+    let messages = [
+        Coordination::complete(1, 10, 1.5, &long),
+        Coordination::Offer { task: 2, to: 1, round: 3, offer: 4.5 },
+        Coordination::complete(3, 30, 2.5, &[arc(7), arc(8)]),
+        Coordination::Heartbeat { tick: 5 },
+        Coordination::complete(4, 40, 3.5, &long[..5]),
+    ];
+    let mut batch = bus::Batch::with_capacity(2);
+    for round in 0..3u64 {
+        let t = SimTime(round * TICK_US);
+        for (k, m) in messages.iter().enumerate() {
+            // Unicast and broadcast alternate: both lanes carry both sizes.
+            let to = if k % 2 == 0 { agent_bit(1) | agent_bit(2) } else { agent_bit(1) };
+            out.send_with_faults(&mut injector, m, to, t, t).unwrap();
+        }
+        batch.clear();
+        inbox_b.drain_ready(t, |env| batch.push(env)).unwrap();
+        let got: Vec<Coordination> = batch.as_slice().iter().map(|e| e.payload).collect();
+        assert_eq!(got, messages, "round {round}");
+        for env in batch.as_slice() {
+            if let Coordination::Complete { count, arcs, task, .. } = env.payload {
+                let want: &[WireArc] = match task {
+                    1 => &long,
+                    3 => &[arc(7), arc(8)],
+                    _ => &long[..5],
+                };
+                assert_eq!(&arcs[..count as usize], want, "task {task}'s arcs");
+            }
+        }
+    }
+    assert_eq!(batch.len(), messages.len());
+    drop((out, inbox_b, inbox_c, nodes));
+    assert_run_left_nothing(run);
+}
+
+#[test]
 fn an_armed_lane_carries_the_next_message_intact_and_an_idle_arm_leaves_nothing_behind() {
     let run = unique_run();
     let Trio { mut out, mut inbox_b, mut inbox_c, mut injector, nodes } = Trio::open(run);

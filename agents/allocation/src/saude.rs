@@ -664,7 +664,7 @@ impl Strategy for Saude {
             Body::NotYou { round, task, winner, winner_offer } => {
                 self.on_not_you(now, from, (round, task), (winner, winner_offer), out)
             }
-            Body::TaskComplete(tc) => self.on_task_complete(now, from, &tc, out),
+            Body::TaskComplete(ref tc) => self.on_task_complete(now, from, tc, out),
             _ => {}
         }
     }
