@@ -577,8 +577,9 @@ fn prepare(
     out.clear();
     if announcer {
         // Every target but the round's task was just served: SAUDE's utility picks the task.
-        // One message, its task changed per vertex (a task complete is 1.3 KiB: building one per
-        // vertex doubled the announcer's set-up time, see the README).
+        // One message, its task changed per vertex: a task complete is 1.3 KiB, and building one
+        // per vertex doubled the announcer's set-up (10.4 against 5.5 us), which alone changed the
+        // measured round trip's scheduling pattern (see the README).
         let tc =
             TaskComplete { task: 0, visited_at: now, waiting_s: 0.0, arc_count: 0, arcs: Default::default() };
         let mut msg = Message { sender: SETUP_SENDER, to: Recipient::All, body: Body::TaskComplete(tc) };

@@ -22,7 +22,9 @@
 //! reaches one queue rather than every agent's ([`crate::services::COORDINATION_TO`]). One
 //! sequence number per sender spans all, so the delivery order is the same either way. The idleness table
 //! (2 KiB) has its own service so the common coordination sample stays small (about 1.3 KiB,
-//! most of it the 32 arc updates of a task-complete message).
+//! most of it the 32 arc updates of a task-complete message). Only a value's used bytes are
+//! copied ([`Payload::used_len`]: an offer is about 60 bytes of its envelope), into shared
+//! memory and out of it.
 //!
 //! Invariant of every payload: the all-zero bit pattern is a valid value ([`Payload`] is an
 //! `unsafe trait` for that reason), so a loaned sample can be zeroed in place and filled.
@@ -180,8 +182,8 @@ impl<P: Payload> Envelope<P> {
     }
 
     /// Make `dst` this envelope by copying only its used bytes: `dst` keeps its own tail, which
-    /// the [`Payload`] contract makes meaningless. Copying a whole 1.3 KiB envelope several
-    /// times per hop cost about a microsecond of the 2-agent round trip (see the README).
+    /// the [`Payload`] contract makes meaningless (a 1.3 KiB envelope copied whole for an offer
+    /// of ~60 bytes; measured small, see the README's "The announcer's set-up").
     pub fn copy_to(&self, dst: &mut Envelope<P>) {
         // SAFETY: both are valid envelopes and distinct (a shared and an exclusive borrow);
         // `used_len` is at most the size; by the `Payload` contract the used bytes of `self`
