@@ -79,15 +79,6 @@ pub fn from_wire(env: &Envelope<Coordination>) -> Option<Message> {
 /// moves no 1.3 KiB core message around.
 pub fn from_wire_into(env: &Envelope<Coordination>, dst: &mut Message) -> bool {
     let to = |j: u32| if j == wire::ALL_PARTICIPANTS { Recipient::All } else { Recipient::One(j) };
-    if let Coordination::Heartbeat { .. } = env.payload {
-        return false;
-    }
-    dst.sender = env.header.sender;
-    dst.to = match env.payload {
-        Coordination::Offer { to: j, .. } | Coordination::Ack { to: j, .. } => to(j),
-        Coordination::Interference { other, .. } => to(other),
-        _ => Recipient::All,
-    };
     // Each arm is built straight into `dst.body`.
     dst.body = match env.payload {
         Coordination::Heartbeat { .. } => return false,
@@ -115,6 +106,12 @@ pub fn from_wire_into(env: &Envelope<Coordination>, dst: &mut Message) -> bool {
         Coordination::Bid { task, value } => Body::Bid { task, bid: value },
         Coordination::TargetReached { vertex } => Body::TargetReached { vertex },
         Coordination::Interference { .. } => Body::Interference,
+    };
+    dst.sender = env.header.sender;
+    dst.to = match env.payload {
+        Coordination::Offer { to: j, .. } | Coordination::Ack { to: j, .. } => to(j),
+        Coordination::Interference { other, .. } => to(other),
+        _ => Recipient::All,
     };
     true
 }

@@ -413,8 +413,7 @@ unsafe impl Payload for Coordination {
             Coordination::Ack { round, .. } => end_of(round),
             Coordination::NotYou { winner_offer, .. } => end_of(winner_offer),
             Coordination::Complete { count, arcs, .. } => {
-                end_of(&arcs[0])
-                    + ((*count as usize).clamp(1, MAX_ARC_OBSERVATIONS) - 1) * size_of::<WireArc>()
+                arcs.as_ptr() as usize + (*count as usize).min(MAX_ARC_OBSERVATIONS) * size_of::<WireArc>()
             }
             Coordination::BidRequest { bid, .. } => end_of(bid),
             Coordination::Bid { value, .. } => end_of(value),
@@ -487,8 +486,8 @@ unsafe impl Payload for IdlenessBroadcast {
         MessageKind::Idleness
     }
     fn used_len(&self) -> usize {
-        let n = (self.count as usize).clamp(1, MAX_IDLENESS_VERTICES);
-        end_of(&self.idleness_ms[n - 1]) - self as *const Self as usize
+        let n = (self.count as usize).min(MAX_IDLENESS_VERTICES);
+        self.idleness_ms.as_ptr() as usize + n * size_of::<u32>() - self as *const Self as usize
     }
 }
 
