@@ -38,7 +38,7 @@ use std::time::Duration;
 
 use allocation::capability::CapabilityScore;
 use allocation::graph::CsrGraph;
-use allocation::message::{ArcObservation, Body, TaskComplete};
+use allocation::message::{ArcObservation, Body, Position, TaskComplete};
 use allocation::paths::ShortestPaths;
 use allocation::{AgentSetup, Message, Method, Outbox, Recipient, Strategy};
 use bus::faults::{FaultConfig, FaultInjector};
@@ -923,6 +923,7 @@ fn complete(
         let Some(arc) = graph.arc_between(v, n) else { break };
         let length = (graph.cost(arc) as f64 * noise.random_range(0.8..1.6)) as u64;
         r.strategy.on_arc_observed(ArcObservation { from: v, to: n, length: length.max(1) });
+        r.strategy.on_position(Position::at(n));
         v = n;
     }
     let now = monotonic_sim() + r.clock_offset;

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use allocation::capability::{CapabilityModel, score};
 use allocation::graph::{CsrGraph, metres_to_cost};
-use allocation::message::ArcObservation;
+use allocation::message::{ArcObservation, Position};
 use allocation::{AgentSetup, GoalUpdate, Method, Outbox, Strategy};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
@@ -493,6 +493,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                             });
                             b.strategy.on_arc_observed(obs);
                         }
+                        b.strategy.on_position(Position::at(v));
                         if Some(v) == route_goal && nav.is_idle() {
                             metrics.tasks.targets_reached += 1;
                             route_goal = None;

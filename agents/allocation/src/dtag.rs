@@ -7,7 +7,7 @@ use scenario::time::SimTime;
 
 use crate::graph::CsrGraph;
 use crate::idleness::Gii;
-use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Recipient};
+use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Position, Recipient};
 use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
@@ -31,6 +31,13 @@ impl Default for DtagConfig {
         DtagConfig { theta_idl: 1.0, theta_nav: -0.75, theta_odist: -5.0, initial_idleness_s: 100.0 }
     }
 }
+
+crate::params!(DtagConfig {
+    theta_idl: "", "weight of the vertex idleness";
+    theta_nav: "1/cost", "weight of the path cost";
+    theta_odist: "1/m", "weight of the distance from the robot's origin";
+    initial_idleness_s: "s", "idleness every vertex starts with";
+});
 
 /// The graph has more vertices than an idleness broadcast carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -153,8 +160,10 @@ impl Strategy for Dtag {
         self.pick_and_broadcast(now, None, out);
     }
 
-    fn on_arc_observed(&mut self, arc: ArcObservation) {
-        self.at = arc.to;
+    fn on_arc_observed(&mut self, _arc: ArcObservation) {}
+
+    fn on_position(&mut self, pos: Position) {
+        self.at = pos.last;
     }
 
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox) {

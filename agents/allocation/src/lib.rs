@@ -9,10 +9,12 @@ pub mod experiment;
 pub mod graph;
 pub mod heap;
 pub mod idleness;
+pub mod interference;
 pub mod message;
 pub mod method;
 pub mod monitor;
 pub mod ontology;
+pub mod params;
 pub mod paths;
 pub mod saude;
 pub mod sim;
@@ -20,6 +22,8 @@ pub mod ssi;
 pub mod strategy;
 pub mod uncertain;
 
-pub use message::{AgentId, ArcObservation, Body, GoalUpdate, Message, Outbox, ProtocolEvent, Recipient};
+pub use message::{
+    AgentId, ArcObservation, Body, GoalUpdate, Message, Outbox, Position, ProtocolEvent, Recipient,
+};
 pub use method::{AgentSetup, Method, build};
 pub use strategy::Strategy;

@@ -244,7 +244,25 @@ impl Outbox {
     }
 }
 
-/// The navigation layer measured the length of one arc it drove.
+/// Where the robot is, as navigation tracks it: the last vertex it reached and, while it drives
+/// an arc, the arc's far end and the path length left to it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Position {
+    /// The last vertex reached (or the start vertex).
+    pub last: u32,
+    /// The far end of the arc being driven and the length left on it, micrometres.
+    pub toward: Option<(u32, Cost)>,
+}
+
+impl Position {
+    /// Standing at `vertex`.
+    pub fn at(vertex: u32) -> Self {
+        Position { last: vertex, toward: None }
+    }
+}
+
+/// The navigation layer measured the length of one arc it drove (or, for a blocked arc, found
+/// it impassable: then `to` was not reached).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ArcObservation {
     pub from: u32,

@@ -34,8 +34,8 @@ use scenario::time::{SimDuration, SimTime};
 use crate::capability::{CapabilityScore, capability_term, workload};
 use crate::graph::{ArcId, Cost, CsrGraph, INF, NONE};
 use crate::message::{
-    AgentId, ArcObservation, ArcUpdate, Body, MAX_ARCS, Message, Outbox, Outcome, ProtocolEvent, Recipient,
-    TaskComplete,
+    AgentId, ArcObservation, ArcUpdate, Body, MAX_ARCS, Message, Outbox, Outcome, Position, ProtocolEvent,
+    Recipient, TaskComplete,
 };
 use crate::paths::ShortestPaths;
 use crate::strategy::Strategy;
@@ -82,6 +82,20 @@ impl Default for SaudeConfig {
         }
     }
 }
+
+crate::params!(SaudeConfig {
+    alpha_ppm: "ppm", "confidence level alpha of Eq. 3 (900000 = 0.9)";
+    window: "s", "how long the announcer collects offers";
+    ack_timeout: "s", "how long a replier waits for the acknowledgement";
+    repeats: "", "sends of a message that expects an answer";
+    repeat_interval: "s", "time between repeats";
+    never_visited_s: "s", "waiting time assumed for a never-visited target";
+    w_min: "", "floor of the workload W_m (Eq. 7)";
+    capability_weight_s: "s", "seconds one unit of Eq. 4's capability term counts for";
+    takeover_factor: "", "a claim is stale after this many times its announced cost";
+    takeover_grace: "s", "plus this";
+    utility_cost_weight: "", "weight of the travel time in the Eq. 10 utility";
+});
 
 #[derive(Clone, Copy, Debug)]
 struct Commit {
@@ -736,11 +750,14 @@ impl Strategy for Saude {
     }
 
     fn on_arc_observed(&mut self, arc: ArcObservation) {
-        self.at = arc.to;
         if self.observed.len() == self.observed.capacity() {
             self.observed.remove(0);
         }
         self.observed.push(arc);
+    }
+
+    fn on_position(&mut self, pos: Position) {
+        self.at = pos.last;
     }
 
     fn on_peer_gone(&mut self, _now: SimTime, peer: AgentId, _out: &mut Outbox) {

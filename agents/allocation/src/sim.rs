@@ -22,7 +22,7 @@ use crate::capability::{self, CapabilityModel, TaskDescription};
 use crate::dtag::{DtagConfig, INTERFERENCE_CHECK, INTERFERENCE_DISTANCE_M, TooManyVertices};
 use crate::graph::{Cost, CsrGraph};
 use crate::message::{
-    AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, ProtocolEvent, Recipient,
+    AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, Position, ProtocolEvent, Recipient,
 };
 use crate::method::{AgentSetup, Method, build};
 use crate::monitor::Monitor;
@@ -370,6 +370,7 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
                         budget -= left;
                         places[i] = Place::At(to);
                         a.on_arc_observed(ArcObservation { from, to, length: len });
+                        a.on_position(Position::at(to));
                     }
                 }
             }

@@ -17,7 +17,7 @@ use scenario::time::{SimDuration, SimTime};
 use crate::dtag::{INTERFERENCE_WAIT, TooManyVertices};
 use crate::graph::{CsrGraph, INF, cost_to_metres};
 use crate::idleness::Gii;
-use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Recipient};
+use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Position, Recipient};
 use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
@@ -44,6 +44,13 @@ impl Default for SsiConfig {
         SsiConfig { timeout: SimDuration::from_secs(3), theta_idl: 1.0, theta_hop: -2.0, hysteresis: 0.0 }
     }
 }
+
+crate::params!(SsiConfig {
+    timeout: "s", "longest wait for bids after a task request";
+    theta_idl: "", "weight of the vertex idleness in the utility";
+    theta_hop: "", "weight of the hop count (times the vertex count) in the utility";
+    hysteresis: "", "a bid must beat the standing one by this fraction";
+});
 
 #[derive(Clone, Copy, Debug)]
 struct Choosing {
@@ -319,8 +326,10 @@ impl Strategy for Ssi {
         }
     }
 
-    fn on_arc_observed(&mut self, arc: ArcObservation) {
-        self.at = arc.to;
+    fn on_arc_observed(&mut self, _arc: ArcObservation) {}
+
+    fn on_position(&mut self, pos: Position) {
+        self.at = pos.last;
     }
 
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox) {

@@ -3,7 +3,7 @@
 
 use scenario::time::SimTime;
 
-use crate::message::{AgentId, ArcObservation, Message, Outbox};
+use crate::message::{AgentId, ArcObservation, Message, Outbox, Position};
 
 /// A pure, message-driven allocation strategy for one agent.
 ///
@@ -17,9 +17,13 @@ pub trait Strategy {
     fn on_tick(&mut self, now: SimTime, out: &mut Outbox);
     /// The agent reached `vertex`, its current goal.
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox);
-    /// Navigation measured an arc while driving; `arc.to` is the vertex just reached (the
-    /// strategies track their position from it).
+    /// Navigation measured an arc while driving, or found it blocked. It does not move the
+    /// agent: position comes from [`Strategy::on_position`] alone (a blocked arc's far end was
+    /// never reached).
     fn on_arc_observed(&mut self, arc: ArcObservation);
+    /// Where the robot is now; called whenever it changes (at least on every vertex reached,
+    /// and at the control rate while driving).
+    fn on_position(&mut self, pos: Position);
     /// The current goal is unreachable or the agent is blocked.
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox);
     /// A robot with a lower id is within the interference distance (shared/docs/baselines.md):
@@ -35,7 +39,7 @@ pub trait Strategy {
     /// answered for the current `goal()`; SAUDE answers None for other goals (it keeps one
     /// reverse shortest-path tree, rooted at its goal), the baselines answer for any pair.
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32>;
-    /// The last vertex the agent reached (or its start vertex).
+    /// The last vertex the agent reached (or its start vertex), from [`Strategy::on_position`].
     fn position(&self) -> u32;
     /// Method name ("saude", "dtag", "dtap", "dtas").
     fn name(&self) -> &'static str;

@@ -151,7 +151,9 @@ fn completion_carries_the_observed_costs_and_others_adopt_them() {
     assert_eq!(a.goal(), Some(2));
     // A drives 0 -> 1 -> 2 and finds 1 -> 2 twice as long as the map says.
     a.on_arc_observed(allocation::ArcObservation { from: 0, to: 1, length: 10 * M });
+    a.on_position(allocation::Position::at(1));
     a.on_arc_observed(allocation::ArcObservation { from: 1, to: 2, length: 20 * M });
+    a.on_position(allocation::Position::at(2));
     out.clear();
     a.on_arrived(t(60.0), 2, &mut out);
     let tc = out.messages.iter().find_map(|m| match m.body {
@@ -185,6 +187,7 @@ fn observations_after_an_interruption_are_discarded() {
     let goal = a.goal().expect("a new task after the interruption");
     let before = a.graph().costs().to_vec();
     a.on_arc_observed(allocation::ArcObservation { from: 0, to: 1, length: 50 * M });
+    a.on_position(allocation::Position::at(1));
     out.clear();
     a.on_arrived(t(100.0), goal, &mut out);
     assert_eq!(a.graph().costs(), before.as_slice());
@@ -224,6 +227,7 @@ fn a_blocked_arc_reported_before_an_interruption_changes_the_route_but_is_not_br
     assert_eq!(a.path_next_hop(0, 3), Some(1), "ties toward the lowest index");
     // Driving 0 -> 1, then 1 -> 3 turns out blocked (reported as a very long arc).
     a.on_arc_observed(allocation::ArcObservation { from: 0, to: 1, length: 10 * M });
+    a.on_position(allocation::Position::at(1));
     a.on_arc_observed(allocation::ArcObservation { from: 1, to: 3, length: 1_000 * M });
     a.on_interrupted(t(30.0), &mut out);
     let arc13 = a.graph().arc_between(1, 3).unwrap();

@@ -1,0 +1,1 @@
+//! DTAG, DTAP and DTAS conformance (docs/baselines.md), and rules shared by every method.
