@@ -12,6 +12,7 @@ pub mod idleness;
 pub mod interference;
 pub mod message;
 pub mod method;
+pub mod method_params;
 pub mod monitor;
 pub mod ontology;
 pub mod params;
