@@ -1,21 +1,17 @@
-//! DTAG, the greedy baseline (shared/docs/baselines.md; Farinelli et al. 2017).
+//! DTAG, the greedy baseline (shared/docs/baselines.md; Farinelli et al. 2017), and the goal
+//! resend count both baselines share.
 //!
-//! Deviations/choices: path costs and distances are metres (the reference works in map units);
-//! idleness is seconds of sim time. Costs are the map's, fixed for the run.
+//! Units follow the reference: path costs are sums of the `.graph` file's edge costs in the
+//! file's own units (`CsrGraph::in_file_units`), distances from the origin are metres, idleness
+//! is seconds of sim time. Costs are the map's, fixed for the run.
 
 use scenario::time::SimTime;
 
-use crate::graph::CsrGraph;
+use crate::graph::{CsrGraph, INF};
 use crate::idleness::Gii;
 use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Position, Recipient};
 use crate::paths::PairTable;
 use crate::strategy::Strategy;
-
-/// How long a baseline robot waits after reporting interference (baselines.md: 3 s).
-pub const INTERFERENCE_WAIT: scenario::time::SimDuration = scenario::time::SimDuration::from_secs(3);
-/// Interference distance (m) and the least time between two checks (baselines.md).
-pub const INTERFERENCE_DISTANCE_M: f64 = 2.0;
-pub const INTERFERENCE_CHECK: scenario::time::SimDuration = scenario::time::SimDuration::from_secs(10);
 
 /// DTAG weights (profile "default").
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,19 +20,27 @@ pub struct DtagConfig {
     pub theta_nav: f64,
     pub theta_odist: f64,
     pub initial_idleness_s: f64,
+    pub goal_resends: u32,
 }
 
 impl Default for DtagConfig {
     fn default() -> Self {
-        DtagConfig { theta_idl: 1.0, theta_nav: -0.75, theta_odist: -5.0, initial_idleness_s: 100.0 }
+        DtagConfig {
+            theta_idl: 1.0,
+            theta_nav: -0.75,
+            theta_odist: -5.0,
+            initial_idleness_s: 100.0,
+            goal_resends: 3,
+        }
     }
 }
 
 crate::params!(DtagConfig {
-    theta_idl: "", "weight of the vertex idleness";
-    theta_nav: "1/cost", "weight of the path cost";
+    theta_idl: "1/s", "weight of the vertex idleness";
+    theta_nav: "1/cost unit", "weight of the path cost, in the .graph file's edge-cost units";
     theta_odist: "1/m", "weight of the distance from the robot's origin";
     initial_idleness_s: "s", "idleness every vertex starts with";
+    goal_resends: "", "times an aborted or interfered goal is sent again before a new vertex is chosen";
 });
 
 /// The graph has more vertices than an idleness broadcast carries.
@@ -57,6 +61,32 @@ impl std::fmt::Display for TooManyVertices {
 
 impl std::error::Error for TooManyVertices {}
 
+/// The reference agent's resend count: an aborted goal, and a goal resumed after an
+/// interference (the reference resends it too), is sent again up to `limit` times during one
+/// goal; the next failure chooses a new vertex. Reaching a goal starts the count again.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Resends {
+    used: u32,
+}
+
+impl Resends {
+    /// True: send the same goal again. False: the resends are used up, choose a new vertex
+    /// (the count starts again).
+    pub(crate) fn another(&mut self, limit: u32) -> bool {
+        if self.used < limit {
+            self.used += 1;
+            true
+        } else {
+            self.used = 0;
+            false
+        }
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.used = 0;
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Dtag {
     id: AgentId,
@@ -64,12 +94,14 @@ pub struct Dtag {
     graph: CsrGraph,
     pairs: PairTable,
     gii: Gii,
+    /// The reference measures odist from the robot's initial pose; ours starts on a vertex.
     origin: u32,
+    /// The reference's current_vertex: the last goal reached, or the vertex a collision
+    /// pretended reached.
     current: u32,
     goal: Option<u32>,
     at: u32,
-    /// Waiting after an interference until this time (goal withheld).
-    paused_until: Option<SimTime>,
+    resends: Resends,
 }
 
 impl Dtag {
@@ -88,23 +120,28 @@ impl Dtag {
             current: start,
             goal: None,
             at: start,
-            paused_until: None,
+            resends: Resends::default(),
         })
     }
 
-    fn choose(&self, exclude: Option<u32>) -> Option<u32> {
+    /// U(v) from the current vertex: path cost in file units, origin distance in metres.
+    pub fn utility(&self, v: u32) -> f64 {
+        self.cfg.theta_idl * self.gii.get(v)
+            + self.cfg.theta_nav * self.graph.in_file_units(self.pairs.cost(self.current, v))
+            + self.cfg.theta_odist * self.graph.euclid(self.origin, v)
+    }
+
+    /// The reference's compute_next_vertex: advance GII, zero the current vertex, take the
+    /// best other vertex (ties: lowest index). `avoid` is also left out (see `on_interrupted`).
+    fn compute_next(&mut self, now: SimTime, avoid: Option<u32>) -> Option<u32> {
+        self.gii.advance(now);
+        self.gii.set(self.current, 0.0);
         let mut best: Option<(f64, u32)> = None;
         for v in 0..self.graph.vertex_count() as u32 {
-            if v == self.current || Some(v) == exclude {
+            if v == self.current || Some(v) == avoid || self.pairs.cost(self.current, v) == INF {
                 continue;
             }
-            let c = self.pairs.cost(self.current, v);
-            if c == crate::graph::INF {
-                continue;
-            }
-            let u = self.cfg.theta_idl * self.gii.get(v)
-                + self.cfg.theta_nav * crate::graph::cost_to_metres(c)
-                + self.cfg.theta_odist * self.graph.euclid(self.origin, v);
+            let u = self.utility(v);
             if best.is_none_or(|(b, _)| u > b) {
                 best = Some((u, v));
             }
@@ -112,20 +149,32 @@ impl Dtag {
         best.map(|(_, v)| v)
     }
 
-    fn pick_and_broadcast(&mut self, now: SimTime, exclude: Option<u32>, out: &mut Outbox) {
-        self.goal = self.choose(exclude);
-        out.go(self.goal);
+    /// The reference's goal complete: choose, report TARGET_REACHED for the current vertex (at
+    /// the start too, as the reference's first goal complete does), broadcast the idleness
+    /// table with `next` (sent as 0), drive.
+    fn pick_and_broadcast(&mut self, now: SimTime, out: &mut Outbox) {
+        self.goal = self.compute_next(now, None);
+        out.send(self.id, Recipient::All, Body::TargetReached { vertex: self.current });
         if let Some(next) = self.goal {
-            out.send(self.id, Recipient::All, Body::Idleness(self.gii.to_message(next)));
+            out.send(self.id, Recipient::All, Body::Idleness(self.gii.to_message(Some(next), true)));
         }
-        let _ = now;
+        out.go(self.goal);
+    }
+
+    /// The resends are used up: choose again from the current vertex. The reference takes a
+    /// random neighbour when the choice repeats the failed goal; we leave the failed goal out
+    /// of the choice instead, which needs no random draw.
+    fn goal_not_complete(&mut self, now: SimTime, out: &mut Outbox) {
+        let failed = self.goal;
+        self.goal = self.compute_next(now, failed);
+        out.go(self.goal);
     }
 }
 
 impl Strategy for Dtag {
     fn start(&mut self, now: SimTime, out: &mut Outbox) {
         self.gii = Gii::new(self.graph.vertex_count(), self.cfg.initial_idleness_s, now);
-        self.pick_and_broadcast(now, None, out);
+        self.pick_and_broadcast(now, out);
     }
 
     fn on_message(&mut self, now: SimTime, msg: &Message, out: &mut Outbox) {
@@ -135,19 +184,17 @@ impl Strategy for Dtag {
         if let Body::Idleness(m) = &msg.body {
             self.gii.merge(now, m);
             if Some(m.next) == self.goal {
-                // Someone else heads for our target: choose again.
-                self.goal = self.choose(Some(m.next));
+                // Another robot heads for our goal. The reference pretends the goal reached
+                // (current := it, not reported) and chooses again from there, without
+                // broadcasting.
+                self.current = m.next;
+                self.goal = self.compute_next(now, None);
                 out.go(self.goal);
             }
         }
     }
 
-    fn on_tick(&mut self, now: SimTime, out: &mut Outbox) {
-        if self.paused_until.is_some_and(|t| t <= now) {
-            self.paused_until = None;
-            out.go(self.goal);
-        }
-    }
+    fn on_tick(&mut self, _now: SimTime, _out: &mut Outbox) {}
 
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
         self.at = vertex;
@@ -155,9 +202,8 @@ impl Strategy for Dtag {
             return;
         }
         self.current = vertex;
-        self.gii.advance(now);
-        self.gii.set(vertex, 0.0);
-        self.pick_and_broadcast(now, None, out);
+        self.resends.reset();
+        self.pick_and_broadcast(now, out);
     }
 
     fn on_arc_observed(&mut self, _arc: ArcObservation) {}
@@ -167,22 +213,23 @@ impl Strategy for Dtag {
     }
 
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox) {
-        let failed = self.goal;
-        self.current = self.at;
-        self.pick_and_broadcast(now, failed, out);
-    }
-
-    fn goal(&self) -> Option<u32> {
-        if self.paused_until.is_some() {
-            return None;
+        if self.resends.another(self.cfg.goal_resends) {
+            out.go(self.goal);
+        } else {
+            self.goal_not_complete(now, out);
         }
-        self.goal
     }
 
     fn on_interference(&mut self, now: SimTime, out: &mut Outbox) {
         out.send(self.id, Recipient::All, Body::Interference);
-        self.paused_until = Some(now + INTERFERENCE_WAIT);
-        out.go(None);
+        // The body pauses and resumes the goal; resuming counts as a resend.
+        if !self.resends.another(self.cfg.goal_resends) {
+            self.goal_not_complete(now, out);
+        }
+    }
+
+    fn goal(&self) -> Option<u32> {
+        self.goal
     }
 
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32> {

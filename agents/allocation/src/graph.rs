@@ -4,6 +4,8 @@
 //! incremental update produce bit-identical distances, so two agents holding the same arc costs
 //! never disagree on a tie. Every undirected edge of the `.graph` file becomes two directed arcs
 //! (the file may give the two directions different costs); `edge_arcs` maps an edge id to both.
+//! The graph also remembers the length of one `.graph` cost unit, because the baselines weigh
+//! path costs in the file's own units (shared/docs/baselines.md, "Units").
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,6 +44,8 @@ pub struct CsrGraph {
     in_arcs: Vec<ArcId>,
     edge_arcs: Vec<[ArcId; 2]>,
     positions: Vec<[f64; 2]>,
+    /// Micrometres per `.graph` cost unit (1e6: the unit is the metre).
+    unit_micros: f64,
 }
 
 /// One undirected edge given to [`CsrGraph::from_edges`]: `a -> b` costs `cost_ab`, `b -> a` costs `cost_ba`.
@@ -133,7 +137,39 @@ impl CsrGraph {
             in_arcs[fill[t as usize] as usize] = id as ArcId;
             fill[t as usize] += 1;
         }
-        Ok(CsrGraph { out_start, arc_to, arc_from, cost, in_start, in_arcs, edge_arcs, positions })
+        Ok(CsrGraph {
+            out_start,
+            arc_to,
+            arc_from,
+            cost,
+            in_start,
+            in_arcs,
+            edge_arcs,
+            positions,
+            unit_micros: 1e6,
+        })
+    }
+
+    /// The same graph with its costs declared to be `metres` per `.graph` cost unit (the costs
+    /// themselves stay micrometres). [`CsrGraph::from_patrol_graph`] sets the file's resolution;
+    /// graphs built from edges count in metres unless told otherwise.
+    pub fn with_metres_per_cost_unit(mut self, metres: f64) -> Self {
+        if metres.is_finite() && metres > 0.0 {
+            self.unit_micros = metres * 1e6;
+        }
+        self
+    }
+
+    /// Metres per `.graph` cost unit.
+    pub fn metres_per_cost_unit(&self) -> f64 {
+        self.unit_micros * 1e-6
+    }
+
+    /// A path cost in `.graph` cost units (INF stays infinite). When the unit is a whole number
+    /// of micrometres (0.075 m, 0.05 m, ...) this gives back the file's integer sums exactly:
+    /// each arc holds its integer times the unit's micrometres.
+    pub fn in_file_units(&self, c: Cost) -> f64 {
+        if c == INF { f64::INFINITY } else { c as f64 / self.unit_micros }
     }
 
     /// The reversed graph (every arc flipped, same costs) and, per arc of `self`, the id of its
@@ -183,6 +219,7 @@ impl CsrGraph {
             in_arcs,
             edge_arcs,
             positions: self.positions.clone(),
+            unit_micros: self.unit_micros,
         };
         (g, map)
     }
@@ -203,7 +240,7 @@ impl CsrGraph {
             })
             .collect();
         // The parser validated vertex ids and self loops, so this cannot fail.
-        Self::from_edges(positions, &edges).expect("validated patrol graph")
+        Self::from_edges(positions, &edges).expect("validated patrol graph").with_metres_per_cost_unit(res)
     }
 
     pub fn vertex_count(&self) -> usize {
@@ -330,7 +367,12 @@ mod tests {
         assert_eq!(g2.cost(ab), 9);
         assert_eq!(g.euclid(0, 2), 2f64.sqrt());
         assert_eq!(g.nearest_vertex([0.9, 0.8]), Some(2));
+        assert_eq!(g.in_file_units(5_000_000), 5.0);
+        let g = g.with_metres_per_cost_unit(0.075);
+        // 177 px at 0.075 m/px, as from_patrol_graph stores it: exactly 177 file units back.
+        assert_eq!(g.in_file_units(metres_to_cost(177.0 * 0.075)), 177.0);
         let (r, map) = g.reversed();
+        assert_eq!(r.metres_per_cost_unit(), g.metres_per_cost_unit());
         for a in 0..g.arc_count() as u32 {
             let ra = map[a as usize];
             assert_eq!((r.arc_from(ra), r.arc_to(ra), r.cost(ra)), (g.arc_to(a), g.arc_from(a), g.cost(a)));

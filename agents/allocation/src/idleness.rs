@@ -43,16 +43,22 @@ impl Gii {
         }
     }
 
-    /// The broadcast form, with `next` reported as 0 idleness.
-    pub fn to_message(&self, next: u32) -> Idleness {
+    /// The broadcast form. `next` is the sender's next vertex (None: no next yet, sent as
+    /// `graph::NONE`); with `zero_next`, GII[next] goes out as 0 (DTAG's de-conflicting; the SSI
+    /// agents send their table as it stands).
+    pub fn to_message(&self, next: Option<u32>, zero_next: bool) -> Idleness {
+        let next = next.unwrap_or(crate::graph::NONE);
         let mut m = Idleness {
             next,
             vertex_count: self.values.len().min(MAX_VERTICES) as u16,
             idleness_ms: [0; MAX_VERTICES],
         };
         for (i, v) in self.values.iter().take(MAX_VERTICES).enumerate() {
-            m.idleness_ms[i] =
-                if i as u32 == next { 0 } else { (v * 1e3).round().clamp(0.0, u32::MAX as f64) as u32 };
+            m.idleness_ms[i] = if zero_next && i as u32 == next {
+                0
+            } else {
+                (v * 1e3).round().clamp(0.0, u32::MAX as f64) as u32
+            };
         }
         m
     }
@@ -75,10 +81,13 @@ mod tests {
         let mut g = Gii::new(3, 100.0, SimTime::ZERO);
         g.advance(SimTime::from_secs_f64(2.0));
         assert_eq!(g.values(), &[102.0, 102.0, 102.0]);
-        let mut remote = Gii::new(3, 50.0, SimTime::ZERO).to_message(1);
+        let mut remote = Gii::new(3, 50.0, SimTime::ZERO).to_message(Some(1), true);
         remote.idleness_ms[2] = 500_000;
         g.merge(SimTime::from_secs_f64(3.0), &remote);
         assert_eq!(g.values(), &[50.0, 0.0, 103.0]);
         assert_eq!(g.mean_std().0, 51.0);
+        let kept = g.to_message(Some(2), false);
+        assert_eq!((kept.next, kept.values()[2]), (2, 103_000));
+        assert_eq!(g.to_message(None, true).next, crate::graph::NONE);
     }
 }

@@ -1,7 +1,16 @@
 //! The interference rule of the patrolling simulator's agent base class, applied by the robot's
-//! body (the agent process and the in-process simulation) to every method alike: when a robot
-//! with a lower id is within `distance_m`, checked at most every `check_every`, the robot
-//! reports interference, stops for `pause` and then resumes its goal.
+//! body (the agent process and the in-process simulation) to every method alike: while a robot
+//! drives toward a goal, a robot with a lower id within `distance_m` makes it report
+//! interference, stop for `pause` and then resume its goal; after an interference the rule is
+//! quiet for `min_gap`.
+//!
+//! How a body uses it, once per control step and robot:
+//! 1. if the robot has a goal and is not [`InterferenceWatch::paused`], call
+//!    [`InterferenceWatch::check`] with every other live robot's id and position;
+//! 2. when it returns true: count one interference, call `Strategy::on_interference` (the
+//!    baselines send their type-12 report from it) and stop the robot;
+//! 3. while [`InterferenceWatch::paused`] holds, keep the robot still (messages and ticks go on
+//!    as usual); afterwards drive to the strategy's goal again.
 
 use scenario::time::{SimDuration, SimTime};
 
@@ -10,10 +19,10 @@ use crate::message::AgentId;
 /// The rule's parameters (reference values by default).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct InterferenceRule {
-    /// A lower-id robot closer than this (m) interferes.
+    /// A lower-id robot this close (m) or closer interferes.
     pub distance_m: f64,
-    /// Least time between two checks of one robot.
-    pub check_every: SimDuration,
+    /// No new interference of one robot within this time of its last one.
+    pub min_gap: SimDuration,
     /// How long the robot stops after reporting.
     pub pause: SimDuration,
     /// Off: no robot ever checks (an ablation switch; the reference always checks).
@@ -24,7 +33,7 @@ impl Default for InterferenceRule {
     fn default() -> Self {
         InterferenceRule {
             distance_m: 2.0,
-            check_every: SimDuration::from_secs(10),
+            min_gap: SimDuration::from_secs(10),
             pause: SimDuration::from_secs(3),
             enabled: true,
         }
@@ -32,8 +41,8 @@ impl Default for InterferenceRule {
 }
 
 crate::params!(InterferenceRule {
-    distance_m: "m", "a lower-id robot closer than this interferes";
-    check_every: "s", "least time between two checks of one robot";
+    distance_m: "m", "a lower-id robot this close or closer interferes";
+    min_gap: "s", "least time between two interferences of one robot";
     pause: "s", "how long the robot stops after reporting";
     enabled: "", "whether robots check at all";
 });
@@ -41,14 +50,15 @@ crate::params!(InterferenceRule {
 /// One robot's state under the rule.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct InterferenceWatch {
-    last_check: Option<SimTime>,
+    last_interference: Option<SimTime>,
     paused_until: Option<SimTime>,
 }
 
 impl InterferenceWatch {
-    /// Run the check at `now` if one is due: `others` are the other robots' ids and positions.
-    /// Returns true when the robot interferes now (it must report and stop; [`Self::paused`]
-    /// then holds for `pause`).
+    /// Check at `now` (every control step while the robot drives a goal: the reference checks
+    /// on every navigation feedback): `others` are the other robots' ids and positions (m).
+    /// Returns true when the robot interferes now; it must then report and stop, and
+    /// [`Self::paused`] holds for `pause`.
     pub fn check(
         &mut self,
         rule: &InterferenceRule,
@@ -60,14 +70,16 @@ impl InterferenceWatch {
         if !rule.enabled || self.paused(now) {
             return false;
         }
-        if self.last_check.is_some_and(|t| now.saturating_since(t) < rule.check_every) {
+        // The reference's gap runs from the last interference, not from the last check.
+        if self.last_interference.is_some_and(|t| now.saturating_since(t) < rule.min_gap) {
             return false;
         }
-        self.last_check = Some(now);
-        let close = others.into_iter().any(|(id, p)| {
-            id < me && ((p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2)).sqrt() < rule.distance_m
-        });
+        let d2 = rule.distance_m * rule.distance_m;
+        let close = others
+            .into_iter()
+            .any(|(id, p)| id < me && (p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) <= d2);
         if close {
+            self.last_interference = Some(now);
             self.paused_until = Some(now + rule.pause);
         }
         close
@@ -91,13 +103,24 @@ mod tests {
     fn a_lower_id_within_two_metres_stops_the_robot_for_three_seconds() {
         let rule = InterferenceRule::default();
         let mut w = InterferenceWatch::default();
-        // Robot 1 at the origin, robot 0 1.5 m away: interference at t = 0, paused to t = 3.
-        assert!(w.check(&rule, t(0.0), 1, [0.0, 0.0], [(0, [1.5, 0.0])]));
+        // Robot 1 at the origin, robot 0 exactly 2 m away (the reference's test is <=):
+        // interference at t = 0, paused to t = 3.
+        assert!(w.check(&rule, t(0.0), 1, [0.0, 0.0], [(0, [2.0, 0.0])]));
         assert!(w.paused(t(2.9)));
         assert!(!w.paused(t(3.0)));
-        // The next check is due 10 s after the last one.
-        assert!(!w.check(&rule, t(9.0), 1, [0.0, 0.0], [(0, [1.5, 0.0])]));
+        // Quiet for 10 s after the interference, then the next one counts.
+        assert!(!w.check(&rule, t(9.9), 1, [0.0, 0.0], [(0, [1.5, 0.0])]));
         assert!(w.check(&rule, t(10.0), 1, [0.0, 0.0], [(0, [1.5, 0.0])]));
+    }
+
+    #[test]
+    fn checks_without_interference_do_not_start_the_gap() {
+        let rule = InterferenceRule::default();
+        let mut w = InterferenceWatch::default();
+        // Nobody close at t = 0 and 1; robot 0 arrives at t = 2: interference at once.
+        assert!(!w.check(&rule, t(0.0), 1, [0.0, 0.0], [(0, [5.0, 0.0])]));
+        assert!(!w.check(&rule, t(1.0), 1, [0.0, 0.0], [(0, [3.0, 0.0])]));
+        assert!(w.check(&rule, t(2.0), 1, [0.0, 0.0], [(0, [1.0, 0.0])]));
     }
 
     #[test]

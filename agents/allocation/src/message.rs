@@ -118,7 +118,8 @@ pub enum Body {
     TaskComplete(TaskComplete),
     /// Baselines type 40.
     Idleness(Idleness),
-    /// Baselines type 41: task request with the requester's bid (metres of path).
+    /// Baselines type 41: task request with the requester's bid (path cost in the `.graph`
+    /// file's edge-cost units).
     BidRequest {
         task: u32,
         bid: f64,

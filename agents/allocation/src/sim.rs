@@ -6,12 +6,16 @@
 //! planned in ascending id order) and delivers one tick after sending plus any injected latency.
 //! Everything is seeded: the same configuration gives the same result.
 //!
+//! The simulation is the robots' body: it applies the interference rule to every method
+//! (`crate::interference`), tells each strategy where its robot is (`Strategy::on_position`,
+//! every step while it drives an arc) and records visits of the goals reached.
+//!
 //! Optional dynamics stand in for the paper's moved walls: every `period`, a seeded set of
 //! edges becomes `factor` times longer (the previous set is restored), so observed arc lengths
 //! differ from the map's.
 
 use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use std::collections::{BinaryHeap, VecDeque};
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -19,8 +23,9 @@ use scenario::faults::{Delivery, FaultCounters, FaultInjector, FaultModel};
 use scenario::time::{SimDuration, SimTime};
 
 use crate::capability::{self, CapabilityModel, TaskDescription};
-use crate::dtag::{DtagConfig, INTERFERENCE_CHECK, INTERFERENCE_DISTANCE_M, TooManyVertices};
+use crate::dtag::{DtagConfig, TooManyVertices};
 use crate::graph::{Cost, CsrGraph};
+use crate::interference::{InterferenceRule, InterferenceWatch};
 use crate::message::{
     AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, Position, ProtocolEvent, Recipient,
 };
@@ -61,6 +66,8 @@ pub struct SimConfig {
     pub saude: SaudeConfig,
     pub dtag: DtagConfig,
     pub ssi: SsiConfig,
+    /// The body's interference rule, applied to every method.
+    pub interference: InterferenceRule,
     pub dynamics: Option<Dynamics>,
     /// A visit counts as an unresolved duplicate if another robot still heads for the same target,
     /// with a goal set before the visit, this long after it.
@@ -84,6 +91,7 @@ impl SimConfig {
             saude: SaudeConfig::default(),
             dtag: DtagConfig::default(),
             ssi: SsiConfig::default(),
+            interference: InterferenceRule::default(),
             dynamics: None,
             duplicate_grace: SimDuration::from_secs(5),
         }
@@ -105,6 +113,11 @@ pub enum SimError {
         velocity: f64,
     },
     Graph(TooManyVertices),
+    /// `run_with` needs one strategy per robot.
+    StrategyCount {
+        robots: usize,
+        strategies: usize,
+    },
 }
 
 impl std::fmt::Display for SimError {
@@ -121,6 +134,9 @@ impl std::fmt::Display for SimError {
                 write!(f, "robot {robot}: velocity {velocity} m/s must be positive")
             }
             SimError::Graph(e) => write!(f, "{e}"),
+            SimError::StrategyCount { robots, strategies } => {
+                write!(f, "{robots} robots need {robots} strategies, not {strategies}")
+            }
         }
     }
 }
@@ -138,7 +154,7 @@ pub struct EventCounts {
     pub retransmissions: u64,
     pub duplicates_detected: u64,
     pub interruptions: u64,
-    /// Interference reports (baselines).
+    /// Interferences (the body's rule, every method).
     pub interferences: u64,
     pub messages_sent: u64,
 }
@@ -179,9 +195,6 @@ impl Bus {
     fn route(&mut self, from: usize, now: SimTime, out: &mut Outbox) {
         for msg in &out.messages {
             self.events.messages_sent += 1;
-            if matches!(msg.body, crate::message::Body::Interference) {
-                self.events.interferences += 1;
-            }
             let kind = msg.body.kind();
             let (lo, hi) = match msg.to {
                 Recipient::All => (0, self.n),
@@ -235,18 +248,10 @@ impl Bus {
 /// Run one simulation of `cfg` on `graph` (the map's costs are the true arc lengths, changed by
 /// `cfg.dynamics` if set).
 pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
+    validate(graph, cfg)?;
     let n = cfg.robots.len();
-    if n == 0 {
-        return Err(SimError::NoRobots);
-    }
     let mut agents: Vec<Box<dyn Strategy>> = Vec::with_capacity(n);
     for (i, r) in cfg.robots.iter().enumerate() {
-        if r.start as usize >= graph.vertex_count() {
-            return Err(SimError::BadStart { robot: i, vertex: r.start });
-        }
-        if !(r.velocity > 0.0 && r.velocity.is_finite()) {
-            return Err(SimError::BadVelocity { robot: i, velocity: r.velocity });
-        }
         let model = CapabilityModel::virtual_robot(r.velocity, r.mass);
         let setup = AgentSetup {
             id: i as AgentId,
@@ -261,162 +266,274 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
         };
         agents.push(build(cfg.method, setup).map_err(SimError::Graph)?);
     }
-    let mut bus = Bus {
-        injectors: (0..n).map(|i| FaultInjector::new(&cfg.faults, cfg.seed, i as u32)).collect(),
-        heap: BinaryHeap::new(),
-        slab: Vec::new(),
-        free: Vec::new(),
-        seq: 0,
-        tick: cfg.tick,
-        n: n as u32,
-        events: EventCounts::default(),
-        goal_set_at: vec![SimTime::ZERO; n],
-    };
-    let mut truth: Vec<Cost> = graph.costs().to_vec();
-    let mut changed: Vec<usize> = Vec::new();
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5a0d_e5a0_de00_0001);
-    let mut monitor = Monitor::new(graph.vertex_count());
-    let mut places: Vec<Place> = cfg.robots.iter().map(|r| Place::At(r.start)).collect();
-    let mut recent: std::collections::VecDeque<(SimTime, usize, u32)> = Default::default();
-    let mut unresolved = 0;
-    let mut out = Outbox::new();
-    let mut idle_ticks = vec![0u64; n];
-    let mut driven = vec![0u64; n];
-    let mut ticks = 0u64;
-    let mut last_check = vec![SimTime::ZERO; n];
-    let mut now = SimTime::ZERO;
-    for (i, a) in agents.iter_mut().enumerate() {
-        a.start(now, &mut out);
-        bus.route(i, now, &mut out);
+    run_with(graph, cfg, agents)
+}
+
+/// Run one simulation with the given strategies, one per robot of `cfg.robots` in id order
+/// (`cfg.method` only labels the result).
+pub fn run_with(
+    graph: &CsrGraph,
+    cfg: &SimConfig,
+    agents: Vec<Box<dyn Strategy>>,
+) -> Result<SimResult, SimError> {
+    validate(graph, cfg)?;
+    if agents.len() != cfg.robots.len() {
+        return Err(SimError::StrategyCount { robots: cfg.robots.len(), strategies: agents.len() });
     }
+    let mut sim = Sim::new(graph, cfg, agents);
     let end = SimTime::ZERO + cfg.duration;
-    let mut next_dynamics = cfg.dynamics.map(|d| SimTime::ZERO + d.period);
-    while now < end {
-        now += cfg.tick;
-        if let (Some(d), Some(t)) = (cfg.dynamics, next_dynamics)
-            && now >= t
-        {
-            for &e in &changed {
-                for a in graph.edge_arcs(e) {
-                    truth[a as usize] = graph.cost(a);
-                }
-            }
-            changed.clear();
-            for _ in 0..d.edges.min(graph.edge_count()) {
-                let e = rng.random_range(0..graph.edge_count());
-                changed.push(e);
-                for a in graph.edge_arcs(e) {
-                    truth[a as usize] =
-                        crate::graph::metres_to_cost(crate::graph::cost_to_metres(graph.cost(a)) * d.factor);
-                }
-            }
-            next_dynamics = Some(t + d.period);
+    while sim.now < end {
+        sim.step();
+    }
+    Ok(sim.finish())
+}
+
+fn validate(graph: &CsrGraph, cfg: &SimConfig) -> Result<(), SimError> {
+    if cfg.robots.is_empty() {
+        return Err(SimError::NoRobots);
+    }
+    for (i, r) in cfg.robots.iter().enumerate() {
+        if r.start as usize >= graph.vertex_count() {
+            return Err(SimError::BadStart { robot: i, vertex: r.start });
         }
-        while let Some(&Reverse((at, _, slot, to))) = bus.heap.peek() {
-            if at > now {
+        if !(r.velocity > 0.0 && r.velocity.is_finite()) {
+            return Err(SimError::BadVelocity { robot: i, velocity: r.velocity });
+        }
+    }
+    Ok(())
+}
+
+/// The state of one run.
+struct Sim<'a> {
+    graph: &'a CsrGraph,
+    cfg: &'a SimConfig,
+    agents: Vec<Box<dyn Strategy>>,
+    bus: Bus,
+    /// True arc lengths (the map's, changed by the dynamics).
+    truth: Vec<Cost>,
+    changed: Vec<usize>,
+    rng: ChaCha8Rng,
+    next_dynamics: Option<SimTime>,
+    monitor: Monitor,
+    places: Vec<Place>,
+    watches: Vec<InterferenceWatch>,
+    recent: VecDeque<(SimTime, usize, u32)>,
+    unresolved: usize,
+    out: Outbox,
+    idle_ticks: Vec<u64>,
+    driven: Vec<u64>,
+    ticks: u64,
+    now: SimTime,
+}
+
+impl<'a> Sim<'a> {
+    fn new(graph: &'a CsrGraph, cfg: &'a SimConfig, agents: Vec<Box<dyn Strategy>>) -> Self {
+        let n = agents.len();
+        let mut sim = Sim {
+            graph,
+            cfg,
+            agents,
+            bus: Bus {
+                injectors: (0..n).map(|i| FaultInjector::new(&cfg.faults, cfg.seed, i as u32)).collect(),
+                heap: BinaryHeap::new(),
+                slab: Vec::new(),
+                free: Vec::new(),
+                seq: 0,
+                tick: cfg.tick,
+                n: n as u32,
+                events: EventCounts::default(),
+                goal_set_at: vec![SimTime::ZERO; n],
+            },
+            truth: graph.costs().to_vec(),
+            changed: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5a0d_e5a0_de00_0001),
+            next_dynamics: cfg.dynamics.map(|d| SimTime::ZERO + d.period),
+            monitor: Monitor::new(graph.vertex_count()),
+            places: cfg.robots.iter().map(|r| Place::At(r.start)).collect(),
+            watches: vec![InterferenceWatch::default(); n],
+            recent: VecDeque::new(),
+            unresolved: 0,
+            out: Outbox::new(),
+            idle_ticks: vec![0; n],
+            driven: vec![0; n],
+            ticks: 0,
+            now: SimTime::ZERO,
+        };
+        for (i, r) in cfg.robots.iter().enumerate() {
+            // Every robot reports its start vertex reached at the start (the reference's first
+            // goal complete; the world's monitor counts a robot starting inside a target too).
+            sim.monitor.record(SimTime::ZERO, i as AgentId, r.start);
+        }
+        for i in 0..n {
+            sim.agents[i].start(SimTime::ZERO, &mut sim.out);
+            sim.bus.route(i, SimTime::ZERO, &mut sim.out);
+        }
+        sim
+    }
+
+    /// One control period: walls, messages, strategy ticks, interference, motion, duplicates.
+    fn step(&mut self) {
+        self.now += self.cfg.tick;
+        self.move_walls();
+        self.deliver();
+        for i in 0..self.agents.len() {
+            self.agents[i].on_tick(self.now, &mut self.out);
+            self.bus.route(i, self.now, &mut self.out);
+        }
+        self.ticks += 1;
+        self.interference();
+        for i in 0..self.agents.len() {
+            self.drive(i);
+        }
+        self.count_unresolved_duplicates();
+    }
+
+    fn move_walls(&mut self) {
+        let (Some(d), Some(t)) = (self.cfg.dynamics, self.next_dynamics) else { return };
+        if self.now < t {
+            return;
+        }
+        let graph = self.graph;
+        for &e in &self.changed {
+            for a in graph.edge_arcs(e) {
+                self.truth[a as usize] = graph.cost(a);
+            }
+        }
+        self.changed.clear();
+        for _ in 0..d.edges.min(graph.edge_count()) {
+            let e = self.rng.random_range(0..graph.edge_count());
+            self.changed.push(e);
+            for a in graph.edge_arcs(e) {
+                self.truth[a as usize] =
+                    crate::graph::metres_to_cost(crate::graph::cost_to_metres(graph.cost(a)) * d.factor);
+            }
+        }
+        self.next_dynamics = Some(t + d.period);
+    }
+
+    fn deliver(&mut self) {
+        while let Some(&Reverse((at, _, slot, to))) = self.bus.heap.peek() {
+            if at > self.now {
                 break;
             }
-            bus.heap.pop();
-            let msg = bus.slab[slot].take().expect("queued message");
-            bus.free.push(slot);
-            agents[to as usize].on_message(now, &msg, &mut out);
-            bus.route(to as usize, now, &mut out);
+            self.bus.heap.pop();
+            let msg = self.bus.slab[slot].take().expect("queued message");
+            self.bus.free.push(slot);
+            self.agents[to as usize].on_message(self.now, &msg, &mut self.out);
+            self.bus.route(to as usize, self.now, &mut self.out);
         }
-        for (i, a) in agents.iter_mut().enumerate() {
-            a.on_tick(now, &mut out);
-            bus.route(i, now, &mut out);
-        }
-        ticks += 1;
-        for i in 0..n {
-            let a = &mut agents[i];
-            if a.goal().is_none() {
-                idle_ticks[i] += 1;
-            }
-            let mut budget = (cfg.robots[i].velocity * cfg.tick.as_secs_f64() * 1e6) as Cost;
-            for _ in 0..64 {
-                match places[i] {
-                    Place::At(v) => {
-                        let Some(goal) = a.goal() else { break };
-                        if goal == v {
-                            a.on_arrived(now, v, &mut out);
-                            monitor.record(now, i as AgentId, v);
-                            recent.push_back((now, i, v));
-                            bus.route(i, now, &mut out);
-                            if a.goal() == Some(v) {
-                                break;
-                            }
-                            continue;
-                        }
-                        let arc = a.path_next_hop(v, goal).and_then(|h| graph.arc_between(v, h));
-                        match arc {
-                            Some(arc) => {
-                                let len = truth[arc as usize];
-                                places[i] = Place::OnArc { from: v, to: graph.arc_to(arc), left: len, len };
-                            }
-                            None => {
-                                a.on_interrupted(now, &mut out);
-                                bus.route(i, now, &mut out);
-                                break;
-                            }
-                        }
-                    }
-                    Place::OnArc { from, to, left, len } => {
-                        if left > budget {
-                            places[i] = Place::OnArc { from, to, left: left - budget, len };
-                            driven[i] += budget;
-                            break;
-                        }
-                        driven[i] += left;
-                        budget -= left;
-                        places[i] = Place::At(to);
-                        a.on_arc_observed(ArcObservation { from, to, length: len });
-                        a.on_position(Position::at(to));
-                    }
-                }
-            }
-        }
-        // Baselines' interference (baselines.md): a robot with a lower id within 2 m, checked at
-        // most every 10 s per robot.
-        for i in 1..n {
-            if now.saturating_since(last_check[i]) < INTERFERENCE_CHECK {
+    }
+
+    /// The reference's interference rule, for every method alike (`crate::interference`): a
+    /// robot driving a goal checks against everyone's positions at the start of this step.
+    fn interference(&mut self) {
+        let (graph, places) = (self.graph, &self.places);
+        for i in 0..self.agents.len() {
+            if self.agents[i].goal().is_none() || self.watches[i].paused(self.now) {
                 continue;
             }
-            last_check[i] = now;
-            let p = place_xy(graph, places[i]);
-            let close = (0..i).any(|j| {
-                let q = place_xy(graph, places[j]);
-                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() < INTERFERENCE_DISTANCE_M
-            });
-            if close {
-                agents[i].on_interference(now, &mut out);
-                bus.route(i, now, &mut out);
+            let others = places
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(j, &p)| (j as AgentId, place_xy(graph, p)));
+            let me = place_xy(graph, places[i]);
+            if self.watches[i].check(&self.cfg.interference, self.now, i as AgentId, me, others) {
+                self.bus.events.interferences += 1;
+                self.agents[i].on_interference(self.now, &mut self.out);
+                self.bus.route(i, self.now, &mut self.out);
             }
         }
-        while let Some(&(t, robot, v)) = recent.front() {
-            if t + cfg.duplicate_grace > now {
-                break;
-            }
-            recent.pop_front();
-            for (j, a) in agents.iter().enumerate() {
-                if j != robot && a.goal() == Some(v) && bus.goal_set_at[j] < t {
-                    unresolved += 1;
+    }
+
+    /// Move robot `i` for one step toward its strategy's goal (not while it is paused).
+    fn drive(&mut self, i: usize) {
+        let now = self.now;
+        let a = &mut self.agents[i];
+        if a.goal().is_none() {
+            self.idle_ticks[i] += 1;
+        }
+        if self.watches[i].paused(now) {
+            return;
+        }
+        // Rounded: 0.5 m/s * 0.1 s is 49999.99... micrometres in floating point.
+        let mut budget = (self.cfg.robots[i].velocity * self.cfg.tick.as_secs_f64() * 1e6).round() as Cost;
+        for _ in 0..64 {
+            match self.places[i] {
+                Place::At(v) => {
+                    let Some(goal) = a.goal() else { break };
+                    if goal == v {
+                        a.on_arrived(now, v, &mut self.out);
+                        self.monitor.record(now, i as AgentId, v);
+                        self.recent.push_back((now, i, v));
+                        self.bus.route(i, now, &mut self.out);
+                        if a.goal() == Some(v) {
+                            break;
+                        }
+                        continue;
+                    }
+                    let arc = a.path_next_hop(v, goal).and_then(|h| self.graph.arc_between(v, h));
+                    match arc {
+                        Some(arc) => {
+                            let len = self.truth[arc as usize];
+                            self.places[i] =
+                                Place::OnArc { from: v, to: self.graph.arc_to(arc), left: len, len };
+                        }
+                        None => {
+                            a.on_interrupted(now, &mut self.out);
+                            self.bus.route(i, now, &mut self.out);
+                            break;
+                        }
+                    }
+                }
+                Place::OnArc { from, to, left, len } => {
+                    if left > budget {
+                        let left = left - budget;
+                        self.places[i] = Place::OnArc { from, to, left, len };
+                        self.driven[i] += budget;
+                        a.on_position(Position { last: from, toward: Some((to, left)) });
+                        break;
+                    }
+                    self.driven[i] += left;
+                    budget -= left;
+                    self.places[i] = Place::At(to);
+                    a.on_arc_observed(ArcObservation { from, to, length: len });
+                    a.on_position(Position::at(to));
                 }
             }
         }
     }
-    let mut faults = FaultCounters::default();
-    for inj in &bus.injectors {
-        faults.merge(inj.counters());
+
+    fn count_unresolved_duplicates(&mut self) {
+        while let Some(&(t, robot, v)) = self.recent.front() {
+            if t + self.cfg.duplicate_grace > self.now {
+                break;
+            }
+            self.recent.pop_front();
+            for (j, a) in self.agents.iter().enumerate() {
+                if j != robot && a.goal() == Some(v) && self.bus.goal_set_at[j] < t {
+                    self.unresolved += 1;
+                }
+            }
+        }
     }
-    Ok(SimResult {
-        method: cfg.method,
-        monitor,
-        events: bus.events,
-        faults,
-        unresolved_duplicates: unresolved,
-        idle_fraction: idle_ticks.iter().map(|&t| t as f64 / ticks.max(1) as f64).collect(),
-        distance_m: driven.iter().map(|&d| crate::graph::cost_to_metres(d)).collect(),
-    })
+
+    fn finish(self) -> SimResult {
+        let mut faults = FaultCounters::default();
+        for inj in &self.bus.injectors {
+            faults.merge(inj.counters());
+        }
+        let ticks = self.ticks.max(1) as f64;
+        SimResult {
+            method: self.cfg.method,
+            monitor: self.monitor,
+            events: self.bus.events,
+            faults,
+            unresolved_duplicates: self.unresolved,
+            idle_fraction: self.idle_ticks.iter().map(|&t| t as f64 / ticks).collect(),
+            distance_m: self.driven.iter().map(|&d| crate::graph::cost_to_metres(d)).collect(),
+        }
+    }
 }
 
 /// Where a robot is, metres (interpolated along the arc it drives).

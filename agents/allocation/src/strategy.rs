@@ -26,8 +26,10 @@ pub trait Strategy {
     fn on_position(&mut self, pos: Position);
     /// The current goal is unreachable or the agent is blocked.
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox);
-    /// A robot with a lower id is within the interference distance (shared/docs/baselines.md):
-    /// the baselines report it, cancel their goal, wait and resume. SAUDE ignores it (default).
+    /// The body found a robot with a lower id within the interference distance
+    /// ([`crate::interference`]): it stops the robot for the pause and then resumes the goal,
+    /// for every method. The baselines send their type-12 report from here (and count the
+    /// resume as a goal resend); SAUDE ignores it (default).
     fn on_interference(&mut self, _now: SimTime, _out: &mut Outbox) {}
     /// Agent `peer` left the team (its process crashed, or a partition cut it off: the world
     /// stopped its robot). SAUDE voids its claims; the baselines, whose peers hold no claims

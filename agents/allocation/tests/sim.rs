@@ -3,11 +3,16 @@
 
 mod common;
 
-use allocation::Method;
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use allocation::dtag::{Dtag, DtagConfig};
 use allocation::experiment::{format_table3, paper_virtual};
+use allocation::graph::{CsrGraph, EdgeSpec};
 use allocation::sim::{self, SimConfig};
+use allocation::{ArcObservation, Message, Method, Outbox, Position, Strategy};
 use scenario::faults::{FaultConfig, FaultRule, LossModel};
-use scenario::time::SimDuration;
+use scenario::time::{SimDuration, SimTime};
 
 #[test]
 fn every_method_visits_all_40_targets_with_2_4_and_6_robots_and_the_table_prints() {
@@ -80,7 +85,9 @@ fn with_acknowledgements_dropped_every_task_still_gets_done_and_duplicates_resol
 fn saude_survives_general_message_loss_and_latency() {
     let g = common::load_map("cumberland");
     let mut cfg = SimConfig::new(Method::Saude, sim::paper_virtual_team(&g, 4).unwrap(), 3);
-    cfg.duration = SimDuration::from_secs(1200);
+    // The paper's 30 minutes: with every robot pausing 3 s per interference (about one a
+    // minute per robot here) 20 minutes left a target unvisited on this seed.
+    cfg.duration = SimDuration::from_secs(1800);
     cfg.faults = FaultConfig::from_options(Some(0.3), None, Some("200ms:100ms")).unwrap().validate().unwrap();
     let r = sim::run(&g, &cfg).unwrap();
     assert!(r.monitor.never_visited().is_empty(), "never visited {:?}", r.monitor.never_visited());
@@ -113,4 +120,98 @@ fn bad_configurations_are_typed_errors() {
     let e = sim::run(&g, &SimConfig::new(Method::Saude, bad_speed, 1)).unwrap_err();
     assert!(e.to_string().contains("velocity"), "{e}");
     assert!(matches!(sim::run(&g, &SimConfig::new(Method::Saude, vec![], 1)), Err(sim::SimError::NoRobots)));
+}
+
+/// A strategy that records what the body tells its inner strategy, stamped with the time of
+/// the last tick.
+struct Spy {
+    inner: Box<dyn Strategy>,
+    now: SimTime,
+    log: Rc<RefCell<Vec<(SimTime, Position)>>>,
+}
+
+impl Strategy for Spy {
+    fn start(&mut self, now: SimTime, out: &mut Outbox) {
+        self.inner.start(now, out)
+    }
+    fn on_message(&mut self, now: SimTime, msg: &Message, out: &mut Outbox) {
+        self.inner.on_message(now, msg, out)
+    }
+    fn on_tick(&mut self, now: SimTime, out: &mut Outbox) {
+        self.now = now;
+        self.inner.on_tick(now, out)
+    }
+    fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
+        self.inner.on_arrived(now, vertex, out)
+    }
+    fn on_arc_observed(&mut self, arc: ArcObservation) {
+        self.inner.on_arc_observed(arc)
+    }
+    fn on_position(&mut self, pos: Position) {
+        self.log.borrow_mut().push((self.now, pos));
+        self.inner.on_position(pos)
+    }
+    fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox) {
+        self.inner.on_interrupted(now, out)
+    }
+    fn goal(&self) -> Option<u32> {
+        self.inner.goal()
+    }
+    fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32> {
+        self.inner.path_next_hop(from, goal)
+    }
+    fn position(&self) -> u32 {
+        self.inner.position()
+    }
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+}
+
+/// Two vertices 10 m apart.
+fn one_arc() -> CsrGraph {
+    let e = EdgeSpec { a: 0, b: 1, cost_ab: 10_000_000, cost_ba: 10_000_000 };
+    CsrGraph::from_edges(vec![[0.0, 0.0], [10.0, 0.0]], &[e]).unwrap()
+}
+
+#[test]
+fn the_body_reports_the_arc_being_driven_every_step() {
+    let g = one_arc();
+    let mut cfg =
+        SimConfig::new(Method::Dtag, vec![sim::RobotSpec { velocity: 0.5, mass: 0.1, start: 0 }], 1);
+    cfg.duration = SimDuration::from_secs(21);
+    let log = Rc::new(RefCell::new(Vec::new()));
+    let inner = Box::new(Dtag::new(0, g.clone(), 0, DtagConfig::default()).unwrap());
+    let spy = Spy { inner, now: SimTime::ZERO, log: log.clone() };
+    sim::run_with(&g, &cfg, vec![Box::new(spy)]).unwrap();
+    let log = log.borrow();
+    // 0.5 m/s, 0.1 s steps: 5 cm a step, so after step k the robot has 10 m - k * 5 cm left
+    // toward vertex 1; step 200 (t = 20 s) reaches it.
+    let toward = |k: u64| Position { last: 0, toward: Some((1, 10_000_000 - k * 50_000)) };
+    assert_eq!(log[0], (SimTime::from_secs_f64(0.1), toward(1)));
+    assert_eq!(log[1], (SimTime::from_secs_f64(0.2), toward(2)));
+    assert_eq!(log[198], (SimTime::from_secs_f64(19.9), toward(199)));
+    assert_eq!(log[199], (SimTime::from_secs_f64(20.0), Position::at(1)));
+}
+
+#[test]
+fn every_robot_start_counts_as_a_visit_at_time_zero() {
+    let g = one_arc();
+    let robots = vec![sim::RobotSpec { velocity: 0.5, mass: 0.1, start: 1 }];
+    let mut cfg = SimConfig::new(Method::Dtag, robots, 1);
+    cfg.duration = SimDuration::from_secs(50);
+    let r = sim::run(&g, &cfg).unwrap();
+    // Start at 1 (t = 0), reach 0 at 20 s, 1 again at 40 s: one interval, 40 s, at vertex 1.
+    let v = r.monitor.visits();
+    assert_eq!((v[0].time, v[0].target, v[0].interval_s), (SimTime::ZERO, 1, None));
+    assert_eq!((v[1].target, v[1].interval_s), (0, None));
+    assert_eq!((v[2].target, v[2].interval_s), (1, Some(40.0)));
+}
+
+#[test]
+fn run_with_needs_one_strategy_per_robot() {
+    let g = one_arc();
+    let cfg = SimConfig::new(Method::Dtag, vec![sim::RobotSpec { velocity: 0.5, mass: 0.1, start: 0 }], 1);
+    let e = sim::run_with(&g, &cfg, Vec::new()).unwrap_err();
+    assert_eq!(e.to_string(), "1 robots need 1 strategies, not 0");
 }
