@@ -317,6 +317,12 @@ impl Ssi {
                 // The reference's first goal complete reports the start vertex and broadcasts.
                 out.send(self.id, Recipient::All, Body::TargetReached { vertex: self.current });
                 out.send(self.id, Recipient::All, Body::Idleness(self.gii.to_message(self.next, false)));
+            } else {
+                // We reached the target before this choice was made (the reference's blocking
+                // choice makes the goal complete wait for it): finish the goal complete's part
+                // that needed the new next.
+                self.gii.advance(now);
+                self.gii.set(m, 0.0);
             }
             out.go(self.next);
             self.begin_choose(m, None, now, out);

@@ -534,3 +534,19 @@ fn interference_pauses_every_method() {
         assert!(mid_arc > 0, "{method}: no interference while driving an arc");
     }
 }
+
+#[test]
+fn ssi_next_chosen_after_arrival_is_zeroed_like_any_next() {
+    // DTAS on the line: next 1 from t = 1, next_next being chosen (candidate 2, decided at
+    // t = 2). The robot reaches 1 at 1.5, before the decision; at t = 2 the decision makes 2
+    // next, and GII[2] = 0 as the reference's goal complete sets it: U(1, 2) = 0 - 2 * 1 * 5.
+    let mut s = dtas(line(5, 1.0), 0);
+    let mut out = Outbox::new();
+    s.start(t(0.0), &mut out);
+    s.on_tick(t(1.0), &mut out);
+    s.on_arrived(t(1.5), 1, &mut out);
+    assert_eq!(s.goal(), None);
+    s.on_tick(t(2.0), &mut out);
+    assert_eq!(s.goal(), Some(2));
+    assert_eq!(s.utility(1, 2), -10.0);
+}
