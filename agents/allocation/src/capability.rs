@@ -19,7 +19,9 @@
 //! - Eq. 4 is read as c_mn' = sigma_n / (sigma_p * W_m) + [psi_n'^-1 + psi_n^-1], the bracket being
 //!   the uncertain cost of finishing the current commitment (psi_n) plus going on to the new task
 //!   (psi_n'). `saude` passes the bracket as seconds of travel at the robot's own velocity; the
-//!   capability term is dimensionless and is added as seconds (scaled by a configurable weight).
+//!   capability term is dimensionless (the paper gives no unit) and is added as seconds: it is
+//!   multiplied by SAUDE's `capability_weight_s`, and a weight of 0 switches it off
+//!   ([`weighted_capability_term`]).
 
 use std::collections::BTreeMap;
 
@@ -120,6 +122,13 @@ pub fn capability_term(s: CapabilityScore, w: f64) -> f64 {
     s.sigma_n / (s.sigma_p * w)
 }
 
+/// The capability term of Eq. 4 in seconds: `weight_s` seconds per unit of
+/// sigma_n / (sigma_p * W_m). A weight of 0 switches the term off, even for a robot that cannot
+/// do the task (its travel time is infinite anyway), so the product never becomes 0 * inf = NaN.
+pub fn weighted_capability_term(s: CapabilityScore, w: f64, weight_s: f64) -> f64 {
+    if weight_s == 0.0 { 0.0 } else { weight_s * capability_term(s, w) }
+}
+
 /// Eq. 4: c_mn' = sigma_n / (sigma_p W_m) + [psi_n'^-1 + psi_n^-1].
 pub fn negotiation_cost(s: CapabilityScore, w: f64, psi_new: f64, psi_current: f64) -> f64 {
     capability_term(s, w) + (psi_new + psi_current)
@@ -165,6 +174,17 @@ mod tests {
         assert_eq!(capability_term(s, 1.0), 0.0);
         let s = score(&patrolling(), &CapabilityModel::virtual_robot(0.0, 0.1));
         assert_eq!(capability_term(s, 1.0), f64::INFINITY);
+    }
+
+    #[test]
+    fn the_weighted_term_scales_and_a_zero_weight_switches_it_off() {
+        let s = CapabilityScore { sigma_p: 40.0, sigma_n: 20.0 };
+        // 20 / (40 * 0.5) = 1, times 30 s.
+        assert_eq!(weighted_capability_term(s, 0.5, 30.0), 30.0);
+        assert_eq!(weighted_capability_term(s, 0.5, 0.0), 0.0);
+        let cannot = CapabilityScore { sigma_p: 0.0, sigma_n: 20.0 };
+        assert_eq!(weighted_capability_term(cannot, 1.0, 0.0), 0.0);
+        assert_eq!(weighted_capability_term(cannot, 1.0, 1.0), f64::INFINITY);
     }
 
     #[test]

@@ -8,19 +8,45 @@
 //! `Communication_Received` = `on_message`.
 //!
 //! Choices (see the README):
-//! - Costs: arcs hold metres (see `uncertain`); every psi^-1 entering Eq. 4 and Eq. 10 is turned
+//! - Costs: arcs hold metres (see `uncertain`, which also says how Eq. 3 is read: as written,
+//!   L(d_{t-1}, d_t), unless `eq3_sorted`); every psi^-1 entering Eq. 4 and Eq. 10 is turned
 //!   into seconds of travel at the agent's own nominal velocity, so Eq. 10 subtracts seconds from
-//!   seconds and Eq. 4 compares the agents' expected arrival times (plus the capability term).
+//!   seconds and Eq. 4 compares the agents' expected arrival times plus the capability term.
 //! - Eq. 4's psi_n is the cost of finishing the agent's current commitment (current task, and the
-//!   planned next one), psi_n' the cost from the end of that commitment to the new task.
+//!   planned next one), psi_n' the cost from the end of that commitment to the new task. Every
+//!   path starts where the robot is: on an arc, the length left on it plus the path on from its
+//!   far end ([`Position::toward`]); standing, the last vertex reached. An observation of the arc
+//!   being driven ends that arc (its far end is reached, and `on_position` says so next, or it
+//!   was blocked, and the robot turns back): paths start from its near side until the next
+//!   position.
+//! - Eq. 4's capability term sigma_n / (sigma_p W_m) is dimensionless: it counts
+//!   `capability_weight_s` seconds per unit; 0 switches it off. Eq. 10 is waiting time minus
+//!   `utility_cost_weight` x travel time.
 //! - Never-visited targets wait `never_visited_s` (Fig. 6 "BIG_NUMBER").
-//! - An agent replies to an announce only with a free plan slot and no negotiation of its own,
-//!   or when the task is already in its plan (then it usually wins, which is how duplicate
-//!   allocations get exposed).
-//! - Unanswered messages (announce, ack, not-you, task complete) are sent `repeats` times,
-//!   `repeat_interval` apart. The ack goes to the winner, "not you" to every other replier.
-//! - Duplicates resolve when a task complete for a target in the plan arrives (the target was
-//!   just served) or a "not you" names another winner: the agent drops it.
+//! - One negotiation at a time: an agent with its own negotiation open, or with a reply waiting
+//!   for its award, answers announces only for tasks already in its plan (it defends them: it
+//!   usually wins, which is how duplicate allocations get exposed). A full plan may answer when
+//!   its next task is its own choice (a won task replaces it). So a negotiation's decision can
+//!   always be carried out, and every `SelfAllocated` is an allocation.
+//! - Step D informs everyone: the announcer acknowledges the winner and broadcasts the award
+//!   ("not you", naming the winner and its offer) to every agent, which records the winner's
+//!   claim; with `notify_self_allocation` it broadcasts the award also when it keeps the task.
+//!   The winner takes the ack as its award (a lost ack is recovered by `ack_timeout`, Sect.
+//!   4.1), not the broadcast. Repeated copies of one award (same announcer and round) are
+//!   recorded once.
+//! - Retransmission (Sect. 4.3, "repeat ... when they do not receive an answer"): a message that
+//!   expects an answer is sent up to `repeats` times, `repeat_interval` apart, while it has
+//!   none. An announce is answered by an offer for it, and stops at the latest when its window
+//!   closes; an ack is answered by any later announce from the winner (it announces only once
+//!   no reply of its own is waiting, i.e. once it holds the task) or its completion of the task.
+//!   An offer answers one copy of an announce: it is sent again for each repeated copy heard,
+//!   which is how a lost offer is repeated. Messages that expect no answer (the award broadcast,
+//!   a task complete) are sent `notice_repeats` times (Sect. 4.3 repeats a completion "at least
+//!   three times").
+//! - Claims: a completion of task v visited at t voids every claim on v made (heard) before t,
+//!   whoever holds it, and the sender's own claim on v. An award naming another winner for a
+//!   task in the plan drops it unless our own offer for it was better (lower, ties to the lower
+//!   id), so of two crossing awards exactly one holder keeps the task.
 //! - An interruption (Fig. 6 C) applies the arcs measured so far to the agent's own costs only
 //!   (so it routes around a blocked arc); observations up to the next completion are discarded.
 //! - Takeover: a claim by another agent older than `takeover_factor` x its announced cost plus
@@ -31,7 +57,7 @@
 
 use scenario::time::{SimDuration, SimTime};
 
-use crate::capability::{CapabilityScore, capability_term, workload};
+use crate::capability::{CapabilityScore, weighted_capability_term, workload};
 use crate::graph::{ArcId, Cost, CsrGraph, INF, NONE};
 use crate::message::{
     AgentId, ArcObservation, ArcUpdate, Body, MAX_ARCS, Message, Outbox, Outcome, Position, ProtocolEvent,
@@ -39,29 +65,52 @@ use crate::message::{
 };
 use crate::paths::ShortestPaths;
 use crate::strategy::Strategy;
-use crate::uncertain::{DEFAULT_ALPHA_PPM, UncertainCosts};
+use crate::uncertain::{DEFAULT_ALPHA_PPM, Eq3Reading, UncertainCosts};
 
-/// SAUDE parameters (times in sim time).
+/// SAUDE parameters. Durations are sim time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SaudeConfig {
-    /// Confidence level alpha, parts per million (0.9 in the paper).
+    /// Confidence level alpha of Eq. 3, parts per million: 900 000, the paper's 0.9.
     pub alpha_ppm: u32,
-    /// How long the announcer collects offers.
+    /// Fig. 5 step 1 forms L(min, max) of the last two observations instead of the paper's
+    /// L(d_{t-1}, d_t) (see `uncertain`). Off: the paper as written.
+    pub eq3_sorted: bool,
+    /// How long the announcer collects offers (s). 1.5 s: several message round trips at the
+    /// control rate, short against the tens of seconds a robot takes to reach a target.
     pub window: SimDuration,
-    /// How long an agent that replied waits for the ack before assuming it was lost.
+    /// How long an agent that replied waits for the ack before assuming it was lost (s). 3 s:
+    /// longer than the window plus the ack's repeats.
     pub ack_timeout: SimDuration,
-    /// Sends of each unanswered message (at least 3 in the paper).
+    /// Sends at most (count, at least 1) of a message that expects an answer, while it has none:
+    /// 3, the paper's "at least three times".
     pub repeats: u8,
+    /// Time between two sends of a repeated message (s). 0.4 s: three sends fit in the window.
     pub repeat_interval: SimDuration,
-    /// Waiting time assumed for a never-visited target, seconds.
+    /// Sends (count, at least 1) of a message that expects no answer (a task complete, the award
+    /// broadcast): 3, as Sect. 4.3 repeats a completion "at least three times".
+    pub notice_repeats: u8,
+    /// Broadcast the award also when nobody offered better and the announcer keeps the task
+    /// (not in the paper, which informs the others only when it awards another agent). Off, as
+    /// the paper: others may then announce a task it holds, and it defends or hands it over
+    /// (Sect. 4.1's "take over tasks ... assigned to a poor agent"). On, the task is promised
+    /// (never replaced by a won one, or its claim would be orphaned), so a full plan never
+    /// answers an announce.
+    pub notify_self_allocation: bool,
+    /// Waiting time assumed for a never-visited target (s), Fig. 6 "BIG_NUMBER": far above any
+    /// real waiting time of a 30-minute run.
     pub never_visited_s: f64,
-    /// Floor of W_m (Eq. 7).
+    /// Floor of the workload W_m of Eq. 7 (dimensionless, in (0, 1]): 0.1 keeps the capability
+    /// term finite for an agent with tasks assigned and none done.
     pub w_min: f64,
-    /// Seconds one unit of the capability term of Eq. 4 counts for.
+    /// Seconds one unit of Eq. 4's dimensionless capability term sigma_n / (sigma_p W_m) counts
+    /// for; 0 switches the term off. See the default's reason in `Default`.
     pub capability_weight_s: f64,
+    /// A claim is stale after this many times its announced cost (dimensionless): 3.
     pub takeover_factor: f64,
+    /// Plus this (s): 30 s of slack for a robot delayed by traffic.
     pub takeover_grace: SimDuration,
-    /// Weight of the travel time in the Eq. 10 utility (1 = the paper's plain difference).
+    /// Weight of the travel time against the waiting time in the Eq. 10 utility (dimensionless,
+    /// both in seconds): 1, the paper's plain difference.
     pub utility_cost_weight: f64,
 }
 
@@ -69,13 +118,16 @@ impl Default for SaudeConfig {
     fn default() -> Self {
         SaudeConfig {
             alpha_ppm: DEFAULT_ALPHA_PPM,
+            eq3_sorted: false,
             window: SimDuration::from_millis(1500),
             ack_timeout: SimDuration::from_secs(3),
             repeats: 3,
             repeat_interval: SimDuration::from_millis(400),
+            notice_repeats: 3,
+            notify_self_allocation: false,
             never_visited_s: 100_000.0,
             w_min: 0.1,
-            capability_weight_s: 1.0,
+            capability_weight_s: DEFAULT_CAPABILITY_WEIGHT_S,
             takeover_factor: 3.0,
             takeover_grace: SimDuration::from_secs(30),
             utility_cost_weight: 1.0,
@@ -83,18 +135,24 @@ impl Default for SaudeConfig {
     }
 }
 
+/// Default of [`SaudeConfig::capability_weight_s`], seconds.
+pub const DEFAULT_CAPABILITY_WEIGHT_S: f64 = 1.0;
+
 crate::params!(SaudeConfig {
     alpha_ppm: "ppm", "confidence level alpha of Eq. 3 (900000 = 0.9)";
+    eq3_sorted: "", "Eq. 3 on L(min, max) of the last two observations instead of L(d_{t-1}, d_t)";
     window: "s", "how long the announcer collects offers";
     ack_timeout: "s", "how long a replier waits for the acknowledgement";
-    repeats: "", "sends of a message that expects an answer";
-    repeat_interval: "s", "time between repeats";
+    repeats: "", "sends at most of a message that expects an answer (announce, ack), while unanswered";
+    repeat_interval: "s", "time between two sends of a repeated message";
+    notice_repeats: "", "sends of a message that expects no answer (task complete, award broadcast)";
+    notify_self_allocation: "", "broadcast the award also when the announcer keeps the task";
     never_visited_s: "s", "waiting time assumed for a never-visited target";
     w_min: "", "floor of the workload W_m (Eq. 7)";
-    capability_weight_s: "s", "seconds one unit of Eq. 4's capability term counts for";
+    capability_weight_s: "s", "seconds one unit of Eq. 4's capability term counts for (0 = off)";
     takeover_factor: "", "a claim is stale after this many times its announced cost";
     takeover_grace: "s", "plus this";
-    utility_cost_weight: "", "weight of the travel time in the Eq. 10 utility";
+    utility_cost_weight: "", "weight of the travel time against the waiting time in Eq. 10";
 });
 
 #[derive(Clone, Copy, Debug)]
@@ -102,7 +160,10 @@ struct Commit {
     task: u32,
     since: SimTime,
     expected_s: f64,
-    /// Won in another agent's negotiation: others hold a claim for us, so it is never replaced.
+    /// Our Eq. 4 offer when we took it, seconds (compared with a crossing award's).
+    offer_s: f64,
+    /// Others hold a claim for us (won in another agent's negotiation, or our own award was
+    /// broadcast), so it is never replaced.
     promised: bool,
 }
 
@@ -110,6 +171,8 @@ struct Commit {
 struct Negotiation {
     round: u32,
     task: u32,
+    /// Our own offer, seconds.
+    offer: f64,
     deadline: SimTime,
     best: Option<(f64, AgentId)>,
 }
@@ -119,8 +182,25 @@ struct Pending {
     announcer: AgentId,
     round: u32,
     task: u32,
+    /// Our offer, seconds.
+    offer: f64,
     deadline: SimTime,
     in_plan: bool,
+}
+
+/// How a task came into the plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Won {
+    /// Our own negotiation; `announced`: the award was broadcast, so others rely on it.
+    Own { announced: bool },
+    /// A reply to another agent's announce (acknowledged, or its ack assumed lost).
+    Reply,
+}
+
+impl Won {
+    fn promised(self) -> bool {
+        self != Won::Own { announced: false }
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -155,7 +235,10 @@ pub struct Saude {
     aux: ShortestPaths,
     rev: ShortestPaths,
     last_visit: Vec<Option<SimTime>>,
+    /// The last vertex reached.
     at: u32,
+    /// While driving an arc out of `at`: its far end and the length left to it, micrometres.
+    toward: Option<(u32, Cost)>,
     current: Option<Commit>,
     next: Option<Commit>,
     interrupted: bool,
@@ -163,10 +246,11 @@ pub struct Saude {
     assigned: u32,
     observed: Vec<ArcObservation>,
     nego: Option<Negotiation>,
-    repliers: Vec<AgentId>,
     excluded: Vec<bool>,
     pending: Vec<Pending>,
     claims: Vec<Option<Claim>>,
+    /// Per task, the award (announcer, round) last recorded: its repeated copies are ignored.
+    award_seen: Vec<Option<(AgentId, u32)>>,
     resend: Vec<Resend>,
     round: u32,
     updates: Vec<ArcUpdate>,
@@ -186,7 +270,8 @@ impl Saude {
     ) -> Self {
         let n = graph.vertex_count();
         let (rgraph, rev_arc) = graph.reversed();
-        let costs = UncertainCosts::from_graph(&graph, cfg.alpha_ppm);
+        let reading = if cfg.eq3_sorted { Eq3Reading::Sorted } else { Eq3Reading::AsWritten };
+        let costs = UncertainCosts::from_graph(&graph, cfg.alpha_ppm, reading);
         Saude {
             id,
             n_agents,
@@ -201,6 +286,7 @@ impl Saude {
             rev: ShortestPaths::new(n),
             last_visit: vec![None; n],
             at: start,
+            toward: None,
             current: None,
             next: None,
             interrupted: false,
@@ -208,10 +294,10 @@ impl Saude {
             assigned: 0,
             observed: Vec::with_capacity(2 * MAX_ARCS),
             nego: None,
-            repliers: Vec::with_capacity(n_agents as usize),
             excluded: vec![false; n],
             pending: Vec::with_capacity(n_agents as usize),
             claims: vec![None; n],
+            award_seen: vec![None; n],
             resend: Vec::with_capacity(64),
             round: 0,
             updates: Vec::with_capacity(MAX_ARCS),
@@ -236,6 +322,10 @@ impl Saude {
     /// Tasks done and assigned (Eq. 7).
     pub fn workload_counts(&self) -> (u32, u32) {
         (self.done, self.assigned)
+    }
+    /// The agent holding a live claim on `task` as this agent knows it (not itself).
+    pub fn claim_holder(&self, task: u32) -> Option<AgentId> {
+        self.claims.get(task as usize).copied().flatten().map(|c| c.agent).filter(|&a| a != self.id)
     }
 
     fn seconds(&self, c: Cost) -> f64 {
@@ -266,6 +356,18 @@ impl Saude {
         }
     }
 
+    /// Where paths from the robot start: the vertex it stands on or drives to, and the length
+    /// left before it is there (micrometres).
+    fn origin(&self) -> (u32, Cost) {
+        self.toward.unwrap_or((self.at, 0))
+    }
+
+    /// Path cost from where the robot is to `to`.
+    fn dist_here(&mut self, to: u32) -> Cost {
+        let (o, left) = self.origin();
+        self.dist(o, to).saturating_add(left)
+    }
+
     fn waiting_s(&self, v: u32, now: SimTime) -> f64 {
         match self.last_visit[v as usize] {
             Some(t) => now.saturating_since(t).as_secs_f64(),
@@ -277,53 +379,61 @@ impl Saude {
         self.current.is_some_and(|c| c.task == task) || self.next.is_some_and(|c| c.task == task)
     }
 
-    /// Vertex where the current commitment ends and its remaining cost (seconds).
-    fn commitment(&mut self) -> (u32, f64) {
-        let mut end = self.at;
+    fn plan_full(&self) -> bool {
+        self.current.is_some() && self.next.is_some()
+    }
+
+    /// Where the current commitment ends (a vertex and the length left before the robot is
+    /// there: nonzero only with an empty plan, mid-arc) and its remaining cost (seconds).
+    fn commitment(&mut self) -> (u32, Cost, f64) {
+        let (mut end, mut left) = self.origin();
         let mut cost = 0.0;
         for c in [self.current, self.next].into_iter().flatten() {
-            let d = self.dist(end, c.task);
+            let d = self.dist(end, c.task).saturating_add(left);
             cost += self.seconds(d);
-            end = c.task;
+            (end, left) = (c.task, 0);
         }
-        (end, cost)
+        (end, left, cost)
     }
 
     fn capability_s(&self) -> f64 {
         let w = workload(self.done, self.assigned, self.cfg.w_min);
-        self.cfg.capability_weight_s * capability_term(self.score, w)
+        weighted_capability_term(self.score, w, self.cfg.capability_weight_s)
     }
 
     /// Eq. 4 offer for `task`, seconds: capability term + psi_n (finish the commitment before
-    /// it) + psi_n' (go on to it). A task outside the plan is priced as the next task after the
-    /// current one (it would replace a planned next task).
+    /// it) + psi_n' (go on to it), from where the robot is. A task outside the plan is priced as
+    /// the next task after the current one (it would replace a planned next task).
     pub fn offer_for(&mut self, task: u32) -> f64 {
         let cap = self.capability_s();
-        let mut end = self.at;
+        let (mut end, mut left) = self.origin();
         let mut cost = 0.0;
         for c in [self.current, self.next].into_iter().flatten() {
-            let d = self.dist(end, c.task);
+            let d = self.dist(end, c.task).saturating_add(left);
             cost += self.seconds(d);
-            end = c.task;
+            (end, left) = (c.task, 0);
             if c.task == task {
                 return cap + cost;
             }
         }
-        let (from, before) = match self.current {
+        let (from, left, before) = match self.current {
             Some(c) => {
-                let d = self.dist(self.at, c.task);
-                (c.task, self.seconds(d))
+                let d = self.dist_here(c.task);
+                (c.task, 0, self.seconds(d))
             }
-            None => (self.at, 0.0),
+            None => {
+                let (o, left) = self.origin();
+                (o, left, 0.0)
+            }
         };
-        let d = self.dist(from, task);
+        let d = self.dist(from, task).saturating_add(left);
         cap + before + self.seconds(d)
     }
 
     /// Eq. 10 utility of `task` for this agent now, seconds.
     pub fn utility(&mut self, task: u32, now: SimTime) -> f64 {
-        let (end, _) = self.commitment();
-        let d = self.dist(end, task);
+        let (end, left, _) = self.commitment();
+        let d = self.dist(end, task).saturating_add(left);
         self.waiting_s(task, now) - self.cfg.utility_cost_weight * self.seconds(d)
     }
 
@@ -345,21 +455,21 @@ impl Saude {
 
     /// Task_with_Max_utility over the selectable tasks (ties toward the lowest index).
     fn best_task(&mut self, now: SimTime) -> Option<u32> {
-        let (end, _) = self.commitment();
+        let (end, left, _) = self.commitment();
         self.tree_from(end);
         for pass in 0..2 {
             let mut best: Option<(f64, u32)> = None;
             for v in 0..self.graph.vertex_count() as u32 {
                 if self.excluded[v as usize]
                     || self.in_plan(v)
-                    || (v == end && self.last_visit[v as usize].is_some())
+                    || (v == end && left == 0 && self.last_visit[v as usize].is_some())
                     || self.fwd.dist(v) == INF
                     || self.claim_blocks(v, now)
                 {
                     continue;
                 }
-                let r =
-                    self.waiting_s(v, now) - self.cfg.utility_cost_weight * self.seconds(self.fwd.dist(v));
+                let d = self.fwd.dist(v).saturating_add(left);
+                let r = self.waiting_s(v, now) - self.cfg.utility_cost_weight * self.seconds(d);
                 if best.is_none_or(|(br, _)| r > br) {
                     best = Some((r, v));
                 }
@@ -375,20 +485,24 @@ impl Saude {
         None
     }
 
-    fn send_repeated(&mut self, now: SimTime, to: Recipient, body: Body, out: &mut Outbox) {
+    /// Send `body` now and `sends - 1` more times, `repeat_interval` apart, unless
+    /// [`Saude::stop_repeating`] stops it first.
+    fn send_times(&mut self, now: SimTime, to: Recipient, body: Body, sends: u8, out: &mut Outbox) {
         let msg = Message { sender: self.id, to, body };
         out.messages.push(msg);
-        if self.cfg.repeats > 1 {
-            self.resend.push(Resend { msg, at: now + self.cfg.repeat_interval, left: self.cfg.repeats - 1 });
+        if sends > 1 {
+            self.resend.push(Resend { msg, at: now + self.cfg.repeat_interval, left: sends - 1 });
         }
+    }
+
+    /// A repeated message got its answer (or no longer needs one): send it no more.
+    fn stop_repeating(&mut self, answered: impl Fn(&Message) -> bool) {
+        self.resend.retain(|r| !answered(&r.msg));
     }
 
     /// Fig. 6 D: pick the most rewarding task and announce it with our offer.
     fn select(&mut self, now: SimTime, out: &mut Outbox) {
-        if self.nego.is_some()
-            || (self.current.is_some() && self.next.is_some())
-            || self.pending.iter().any(|p| !p.in_plan)
-        {
+        if self.nego.is_some() || self.plan_full() || self.pending.iter().any(|p| !p.in_plan) {
             return;
         }
         let Some(task) = self.best_task(now) else { return };
@@ -396,23 +510,29 @@ impl Saude {
         out.event(ProtocolEvent::NegotiationStarted { task });
         if self.n_agents <= 1 {
             out.event(ProtocolEvent::NegotiationDecided { task, outcome: Outcome::SelfAllocated });
-            self.allocate(task, now, false, out);
+            self.allocate(task, now, Won::Own { announced: false }, offer, out);
             return;
         }
         self.round = self.round.wrapping_add(1);
-        self.nego =
-            Some(Negotiation { round: self.round, task, deadline: now + self.cfg.window, best: None });
-        self.repliers.clear();
-        self.send_repeated(now, Recipient::All, Body::TaskRequest { round: self.round, task, offer }, out);
+        let round = self.round;
+        self.nego = Some(Negotiation { round, task, offer, deadline: now + self.cfg.window, best: None });
+        let body = Body::TaskRequest { round, task, offer };
+        self.send_times(now, Recipient::All, body, self.cfg.repeats, out);
     }
 
-    /// Put `task` into the plan (current slot first, else next).
-    fn allocate(&mut self, task: u32, now: SimTime, via_reply: bool, out: &mut Outbox) {
-        let replaceable = via_reply && self.next.is_some_and(|c| !c.promised);
-        if self.in_plan(task) || (self.current.is_some() && self.next.is_some() && !replaceable) {
+    /// Whether `task` can go into the plan now (a reply's award may replace a next task we chose
+    /// ourselves).
+    fn can_allocate(&self, task: u32, won: Won) -> bool {
+        let replaceable = won == Won::Reply && self.next.is_some_and(|c| !c.promised);
+        !self.in_plan(task) && (!self.plan_full() || replaceable)
+    }
+
+    /// Put `task` into the plan (current slot first, else next); `offer` is ours, seconds.
+    fn allocate(&mut self, task: u32, now: SimTime, won: Won, offer: f64, out: &mut Outbox) {
+        if !self.can_allocate(task, won) {
             return;
         }
-        if self.current.is_some() && self.next.is_some() {
+        if self.plan_full() {
             self.assigned = self.assigned.saturating_sub(1); // the replaced next task
         }
         self.assigned += 1;
@@ -420,14 +540,27 @@ impl Saude {
         self.claims[task as usize] = None;
         out.event(ProtocolEvent::Allocated { task });
         if self.current.is_none() {
-            let d = self.dist(self.at, task);
-            self.current =
-                Some(Commit { task, since: now, expected_s: self.seconds(d), promised: via_reply });
+            let d = self.dist_here(task);
+            let c = Commit {
+                task,
+                since: now,
+                expected_s: self.seconds(d),
+                offer_s: offer,
+                promised: won.promised(),
+            };
+            self.current = Some(c);
             self.set_goal(out);
         } else {
             let from = self.current.map_or(self.at, |c| c.task);
             let d = self.dist(from, task);
-            self.next = Some(Commit { task, since: now, expected_s: self.seconds(d), promised: via_reply });
+            let c = Commit {
+                task,
+                since: now,
+                expected_s: self.seconds(d),
+                offer_s: offer,
+                promised: won.promised(),
+            };
+            self.next = Some(c);
         }
         self.select(now, out);
     }
@@ -444,10 +577,13 @@ impl Saude {
 
     /// Move the next task up to current (its clock and expected cost start now).
     fn advance_plan(&mut self, now: SimTime, out: &mut Outbox) {
-        self.current = self.next.take().map(|c| {
-            let d = self.dist(self.at, c.task);
-            Commit { since: now, expected_s: self.seconds(d), ..c }
-        });
+        self.current = match self.next.take() {
+            Some(c) => {
+                let d = self.dist_here(c.task);
+                Some(Commit { since: now, expected_s: self.seconds(d), ..c })
+            }
+            None => None,
+        };
         self.set_goal(out);
     }
 
@@ -513,39 +649,32 @@ impl Saude {
         self.observed.clear();
     }
 
+    /// The window closed: allocate to ourselves, or acknowledge the best replier; either way
+    /// tell everyone who holds the task.
     fn decide(&mut self, now: SimTime, out: &mut Outbox) {
         let Some(n) = self.nego.take() else { return };
-        match n.best {
-            None => {
-                out.event(ProtocolEvent::NegotiationDecided {
-                    task: n.task,
-                    outcome: Outcome::SelfAllocated,
-                });
-                self.allocate(n.task, now, false, out);
+        let (round, task) = (n.round, n.task);
+        self.stop_repeating(|m| matches!(m.body, Body::TaskRequest { round: r, .. } if r == round));
+        let (winner, winner_offer) = n.best.map_or((self.id, n.offer), |(o, a)| (a, o));
+        let award = Body::NotYou { round, task, winner, winner_offer };
+        if winner == self.id {
+            // One negotiation at a time keeps the plan as `select` found it: the task fits.
+            let won = Won::Own { announced: self.cfg.notify_self_allocation };
+            debug_assert!(self.can_allocate(task, won), "agent {} cannot take {task}", self.id);
+            out.event(ProtocolEvent::NegotiationDecided { task, outcome: Outcome::SelfAllocated });
+            if self.cfg.notify_self_allocation {
+                self.send_times(now, Recipient::All, award, self.cfg.notice_repeats, out);
             }
-            Some((offer, winner)) => {
-                out.event(ProtocolEvent::NegotiationDecided {
-                    task: n.task,
-                    outcome: Outcome::Awarded { winner },
-                });
-                self.send_repeated(
-                    now,
-                    Recipient::One(winner),
-                    Body::Ack { round: n.round, task: n.task },
-                    out,
-                );
-                for i in 0..self.repliers.len() {
-                    let r = self.repliers[i];
-                    if r != winner {
-                        let body = Body::NotYou { round: n.round, task: n.task, winner, winner_offer: offer };
-                        self.send_repeated(now, Recipient::One(r), body, out);
-                    }
-                }
-                self.claims[n.task as usize] = Some(Claim { agent: winner, since: now, expected_s: offer });
-                self.excluded[n.task as usize] = true;
-                self.select(now, out);
-            }
+            self.allocate(task, now, won, n.offer, out);
+            return;
         }
+        out.event(ProtocolEvent::NegotiationDecided { task, outcome: Outcome::Awarded { winner } });
+        let ack = Body::Ack { round, task };
+        self.send_times(now, Recipient::One(winner), ack, self.cfg.repeats, out);
+        self.send_times(now, Recipient::All, award, self.cfg.notice_repeats, out);
+        self.claims[task as usize] = Some(Claim { agent: winner, since: now, expected_s: winner_offer });
+        self.excluded[task as usize] = true;
+        self.select(now, out);
     }
 
     fn on_task_request(
@@ -568,9 +697,12 @@ impl Saude {
         }
         let in_plan = self.in_plan(task);
         let already = self.pending.iter().any(|p| p.announcer == from && p.round == round);
-        // One outstanding reply at a time; a full plan may still answer when its next task
-        // is its own choice (the announced task would replace it; nobody else relies on it).
-        let free = !self.pending.iter().any(|p| !p.in_plan) && self.next.is_none_or(|c| !c.promised);
+        // One negotiation at a time: no reply while our own is open or another reply waits for
+        // its award; a full plan may still answer when its next task is its own choice (the
+        // announced task would replace it; nobody else relies on it).
+        let free = self.nego.is_none()
+            && !self.pending.iter().any(|p| !p.in_plan)
+            && self.next.is_none_or(|c| !c.promised);
         if !(in_plan || free || already) {
             return;
         }
@@ -584,16 +716,53 @@ impl Saude {
             return;
         }
         if mine < their {
+            // Each copy of the announce gets its answer: that repeats a lost offer.
             out.send(self.id, Recipient::One(from), Body::Offer { round, task, offer: mine });
             if !already {
                 let deadline = now + self.cfg.ack_timeout;
-                self.pending.push(Pending { announcer: from, round, task, deadline, in_plan });
+                self.pending.push(Pending { announcer: from, round, task, offer: mine, deadline, in_plan });
+            }
+        }
+    }
+
+    fn on_offer(&mut self, from: AgentId, round: u32, task: u32, offer: f64) {
+        let Some(n) = &mut self.nego else { return };
+        if n.round != round || n.task != task {
+            return;
+        }
+        if n.best.is_none_or(|(o, a)| (offer, from) < (o, a)) {
+            n.best = Some((offer, from));
+        }
+        self.stop_repeating(|m| matches!(m.body, Body::TaskRequest { round: r, .. } if r == round));
+    }
+
+    fn on_ack(&mut self, now: SimTime, from: AgentId, round: u32, task: u32, out: &mut Outbox) {
+        let i = self.pending.iter().position(|p| p.announcer == from && p.round == round);
+        if let Some(i) = i {
+            let p = self.pending.swap_remove(i);
+            if p.in_plan {
+                self.promise(task);
+            } else {
+                self.allocate(task, now, Won::Reply, p.offer, out);
+            }
+        }
+    }
+
+    /// Everyone has heard that we hold `task`: never replace it (its claim would be orphaned).
+    fn promise(&mut self, task: u32) {
+        for c in [&mut self.current, &mut self.next].into_iter().flatten() {
+            if c.task == task {
+                c.promised = true;
             }
         }
     }
 
     fn on_task_complete(&mut self, now: SimTime, from: AgentId, tc: &TaskComplete, out: &mut Outbox) {
         let v = tc.task as usize;
+        // The winner's completion answers our ack.
+        self.stop_repeating(|m| {
+            m.to == Recipient::One(from) && matches!(m.body, Body::Ack { task, .. } if task == tc.task)
+        });
         if self.last_visit[v].is_none_or(|t| t < tc.visited_at) {
             self.last_visit[v] = Some(tc.visited_at);
         }
@@ -603,7 +772,8 @@ impl Saude {
                 self.set_arc_cost(u.arc, u.phi.max(1));
             }
         }
-        if self.claims[v].is_some_and(|c| c.agent == from) {
+        // Whoever held it, a claim made before this visit is served.
+        if self.claims[v].is_some_and(|c| c.agent == from || c.since < tc.visited_at) {
             self.claims[v] = None;
         }
         let held_since =
@@ -616,8 +786,8 @@ impl Saude {
         }
     }
 
-    /// "Not you" from `from` for its negotiation `round`: `task` went to `winner` at `offer`.
-    fn on_not_you(
+    /// The award of `from`'s negotiation `round`: `task` went to `winner` at `offer`.
+    fn on_award(
         &mut self,
         now: SimTime,
         from: AgentId,
@@ -625,16 +795,26 @@ impl Saude {
         (winner, offer): (AgentId, f64),
         out: &mut Outbox,
     ) {
-        self.pending.retain(|p| !(p.announcer == from && p.round == round));
+        // The winner's award is the ack (or its timeout); a repeated copy changes nothing.
         if winner == self.id {
+            self.promise(task);
             return;
         }
+        if self.award_seen[task as usize] == Some((from, round)) {
+            return;
+        }
+        self.award_seen[task as usize] = Some((from, round));
+        self.pending.retain(|p| !(p.announcer == from && p.round == round));
         self.claims[task as usize] = Some(Claim { agent: winner, since: now, expected_s: offer });
-        if self.in_plan(task) {
-            out.event(ProtocolEvent::DuplicateDetected { task, other: winner });
-            self.drop_task(task, now, out);
-        } else {
-            self.select(now, out);
+        let ours = [self.current, self.next].into_iter().flatten().find(|c| c.task == task);
+        match ours {
+            // Crossing awards: the better offer keeps the task.
+            Some(c) if (c.offer_s, self.id) < (offer, winner) => {}
+            Some(_) => {
+                out.event(ProtocolEvent::DuplicateDetected { task, other: winner });
+                self.drop_task(task, now, out);
+            }
+            None => self.select(now, out),
         }
     }
 }
@@ -651,32 +831,15 @@ impl Strategy for Saude {
         let from = msg.sender;
         match msg.body {
             Body::TaskRequest { round, task, offer } => {
+                // An agent announces only with no reply of its own waiting: it holds what we
+                // acknowledged.
+                self.stop_repeating(|m| m.to == Recipient::One(from) && matches!(m.body, Body::Ack { .. }));
                 self.on_task_request(now, from, round, task, offer, out)
             }
-            Body::Offer { round, task, offer } => {
-                if let Some(n) = &mut self.nego
-                    && n.round == round
-                    && n.task == task
-                {
-                    if n.best.is_none_or(|(o, a)| (offer, from) < (o, a)) {
-                        n.best = Some((offer, from));
-                    }
-                    if !self.repliers.contains(&from) {
-                        self.repliers.push(from);
-                    }
-                }
-            }
-            Body::Ack { round, task } => {
-                let i = self.pending.iter().position(|p| p.announcer == from && p.round == round);
-                if let Some(i) = i {
-                    let p = self.pending.swap_remove(i);
-                    if !p.in_plan {
-                        self.allocate(task, now, true, out);
-                    }
-                }
-            }
+            Body::Offer { round, task, offer } => self.on_offer(from, round, task, offer),
+            Body::Ack { round, task } => self.on_ack(now, from, round, task, out),
             Body::NotYou { round, task, winner, winner_offer } => {
-                self.on_not_you(now, from, (round, task), (winner, winner_offer), out)
+                self.on_award(now, from, (round, task), (winner, winner_offer), out)
             }
             Body::TaskComplete(ref tc) => self.on_task_complete(now, from, tc, out),
             _ => {}
@@ -707,12 +870,19 @@ impl Strategy for Saude {
             if self.pending[i].deadline <= now {
                 let p = self.pending.swap_remove(i);
                 if !p.in_plan {
-                    // Found ourselves better, heard nothing: the ack was lost (Sect. 4.1).
+                    // Found ourselves better, heard nothing: the ack was lost (Sect. 4.1). While
+                    // this reply waited we took nothing else, so the task still fits.
+                    debug_assert!(
+                        self.can_allocate(p.task, Won::Reply),
+                        "agent {} cannot take {}",
+                        self.id,
+                        p.task
+                    );
                     out.event(ProtocolEvent::SelfAllocatedAfterLostAck {
                         task: p.task,
                         announcer: p.announcer,
                     });
-                    self.allocate(p.task, now, true, out);
+                    self.allocate(p.task, now, Won::Reply, p.offer, out);
                 }
                 continue;
             }
@@ -723,6 +893,7 @@ impl Strategy for Saude {
 
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
         self.at = vertex;
+        self.toward = None;
         let Some(cur) = self.current.filter(|c| c.task == vertex) else { return };
         // Fig. 6 B.
         let waited = self.waiting_s(vertex, now);
@@ -744,7 +915,7 @@ impl Strategy for Saude {
             arcs: [ArcUpdate::default(); MAX_ARCS],
         };
         tc.arcs[..self.updates.len()].copy_from_slice(&self.updates);
-        self.send_repeated(now, Recipient::All, Body::TaskComplete(tc), out);
+        self.send_times(now, Recipient::All, Body::TaskComplete(tc), self.cfg.notice_repeats, out);
         self.advance_plan(now, out);
         self.select(now, out);
     }
@@ -754,10 +925,15 @@ impl Strategy for Saude {
             self.observed.remove(0);
         }
         self.observed.push(arc);
+        // The arc being driven is over: reached (the next `on_position` says so) or blocked.
+        if self.at == arc.from && self.toward.is_some_and(|(far, _)| far == arc.to) {
+            self.toward = None;
+        }
     }
 
     fn on_position(&mut self, pos: Position) {
         self.at = pos.last;
+        self.toward = pos.toward.filter(|&(far, _)| far != pos.last);
     }
 
     fn on_peer_gone(&mut self, _now: SimTime, peer: AgentId, _out: &mut Outbox) {

@@ -9,8 +9,12 @@
 //! - Unit: metres of path (fixed-point micrometres). An observed distance does not depend on the
 //!   robot that drove it, so every agent can use every other agent's observations; conversion to
 //!   travel time happens per agent (see `saude`).
-//! - L(a, b) needs a <= b, so a = min(last, new) and b = max(last, new): Phi^-1(0.9) is then the
-//!   pessimistic 90 % quantile of the last two observations, whichever came first.
+//! - Eq. 3 is read as written by default ([`Eq3Reading::AsWritten`]): xi ~ L(d_{t-1}, d_t), so
+//!   Phi^-1(alpha) = (1 - alpha) d_{t-1} + alpha d_t leans toward the newest observation whether
+//!   the arc got longer or shorter (an arc that reopens falls back toward its open length). Eq. 2's
+//!   L(a, b) asks for a <= b, which a fall breaks; Eq. 3's formula is still defined and is what
+//!   the paper writes. [`Eq3Reading::Sorted`] (SAUDE's `eq3_sorted`) takes a = min, b = max
+//!   instead: the pessimistic 90 % quantile of the last two observations, whichever came first.
 //! - Before any observation, a = b = the map's arc length (Fig. 6 "Initialize_Global_Cost").
 //! - alpha is held as parts per million so Phi^-1 is an exact integer computation.
 
@@ -43,12 +47,24 @@ pub fn path_inverse(arc_phis: impl IntoIterator<Item = Cost>) -> Cost {
     arc_phis.into_iter().fold(0, Cost::saturating_add)
 }
 
+/// How Fig. 5 step 1 forms L(a, b) from the last and the new observation (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Eq3Reading {
+    /// a = d_{t-1}, b = d_t, as the paper writes it.
+    #[default]
+    AsWritten,
+    /// a = min(d_{t-1}, d_t), b = max(d_{t-1}, d_t).
+    Sorted,
+}
+
 /// The belief about one arc: the linear uncertain variable and its Phi^-1(alpha).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ArcBelief {
-    /// Lower end of L(a, b), micrometres.
+    /// First parameter of L(a, b), micrometres: d_{t-1} (as written) or the smaller observation
+    /// (sorted).
     pub a: Cost,
-    /// Upper end of L(a, b), micrometres.
+    /// Second parameter of L(a, b), micrometres: d_t (as written) or the larger observation
+    /// (sorted).
     pub b: Cost,
     /// The last observation d_{t-1} (after an update: the newest one), micrometres.
     pub last: Cost,
@@ -60,18 +76,23 @@ pub struct ArcBelief {
 #[derive(Clone, Debug)]
 pub struct UncertainCosts {
     alpha_ppm: u32,
+    reading: Eq3Reading,
     arcs: Vec<ArcBelief>,
 }
 
 impl UncertainCosts {
     /// Initial beliefs from the graph's current (map) costs: a = b = last = phi = map length.
-    pub fn from_graph(g: &CsrGraph, alpha_ppm: u32) -> Self {
+    pub fn from_graph(g: &CsrGraph, alpha_ppm: u32, reading: Eq3Reading) -> Self {
         let arcs = g.costs().iter().map(|&c| ArcBelief { a: c, b: c, last: c, phi: c }).collect();
-        UncertainCosts { alpha_ppm, arcs }
+        UncertainCosts { alpha_ppm, reading, arcs }
     }
 
     pub fn alpha_ppm(&self) -> u32 {
         self.alpha_ppm
+    }
+
+    pub fn reading(&self) -> Eq3Reading {
+        self.reading
     }
 
     pub fn belief(&self, arc: ArcId) -> ArcBelief {
@@ -83,7 +104,10 @@ impl UncertainCosts {
     pub fn observe(&mut self, arc: ArcId, observed: Cost) -> ArcBelief {
         let observed = observed.max(1);
         let last = self.arcs[arc as usize].last;
-        let (a, b) = (last.min(observed), last.max(observed));
+        let (a, b) = match self.reading {
+            Eq3Reading::AsWritten => (last, observed),
+            Eq3Reading::Sorted => (last.min(observed), last.max(observed)),
+        };
         let belief = ArcBelief { a, b, last: observed, phi: inverse_linear(a, b, self.alpha_ppm).max(1) };
         self.arcs[arc as usize] = belief;
         belief
@@ -127,14 +151,29 @@ mod tests {
         assert_eq!(path_inverse([19, 5, 11]), 35);
     }
 
-    #[test]
-    fn fig5_update_uses_only_the_last_observation() {
-        let g = crate::graph::CsrGraph::from_edges(
+    fn one_edge() -> crate::graph::CsrGraph {
+        crate::graph::CsrGraph::from_edges(
             vec![[0.0; 2]; 2],
             &[crate::graph::EdgeSpec { a: 0, b: 1, cost_ab: 10_000_000, cost_ba: 10_000_000 }],
         )
-        .unwrap();
-        let mut u = UncertainCosts::from_graph(&g, DEFAULT_ALPHA_PPM);
+        .unwrap()
+    }
+
+    #[test]
+    fn fig5_update_as_written_uses_only_the_last_observation_in_order() {
+        let mut u = UncertainCosts::from_graph(&one_edge(), DEFAULT_ALPHA_PPM, Eq3Reading::AsWritten);
+        // New observation 20 m: L(10, 20) -> 0.1 * 10 + 0.9 * 20 = 19 m.
+        assert_eq!(u.observe(0, 20_000_000).phi, 19_000_000);
+        // Next observation 12 m: L(20, 12) (the 10 m one is forgotten) -> 2 + 10.8 = 12.8 m.
+        let b = u.observe(0, 12_000_000);
+        assert_eq!((b.a, b.b, b.last, b.phi), (20_000_000, 12_000_000, 12_000_000, 12_800_000));
+        // Same again: L(12, 12) -> 12 m.
+        assert_eq!(u.observe(0, 12_000_000).phi, 12_000_000);
+    }
+
+    #[test]
+    fn fig5_update_sorted_uses_only_the_last_observation() {
+        let mut u = UncertainCosts::from_graph(&one_edge(), DEFAULT_ALPHA_PPM, Eq3Reading::Sorted);
         assert_eq!(
             u.belief(0),
             ArcBelief { a: 10_000_000, b: 10_000_000, last: 10_000_000, phi: 10_000_000 }

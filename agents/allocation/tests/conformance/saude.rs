@@ -1,1 +1,446 @@
 //! SAUDE conformance (paper Sect. 4, Fig. 5 and 6).
+//!
+//! Unless a test says otherwise: the line 0 - 1 - 2 - 3 - 4 with 10 m edges, robots at 0.5 m/s
+//! (10 m = 20 s), the capability term switched off (`capability_weight_s = 0`) so an offer is
+//! the travel time alone, and every target but the ones a test names served at t = 0 by a
+//! phantom agent 9 (so they have waited ~0 s and a never-served one 100 000 s).
+
+use allocation::capability::CapabilityScore;
+use allocation::graph::{CsrGraph, EdgeSpec};
+use allocation::message::{ArcUpdate, MAX_ARCS, Outcome, TaskComplete};
+use allocation::saude::{Saude, SaudeConfig};
+use allocation::{ArcObservation, Body, Message, Outbox, Position, ProtocolEvent, Recipient, Strategy};
+use scenario::time::SimTime;
+
+const M: u64 = 1_000_000; // one metre in cost units
+const V: f64 = 0.5; // m/s
+const NEUTRAL: CapabilityScore = CapabilityScore { sigma_p: 100.0, sigma_n: 0.0 };
+
+fn t(s: f64) -> SimTime {
+    SimTime::from_secs_f64(s)
+}
+
+fn graph(n: usize, edges: &[(u32, u32, u64)]) -> CsrGraph {
+    let e: Vec<EdgeSpec> =
+        edges.iter().map(|&(a, b, m)| EdgeSpec { a, b, cost_ab: m * M, cost_ba: m * M }).collect();
+    CsrGraph::from_edges((0..n).map(|i| [i as f64, 0.0]).collect(), &e).unwrap()
+}
+
+fn line() -> CsrGraph {
+    graph(5, &[(0, 1, 10), (1, 2, 10), (2, 3, 10), (3, 4, 10)])
+}
+
+fn no_capability() -> SaudeConfig {
+    SaudeConfig { capability_weight_s: 0.0, ..SaudeConfig::default() }
+}
+
+fn agent(id: u32, n: u32, start: u32, cfg: SaudeConfig) -> Saude {
+    Saude::new(id, n, line(), start, V, NEUTRAL, cfg)
+}
+
+fn completion(sender: u32, task: u32, visited_at: SimTime) -> Message {
+    let tc = TaskComplete {
+        task,
+        visited_at,
+        waiting_s: 0.0,
+        arc_count: 0,
+        arcs: [ArcUpdate::default(); MAX_ARCS],
+    };
+    Message { sender, to: Recipient::All, body: Body::TaskComplete(tc) }
+}
+
+/// Phantom agent 9 served every vertex of `a`'s graph except `unserved`, at t = 0.
+fn serve_all_but(a: &mut Saude, unserved: &[u32]) {
+    let mut out = Outbox::new();
+    for v in 0..a.graph().vertex_count() as u32 {
+        if !unserved.contains(&v) {
+            a.on_message(t(0.0), &completion(9, v, t(0.0)), &mut out);
+        }
+    }
+}
+
+fn take(out: &mut Outbox) -> (Vec<Message>, Vec<ProtocolEvent>) {
+    let r = (out.messages.clone(), out.events.clone());
+    out.clear();
+    r
+}
+
+fn find(msgs: &[Message], f: impl Fn(&Body) -> bool) -> Option<Message> {
+    msgs.iter().find(|m| f(&m.body)).copied()
+}
+
+fn count(msgs: &[Message], f: impl Fn(&Body) -> bool) -> usize {
+    msgs.iter().filter(|m| f(&m.body)).count()
+}
+
+fn started(events: &[ProtocolEvent]) -> Vec<u32> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            ProtocolEvent::NegotiationStarted { task } => Some(*task),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Three agents, target 4 unserved: A (0) at 2 announces 4 at t = 0 with 2 -> 4 = 20 m = 40 s;
+/// B (1) at 3 offers 3 -> 4 = 10 m = 20 s; C (2) at 0 would need 0 -> 4 = 40 m = 80 s and stays
+/// silent. Returns the agents after the announce and the offer were exchanged (t = 0.2 s).
+fn contest(cfg: SaudeConfig) -> (Saude, Saude, Saude, Message) {
+    let (mut a, mut b, mut c) = (agent(0, 3, 2, cfg), agent(1, 3, 3, cfg), agent(2, 3, 0, cfg));
+    for x in [&mut a, &mut b, &mut c] {
+        serve_all_but(x, &[4]);
+    }
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    let (msgs, _) = take(&mut out);
+    let announce = find(&msgs, |b| matches!(b, Body::TaskRequest { task: 4, .. })).expect("A announces 4");
+    let Body::TaskRequest { offer, .. } = announce.body else { unreachable!() };
+    assert_eq!(offer, 40.0);
+    c.on_message(t(0.1), &announce, &mut out);
+    assert!(take(&mut out).0.is_empty(), "C (80 s) is worse than A (40 s) and stays silent");
+    b.on_message(t(0.1), &announce, &mut out);
+    let (msgs, _) = take(&mut out);
+    let reply = find(&msgs, |b| matches!(b, Body::Offer { task: 4, .. })).expect("B offers");
+    assert_eq!(reply.body, Body::Offer { round: 1, task: 4, offer: 20.0 });
+    a.on_message(t(0.2), &reply, &mut out);
+    (a, b, c, announce)
+}
+
+/// Fig. 5 / Eq. 3 as written: xi ~ L(d_{t-1}, d_t), Phi^-1(0.9) = 0.1 d_{t-1} + 0.9 d_t.
+/// Arc 0 -> 1 of map length 10 m, observed 1000 m (a wall), then 10 m again (it reopened):
+/// L(10, 1000) -> 1 + 900 = 901 m; L(1000, 10) -> 100 + 9 = 109 m. The sorted reading
+/// (`eq3_sorted`) takes L(10, 1000) both times: 901 m twice.
+#[test]
+fn eq3_cost_falls_back_when_an_arc_reopens() {
+    for (sorted, second) in [(false, 109), (true, 901)] {
+        let cfg = SaudeConfig { eq3_sorted: sorted, ..no_capability() };
+        let g = graph(2, &[(0, 1, 10)]);
+        let arc = g.arc_between(0, 1).unwrap();
+        let back = g.arc_between(1, 0).unwrap();
+        let mut a = Saude::new(0, 1, g, 0, V, NEUTRAL, cfg);
+        serve_all_but(&mut a, &[1]);
+        let mut out = Outbox::new();
+        a.start(t(0.0), &mut out);
+        assert_eq!(a.goal(), Some(1));
+        let mut drive = |a: &mut Saude, from: u32, to: u32, metres: u64, at: f64| {
+            a.on_arc_observed(ArcObservation { from, to, length: metres * M });
+            a.on_position(Position::at(to));
+            a.on_arrived(t(at), to, &mut out);
+        };
+        drive(&mut a, 0, 1, 1000, 2000.0);
+        assert_eq!(a.graph().cost(arc), 901 * M, "sorted {sorted}: after 1000 m");
+        assert_eq!(a.goal(), Some(0));
+        drive(&mut a, 1, 0, 10, 2020.0);
+        assert_eq!(a.graph().cost(back), 10 * M);
+        assert_eq!(a.goal(), Some(1));
+        drive(&mut a, 0, 1, 10, 2040.0);
+        assert_eq!(a.graph().cost(arc), second * M, "sorted {sorted}: after 10 m");
+        let b = a.costs().belief(arc);
+        assert_eq!((b.last, b.phi), (10 * M, second * M));
+    }
+}
+
+/// Step D, Sect. 4.1: the announcer "sends an acknowledgement to the best-suited agent ... and
+/// informs everyone else not to take it". A awards 4 to B (20 s < 40 s): the ack goes to B, the
+/// award ("not you", winner B, 20 s) to everyone. C never replied, yet records B's claim, so
+/// its next choice skips 4: at t = 1.6 s from 0, target 1 has utility 1.6 - 20 = -18.4 s, the
+/// best of 1, 2, 3 (4 would be 100 000 - 80 s). B takes the ack, not the broadcast, as its award.
+#[test]
+fn step_d_award_reaches_every_agent_and_non_repliers_record_the_winner() {
+    let (mut a, mut b, mut c, _) = contest(no_capability());
+    let mut out = Outbox::new();
+    a.on_tick(t(1.5), &mut out);
+    let (msgs, events) = take(&mut out);
+    assert!(
+        events.contains(&ProtocolEvent::NegotiationDecided {
+            task: 4,
+            outcome: Outcome::Awarded { winner: 1 }
+        })
+    );
+    let ack = find(&msgs, |b| matches!(b, Body::Ack { task: 4, .. })).expect("ack");
+    assert_eq!(ack.to, Recipient::One(1));
+    let award = find(&msgs, |b| matches!(b, Body::NotYou { task: 4, .. })).expect("award broadcast");
+    assert_eq!(award.to, Recipient::All);
+    assert_eq!(award.body, Body::NotYou { round: 1, task: 4, winner: 1, winner_offer: 20.0 });
+
+    c.on_message(t(1.6), &award, &mut out);
+    let (msgs, events) = take(&mut out);
+    assert_eq!(c.claim_holder(4), Some(1));
+    assert_eq!(started(&events), vec![1], "C's next choice, computed with B's claim on 4");
+    assert!(
+        find(&msgs, |b| matches!(b, Body::TaskRequest { task: 1, offer, .. } if *offer == 20.0)).is_some()
+    );
+
+    b.on_message(t(1.6), &award, &mut out);
+    assert_eq!(b.goal(), None, "the broadcast is not B's ack");
+    b.on_message(t(1.6), &ack, &mut out);
+    assert_eq!(b.goal(), Some(4));
+}
+
+/// Fig. 6 B/E, claims: a completion of v visited at t voids every claim on v made before t,
+/// whoever made it. C holds B's claim on 4 since it heard the award at 1.6 s. A completion of 4
+/// by A (not the holder) visited at 1.0 s is older than the claim and leaves it; one visited at
+/// 5.0 s voids it, and 4 is selectable again (C at 0 then announces it: 100 000 - 80 s).
+#[test]
+fn fig6_a_completion_by_anyone_voids_older_claims() {
+    let (mut a, _b, mut c, _) = contest(no_capability());
+    let mut out = Outbox::new();
+    a.on_tick(t(1.5), &mut out);
+    let (msgs, _) = take(&mut out);
+    let award = find(&msgs, |b| matches!(b, Body::NotYou { .. })).unwrap();
+    c.on_message(t(1.6), &award, &mut out);
+    // C's own negotiation for 1 closes at 3.1 s; it takes 1.
+    c.on_tick(t(3.1), &mut out);
+    out.clear();
+    c.on_message(t(3.2), &completion(0, 4, t(1.0)), &mut out);
+    assert_eq!(c.claim_holder(4), Some(1), "a visit before the claim does not serve it");
+    c.on_message(t(5.1), &completion(0, 4, t(5.0)), &mut out);
+    assert_eq!(c.claim_holder(4), None, "a later visit by another agent voids B's claim");
+    // A late repeat of the same award is not a new claim.
+    c.on_message(t(5.2), &award, &mut out);
+    assert_eq!(c.claim_holder(4), None, "a repeated copy of the award revived the claim");
+}
+
+/// Step D when nobody offers better: the paper's announcer "allocates itself to the selected
+/// task" and tells no one (the default); with `notify_self_allocation` it broadcasts the award
+/// naming itself (winner A, 40 s) and C records A's claim. The task is then promised: a full
+/// plan whose next task others rely on answers no announce (A, holding 4 and then 3, would do
+/// 1 in 2 -> 4 -> 1 = 40 + 60 = 100 s against 1000 s, and stays silent; without the broadcast
+/// its next task is its own choice and it answers).
+#[test]
+fn step_d_self_allocation_is_broadcast_only_with_notify_self_allocation() {
+    for notify in [false, true] {
+        let cfg = SaudeConfig { notify_self_allocation: notify, ..no_capability() };
+        let (mut a, mut c) = (agent(0, 3, 2, cfg), agent(2, 3, 0, cfg));
+        serve_all_but(&mut a, &[4]);
+        serve_all_but(&mut c, &[4]);
+        let mut out = Outbox::new();
+        a.start(t(0.0), &mut out);
+        out.clear();
+        a.on_tick(t(1.5), &mut out);
+        let (msgs, events) = take(&mut out);
+        assert!(
+            events.contains(&ProtocolEvent::NegotiationDecided { task: 4, outcome: Outcome::SelfAllocated })
+        );
+        assert_eq!(a.goal(), Some(4));
+        let award = find(&msgs, |b| matches!(b, Body::NotYou { task: 4, .. }));
+        assert_eq!(
+            award.map(|m| m.body),
+            notify.then_some(Body::NotYou { round: 1, task: 4, winner: 0, winner_offer: 40.0 })
+        );
+        if let Some(award) = award {
+            c.on_message(t(1.6), &award, &mut out);
+            assert_eq!(c.claim_holder(4), Some(0));
+        }
+        // A's next negotiation (3: from 4, 1.5 - 20 s) closes at 3.0 s with nobody answering.
+        a.on_tick(t(3.0), &mut out);
+        assert_eq!(a.next_task(), Some(3));
+        out.clear();
+        let theirs = Message {
+            sender: 1,
+            to: Recipient::All,
+            body: Body::TaskRequest { round: 7, task: 1, offer: 1000.0 },
+        };
+        a.on_message(t(3.1), &theirs, &mut out);
+        let offered = find(&out.messages, |b| matches!(b, Body::Offer { task: 1, .. }));
+        let expected = (!notify).then_some(Body::Offer { round: 7, task: 1, offer: 100.0 });
+        assert_eq!(offered.map(|m| m.body), expected, "notify {notify}");
+    }
+}
+
+/// Fig. 6 D with one negotiation at a time: A at 2 opens its negotiation for 3 (100 000 - 20 s
+/// beats 4's 100 000 - 40 s). B announces 4 with 1000 s; A could do it in 40 s but, its own
+/// negotiation open, stays silent. At 1.5 s A decides: one SelfAllocated and the matching
+/// allocation of 3, its goal.
+#[test]
+fn fig6_d_one_negotiation_at_a_time() {
+    let mut a = agent(0, 3, 2, no_capability());
+    serve_all_but(&mut a, &[3, 4]);
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    assert_eq!(started(&take(&mut out).1), vec![3]);
+    let theirs = Message {
+        sender: 1,
+        to: Recipient::All,
+        body: Body::TaskRequest { round: 7, task: 4, offer: 1000.0 },
+    };
+    a.on_message(t(0.1), &theirs, &mut out);
+    let (msgs, _) = take(&mut out);
+    assert_eq!(count(&msgs, |b| matches!(b, Body::Offer { .. })), 0, "no reply while negotiating: {msgs:?}");
+    a.on_tick(t(1.5), &mut out);
+    let (_, events) = take(&mut out);
+    let decided: Vec<_> =
+        events.iter().filter(|e| matches!(e, ProtocolEvent::NegotiationDecided { .. })).collect();
+    assert_eq!(
+        decided,
+        vec![&ProtocolEvent::NegotiationDecided { task: 3, outcome: Outcome::SelfAllocated }]
+    );
+    let allocated: Vec<_> = events.iter().filter(|e| matches!(e, ProtocolEvent::Allocated { .. })).collect();
+    assert_eq!(allocated, vec![&ProtocolEvent::Allocated { task: 3 }]);
+    assert_eq!(a.goal(), Some(3));
+}
+
+/// Fig. 6 C after a blocked arc: the observation names an arc whose far end was not reached.
+/// Graph 0 - 1 - 2 - 3 (10 m) plus a bypass 1 - 3 (30 m); one agent at 1, 2 and 3 unserved.
+/// Plan: 2 (100 000 - 20 s), then 3 (from 2: 100 000 - 20 s). Driving 1 -> 2 with 4 m left, the
+/// arc turns out blocked (1000 m): Phi^-1 = 1 + 900 = 901 m. The agent stays at 1, gives up 2
+/// and goes on to 3 over the bypass; an offer for 2 is priced from 1: 1 -> 3 (30 m) + 3 -> 2
+/// (10 m) = 40 m = 80 s (from the far end it would be 40 s, from 4 m short of it 48 s).
+#[test]
+fn fig6_c_position_after_a_blocked_arc_is_its_near_side() {
+    let g = graph(4, &[(0, 1, 10), (1, 2, 10), (2, 3, 10), (1, 3, 30)]);
+    let mut a = Saude::new(0, 1, g, 1, V, NEUTRAL, no_capability());
+    serve_all_but(&mut a, &[2, 3]);
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    assert_eq!((a.goal(), a.next_task()), (Some(2), Some(3)));
+    a.on_position(Position { last: 1, toward: Some((2, 4 * M)) });
+    a.on_arc_observed(ArcObservation { from: 1, to: 2, length: 1000 * M });
+    a.on_interrupted(t(10.0), &mut out);
+    let arc12 = a.graph().arc_between(1, 2).unwrap();
+    assert_eq!(a.graph().cost(arc12), 901 * M);
+    assert_eq!(a.position(), 1);
+    assert_eq!(a.goal(), Some(3));
+    assert_eq!(a.path_next_hop(1, 3), Some(3), "the bypass, not the blocked arc");
+    assert_eq!(a.offer_for(2), 80.0);
+}
+
+/// Eq. 4 from where the robot is: arc 0 - 1 of 13 m at 0.1 m/s (130 s), then 1 - 2 of 10 m.
+/// One agent at 0 plans 1 then 2. With 2.6 m left on 0 -> 1: psi for 2 = 2.6 + 10 = 12.6 m =
+/// 126 s (from the last vertex, 0, it would be 230 s); a task outside the plan, 0, is priced
+/// after the current one: 2.6 + 13 = 15.6 m = 156 s (260 s from 0).
+#[test]
+fn eq4_offers_start_from_the_live_position() {
+    let g = graph(3, &[(0, 1, 13), (1, 2, 10)]);
+    let mut a = Saude::new(0, 1, g, 0, 0.1, NEUTRAL, no_capability());
+    serve_all_but(&mut a, &[1, 2]);
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    assert_eq!((a.goal(), a.next_task()), (Some(1), Some(2)));
+    assert!((a.offer_for(2) - 230.0).abs() < 1e-9);
+    a.on_position(Position { last: 0, toward: Some((1, 2_600_000)) });
+    assert!((a.offer_for(2) - 126.0).abs() < 1e-9, "{}", a.offer_for(2));
+    assert!((a.offer_for(0) - 156.0).abs() < 1e-9, "{}", a.offer_for(0));
+    // Reaching the far end: the arc is done, paths start at 1.
+    a.on_arc_observed(ArcObservation { from: 0, to: 1, length: 13 * M });
+    a.on_position(Position::at(1));
+    assert!((a.offer_for(2) - 100.0).abs() < 1e-9);
+}
+
+/// Sect. 4.3, "repeat their messages at least three times when they do not receive an answer":
+/// A's announce (t = 0) goes again at 0.4 and 0.8 s (three sends) and not at 1.2 s while
+/// nobody answers; once B's offer arrived (0.2 s) it is not repeated.
+#[test]
+fn sect43_an_announce_is_repeated_only_until_an_offer_answers_it() {
+    let announces = |msgs: &[Message]| count(msgs, |b| matches!(b, Body::TaskRequest { task: 4, .. }));
+    let mut a = agent(0, 3, 2, no_capability());
+    serve_all_but(&mut a, &[4]);
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    assert_eq!(announces(&take(&mut out).0), 1);
+    let mut resent = 0;
+    for s in [0.4, 0.8, 1.2] {
+        a.on_tick(t(s), &mut out);
+        resent += announces(&take(&mut out).0);
+    }
+    assert_eq!(resent, 2, "three sends in all while unanswered");
+
+    let (mut a, ..) = contest(no_capability());
+    let mut out = Outbox::new();
+    for s in [0.4, 0.8, 1.2] {
+        a.on_tick(t(s), &mut out);
+        assert_eq!(announces(&take(&mut out).0), 0, "answered by B's offer at 0.2 s");
+    }
+}
+
+/// Sect. 4.3 for the decision: the ack to B expects an answer, the award broadcast none. With
+/// no answer both go three times (1.5, 1.9, 2.3 s). B's announce of its next task (it announces
+/// only once no reply of its own waits: it holds 4) answers the ack: from then on only the
+/// broadcast is repeated. `notice_repeats` = 1 sends a notice once.
+#[test]
+fn sect43_an_ack_is_repeated_until_the_winner_is_heard_and_notices_a_fixed_number_of_times() {
+    let acks = |m: &[Message]| count(m, |b| matches!(b, Body::Ack { task: 4, .. }));
+    let awards = |m: &[Message]| count(m, |b| matches!(b, Body::NotYou { task: 4, .. }));
+    let (mut a, ..) = contest(no_capability());
+    let mut out = Outbox::new();
+    let mut sent = (0, 0);
+    for s in [1.5, 1.9, 2.3, 2.7, 3.1] {
+        a.on_tick(t(s), &mut out);
+        let (m, _) = take(&mut out);
+        sent = (sent.0 + acks(&m), sent.1 + awards(&m));
+    }
+    assert_eq!(sent, (3, 3), "unanswered: three sends each");
+
+    let (mut a, mut b, ..) = contest(no_capability());
+    a.on_tick(t(1.5), &mut out);
+    let (m, _) = take(&mut out);
+    b.on_message(t(1.6), &find(&m, |b| matches!(b, Body::Ack { .. })).unwrap(), &mut out);
+    let (m, _) = take(&mut out);
+    let next = find(&m, |b| matches!(b, Body::TaskRequest { .. })).expect("B announces its next task");
+    a.on_message(t(1.7), &next, &mut out);
+    out.clear();
+    let mut sent = (0, 0);
+    for s in [1.9, 2.3, 2.7] {
+        a.on_tick(t(s), &mut out);
+        let (m, _) = take(&mut out);
+        sent = (sent.0 + acks(&m), sent.1 + awards(&m));
+    }
+    assert_eq!(sent, (0, 2), "the ack is answered; the broadcast goes on");
+
+    let (mut a, ..) = contest(SaudeConfig { notice_repeats: 1, ..no_capability() });
+    let mut sent = 0;
+    for s in [1.5, 1.9, 2.3] {
+        a.on_tick(t(s), &mut out);
+        sent += awards(&take(&mut out).0);
+    }
+    assert_eq!(sent, 1);
+}
+
+/// Eq. 4 and Eq. 7 with explicit weights: sigma_p 40 %, sigma_n 20 % (Table 2's Robot_0).
+/// Before anything is assigned W_m = 1: with `capability_weight_s` = 60 s the offer of A (at 2)
+/// for 4 is 60 x 20 / 40 + 40 s = 70 s; with 0 it is 40 s. Once A (alone) holds 4 and a next
+/// task and has done none, W_m = 0 / 2 clamps to `w_min` = 0.1: the term is
+/// 60 x 20 / (40 x 0.1) = 300 s.
+/// Eq. 10 with `utility_cost_weight` = 2: U(4) = 100 000 - 2 x 40 = 99 920 s.
+#[test]
+fn eq4_eq7_eq10_weights_are_explicit_and_the_capability_term_switches_off() {
+    let robot0 = CapabilityScore { sigma_p: 40.0, sigma_n: 20.0 };
+    let make = |cfg: SaudeConfig| {
+        let mut a = Saude::new(0, 1, line(), 2, V, robot0, cfg);
+        serve_all_but(&mut a, &[4]);
+        a
+    };
+    let mut on = make(SaudeConfig { capability_weight_s: 60.0, ..SaudeConfig::default() });
+    let mut off = make(no_capability());
+    assert!((on.offer_for(4) - 70.0).abs() < 1e-9, "{}", on.offer_for(4));
+    assert_eq!(off.offer_for(4), 40.0);
+    let mut out = Outbox::new();
+    on.start(t(0.0), &mut out);
+    assert_eq!((on.goal(), on.workload_counts()), (Some(4), (0, 2)));
+    // Offer for 4, in the plan: 300 s + 40 s.
+    assert!((on.offer_for(4) - 340.0).abs() < 1e-9, "{}", on.offer_for(4));
+    let mut u = make(SaudeConfig { utility_cost_weight: 2.0, ..SaudeConfig::default() });
+    assert_eq!(u.utility(4, t(0.0)), 99_920.0);
+}
+
+/// Duplicates from crossing awards (Sect. 4.1, "more than one agent temporary be allocated to
+/// the same task"): B holds 4, acknowledged at its offer of 20 s. An award by another announcer
+/// naming D at 30 s leaves it with B (20 < 30); one naming D at 10 s makes B drop it.
+#[test]
+fn sect41_crossing_awards_keep_the_better_offer() {
+    for (theirs, keeps) in [(30.0, true), (10.0, false)] {
+        let (mut a, mut b, ..) = contest(no_capability());
+        let mut out = Outbox::new();
+        a.on_tick(t(1.5), &mut out);
+        let (m, _) = take(&mut out);
+        b.on_message(t(1.6), &find(&m, |b| matches!(b, Body::Ack { .. })).unwrap(), &mut out);
+        assert_eq!(b.goal(), Some(4));
+        out.clear();
+        let other = Body::NotYou { round: 5, task: 4, winner: 2, winner_offer: theirs };
+        b.on_message(t(2.0), &Message { sender: 2, to: Recipient::All, body: other }, &mut out);
+        let dropped =
+            out.events.iter().any(|e| matches!(e, ProtocolEvent::DuplicateDetected { task: 4, .. }));
+        assert_eq!((b.goal() == Some(4), dropped), (keeps, !keeps), "their offer {theirs}");
+    }
+}
