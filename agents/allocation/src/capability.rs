@@ -20,8 +20,8 @@
 //!   the uncertain cost of finishing the current commitment (psi_n) plus going on to the new task
 //!   (psi_n'). `saude` passes the bracket as seconds of travel at the robot's own velocity; the
 //!   capability term is dimensionless (the paper gives no unit) and is added as seconds: it is
-//!   multiplied by SAUDE's `capability_weight_s`, and a weight of 0 switches it off
-//!   ([`weighted_capability_term`]).
+//!   multiplied by the seconds SAUDE's `capability_weight_m` metres take the robot, and a weight
+//!   of 0 switches it off ([`weighted_capability_term`]).
 
 use std::collections::BTreeMap;
 

@@ -19,21 +19,29 @@
 //!   being driven ends that arc (its far end is reached, and `on_position` says so next, or it
 //!   was blocked, and the robot turns back): paths start from its near side until the next
 //!   position.
-//! - Eq. 4's capability term sigma_n / (sigma_p W_m) is dimensionless: it counts
-//!   `capability_weight_s` seconds per unit; 0 switches it off. Eq. 10 is waiting time minus
-//!   `utility_cost_weight` x travel time.
+//! - Eq. 4's capability term sigma_n / (sigma_p W_m) is dimensionless and the paper adds it to
+//!   psi, a path length: one unit counts as `capability_weight_m` metres of path (1 by default,
+//!   the sum as written), in seconds at the agent's own velocity like psi; 0 switches it off.
+//!   Eq. 10 is waiting time minus `utility_cost_weight` x travel time (1, the plain difference).
+//! - Eq. 7's W_m = done / assigned; for an offer on a task the agent already holds, that task
+//!   is left out of `assigned`, as it is in every other agent's offer for it (taking a task would
+//!   otherwise raise the holder's own offer for it above the one that won it).
 //! - Never-visited targets wait `never_visited_s` (Fig. 6 "BIG_NUMBER").
 //! - One negotiation at a time: an agent with its own negotiation open, or with a reply waiting
-//!   for its award, answers announces only for tasks already in its plan (it defends them: it
-//!   usually wins, which is how duplicate allocations get exposed). A full plan may answer when
-//!   its next task is its own choice (a won task replaces it). So a negotiation's decision can
-//!   always be carried out, and every `SelfAllocated` is an allocation.
+//!   for its award, answers announces only for tasks already in its plan (it defends them if
+//!   better, else gives them up to the announcer; that is how duplicate allocations get
+//!   exposed). A full plan may answer when its next task is its own choice, nobody else relies
+//!   on it (it is not promised) and it is not being defended in another negotiation (a won task
+//!   replaces it); while such a reply waits, that next task is neither defended nor given up.
+//!   So every decision can be carried out: every `SelfAllocated`, ack and lost-ack
+//!   self-allocation is an allocation.
 //! - Step D informs everyone: the announcer acknowledges the winner and broadcasts the award
 //!   ("not you", naming the winner and its offer) to every agent, which records the winner's
-//!   claim; with `notify_self_allocation` it broadcasts the award also when it keeps the task.
-//!   The winner takes the ack as its award (a lost ack is recovered by `ack_timeout`, Sect.
-//!   4.1), not the broadcast. Repeated copies of one award (same announcer and round) are
-//!   recorded once.
+//!   claim; with `notify_self_allocation` it broadcasts the award also when it keeps the task
+//!   (off by default, as the paper). The winner takes the ack as its award (a lost ack is
+//!   recovered by `ack_timeout`, Sect. 4.1), not the broadcast. Repeated copies of one award
+//!   (same announcer and round) are recorded once. A task others heard we hold (an award naming
+//!   us, or our own broadcast one) is promised: never replaced by a won task.
 //! - Retransmission (Sect. 4.3, "repeat ... when they do not receive an answer"): a message that
 //!   expects an answer is sent up to `repeats` times, `repeat_interval` apart, while it has
 //!   none. An announce is answered by an offer for it, and stops at the latest when its window
@@ -44,9 +52,11 @@
 //!   a task complete) are sent `notice_repeats` times (Sect. 4.3 repeats a completion "at least
 //!   three times").
 //! - Claims: a completion of task v visited at t voids every claim on v made (heard) before t,
-//!   whoever holds it, and the sender's own claim on v. An award naming another winner for a
-//!   task in the plan drops it unless our own offer for it was better (lower, ties to the lower
-//!   id), so of two crossing awards exactly one holder keeps the task.
+//!   whoever holds it, and the sender's own claim on v. An announce of v by its claim's holder
+//!   voids the claim (nobody announces a task of its own plan: the holder gave it up). An award
+//!   naming another winner for a task in the plan drops it unless our own offer for it was
+//!   better (lower, ties to the lower id; our offer is the last one we sent for it), so of two
+//!   crossing awards one holder keeps the task.
 //! - An interruption (Fig. 6 C) applies the arcs measured so far to the agent's own costs only
 //!   (so it routes around a blocked arc); observations up to the next completion are discarded.
 //! - Takeover: a claim by another agent older than `takeover_factor` x its announced cost plus
@@ -102,9 +112,11 @@ pub struct SaudeConfig {
     /// Floor of the workload W_m of Eq. 7 (dimensionless, in (0, 1]): 0.1 keeps the capability
     /// term finite for an agent with tasks assigned and none done.
     pub w_min: f64,
-    /// Seconds one unit of Eq. 4's dimensionless capability term sigma_n / (sigma_p W_m) counts
-    /// for; 0 switches the term off. See the default's reason in `Default`.
-    pub capability_weight_s: f64,
+    /// Metres of path one unit of Eq. 4's dimensionless capability term sigma_n / (sigma_p W_m)
+    /// counts for (turned into seconds at the agent's velocity, like psi); 0 switches the term
+    /// off. 1 m: Eq. 4 adds the term to psi, a path length in the paper, unscaled, so it keeps
+    /// the paper's proportion to psi (Table 2's robots: 0.05-4 m against paths of 10-50 m).
+    pub capability_weight_m: f64,
     /// A claim is stale after this many times its announced cost (dimensionless): 3.
     pub takeover_factor: f64,
     /// Plus this (s): 30 s of slack for a robot delayed by traffic.
@@ -127,16 +139,13 @@ impl Default for SaudeConfig {
             notify_self_allocation: false,
             never_visited_s: 100_000.0,
             w_min: 0.1,
-            capability_weight_s: DEFAULT_CAPABILITY_WEIGHT_S,
+            capability_weight_m: 1.0,
             takeover_factor: 3.0,
             takeover_grace: SimDuration::from_secs(30),
             utility_cost_weight: 1.0,
         }
     }
 }
-
-/// Default of [`SaudeConfig::capability_weight_s`], seconds.
-pub const DEFAULT_CAPABILITY_WEIGHT_S: f64 = 1.0;
 
 crate::params!(SaudeConfig {
     alpha_ppm: "ppm", "confidence level alpha of Eq. 3 (900000 = 0.9)";
@@ -149,7 +158,7 @@ crate::params!(SaudeConfig {
     notify_self_allocation: "", "broadcast the award also when the announcer keeps the task";
     never_visited_s: "s", "waiting time assumed for a never-visited target";
     w_min: "", "floor of the workload W_m (Eq. 7)";
-    capability_weight_s: "s", "seconds one unit of Eq. 4's capability term counts for (0 = off)";
+    capability_weight_m: "m", "metres of path one unit of Eq. 4's capability term counts for (0 = off)";
     takeover_factor: "", "a claim is stale after this many times its announced cost";
     takeover_grace: "s", "plus this";
     utility_cost_weight: "", "weight of the travel time against the waiting time in Eq. 10";
@@ -396,16 +405,20 @@ impl Saude {
         (end, left, cost)
     }
 
-    fn capability_s(&self) -> f64 {
-        let w = workload(self.done, self.assigned, self.cfg.w_min);
-        weighted_capability_term(self.score, w, self.cfg.capability_weight_s)
+    /// Eq. 4's capability term, seconds. Eq. 7's W_m counts the tasks assigned to us; for a task
+    /// already among them it counts the others only, as every other agent's offer for it does
+    /// (else taking a task would itself make our offer for it worse than the one that won it).
+    fn capability_s(&self, task_in_plan: bool) -> f64 {
+        let assigned = self.assigned - u32::from(task_in_plan && self.assigned > 0);
+        let w = workload(self.done, assigned, self.cfg.w_min);
+        weighted_capability_term(self.score, w, self.cfg.capability_weight_m / self.velocity)
     }
 
     /// Eq. 4 offer for `task`, seconds: capability term + psi_n (finish the commitment before
     /// it) + psi_n' (go on to it), from where the robot is. A task outside the plan is priced as
     /// the next task after the current one (it would replace a planned next task).
     pub fn offer_for(&mut self, task: u32) -> f64 {
-        let cap = self.capability_s();
+        let cap = self.capability_s(self.in_plan(task));
         let (mut end, mut left) = self.origin();
         let mut cost = 0.0;
         for c in [self.current, self.next].into_iter().flatten() {
@@ -686,6 +699,10 @@ impl Saude {
         their: f64,
         out: &mut Outbox,
     ) {
+        // Nobody announces a task of its own plan: a holder announcing it has given it up.
+        if self.claims[task as usize].is_some_and(|c| c.agent == from) {
+            self.claims[task as usize] = None;
+        }
         if let Some(c) = self.current
             && c.task == task
             && self.overdue(&c, now)
@@ -699,11 +716,19 @@ impl Saude {
         let already = self.pending.iter().any(|p| p.announcer == from && p.round == round);
         // One negotiation at a time: no reply while our own is open or another reply waits for
         // its award; a full plan may still answer when its next task is its own choice (the
-        // announced task would replace it; nobody else relies on it).
+        // announced task would replace it; nobody else relies on it) and not one we are
+        // defending in another negotiation (winning that would promise it).
         let free = self.nego.is_none()
             && !self.pending.iter().any(|p| !p.in_plan)
-            && self.next.is_none_or(|c| !c.promised);
+            && self.next.is_none_or(|c| !c.promised && !self.pending.iter().any(|p| p.task == c.task));
         if !(in_plan || free || already) {
+            return;
+        }
+        // A next task a waiting reply of ours would replace is neither defended (winning it
+        // would promise it, and the award we wait for could then not be taken) nor given up
+        // (the announcer may have given it up to us): we keep it until that reply is decided.
+        if self.next.is_some_and(|c| c.task == task && !c.promised) && self.pending.iter().any(|p| !p.in_plan)
+        {
             return;
         }
         let mine = self.offer_for(task);
@@ -718,6 +743,13 @@ impl Saude {
         if mine < their {
             // Each copy of the announce gets its answer: that repeats a lost offer.
             out.send(self.id, Recipient::One(from), Body::Offer { round, task, offer: mine });
+            // Defending a task we hold: the award, if any, carries this offer, so crossing
+            // awards compare the offers their announcers saw.
+            for c in [&mut self.current, &mut self.next].into_iter().flatten() {
+                if c.task == task {
+                    c.offer_s = mine;
+                }
+            }
             if !already {
                 let deadline = now + self.cfg.ack_timeout;
                 self.pending.push(Pending { announcer: from, round, task, offer: mine, deadline, in_plan });
@@ -743,6 +775,7 @@ impl Saude {
             if p.in_plan {
                 self.promise(task);
             } else {
+                debug_assert!(self.can_allocate(task, Won::Reply), "agent {} cannot take {task}", self.id);
                 self.allocate(task, now, Won::Reply, p.offer, out);
             }
         }

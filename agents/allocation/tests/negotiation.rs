@@ -75,13 +75,14 @@ fn contest(a_mass: f64, b_mass: f64) -> (Saude, Saude, Vec<Message>) {
 fn the_more_capable_robot_wins_a_contested_task() {
     let (mut a, mut b, announce) = contest(0.20, 0.01);
     let Body::TaskRequest { offer: a_offer, .. } = announce[0].body else { panic!("{announce:?}") };
-    // Eq. 4 by hand: A: sigma_n 40 % / sigma_p 40 % = 1.0, plus 20 m / 0.4 m/s = 50 s.
-    assert!((a_offer - 51.0).abs() < 1e-9, "{a_offer}");
+    // Eq. 4 by hand: A: sigma_n 40 % / sigma_p 40 % = 1.0 unit of 1 m (2.5 s at 0.4 m/s), plus
+    // 20 m / 0.4 m/s = 50 s.
+    assert!((a_offer - 52.5).abs() < 1e-9, "{a_offer}");
     let mut out = Outbox::new();
     b.on_message(t(0.1), &announce[0], &mut out);
     let (reply, _) = take(&mut out);
     let Body::Offer { offer: b_offer, .. } = reply[0].body else { panic!("{reply:?}") };
-    assert!((b_offer - 50.05).abs() < 1e-9, "{b_offer}"); // 2 % / 40 % = 0.05, + 50 s
+    assert!((b_offer - 50.125).abs() < 1e-9, "{b_offer}"); // 2 % / 40 % = 0.05 x 2.5 s, + 50 s
     a.on_message(t(0.2), &reply[0], &mut out);
     a.on_tick(t(2.0), &mut out);
     let (msgs, events) = take(&mut out);
@@ -254,4 +255,107 @@ fn a_blocked_arc_reported_before_an_interruption_changes_the_route_but_is_not_br
     }
     assert_eq!(a.goal(), Some(3));
     assert_eq!(a.path_next_hop(1, 3), Some(0));
+}
+
+/// Capability term off, 0.5 m/s: an offer is the travel time (10 m = 20 s).
+fn plain(id: u32, start: u32) -> Saude {
+    let cfg = SaudeConfig { capability_weight_m: 0.0, ..SaudeConfig::default() };
+    Saude::new(
+        id,
+        3,
+        line(),
+        start,
+        0.5,
+        allocation::capability::CapabilityScore { sigma_p: 100.0, sigma_n: 0.0 },
+        cfg,
+    )
+}
+
+fn announce(sender: u32, round: u32, task: u32, offer: f64) -> Message {
+    Message { sender, to: Recipient::All, body: Body::TaskRequest { round, task, offer } }
+}
+
+fn offers(out: &mut Outbox) -> Vec<Body> {
+    let (msgs, _) = take(out);
+    msgs.into_iter().map(|m| m.body).filter(|b| matches!(b, Body::Offer { .. })).collect()
+}
+
+/// B (1) at 0, targets 1, 2 and 4 unserved: it plans 1 (20 s), then 2 (from 1, 20 s), both its
+/// own choice; 4 is left.
+fn full_plan() -> Saude {
+    let mut b = plain(1, 0);
+    let served: Vec<Message> = served_except(1, t(0.0))
+        .into_iter()
+        .filter(|m| !matches!(m.body, Body::TaskComplete(tc) if tc.task == 2 || tc.task == 4))
+        .collect();
+    inform(&mut b, &served, t(0.0));
+    let mut out = Outbox::new();
+    b.start(t(0.0), &mut out);
+    b.on_tick(t(1.5), &mut out);
+    b.on_tick(t(3.0), &mut out);
+    assert_eq!((b.goal(), b.next_task()), (Some(1), Some(2)));
+    b
+}
+
+#[test]
+fn a_reply_that_would_replace_the_next_task_leaves_that_task_alone_until_decided() {
+    let mut b = full_plan();
+    let mut out = Outbox::new();
+    // A announces 4 at 1000 s: B offers 0 -> 1 -> 4 = 20 + 60 = 80 s (it would replace 2).
+    b.on_message(t(4.0), &announce(0, 5, 4, 1000.0), &mut out);
+    assert_eq!(offers(&mut out), vec![Body::Offer { round: 5, task: 4, offer: 80.0 }]);
+    // C announces 2 at 1000 s: B neither defends it (40 s) nor gives it up.
+    b.on_message(t(4.1), &announce(2, 9, 2, 1000.0), &mut out);
+    let (msgs, events) = take(&mut out);
+    assert!(msgs.is_empty() && events.is_empty(), "{msgs:?} {events:?}");
+    assert_eq!(b.next_task(), Some(2));
+    // A's ack: 4 replaces 2.
+    b.on_message(
+        t(5.6),
+        &Message { sender: 0, to: Recipient::One(1), body: Body::Ack { round: 5, task: 4 } },
+        &mut out,
+    );
+    assert_eq!(b.next_task(), Some(4));
+}
+
+#[test]
+fn a_next_task_being_defended_is_not_offered_away_and_stays_once_won() {
+    let mut b = full_plan();
+    let mut out = Outbox::new();
+    // C announces 2 (B's next) at 1000 s: B defends it with 0 -> 1 -> 2 = 40 s.
+    b.on_message(t(4.0), &announce(2, 9, 2, 1000.0), &mut out);
+    assert_eq!(offers(&mut out), vec![Body::Offer { round: 9, task: 2, offer: 40.0 }]);
+    // Meanwhile A announces 4: winning it would replace the task B is defending.
+    b.on_message(t(4.1), &announce(0, 5, 4, 1000.0), &mut out);
+    assert_eq!(offers(&mut out), vec![]);
+    // C acknowledges B for 2: everyone heard B holds it, so it is never replaced.
+    b.on_message(
+        t(5.6),
+        &Message { sender: 2, to: Recipient::One(1), body: Body::Ack { round: 9, task: 2 } },
+        &mut out,
+    );
+    out.clear();
+    b.on_message(t(6.0), &announce(0, 6, 4, 1000.0), &mut out);
+    assert_eq!(offers(&mut out), vec![]);
+    assert_eq!(b.next_task(), Some(2));
+}
+
+#[test]
+fn crossing_awards_compare_the_offers_their_announcers_saw() {
+    // B at 3 holds 4, won by its own negotiation at 3 -> 4 = 20 s.
+    let mut b = plain(1, 3);
+    inform(&mut b, &served_except(4, t(0.0)), t(0.0));
+    let mut out = Outbox::new();
+    b.start(t(0.0), &mut out);
+    b.on_tick(t(1.5), &mut out);
+    assert_eq!(b.goal(), Some(4));
+    // Driving, 5 m left: C announces 4 at 50 s and B defends it with 10 s.
+    b.on_position(allocation::Position { last: 3, toward: Some((4, 5 * M)) });
+    out.clear();
+    b.on_message(t(5.0), &announce(2, 9, 4, 50.0), &mut out);
+    assert_eq!(offers(&mut out), vec![Body::Offer { round: 9, task: 4, offer: 10.0 }]);
+    // Another announcer's award names agent 0 at 15 s: B's 10 s (not its first 20 s) is better.
+    let award = Body::NotYou { round: 4, task: 4, winner: 0, winner_offer: 15.0 };
+    b.on_message(t(5.5), &Message { sender: 2, to: Recipient::All, body: award }, &mut out);
+    assert_eq!(b.goal(), Some(4), "{:?}", out.events);
 }

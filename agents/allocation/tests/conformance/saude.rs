@@ -1,7 +1,7 @@
 //! SAUDE conformance (paper Sect. 4, Fig. 5 and 6).
 //!
 //! Unless a test says otherwise: the line 0 - 1 - 2 - 3 - 4 with 10 m edges, robots at 0.5 m/s
-//! (10 m = 20 s), the capability term switched off (`capability_weight_s = 0`) so an offer is
+//! (10 m = 20 s), the capability term switched off (`capability_weight_m = 0`) so an offer is
 //! the travel time alone, and every target but the ones a test names served at t = 0 by a
 //! phantom agent 9 (so they have waited ~0 s and a never-served one 100 000 s).
 
@@ -31,7 +31,7 @@ fn line() -> CsrGraph {
 }
 
 fn no_capability() -> SaudeConfig {
-    SaudeConfig { capability_weight_s: 0.0, ..SaudeConfig::default() }
+    SaudeConfig { capability_weight_m: 0.0, ..SaudeConfig::default() }
 }
 
 fn agent(id: u32, n: u32, start: u32, cfg: SaudeConfig) -> Saude {
@@ -200,6 +200,24 @@ fn fig6_a_completion_by_anyone_voids_older_claims() {
     // A late repeat of the same award is not a new claim.
     c.on_message(t(5.2), &award, &mut out);
     assert_eq!(c.claim_holder(4), None, "a repeated copy of the award revived the claim");
+}
+
+/// Fig. 6 B/E, claims: nobody announces a task of its own plan, so the holder of a claim
+/// announcing that task has given it up (yielded it after its award, been interrupted): C,
+/// holding B's claim on 4, voids it when B announces 4.
+#[test]
+fn fig6_a_holder_announcing_its_task_releases_its_claim() {
+    let (mut a, _b, mut c, _) = contest(no_capability());
+    let mut out = Outbox::new();
+    a.on_tick(t(1.5), &mut out);
+    let (msgs, _) = take(&mut out);
+    let award = find(&msgs, |b| matches!(b, Body::NotYou { .. })).unwrap();
+    c.on_message(t(1.6), &award, &mut out);
+    assert_eq!(c.claim_holder(4), Some(1));
+    let by_b =
+        Message { sender: 1, to: Recipient::All, body: Body::TaskRequest { round: 3, task: 4, offer: 20.0 } };
+    c.on_message(t(9.0), &by_b, &mut out);
+    assert_eq!(c.claim_holder(4), None);
 }
 
 /// Step D when nobody offers better: the paper's announcer "allocates itself to the selected
@@ -398,10 +416,10 @@ fn sect43_an_ack_is_repeated_until_the_winner_is_heard_and_notices_a_fixed_numbe
 }
 
 /// Eq. 4 and Eq. 7 with explicit weights: sigma_p 40 %, sigma_n 20 % (Table 2's Robot_0).
-/// Before anything is assigned W_m = 1: with `capability_weight_s` = 60 s the offer of A (at 2)
-/// for 4 is 60 x 20 / 40 + 40 s = 70 s; with 0 it is 40 s. Once A (alone) holds 4 and a next
-/// task and has done none, W_m = 0 / 2 clamps to `w_min` = 0.1: the term is
-/// 60 x 20 / (40 x 0.1) = 300 s.
+/// Before anything is assigned W_m = 1, and A (at 2) offers for 4: with the default
+/// `capability_weight_m` = 1 m (2 s at 0.5 m/s) 2 x 20 / 40 + 40 s = 41 s; with 30 m (60 s)
+/// 60 x 20 / 40 + 40 = 70 s; with 0, 40 s. Once A (alone) holds 4 and a next task and has done
+/// none, W_m = 0 / 2 clamps to `w_min` = 0.1: the 30 m term is 60 x 20 / (40 x 0.1) = 300 s.
 /// Eq. 10 with `utility_cost_weight` = 2: U(4) = 100 000 - 2 x 40 = 99 920 s.
 #[test]
 fn eq4_eq7_eq10_weights_are_explicit_and_the_capability_term_switches_off() {
@@ -411,8 +429,9 @@ fn eq4_eq7_eq10_weights_are_explicit_and_the_capability_term_switches_off() {
         serve_all_but(&mut a, &[4]);
         a
     };
-    let mut on = make(SaudeConfig { capability_weight_s: 60.0, ..SaudeConfig::default() });
+    let mut on = make(SaudeConfig { capability_weight_m: 30.0, ..SaudeConfig::default() });
     let mut off = make(no_capability());
+    assert!((make(SaudeConfig::default()).offer_for(4) - 41.0).abs() < 1e-9);
     assert!((on.offer_for(4) - 70.0).abs() < 1e-9, "{}", on.offer_for(4));
     assert_eq!(off.offer_for(4), 40.0);
     let mut out = Outbox::new();
@@ -422,6 +441,29 @@ fn eq4_eq7_eq10_weights_are_explicit_and_the_capability_term_switches_off() {
     assert!((on.offer_for(4) - 340.0).abs() < 1e-9, "{}", on.offer_for(4));
     let mut u = make(SaudeConfig { utility_cost_weight: 2.0, ..SaudeConfig::default() });
     assert_eq!(u.utility(4, t(0.0)), 99_920.0);
+}
+
+/// Eq. 7 for a task already held: W_m = done / assigned counts the other tasks only, as every
+/// other agent's offer for it does. A alone at 2 (sigma_n 20 %, sigma_p 40 %, 30 m = 60 s per
+/// unit), 3 and 4 unserved: plan 3 then 4; at 3 (t = 20 s, done 1) it plans 2 next (from 4,
+/// 2 has waited 20 s - 40 s = -20 s, 3 0 s - 20 s: the tie goes to 2), so assigned = 3. Offer
+/// for its current task 4: W_m = 1 / 2, 60 x 0.5 / 0.5 = 60 s, + 3 -> 4 = 20 s: 80 s. For 0,
+/// outside the plan: W_m = 1 / 3, 90 s, + 20 s + 4 -> 0 = 80 s: 190 s.
+#[test]
+fn eq7_the_workload_of_an_offer_for_a_held_task_leaves_that_task_out() {
+    let robot0 = CapabilityScore { sigma_p: 40.0, sigma_n: 20.0 };
+    let cfg = SaudeConfig { capability_weight_m: 30.0, ..SaudeConfig::default() };
+    let mut a = Saude::new(0, 1, line(), 2, V, robot0, cfg);
+    serve_all_but(&mut a, &[3, 4]);
+    let mut out = Outbox::new();
+    a.start(t(0.0), &mut out);
+    assert_eq!((a.goal(), a.next_task()), (Some(3), Some(4)));
+    a.on_arc_observed(ArcObservation { from: 2, to: 3, length: 10 * M });
+    a.on_position(Position::at(3));
+    a.on_arrived(t(20.0), 3, &mut out);
+    assert_eq!((a.goal(), a.next_task(), a.workload_counts()), (Some(4), Some(2), (1, 3)));
+    assert!((a.offer_for(4) - 80.0).abs() < 1e-9, "{}", a.offer_for(4));
+    assert!((a.offer_for(0) - 190.0).abs() < 1e-9, "{}", a.offer_for(0));
 }
 
 /// Duplicates from crossing awards (Sect. 4.1, "more than one agent temporary be allocated to
