@@ -1,4 +1,7 @@
-//! SAUDE negotiation scenarios driven message by message.
+//! SAUDE negotiation scenarios driven message by message, and whole runs checking that no
+//! target is left unserved.
+
+mod common;
 
 use allocation::capability::{self, CapabilityModel};
 use allocation::graph::{CsrGraph, EdgeSpec};
@@ -358,4 +361,34 @@ fn crossing_awards_compare_the_offers_their_announcers_saw() {
     let award = Body::NotYou { round: 4, task: 4, winner: 0, winner_offer: 15.0 };
     b.on_message(t(5.5), &Message { sender: 2, to: Recipient::All, body: award }, &mut out);
     assert_eq!(b.goal(), Some(4), "{:?}", out.events);
+}
+
+/// No claim is orphaned for long: in the in-process simulation (Cumberland, walls moved every
+/// 10 min) every target is visited within 30 minutes by 2, 4 and 6 robots, 20 seeds each,
+/// without faults, with 30 % loss and 200 ms latency, and with 10 % loss and 1 s latency.
+#[test]
+fn no_target_is_left_unvisited_with_or_without_message_faults() {
+    use allocation::sim::{self, Dynamics, SimConfig};
+    use scenario::faults::FaultConfig;
+    use scenario::time::SimDuration;
+    let g = common::load_map("cumberland");
+    let mut starved = Vec::new();
+    for fault in [None, Some((0.3, "200ms:100ms")), Some((0.1, "1s:500ms"))] {
+        for n in [2, 4, 6] {
+            for seed in 1..=20 {
+                let mut cfg =
+                    SimConfig::new(allocation::Method::Saude, sim::paper_virtual_team(&g, n).unwrap(), seed);
+                cfg.dynamics = Some(Dynamics { period: SimDuration::from_secs(600), edges: 4, factor: 3.0 });
+                if let Some((p, latency)) = fault {
+                    cfg.faults =
+                        FaultConfig::from_options(Some(p), None, Some(latency)).unwrap().validate().unwrap();
+                }
+                let never = sim::run(&g, &cfg).unwrap().monitor.never_visited();
+                if !never.is_empty() {
+                    starved.push((fault, n, seed, never));
+                }
+            }
+        }
+    }
+    assert!(starved.is_empty(), "(faults, robots, seed, never visited): {starved:?}");
 }
