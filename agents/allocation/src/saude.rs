@@ -91,20 +91,20 @@ pub struct SaudeConfig {
     /// How long an agent that replied waits for the ack before assuming it was lost (s). 3 s:
     /// longer than the window plus the ack's repeats.
     pub ack_timeout: SimDuration,
-    /// Sends at most (count, at least 1) of a message that expects an answer, while it has none:
-    /// 3, the paper's "at least three times".
+    /// Sends at most (count; 0 acts as 1) of a message that expects an answer, while it has
+    /// none: 3, the paper's "at least three times".
     pub repeats: u8,
     /// Time between two sends of a repeated message (s). 0.4 s: three sends fit in the window.
     pub repeat_interval: SimDuration,
-    /// Sends (count, at least 1) of a message that expects no answer (a task complete, the award
-    /// broadcast): 3, as Sect. 4.3 repeats a completion "at least three times".
+    /// Sends (count; 0 acts as 1) of a message that expects no answer (a task complete, the
+    /// award broadcast): 3, as Sect. 4.3 repeats a completion "at least three times".
     pub notice_repeats: u8,
     /// Broadcast the award also when nobody offered better and the announcer keeps the task
     /// (not in the paper, which informs the others only when it awards another agent). Off, as
     /// the paper: others may then announce a task it holds, and it defends or hands it over
     /// (Sect. 4.1's "take over tasks ... assigned to a poor agent"). On, the task is promised
-    /// (never replaced by a won one, or its claim would be orphaned), so a full plan never
-    /// answers an announce.
+    /// (never replaced by a won one, or its claim would be orphaned), so a full plan answers
+    /// announces only for tasks it holds.
     pub notify_self_allocation: bool,
     /// Waiting time assumed for a never-visited target (s), Fig. 6 "BIG_NUMBER": far above any
     /// real waiting time of a 30-minute run.
@@ -169,7 +169,8 @@ struct Commit {
     task: u32,
     since: SimTime,
     expected_s: f64,
-    /// Our Eq. 4 offer when we took it, seconds (compared with a crossing award's).
+    /// The last Eq. 4 offer we sent for it (when we took it, or defending it), seconds: what a
+    /// crossing award's offer is compared with.
     offer_s: f64,
     /// Others hold a claim for us (won in another agent's negotiation, or our own award was
     /// broadcast), so it is never replaced.
