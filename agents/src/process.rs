@@ -572,6 +572,7 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
                         vx: command.velocity,
                         vy: 0.0,
                         omega: command.turn_rate,
+                        goal: route_goal.unwrap_or(wire::NO_GOAL),
                     },
                     0,
                     now,

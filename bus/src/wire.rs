@@ -294,7 +294,8 @@ impl LaserScan {
 }
 
 /// Velocity command in the robot frame: `vx` forward, `vy` lateral (holonomic drives only; a
-/// differential drive ignores it), `omega` yaw rate.
+/// differential drive ignores it), `omega` yaw rate; `goal` the vertex the agent is driving to
+/// ([`NO_GOAL`] = none), from which the world's monitor counts the visits the reference counts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct VelocityCommand {
@@ -302,7 +303,11 @@ pub struct VelocityCommand {
     pub vx: f64,
     pub vy: f64,
     pub omega: f64,
+    pub goal: u32,
 }
+
+/// [`VelocityCommand::goal`] of an agent with no goal.
+pub const NO_GOAL: u32 = u32::MAX;
 
 /// The updated cost distribution of one arc (paper Fig. 5: bounds a, b, the last observed
 /// cost and the Phi^-1(alpha) cost), in the allocation core's integer cost unit, so the mapping

@@ -5,7 +5,15 @@
 //! each vertex in id order: id, x (px), y (px), neighbour count k (at most 8), and k triples of
 //! neighbour id, compass direction, integer edge cost (path length in pixels).
 //!
-//! Parsing validates everything a user can get wrong and reports it with the file and line.
+//! A vertex's metric position is `px * resolution + offset`, the patrolling simulator's
+//! formula (getgraph.cpp); pixel coordinates may be negative (with an offset, or a map whose
+//! origin is not its lower-left corner), so whether a vertex lies on the map is decided from its
+//! metric position, against the map (`spec`), not from its pixels against the header's image size.
+//!
+//! Parsing validates the file's structure and reports problems with the file and line; whether
+//! the graph is strongly connected and which vertices coincide are asked separately
+//! ([`PatrolGraph::unreachable_pair`], [`PatrolGraph::coincident_pairs`]) because the simulator
+//! reads such graphs (they are judged by `scenario::check`).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -58,9 +66,12 @@ pub struct GraphVertex {
     /// Position in image pixels as written (y from the bottom of the image).
     pub x_px: f64,
     pub y_px: f64,
-    /// Position in metres in the map frame: `px * resolution + offset`.
+    /// Position in metres in the map frame: `px * resolution + offset`. The simulator computes
+    /// it in 32-bit floats; we keep 64 bits (the two differ by less than a micrometre).
     pub position_m: [f64; 2],
     pub arcs: Vec<ListedArc>,
+    /// 1-based line of the vertex's id in the file (for messages about the vertex).
+    pub line: usize,
 }
 
 /// A parsed and validated patrol graph.
@@ -95,6 +106,48 @@ impl PatrolGraph {
         self.resolution
     }
 
+    /// A pair `(from, to)` such that `to` cannot be reached from `from` along the listed arcs,
+    /// or `None` when the graph is strongly connected. Arcs are followed in the direction they
+    /// are listed, as the simulator's path search does. The pair found first is reported: a vertex
+    /// that vertex 0 cannot reach (lowest id), else the lowest vertex that cannot reach 0.
+    pub fn unreachable_pair(&self) -> Option<(u32, u32)> {
+        let n = self.vertices.len();
+        let mut backward: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for v in &self.vertices {
+            for a in &v.arcs {
+                backward[a.to as usize].push(v.id);
+            }
+        }
+        let forward: Vec<Vec<u32>> =
+            self.vertices.iter().map(|v| v.arcs.iter().map(|a| a.to).collect()).collect();
+        if let Some(v) = first_unreached(&forward) {
+            return Some((0, v));
+        }
+        first_unreached(&backward).map(|v| (v, 0))
+    }
+
+    /// Pairs `(a, b)`, `a < b`, of vertices at the same metric position (within a micrometre),
+    /// sorted. The simulator accepts them (each is its own target).
+    pub fn coincident_pairs(&self) -> Vec<(u32, u32)> {
+        let mut order: Vec<&GraphVertex> = self.vertices.iter().collect();
+        order.sort_by(|p, q| {
+            p.position_m[0].total_cmp(&q.position_m[0]).then(p.position_m[1].total_cmp(&q.position_m[1]))
+        });
+        let mut pairs = Vec::new();
+        for (i, a) in order.iter().enumerate() {
+            for b in &order[i + 1..] {
+                if b.position_m[0] - a.position_m[0] > COINCIDENT_M {
+                    break;
+                }
+                if (b.position_m[1] - a.position_m[1]).abs() <= COINCIDENT_M {
+                    pairs.push((a.id.min(b.id), a.id.max(b.id)));
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs
+    }
+
     /// The distinct undirected edges, each once (duplicated listings of the same arc are merged:
     /// the first listing wins). Sorted by (a, b).
     pub fn undirected_edges(&self) -> Vec<UndirectedEdge> {
@@ -118,6 +171,24 @@ impl PatrolGraph {
         edges.sort_by_key(|e| (e.a, e.b));
         edges
     }
+}
+
+/// Two vertices closer than this (m) are at the same position.
+const COINCIDENT_M: f64 = 1e-6;
+
+/// The lowest vertex not reachable from vertex 0 over `adjacency` (breadth first), if any.
+fn first_unreached(adjacency: &[Vec<u32>]) -> Option<u32> {
+    let mut seen = vec![false; adjacency.len()];
+    let mut queue = std::collections::VecDeque::from([0u32]);
+    seen[0] = true;
+    while let Some(v) = queue.pop_front() {
+        for &w in &adjacency[v as usize] {
+            if !std::mem::replace(&mut seen[w as usize], true) {
+                queue.push_back(w);
+            }
+        }
+    }
+    seen.iter().position(|s| !s).map(|v| v as u32)
 }
 
 /// A parse or validation error, naming the file and the line it was found on.
@@ -253,7 +324,7 @@ pub fn parse(text: &str, file: &Path) -> Result<PatrolGraph, GraphError> {
             }
         }
     };
-    validate(&vertices, width as u32, height as u32, file)?;
+    validate(&vertices, file)?;
     Ok(PatrolGraph {
         width_px: width as u32,
         height_px: height as u32,
@@ -281,6 +352,7 @@ impl VertexRecord {
             y_px: self.y,
             position_m: [self.x * resolution + offset[0], self.y * resolution + offset[1]],
             arcs: self.arcs,
+            line: self.line,
         }
     }
 }
@@ -333,19 +405,10 @@ fn parse_vertices(t: &mut Tokens<'_>, n: usize) -> Result<Vec<VertexRecord>, Gra
     Ok(out)
 }
 
-fn validate(records: &[VertexRecord], width_px: u32, height_px: u32, file: &Path) -> Result<(), GraphError> {
+fn validate(records: &[VertexRecord], file: &Path) -> Result<(), GraphError> {
     let err = |line: usize, message: String| GraphError { file: file.to_path_buf(), line, message };
     let n = records.len();
     for v in records {
-        if v.x < 0.0 || v.y < 0.0 || v.x > width_px as f64 || v.y > height_px as f64 {
-            return Err(err(
-                v.line,
-                format!(
-                    "vertex {} at ({}, {}) px lies outside the {width_px} x {height_px} px image given in the header",
-                    v.id, v.x, v.y
-                ),
-            ));
-        }
         for (arc, &line) in v.arcs.iter().zip(&v.arc_lines) {
             if arc.to as usize >= n {
                 return Err(err(
@@ -417,11 +480,39 @@ mod tests {
         assert_eq!(e.line, 3);
     }
 
+    /// The header of the simulator's move_base_arena map (215 x 210 px at 0.05 m) with vertices
+    /// at negative pixel coordinates, as that map has; two of them coincide, as there.
+    const NEGATIVE_PX: &str = "3\n215\n210\n0.05\n0.0\n0.0\n\n0\n-80\n80\n1\n1\nE\n60\n\n\
+1\n-80\n-20\n2\n0\nW\n60\n2\nE\n100\n\n2\n-80\n80\n1\n1\nW\n100\n";
+
     #[test]
-    fn vertex_outside_image_is_reported() {
-        let e = p("2 10 10 1.0 0 0\n0 1 1 1 1 E 5\n1 60 1 1 0 W 5\n").unwrap_err();
-        assert_eq!(e.line, 3);
-        assert!(e.message.contains("outside"), "{e}");
+    fn negative_pixel_coordinates_are_positions_not_errors() {
+        let g = p(NEGATIVE_PX).unwrap();
+        assert_eq!(g.vertices[0].position_m, [-80.0 * 0.05, 80.0 * 0.05]);
+        assert_eq!(g.vertices[1].position_m, [-4.0, -1.0]);
+        assert_eq!((g.vertices[1].line, g.vertices[2].line), (16, 27));
+        let shifted = p(&NEGATIVE_PX.replace("0.0\n0.0\n", "1.5\n-2.0\n")).unwrap();
+        assert_eq!(shifted.vertices[1].position_m, [-80.0 * 0.05 + 1.5, -20.0 * 0.05 - 2.0]);
+    }
+
+    #[test]
+    fn coincident_vertices_are_found() {
+        assert_eq!(p(NEGATIVE_PX).unwrap().coincident_pairs(), vec![(0, 2)]);
+        assert_eq!(p(TRIANGLE).unwrap().coincident_pairs(), vec![]);
+    }
+
+    #[test]
+    fn unreachable_pairs_follow_the_listed_arcs() {
+        assert_eq!(p(TRIANGLE).unwrap().unreachable_pair(), None);
+        // 0 <-> 1 and 2 -> 1 only: 2 cannot be reached from 0
+        let one_way = "3 100 100 1.0 0 0\n0 1 1 1 1 E 5\n1 6 1 1 0 W 5\n2 9 9 1 1 S 5\n";
+        assert_eq!(p(one_way).unwrap().unreachable_pair(), Some((0, 2)));
+        // 0 -> 1 -> 2 -> 1: everything is reachable from 0, but nothing leads back to 0
+        let no_way_back = "3 100 100 1.0 0 0\n0 1 1 1 1 E 5\n1 6 1 1 2 E 5\n2 9 9 1 1 W 5\n";
+        assert_eq!(p(no_way_back).unwrap().unreachable_pair(), Some((1, 0)));
+        // two islands
+        let islands = "4 100 100 1.0 0 0\n0 1 1 1 1 E 5\n1 6 1 1 0 W 5\n2 9 9 1 3 E 5\n3 19 9 1 2 W 5\n";
+        assert_eq!(p(islands).unwrap().unreachable_pair(), Some((0, 2)));
     }
 
     #[test]

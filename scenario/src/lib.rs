@@ -1,9 +1,10 @@
 //! Shared domain vocabulary used by the world, the agents and the harness, with no physics, no
 //! transport and no I/O beyond reading input files: the patrol graph format, simulation time,
 //! and (added by their owners) the occupancy map, robot descriptions, scenario files and the
-//! fault model. It exists so that `agents` and `world` can share these without depending on
+//! fault model, and the checks a run must pass before it starts ([`check`], [`starts`]). It exists so that `agents` and `world` can share these without depending on
 //! each other.
 
+pub mod check;
 pub mod embedded;
 pub mod faults;
 pub mod graph;
@@ -11,6 +12,7 @@ pub mod map;
 pub mod robot;
 pub mod source;
 pub mod spec;
+pub mod starts;
 pub mod time;
 
 pub use time::{ClockMode, SimDuration, SimTime};

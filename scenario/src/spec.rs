@@ -12,7 +12,8 @@
 //! map = "../maps/grid/grid.yaml"
 //! graph = "../maps/grid/grid.graph"
 //! [rates]                   # optional: physics_hz = 50, control_hz = 10
-//! [monitor]                 # optional: visit_radius = 0.5 (m), timeseries_period = "180s"
+//! [monitor]                 # optional: visit_radius = 0.5 (m), timeseries_period = "180s",
+//!                           # visits = "goal" (default) or "passed"
 //! [sensors.laser]           # optional: beams, fov_deg, range, noise_std, rate_hz
 //! [sensors.depth]           # optional (Xtion-like defaults: 58 deg, 3.5 m)
 //! [odometry]                # optional: linear_noise, angular_noise (std per metre / radian)
@@ -23,7 +24,7 @@
 //! max_acceleration = 0.5    # m/s^2
 //! mass = 0.10               # capability (paper units); default: the URDF's total mass
 //! sensor = "laser"          # or "depth"
-//! start_vertex = 0          # or start = [x, y] in metres
+//! start_vertex = 0          # or start = [x, y] in metres; neither: spread over the graph
 //! [[walls]]                 # moving walls (kinematic boxes)
 //! name = "door"; size = [0.3, 2.0]; open = [x, y]; closed = [x, y]
 //! initially_closed = false; toggle_at = ["10m", "20m"]; move_time = "3s"
@@ -108,12 +109,34 @@ impl Rates {
     }
 }
 
+/// Which visits the monitor counts (`[monitor] visits`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VisitCounting {
+    /// Only a robot reaching the vertex it chose as its goal (the reference monitor hears
+    /// TARGET_REACHED for the goal and nothing for vertices passed on the way).
+    #[default]
+    Goal,
+    /// Every vertex a robot passes (comes within `visit_radius` of), goal or not.
+    Passed,
+}
+
+impl VisitCounting {
+    pub fn name(self) -> &'static str {
+        match self {
+            VisitCounting::Goal => "goal",
+            VisitCounting::Passed => "passed",
+        }
+    }
+}
+
 /// The monitor's parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MonitorSpec {
     /// A target is visited when a robot centre comes within this distance of its vertex (m).
     pub visit_radius: f64,
     pub timeseries_period: SimDuration,
+    pub visits: VisitCounting,
 }
 
 /// A planar range sensor: a laser, or a depth camera reduced to one row of beams.
@@ -145,8 +168,9 @@ pub struct RobotSpec {
     pub description: RobotDescription,
     pub capabilities: Capabilities,
     pub sensor: SensorKind,
-    /// Start position (m, map frame) and heading (rad).
-    pub start: [f64; 2],
+    /// Start position (m, map frame) as given (`start`, or `start_vertex`'s position); `None`
+    /// when neither was given: [`crate::starts`] then picks one.
+    pub start: Option<[f64; 2]>,
     pub start_heading: f64,
     /// The vertex the start was given as, if it was.
     pub start_vertex: Option<u32>,
@@ -165,6 +189,14 @@ pub struct MovingWallSpec {
     pub toggle_at: Vec<SimDuration>,
     /// How long a move takes.
     pub move_time: SimDuration,
+}
+
+impl MovingWallSpec {
+    /// Centre of the wall at t = 0: its closed position if it starts closed, else its open one
+    /// (a toggle at 0 only starts a move from there).
+    pub fn centre_at_start(&self) -> [f64; 2] {
+        if self.initially_closed { self.closed } else { self.open }
+    }
 }
 
 /// Walking people (moving disc obstacles on seeded paths along the patrol graph).
@@ -199,11 +231,13 @@ pub struct Scenario {
     pub people: PeopleSpec,
     /// The `[faults]` table (validated with [`FaultConfig::validate`]); `None` = no faults.
     pub faults: Option<FaultConfig>,
+    /// The TOML text, so later checks ([`crate::check`]) can name the line of a field.
+    pub(crate) text: String,
 }
 
 impl Scenario {
     /// The description robot `k` of a team uses: the robot list repeats for teams larger than
-    /// it (robot k uses entry k mod n; the world starts the extra robots at patrol vertices).
+    /// it (robot k uses entry k mod n; [`crate::starts`] spreads the extra robots over the graph).
     pub fn robot_for(&self, k: usize) -> &RobotSpec {
         &self.robots[k % self.robots.len()]
     }
@@ -268,10 +302,11 @@ impl Default for RawRates {
 struct RawMonitor {
     visit_radius: f64,
     timeseries_period: String,
+    visits: VisitCounting,
 }
 impl Default for RawMonitor {
     fn default() -> Self {
-        RawMonitor { visit_radius: 0.5, timeseries_period: "180s".into() }
+        RawMonitor { visit_radius: 0.5, timeseries_period: "180s".into(), visits: VisitCounting::Goal }
     }
 }
 
@@ -492,6 +527,7 @@ impl Validator<'_> {
         let monitor = MonitorSpec {
             visit_radius: self.positive("monitor.visit_radius", raw.monitor.visit_radius)?,
             timeseries_period: self.duration("monitor.timeseries_period", &raw.monitor.timeseries_period)?,
+            visits: raw.monitor.visits,
         };
         if monitor.timeseries_period == SimDuration::ZERO {
             return Err(self.err("monitor.timeseries_period", "must be longer than 0"));
@@ -570,6 +606,7 @@ impl Validator<'_> {
             walls,
             people,
             faults: raw.faults,
+            text: self.text.to_string(),
         })
     }
 
@@ -604,13 +641,27 @@ impl Validator<'_> {
         }
         for v in &g.vertices {
             let [x, y] = v.position_m;
+            let at = |message: String| ScenarioError {
+                file: file.to_path_buf(),
+                line: v.line,
+                field: None,
+                message: format!(
+                    "vertex {} at ({}, {}) px = ({x:.3}, {y:.3}) m {message}",
+                    v.id, v.x_px, v.y_px
+                ),
+            };
+            if map.cell_at(x, y).is_none() {
+                let [w, h] = map.size_m();
+                let [ox, oy] = map.origin;
+                return Err(at(format!(
+                    "lies outside the map {} (x {ox:.3} .. {:.3} m, y {oy:.3} .. {:.3} m)",
+                    map.yaml_file.display(),
+                    ox + w,
+                    oy + h
+                )));
+            }
             if map.blocked_at(x, y) {
-                return Err(ScenarioError {
-                    file: file.to_path_buf(),
-                    line: 0,
-                    field: None,
-                    message: format!("vertex {} at ({x:.3}, {y:.3}) m lies on a wall of the map", v.id),
-                });
+                return Err(at("lies on a wall of the map".into()));
             }
         }
         Ok(())
@@ -638,9 +689,7 @@ impl Validator<'_> {
             (Some(_), Some(_)) => {
                 return Err(self.err(&f("start"), "give either start_vertex or start, not both"));
             }
-            (None, None) => {
-                return Err(self.err(&f("start_vertex"), "missing: give start_vertex = ID or start = [x, y]"));
-            }
+            (None, None) => (None, None),
             (Some(v), None) => {
                 let vertex = graph.vertices.get(v as usize).ok_or_else(|| {
                     self.err(
@@ -648,7 +697,7 @@ impl Validator<'_> {
                         format!("unknown vertex {v}: the graph has vertices 0..{}", graph.vertex_count() - 1),
                     )
                 })?;
-                (vertex.position_m, Some(v))
+                (Some(vertex.position_m), Some(v))
             }
             (None, Some(p)) => {
                 self.point_on_map(&f("start"), p, map)?;
@@ -657,7 +706,7 @@ impl Validator<'_> {
                         self.err(&f("start"), format!("({}, {}) lies on a wall of the map", p[0], p[1]))
                     );
                 }
-                (p, None)
+                (Some(p), None)
             }
         };
         if !r.start_heading_deg.is_finite() {
@@ -709,7 +758,7 @@ impl Validator<'_> {
 
 /// Best-effort 1-based line of a field path such as `duration`, `sensors.laser.beams` or
 /// `robots[2].max_velocity` (the i-th `[[robots]]` table); 0 when not found.
-fn locate_field(text: &str, field: &str) -> usize {
+pub(crate) fn locate_field(text: &str, field: &str) -> usize {
     let strip = |s: &str| s.split('[').next().unwrap_or(s).to_string();
     let index_of = |s: &str| {
         s.split_once('[').and_then(|(_, r)| r.trim_end_matches(']').split(']').next()?.parse::<usize>().ok())
@@ -784,7 +833,8 @@ mod tests {
         let g = embedded::find("grid-test").unwrap().load().unwrap();
         assert_eq!(g.graph.vertex_count(), 25);
         assert_eq!(g.robots[1].sensor, SensorKind::Depth);
-        assert_eq!(g.robots[1].start, g.graph.vertices[24].position_m);
+        assert_eq!(g.robots[1].start, Some(g.graph.vertices[24].position_m));
+        assert_eq!(g.monitor.visits, VisitCounting::Goal);
     }
 
     #[test]

@@ -155,6 +155,10 @@ pub fn parse_duration(text: &str) -> Result<SimDuration, String> {
     if !value.is_finite() || value < 0.0 {
         return Err(format!("'{text}': a duration must be a non-negative number"));
     }
+    let micros = value * scale * 1e6;
+    if micros >= u64::MAX as f64 {
+        return Err(format!("'{text}' is too long: sim time counts at most about 584 000 years"));
+    }
     Ok(SimDuration::from_secs_f64(value * scale))
 }
 
@@ -169,7 +173,7 @@ mod tests {
         assert_eq!(parse_duration("250ms").unwrap(), SimDuration::from_millis(250));
         assert_eq!(parse_duration("2h").unwrap(), SimDuration::from_secs(7200));
         assert_eq!(parse_duration("12").unwrap(), SimDuration::from_secs(12));
-        for bad in ["", "-1s", "abc", "1x", "nanm", "infs"] {
+        for bad in ["", "-1s", "abc", "1x", "nanm", "infs", "99999999999999999h"] {
             assert!(parse_duration(bad).is_err(), "{bad:?}");
         }
     }

@@ -2,16 +2,19 @@
 //! or runs a scenario's world.
 //!
 //! `world --validate FILE` checks a scenario, graph, map, image or URDF file and exits 0, or
-//! prints the error (file and line or field) and exits 1. Otherwise it runs the scenario
+//! prints the error (file and line or field) and exits 2. Otherwise it runs the scenario
 //! (`--scenario FILE` or `--embedded NAME`, default the embedded Cumberland scenario) for a team
-//! of `--agents N` robots and writes `visits.csv`, `timeseries.csv` and `world.json` to `--out`.
+//! of `--agents N` robots and writes `visits.csv`, `timeseries.csv` and `world.json` to `--out`,
+//! after the checks of [`scenario::check`] (bad input: exit 2; a failure while running: 1).
 
 use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::clock::ClockMode;
+use bus::wire::MAX_ROBOTS;
 use clap::Parser;
+use scenario::check::{self, RunPlan};
 use scenario::embedded;
 use scenario::spec::{self, Scenario};
 use scenario::time::parse_duration;
@@ -24,7 +27,7 @@ use scenario::time::parse_duration;
 )]
 struct Args {
     /// Check a scenario (.toml), patrol graph (.graph), map (.yaml / .pgm) or robot (.urdf)
-    /// file and exit: 0 if valid, 1 with the error otherwise.
+    /// file and exit: 0 if valid, 2 with the error otherwise.
     #[arg(long, value_name = "FILE")]
     validate: Option<PathBuf>,
     /// Scenario file to run.
@@ -63,6 +66,12 @@ fn parse_clock(s: &str) -> Result<ClockMode, String> {
     s.parse()
 }
 
+/// Why the world did not finish: bad input (exit 2) or a failure while running (exit 1).
+enum Failure {
+    Input(String),
+    Run(String),
+}
+
 /// Parse `args` (program name first) and run; errors go to stderr with a non-zero exit code.
 pub fn main_with_args<I, T>(args: I) -> ExitCode
 where
@@ -78,19 +87,26 @@ where
     };
     if let Some(file) = &args.validate {
         return match crate::validate::validate(file) {
-            Ok(summary) => {
-                println!("{summary}");
+            Ok(v) => {
+                for w in &v.warnings {
+                    eprintln!("warning: {w}");
+                }
+                println!("{}", v.summary);
                 ExitCode::SUCCESS
             }
             Err(e) => {
                 eprintln!("error: {e}");
-                ExitCode::FAILURE
+                ExitCode::from(2)
             }
         };
     }
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Failure::Input(e)) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(e)) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
@@ -109,19 +125,37 @@ fn load(args: &Args) -> Result<Scenario, String> {
         .map_err(|e| e.to_string())
 }
 
-fn run(args: &Args) -> Result<(), String> {
-    let scenario = load(args)?;
+/// The checks of a run of `team` robots, before anything starts; warnings go to stderr.
+fn check_run(args: &Args, scenario: &Scenario, team: usize) -> Result<(), String> {
+    let teams = [team];
+    let plan = RunPlan {
+        teams: &teams,
+        teams_from: if args.agents == 0 { "robots" } else { "--agents" },
+        max_team: MAX_ROBOTS,
+        duration: args.duration.unwrap_or(scenario.duration),
+        duration_from: if args.duration.is_some() { "--duration" } else { "duration" },
+    };
+    let checked = check::check(scenario, &plan).map_err(|e| e.to_string())?;
+    for w in &checked.warnings {
+        eprintln!("world: warning: {w}");
+    }
+    Ok(())
+}
+
+fn run(args: &Args) -> Result<(), Failure> {
+    let scenario = load(args).map_err(Failure::Input)?;
     let team = if args.agents == 0 { scenario.robots.len() } else { args.agents };
+    check_run(args, &scenario, team).map_err(Failure::Input)?;
     let seed = args.seed.unwrap_or(scenario.seed);
     if !args.scripted {
-        return run_with_agents(args, &scenario, team, seed);
+        return run_with_agents(args, &scenario, team, seed).map_err(Failure::Run);
     }
     let started = std::time::Instant::now();
-    let world =
-        crate::scripted::run_in_process(&scenario, team, seed, args.duration).map_err(|e| e.to_string())?;
+    let world = crate::scripted::run_in_process(&scenario, team, seed, args.duration)
+        .map_err(|e| Failure::Run(e.to_string()))?;
     world
         .write_results(&args.out)
-        .map_err(|e| format!("{}: cannot write results: {e}", args.out.display()))?;
+        .map_err(|e| Failure::Run(format!("{}: cannot write results: {e}", args.out.display())))?;
     println!(
         "world: scenario '{}', {team} robots, seed {seed}, run {}: {:.0} s simulated in {:.2} s; {} visits; results in {}",
         scenario.name,

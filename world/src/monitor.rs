@@ -2,9 +2,19 @@
 //! interferences, the 180 s time series and the world's part of `summary.json`.
 //!
 //! Rules (documented choices):
-//! - a target is visited when a robot centre *enters* the disc of radius `visit_radius` around
-//!   its vertex (also at time 0 if it starts inside); staying inside is one visit; every robot
-//!   entering counts, even if another robot is already there;
+//! - which visits count is `[monitor] visits` ([`VisitCounting`]):
+//!   - `goal` (the default, the reference monitor's rule: it hears TARGET_REACHED for the vertex
+//!     a robot chose as its goal, nothing for vertices passed on the way): a visit when a robot
+//!     is within `visit_radius` of the vertex its latest command names as its goal, once per
+//!     goal (a new goal, even the same vertex again after another, can count again);
+//!   - `passed`: a visit whenever a robot centre *enters* the disc of radius `visit_radius`
+//!     around any vertex; staying inside is one visit;
+//!   - in both, at time 0 a robot counts the vertex it starts on (the reference's agents report
+//!     their start vertex as reached when they begin): in `goal`, the nearest vertex within
+//!     `visit_radius`; in `passed`, every vertex whose disc it starts in;
+//!   - every robot's visit counts, even if another robot is already there; each row of
+//!     `visits.csv` says which kind it is (`start`, `goal`, or `passed`: a vertex that was not
+//!     the robot's goal);
 //! - the interval of a visit is the time since the previous visit of that target by any robot;
 //!   a target's first visit has no interval (the patrolling simulator's rule);
 //! - an interference is counted for robot i when a robot with a lower id is within 2 m of it,
@@ -17,12 +27,34 @@ use std::fmt::Write as _;
 
 use scenario::SimTime;
 use scenario::map::OccupancyMap;
+use scenario::spec::{MonitorSpec, VisitCounting};
 use scenario::time::SimDuration;
 use serde_json::{Value, json};
 
 /// Interference rule parameters (baselines.md).
 pub const INTERFERENCE_DISTANCE: f64 = 2.0;
 pub const INTERFERENCE_MIN_GAP: SimDuration = SimDuration::from_secs(10);
+
+/// Why a visit counted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VisitKind {
+    /// The vertex the robot started on, at time 0.
+    Start,
+    /// The robot reached the vertex it had chosen as its goal.
+    Goal,
+    /// The robot passed a vertex that was not its goal (counted under `visits = "passed"` only).
+    Passed,
+}
+
+impl VisitKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            VisitKind::Start => "start",
+            VisitKind::Goal => "goal",
+            VisitKind::Passed => "passed",
+        }
+    }
+}
 
 /// One visit of a target by a robot.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,6 +66,7 @@ pub struct Visit {
     pub interval: Option<SimDuration>,
     /// Cumulative interference count at the time of the visit.
     pub interferences: u64,
+    pub kind: VisitKind,
 }
 
 /// One row of the time series.
@@ -81,9 +114,15 @@ pub struct Monitor {
     targets: Vec<[f64; 2]>,
     radius2: f64,
     period: SimDuration,
+    counting: VisitCounting,
     robots: usize,
-    /// robot-major: inside[r * targets + t]
+    /// robot-major: inside[r * targets + t] (`passed` counting)
     inside: Vec<bool>,
+    /// Each robot's goal at the last observation, and whether that goal was counted yet.
+    goal: Vec<Option<u32>>,
+    goal_counted: Vec<bool>,
+    /// No observation yet: the next one is the start (time 0).
+    at_start: bool,
     last_visit: Vec<Option<SimTime>>,
     visits_per_target: Vec<u64>,
     intervals_per_target: Vec<Vec<f64>>,
@@ -98,13 +137,18 @@ pub struct Monitor {
 }
 
 impl Monitor {
-    pub fn new(targets: Vec<[f64; 2]>, robots: usize, visit_radius: f64, period: SimDuration) -> Monitor {
+    pub fn new(targets: Vec<[f64; 2]>, robots: usize, spec: &MonitorSpec) -> Monitor {
         let n = targets.len();
+        let period = spec.timeseries_period;
         Monitor {
-            radius2: visit_radius * visit_radius,
+            radius2: spec.visit_radius * spec.visit_radius,
             period,
+            counting: spec.visits,
             robots,
             inside: vec![false; robots * n],
+            goal: vec![None; robots],
+            goal_counted: vec![false; robots],
+            at_start: true,
             last_visit: vec![None; n],
             visits_per_target: vec![0; n],
             intervals_per_target: vec![Vec::new(); n],
@@ -120,9 +164,17 @@ impl Monitor {
         }
     }
 
-    /// Observe the robots' positions at `now` (call after every physics step, and once at 0).
-    /// `alive[r]` false removes robot r from visits and interferences.
-    pub fn observe(&mut self, now: SimTime, positions: &[[f64; 2]], alive: &[bool], map: &OccupancyMap) {
+    /// Observe the robots' positions at `now` (call after every physics step, and once at 0)
+    /// with each robot's current goal. `alive[r]` false removes robot r from visits and
+    /// interferences.
+    pub fn observe(
+        &mut self,
+        now: SimTime,
+        positions: &[[f64; 2]],
+        alive: &[bool],
+        goals: &[Option<u32>],
+        map: &OccupancyMap,
+    ) {
         // time-series rows due before this observation
         while self.next_row <= now {
             let t = self.next_row;
@@ -130,7 +182,7 @@ impl Monitor {
             self.next_row += self.period;
         }
         self.last_observed = now;
-        let n = self.targets.len();
+        let at_start = std::mem::replace(&mut self.at_start, false);
         for (r, p) in positions.iter().enumerate().take(self.robots) {
             if !alive[r] {
                 continue;
@@ -138,17 +190,66 @@ impl Monitor {
             if map.blocked_at(p[0], p[1]) {
                 self.robots_inside_walls += 1;
             }
-            for t in 0..n {
-                let v = self.targets[t];
-                let dx = p[0] - v[0];
-                let dy = p[1] - v[1];
-                let now_inside = dx * dx + dy * dy <= self.radius2;
-                let was = std::mem::replace(&mut self.inside[r * n + t], now_inside);
-                if now_inside && !was {
-                    self.record_visit(now, r as u32, t as u32);
-                }
+            let goal = goals.get(r).copied().flatten().filter(|&g| (g as usize) < self.targets.len());
+            if self.goal[r] != goal {
+                self.goal[r] = goal;
+                self.goal_counted[r] = false;
+            }
+            match self.counting {
+                VisitCounting::Passed => self.count_passed(now, r, *p, goal, at_start),
+                VisitCounting::Goal => self.count_goal(now, r, *p, goal, at_start),
             }
         }
+        self.count_interferences(now, positions, alive);
+    }
+
+    fn within(&self, p: [f64; 2], target: usize) -> bool {
+        let v = self.targets[target];
+        (p[0] - v[0]).powi(2) + (p[1] - v[1]).powi(2) <= self.radius2
+    }
+
+    /// `passed`: every disc the robot enters.
+    fn count_passed(&mut self, now: SimTime, r: usize, p: [f64; 2], goal: Option<u32>, at_start: bool) {
+        let n = self.targets.len();
+        for t in 0..n {
+            let now_inside = self.within(p, t);
+            let was = std::mem::replace(&mut self.inside[r * n + t], now_inside);
+            if now_inside && !was {
+                let kind = if at_start {
+                    VisitKind::Start
+                } else if goal == Some(t as u32) {
+                    self.goal_counted[r] = true;
+                    VisitKind::Goal
+                } else {
+                    VisitKind::Passed
+                };
+                self.record_visit(now, r as u32, t as u32, kind);
+            }
+        }
+    }
+
+    /// `goal`: the start vertex at time 0, then each goal once, when the robot is within reach.
+    fn count_goal(&mut self, now: SimTime, r: usize, p: [f64; 2], goal: Option<u32>, at_start: bool) {
+        if at_start {
+            let d2 = |t: usize| (p[0] - self.targets[t][0]).powi(2) + (p[1] - self.targets[t][1]).powi(2);
+            let nearest = (0..self.targets.len()).min_by(|&a, &b| d2(a).total_cmp(&d2(b)));
+            if let Some(t) = nearest.filter(|&t| self.within(p, t)) {
+                self.record_visit(now, r as u32, t as u32, VisitKind::Start);
+            }
+            return;
+        }
+        if let Some(g) = goal
+            && !self.goal_counted[r]
+            && self.within(p, g as usize)
+        {
+            self.goal_counted[r] = true;
+            self.record_visit(now, r as u32, g, VisitKind::Goal);
+        }
+    }
+
+    /// Robot i interferes when a live robot with a lower id is within
+    /// [`INTERFERENCE_DISTANCE`], counted at most once per [`INTERFERENCE_MIN_GAP`] per robot.
+    fn count_interferences(&mut self, now: SimTime, positions: &[[f64; 2]], alive: &[bool]) {
         for i in 1..positions.len().min(self.robots) {
             if !alive[i]
                 || self.last_interference[i].is_some_and(|t| now.saturating_since(t) < INTERFERENCE_MIN_GAP)
@@ -170,7 +271,7 @@ impl Monitor {
         }
     }
 
-    fn record_visit(&mut self, now: SimTime, robot: u32, target: u32) {
+    fn record_visit(&mut self, now: SimTime, robot: u32, target: u32, kind: VisitKind) {
         let t = target as usize;
         let interval = self.last_visit[t].map(|prev| now.saturating_since(prev));
         if let Some(i) = interval {
@@ -179,7 +280,7 @@ impl Monitor {
         }
         self.last_visit[t] = Some(now);
         self.visits_per_target[t] += 1;
-        self.visits.push(Visit { time: now, robot, target, interval, interferences: self.interferences });
+        self.visits.push(Visit { time: now, robot, target, interval, interferences: self.interferences, kind });
     }
 
     fn push_row(&mut self, t: SimTime) {
@@ -217,19 +318,20 @@ impl Monitor {
         self.last_visit.iter().map(move |l| now.saturating_since(l.unwrap_or(SimTime::ZERO)))
     }
 
-    /// `visits.csv`: `time_s,robot,target,interval_s,interferences`.
+    /// `visits.csv`: `time_s,robot,target,interval_s,interferences,kind`.
     pub fn visits_csv(&self) -> String {
-        let mut s = String::from("time_s,robot,target,interval_s,interferences\n");
+        let mut s = String::from("time_s,robot,target,interval_s,interferences,kind\n");
         for v in &self.visits {
             let interval = v.interval.map(|d| secs3(d.micros())).unwrap_or_default();
             let _ = writeln!(
                 s,
-                "{},{},{},{},{}",
+                "{},{},{},{},{},{}",
                 secs3(v.time.micros()),
                 v.robot,
                 v.target,
                 interval,
-                v.interferences
+                v.interferences,
+                v.kind.name()
             );
         }
         s
@@ -301,6 +403,7 @@ impl Monitor {
         let minutes = sim_seconds / 60.0;
         json!({
             "sim_seconds": round6(sim_seconds),
+            "visits_counted": self.counting.name(),
             "targets": self.targets.len(),
             "targets_never_visited": never,
             "total_visits": self.visits.len(),
@@ -351,22 +454,32 @@ mod tests {
         }
     }
 
+    fn spec(visits: VisitCounting, period_s: u64) -> MonitorSpec {
+        MonitorSpec { visit_radius: 0.5, timeseries_period: SimDuration::from_secs(period_s), visits }
+    }
+
+    fn t(s: u64) -> SimTime {
+        SimTime(s * 1_000_000)
+    }
+
     #[test]
     fn visits_intervals_and_series() {
         let map = open_map();
-        let mut m = Monitor::new(vec![[2.0, 2.0], [10.0, 10.0]], 1, 0.5, SimDuration::from_secs(10));
-        let t = |s: u64| SimTime(s * 1_000_000);
-        m.observe(t(0), &[[2.0, 2.0]], &[true], &map); // starts on target 0: a visit at 0
-        m.observe(t(1), &[[2.1, 2.0]], &[true], &map); // still inside: no new visit
-        m.observe(t(5), &[[10.0, 10.2]], &[true], &map); // target 1, first visit
-        m.observe(t(12), &[[2.0, 2.3]], &[true], &map); // target 0 again: interval 12 s
+        let mut m = Monitor::new(vec![[2.0, 2.0], [10.0, 10.0]], 1, &spec(VisitCounting::Passed, 10));
+        let none = [None];
+        m.observe(t(0), &[[2.0, 2.0]], &[true], &none, &map); // starts on target 0: a visit at 0
+        m.observe(t(1), &[[2.1, 2.0]], &[true], &none, &map); // still inside: no new visit
+        m.observe(t(5), &[[10.0, 10.2]], &[true], &none, &map); // target 1, first visit
+        m.observe(t(12), &[[2.0, 2.3]], &[true], &[Some(0)], &map); // target 0 again: interval 12 s
         assert_eq!(m.visits().len(), 3);
         assert_eq!(m.visits()[2].interval, Some(SimDuration::from_secs(12)));
         assert_eq!(m.visits()[1].interval, None);
         let csv = m.visits_csv();
-        assert_eq!(csv.lines().nth(1), Some("0.000,0,0,,0"));
-        assert_eq!(csv.lines().nth(3), Some("12.000,0,0,12.000,0"));
-        m.observe(t(25), &[[5.0, 5.0]], &[true], &map);
+        assert_eq!(csv.lines().next(), Some("time_s,robot,target,interval_s,interferences,kind"));
+        assert_eq!(csv.lines().nth(1), Some("0.000,0,0,,0,start"));
+        assert_eq!(csv.lines().nth(2), Some("5.000,0,1,,0,passed"));
+        assert_eq!(csv.lines().nth(3), Some("12.000,0,0,12.000,0,goal"));
+        m.observe(t(25), &[[5.0, 5.0]], &[true], &none, &map);
         // rows at 10 s (no interval ended yet) and 20 s (the 12 s interval)
         let rows = m.timeseries();
         assert_eq!(rows.len(), 2);
@@ -380,15 +493,66 @@ mod tests {
         assert_eq!(j["targets_never_visited"], json!([]));
     }
 
+    /// A robot drives from (1, 5) along y = 5 through vertex A = (5, 5) to its goal B = (9, 5),
+    /// one metre a second, with a start vertex S = (1, 5) under it.
+    fn drive_through_a_to_b(counting: VisitCounting) -> Monitor {
+        let map = open_map();
+        let targets = vec![[1.0, 5.0], [5.0, 5.0], [9.0, 5.0]];
+        let mut m = Monitor::new(targets, 1, &spec(counting, 180));
+        m.observe(t(0), &[[1.0, 5.0]], &[true], &[None], &map);
+        for s in 1..=10 {
+            let x = (1 + s).min(9) as f64;
+            m.observe(t(s), &[[x, 5.0]], &[true], &[Some(2)], &map);
+        }
+        m
+    }
+
+    #[test]
+    fn goal_counting_counts_the_goal_only_and_passed_counts_every_vertex_on_the_way() {
+        let kinds = |m: &Monitor| m.visits().iter().map(|v| (v.target, v.kind, v.time)).collect::<Vec<_>>();
+        let goal = drive_through_a_to_b(VisitCounting::Goal);
+        assert_eq!(kinds(&goal), vec![(0, VisitKind::Start, t(0)), (2, VisitKind::Goal, t(8))]);
+        let passed = drive_through_a_to_b(VisitCounting::Passed);
+        assert_eq!(
+            kinds(&passed),
+            vec![(0, VisitKind::Start, t(0)), (1, VisitKind::Passed, t(4)), (2, VisitKind::Goal, t(8))]
+        );
+        assert_eq!(goal.summary_json(10.0)["visits_counted"], "goal");
+        assert_eq!(passed.summary_json(10.0)["visits_counted"], "passed");
+    }
+
+    #[test]
+    fn a_goal_counts_once_until_the_robot_picks_another() {
+        let map = open_map();
+        let mut m = Monitor::new(vec![[5.0, 5.0], [15.0, 5.0]], 1, &spec(VisitCounting::Goal, 180));
+        m.observe(t(0), &[[10.0, 5.0]], &[true], &[None], &map); // starts on no vertex: no visit
+        m.observe(t(1), &[[5.0, 5.0]], &[true], &[Some(0)], &map); // reaches goal 0
+        m.observe(t(2), &[[5.2, 5.0]], &[true], &[Some(0)], &map); // still goal 0: no new visit
+        m.observe(t(3), &[[10.0, 5.0]], &[true], &[Some(1)], &map); // on its way to 1
+        m.observe(t(4), &[[5.0, 5.0]], &[true], &[Some(0)], &map); // goal 0 again: counts
+        m.observe(t(5), &[[5.0, 5.0]], &[true], &[None], &map); // no goal: nothing
+        let got: Vec<_> = m.visits().iter().map(|v| (v.time, v.target, v.interval)).collect();
+        assert_eq!(got, vec![(t(1), 0, None), (t(4), 0, Some(SimDuration::from_secs(3)))]);
+    }
+
     #[test]
     fn interference_needs_a_lower_id_within_two_metres_and_waits_ten_seconds() {
         let map = open_map();
-        let mut m = Monitor::new(vec![[19.0, 19.0]], 2, 0.5, SimDuration::from_secs(180));
+        let mut m = Monitor::new(vec![[19.0, 19.0]], 2, &spec(VisitCounting::Goal, 180));
         let pos = [[5.0, 5.0], [6.5, 5.0]];
         for s in 0..25 {
-            m.observe(SimTime(s * 1_000_000), &pos, &[true, true], &map);
+            m.observe(SimTime(s * 1_000_000), &pos, &[true, true], &[None, None], &map);
         }
         assert_eq!(m.interferences(), 3); // at 0, 10 and 20 s
+        // the higher id is the one that interferes; a dead lower id does not count
+        let mut m = Monitor::new(vec![[19.0, 19.0]], 2, &spec(VisitCounting::Goal, 180));
+        for s in 0..25 {
+            m.observe(SimTime(s * 1_000_000), &pos, &[false, true], &[None, None], &map);
+        }
+        assert_eq!(m.interferences(), 0);
+        let mut m = Monitor::new(vec![[19.0, 19.0]], 2, &spec(VisitCounting::Goal, 180));
+        m.observe(t(0), &[[5.0, 5.0], [7.01, 5.0]], &[true, true], &[None, None], &map);
+        assert_eq!(m.interferences(), 0, "2.01 m apart is not within 2 m");
     }
 
     #[test]

@@ -25,7 +25,7 @@ use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use bus::wire::{
-    ALL_AGENTS, ClockTick, MAX_ROBOTS, MAX_SCAN_RANGES, RobotPose, RobotPoses, TickDone,
+    ALL_AGENTS, ClockTick, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, RobotPose, RobotPoses, TickDone,
     VelocityCommand as WireCommand, WORLD, agent_bit,
 };
 use bus::{BusNode, WaitOutcome};
@@ -156,7 +156,8 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 let c = s.payload().payload;
                 rejoin_if_restarted(c.agent, &mut clock, &mut world, &mut outcome, opts, wall);
                 if let Some(slot) = commands.get_mut(c.agent as usize) {
-                    *slot = VelocityCommand { linear: c.vx, angular: c.omega };
+                    let goal = (c.goal != NO_GOAL).then_some(c.goal);
+                    *slot = VelocityCommand { linear: c.vx, angular: c.omega, goal };
                     heard.insert(c.agent);
                     clock.heard_from(c.agent, wall);
                 }

@@ -75,7 +75,8 @@ impl ScriptedDriver {
             let err = wrap_pi(dy.atan2(dx) - pose.theta);
             let max_v = world.robots()[i].max_velocity;
             let linear = if err.abs() > 0.6 { 0.0 } else { max_v * err.cos() };
-            out.push(VelocityCommand { linear, angular: (2.5 * err).clamp(-2.0, 2.0) });
+            let angular = (2.5 * err).clamp(-2.0, 2.0);
+            out.push(VelocityCommand { linear, angular, goal: Some(self.goals[i]) });
         }
     }
 }

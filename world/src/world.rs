@@ -8,9 +8,9 @@
 //! Choices: a command is (forward speed, turn rate) for a differential-drive base; forward speed
 //! is clamped to the robot's max velocity and reaches it under the robot's max acceleration;
 //! turn rate is clamped to [`MAX_TURN_RATE`] (Table 2 gives no angular capability). A team
-//! larger than the scenario's robot list repeats the list (robot k uses description k mod n)
-//! and starts the extra robots at vertex `(k - n) mod V`; every start is moved to the nearest
-//! free spot clear of walls and of robots already placed.
+//! larger than the scenario's robot list repeats the list (robot k uses description k mod n);
+//! where each robot starts is [`scenario::starts::plan`]'s (spread over the graph when not
+//! given, moved clear of walls and of robots already placed).
 
 use std::fmt;
 use std::path::Path;
@@ -39,11 +39,13 @@ const INDEX_CELL: f32 = 1.0;
 /// x (m) of the spot far outside any map where a dead robot's body is parked.
 const PARKED_X: f64 = -1000.0;
 
-/// A velocity command for one robot: forward speed (m/s) and turn rate (rad/s, counter-clockwise).
+/// A velocity command for one robot: forward speed (m/s) and turn rate (rad/s, counter-clockwise),
+/// and the vertex it is driving to, if any (the monitor counts goal visits from it).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VelocityCommand {
     pub linear: f64,
     pub angular: f64,
+    pub goal: Option<u32>,
 }
 
 /// A planar pose in the map frame.
@@ -160,6 +162,8 @@ pub struct World {
     dyn_rects: Vec<Rect>,
     dyn_discs: Vec<Disc>,
     positions: Vec<[f64; 2]>,
+    /// Each robot's goal as its latest command gave it.
+    goals: Vec<Option<u32>>,
     alive: Vec<bool>,
     /// Where a dead robot stood before it was parked off the map (see `set_robot_alive`).
     parked_at: Vec<Option<[f64; 2]>>,
@@ -178,21 +182,13 @@ impl World {
         let index = StaticIndex::new(rects, INDEX_CELL);
         let vertices: Vec<[f64; 2]> = scenario.graph.vertices.iter().map(|v| v.position_m).collect();
         let n = scenario.robots.len();
+        let starts = scenario::starts::plan(scenario, team_size).map_err(|e| WorldError(e.to_string()))?;
         let mut robots = Vec::with_capacity(team_size);
-        let mut placed: Vec<([f64; 2], f64)> = Vec::with_capacity(team_size);
-        for k in 0..team_size {
-            let t = &scenario.robots[k % n];
-            let desired = if k < n { t.start } else { vertices[(k - n) % vertices.len()] };
+        for (k, start) in starts.poses.iter().enumerate() {
+            let t = scenario.robot_for(k);
             let radius = t.description.radius_m;
-            let start = place(&scenario.map, desired, radius, &placed).ok_or_else(|| {
-                WorldError(format!(
-                    "no free spot to start robot {k} ({}) near ({:.2}, {:.2})",
-                    t.name, desired[0], desired[1]
-                ))
-            })?;
-            placed.push((start, radius));
-            physics.add_robot(start, t.start_heading, radius, t.description.mass_kg);
-            let pose = Pose2 { x: start[0], y: start[1], theta: t.start_heading };
+            physics.add_robot(start.position, start.heading, radius, t.description.mass_kg);
+            let pose = Pose2 { x: start.position[0], y: start.position[1], theta: start.heading };
             robots.push(RobotState {
                 name: if k < n { t.name.clone() } else { format!("Robot_{k}") },
                 template: k % n,
@@ -228,15 +224,11 @@ impl World {
                 r
             })
             .collect();
-        let mut monitor = Monitor::new(
-            vertices.clone(),
-            team_size,
-            scenario.monitor.visit_radius,
-            scenario.monitor.timeseries_period,
-        );
-        let positions: Vec<[f64; 2]> = placed.iter().map(|p| p.0).collect();
+        let mut monitor = Monitor::new(vertices.clone(), team_size, &scenario.monitor);
+        let positions: Vec<[f64; 2]> = starts.poses.iter().map(|p| p.position).collect();
         let alive = vec![true; team_size];
-        monitor.observe(SimTime::ZERO, &positions, &alive, &scenario.map);
+        let goals = vec![None; team_size];
+        monitor.observe(SimTime::ZERO, &positions, &alive, &goals, &scenario.map);
         let beams = |s: &RangeSensorSpec| BeamTable::new(s.beams as usize, s.fov as f32, s.range as f32);
         Ok(World {
             name: scenario.name.clone(),
@@ -262,6 +254,7 @@ impl World {
             dyn_rects: Vec::new(),
             dyn_discs: Vec::new(),
             positions,
+            goals,
             parked_at: vec![None; team_size],
             alive,
             people_changes: Vec::new(),
@@ -363,6 +356,7 @@ impl World {
             } else {
                 VelocityCommand::default()
             };
+            self.goals[i] = cmd.goal;
             let want = finite(cmd.linear).clamp(-r.max_velocity, r.max_velocity);
             let dv = r.max_acceleration * dt;
             r.speed += (want - r.speed).clamp(-dv, dv);
@@ -395,7 +389,7 @@ impl World {
             self.positions[i] = p;
         }
         let now = self.time();
-        self.monitor.observe(now, &self.positions, &self.alive, &self.map);
+        self.monitor.observe(now, &self.positions, &self.alive, &self.goals, &self.map);
     }
 
     fn update_odometry(&mut self) {
@@ -563,30 +557,4 @@ fn finite(x: f64) -> f64 {
 fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     (a + PI).rem_euclid(TAU) - PI
-}
-
-/// The nearest spot to `desired` (searched on rings 5 cm apart, up to 5 m) where a disc of
-/// `radius` touches no wall and no already placed robot.
-fn place(map: &OccupancyMap, desired: [f64; 2], radius: f64, placed: &[([f64; 2], f64)]) -> Option<[f64; 2]> {
-    let ok = |p: [f64; 2]| {
-        map.disc_is_free(p[0], p[1], radius + 0.02)
-            && placed
-                .iter()
-                .all(|(q, r)| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= (radius + r + 0.05).powi(2))
-    };
-    if ok(desired) {
-        return Some(desired);
-    }
-    for ring in 1..=100 {
-        let d = ring as f64 * 0.05;
-        let steps = (ring * 8).max(8);
-        for s in 0..steps {
-            let a = s as f64 / steps as f64 * std::f64::consts::TAU;
-            let p = [desired[0] + d * a.cos(), desired[1] + d * a.sin()];
-            if ok(p) {
-                return Some(p);
-            }
-        }
-    }
-    None
 }

@@ -1,5 +1,6 @@
 //! `world --validate FILE` on a table of malformed files: each gives a clear error naming the
-//! file and the line or field, a non-zero exit, and no panic. Valid files exit 0.
+//! file and the line or field, exit code 2, and no panic. Valid files exit 0 (with warnings on
+//! stderr for what the simulator accepts but deserves a look).
 
 mod common;
 
@@ -83,6 +84,17 @@ fn malformed_files_name_file_and_line_or_field() {
             &["neighbour.graph:", "neighbour 31"],
         ),
         ("short.graph", graph.as_bytes()[..graph.len() / 2].to_vec(), &["short.graph:", "file ends"]),
+        (
+            // vertex 24 lists no neighbours and no one lists it
+            "island.graph",
+            cut_off_last_vertex(&graph).into_bytes(),
+            &["island.graph:", "not strongly connected: vertex 24 cannot be reached from vertex 0"],
+        ),
+        (
+            "fast.toml",
+            toml_with("max_velocity = 0.4", "max_velocity = 40").into_bytes(),
+            &["fast.toml:", "field 'robots[0].max_velocity'", "10 m/s"],
+        ),
         ("size.pgm", b"P5\n4 4\n255\n\x00\x00\x00".to_vec(), &["size.pgm:", "needs 16"]),
         ("magic.pgm", b"P6\n4 4\n255\n".to_vec(), &["magic.pgm:1", "magic number"]),
         ("ascii.pgm", b"P2\n2 2\n255\n0 255\nx 0\n".to_vec(), &["ascii.pgm:5", "pixel value"]),
@@ -120,7 +132,7 @@ fn malformed_files_name_file_and_line_or_field() {
         let p = dir.join(name);
         std::fs::write(&p, bytes).unwrap();
         let (code, out, err) = validate(&p);
-        assert_eq!(code, 1, "{name}: exit {code}\n{out}{err}");
+        assert_eq!(code, 2, "{name}: exit {code}\n{out}{err}");
         assert!(!err.contains("panicked"), "{name} panicked: {err}");
         for n in needles {
             assert!(err.contains(n), "{name}: '{n}' not in: {err}");
@@ -128,7 +140,42 @@ fn malformed_files_name_file_and_line_or_field() {
         assert_eq!(err.trim().lines().count(), 1, "{name}: one clear line: {err}");
     }
     let (code, _, err) = validate(&dir.join("does-not-exist.toml"));
-    assert_eq!(code, 1);
+    assert_eq!(code, 2);
     assert!(err.contains("does-not-exist.toml") && err.contains("cannot read"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The grid graph with vertex 24's arcs, and every arc to it, taken out.
+fn cut_off_last_vertex(graph: &str) -> String {
+    let mut tokens: Vec<String> = graph.split_whitespace().map(String::from).collect();
+    // records start after the 6 header tokens: id x y k (to dir cost)*k
+    let mut i = 6;
+    let mut out: Vec<String> = tokens[..6].to_vec();
+    while i < tokens.len() {
+        let id = tokens[i].clone();
+        let k: usize = tokens[i + 3].parse().unwrap();
+        let arcs: Vec<&[String]> =
+            tokens[i + 4..i + 4 + 3 * k].chunks(3).filter(|a| a[0] != "24" && id != "24").collect();
+        out.extend_from_slice(&tokens[i..i + 3]);
+        out.push(arcs.len().to_string());
+        for a in arcs {
+            out.extend_from_slice(a);
+        }
+        i += 4 + 3 * k;
+    }
+    tokens = out;
+    tokens.join("\n") + "\n"
+}
+
+#[test]
+fn coincident_vertices_pass_with_a_warning() {
+    let dir = common::temp_dir("validate-coincident");
+    let graph = "3 10 10 1.0 0 0\n0 1 1 1 1 E 5\n1 6 1 2 0 W 5 2 E 5\n2 1 1 1 1 W 5\n";
+    let p = dir.join("twins.graph");
+    std::fs::write(&p, graph).unwrap();
+    let (code, out, err) = validate(&p);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("patrol graph is valid: 3 vertices"), "{out}");
+    assert!(err.starts_with("warning: ") && err.contains("vertices 0 and 2 are at the same position"), "{err}");
     std::fs::remove_dir_all(dir).unwrap();
 }
