@@ -1,7 +1,9 @@
 //! Bad input (issue 8): a table of malformed files (scenario, patrol graph, map YAML, PGM image,
-//! URDF, fault rules) and command-line options, fed to `patrolbench world --validate` and
-//! `patrolbench run`. Each case must exit non-zero with one message that names the problem (the
-//! file and its line or field, or the option) and must never panic.
+//! URDF, fault rules, run folders) and command-line options, fed to `patrolbench world
+//! --validate`, `patrolbench run`, `report` and the world and agent processes. Each case must
+//! exit with code 2 and one message that names the problem (the file and its line or field, or
+//! the option), and must never panic. Runs that cannot work (a graph not strongly connected, a
+//! start inside a wall, implausible bounds) are refused before any process starts.
 
 use std::path::{Path, PathBuf};
 
@@ -83,6 +85,27 @@ fn replace_line(text: &str, line: usize, with: &str) -> String {
 fn valid() -> String {
     scenario_text(|s| s, "")
 }
+
+/// The grid graph with vertex 24's arcs, and every arc to it, taken out: 24 cannot be reached.
+fn graph_with_island() -> String {
+    let text = graph_text();
+    let tokens: Vec<&str> = text.split_whitespace().collect();
+    let mut out: Vec<String> = tokens[..6].iter().map(|t| t.to_string()).collect();
+    let mut i = 6;
+    while i < tokens.len() {
+        let k: usize = tokens[i + 3].parse().unwrap();
+        let arcs: Vec<&[&str]> =
+            tokens[i + 4..i + 4 + 3 * k].chunks(3).filter(|a| a[0] != "24" && tokens[i] != "24").collect();
+        out.extend(tokens[i..i + 3].iter().map(|t| t.to_string()));
+        out.push(arcs.len().to_string());
+        out.extend(arcs.iter().flat_map(|a| a.iter().map(|t| t.to_string())));
+        i += 4 + 3 * k;
+    }
+    out.join("\n") + "\n"
+}
+
+/// A wall closed at t = 0 over vertex 0, where Robot_0 starts (1.425, 24.375 m).
+const WALL_ON_START: &str = "\n[[walls]]\nname = \"door\"\nsize = [1.0, 1.0]\nclosed = [1.425, 24.375]\nopen = [13.0, 13.0]\ninitially_closed = true\n";
 
 fn cases() -> Vec<Case> {
     let v = |file, contents: &str| Input::Validate { file, contents: contents.as_bytes().to_vec() };
@@ -474,6 +497,92 @@ fn cases() -> Vec<Case> {
             },
             expect: vec!["--duration", "5parsec"],
         },
+        // checks of the whole run, before anything starts (scenario::check)
+        Case {
+            name: "run: --duration longer than sim time can hold",
+            input: run(vec!["--duration", "99999999999999999h"]),
+            expect: vec!["--duration", "99999999999999999h", "too long"],
+        },
+        Case {
+            name: "run: --duration longer than a week",
+            input: run(vec!["--duration", "200h"]),
+            expect: vec!["--duration", "8.3 days", "7 days (604800 s)"],
+        },
+        Case {
+            name: "run: --agents beyond the bus",
+            input: run(vec!["--agents", "65"]),
+            expect: vec!["--agents", "65"],
+        },
+        Case {
+            name: "run: a robot faster than plausible",
+            input: run_with(scenario_text(|s| s.replace("max_velocity = 0.4", "max_velocity = 12"), "")),
+            expect: vec!["scenario.toml:10: field 'robots[0].max_velocity'", "12 m/s", "10 m/s"],
+        },
+        Case {
+            name: "validate: an acceleration above the bound",
+            input: v(
+                "scenario.toml",
+                &scenario_text(|s| s.replacen("max_acceleration = 1.0", "max_acceleration = 25", 1), ""),
+            ),
+            expect: vec!["scenario.toml:11: field 'robots[0].max_acceleration'", "20 m/s²"],
+        },
+        Case {
+            name: "run: a start inside a wall closed at t = 0",
+            input: run_with(scenario_text(|s| s, WALL_ON_START)),
+            expect: vec![
+                "scenario.toml:14: field 'robots[0].start_vertex'",
+                "moving wall 'door'",
+                "t = 0 (closed)",
+            ],
+        },
+        Case {
+            name: "validate: a start inside a wall closed at t = 0",
+            input: v("scenario.toml", &scenario_text(|s| s, WALL_ON_START)),
+            expect: vec!["robots[0].start_vertex", "moving wall 'door'"],
+        },
+        Case {
+            name: "run: a patrol graph that is not strongly connected",
+            input: Input::Raw {
+                files: vec![
+                    ("island.graph", graph_with_island()),
+                    ("island.toml", scenario_text(|s| s.replace("grid.graph", "island.graph"), "")),
+                ],
+                args: vec!["run", "--scenario", "{dir}/island.toml", "--quiet", "--out", "{dir}/out"],
+            },
+            expect: vec!["island.graph:", "not strongly connected", "vertex 24 cannot be reached from vertex 0"],
+        },
+        Case {
+            name: "validate: a patrol graph that is not strongly connected",
+            input: v("grid.graph", &graph_with_island()),
+            expect: vec!["grid.graph:", "not strongly connected"],
+        },
+        Case {
+            name: "world: --duration 200h",
+            input: Input::Raw {
+                files: vec![],
+                args: vec!["world", "--scenario", "{dir}/scenario.toml", "--duration", "200h", "--out", "{dir}/out"],
+            },
+            expect: vec!["--duration", "7 days"],
+        },
+        Case {
+            name: "world: --agents beyond the bus",
+            input: Input::Raw {
+                files: vec![],
+                args: vec!["world", "--scenario", "{dir}/scenario.toml", "--agents", "65", "--out", "{dir}/out"],
+            },
+            expect: vec!["--agents", "team of 65", "1 to 64"],
+        },
+        // report
+        Case {
+            name: "report: no such folder",
+            input: Input::Raw { files: vec![], args: vec!["report", "{dir}/no-run-here"] },
+            expect: vec!["no-run-here", "no such folder"],
+        },
+        Case {
+            name: "report: malformed summary.json",
+            input: Input::Raw { files: vec![("summary.json", "{\"trials\": [".into())], args: vec!["report", "{dir}"] },
+            expect: vec!["summary.json"],
+        },
         Case {
             name: "run: [experiment] table with a typo",
             input: run_with(scenario_text(|s| s, "\n[experiment]\ntrails = 3\n")),
@@ -530,7 +639,7 @@ fn every_malformed_input_gets_a_clear_message_and_no_panic() {
         let stderr = String::from_utf8_lossy(&o.stderr);
         let all = format!("{stderr}{}", String::from_utf8_lossy(&o.stdout));
         let missing: Vec<_> = case.expect.iter().filter(|e| !all.contains(**e)).collect();
-        if o.status.success() || stderr.contains("panicked") || !missing.is_empty() {
+        if o.status.code() != Some(2) || stderr.contains("panicked") || !missing.is_empty() {
             failures.push(format!("{}: missing {missing:?}; {}", case.name, describe(&o)));
         }
     }

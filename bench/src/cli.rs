@@ -276,7 +276,7 @@ fn presets_command(write: Option<Vec<String>>) -> ExitCode {
             }
             Err(e) => {
                 eprintln!("patrolbench presets: {}: {e}", dir.display());
-                ExitCode::FAILURE
+                ExitCode::from(2)
             }
         };
     }
@@ -298,8 +298,9 @@ fn report_command(dir: &Path) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
+            // every failure here comes from the run folder given (its files, or writing into it)
             eprintln!("patrolbench report: {e}");
-            ExitCode::FAILURE
+            ExitCode::from(2)
         }
     }
 }
@@ -550,6 +551,30 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
     let jobs = a.jobs.unwrap_or(if cores >= 2 { 2 } else { 1 });
     if jobs == 0 || jobs > 16 {
         return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
+    }
+    // Everything the run needs of its scenario, before any process starts (scenario::check).
+    let plan = scenario::check::RunPlan {
+        teams: &team_sizes,
+        teams_from: if a.agents.is_some() {
+            "--agents"
+        } else if exp.agents.is_some() {
+            "experiment.agents"
+        } else {
+            "robots"
+        },
+        max_team,
+        duration,
+        duration_from: if a.duration.is_some() {
+            "--duration"
+        } else if exp.duration.is_some() {
+            "experiment.duration"
+        } else {
+            "duration"
+        },
+    };
+    let checked = scenario::check::check(&scenario, &plan).map_err(|e| usage(e.to_string()))?;
+    for w in &checked.warnings {
+        eprintln!("patrolbench run: warning: {w}");
     }
     let program =
         std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;

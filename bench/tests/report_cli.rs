@@ -53,7 +53,7 @@ fn malformed_csv_names_file_and_line() {
 
     lines[2] = "saude,2,1".into();
     std::fs::write(&path, lines.join("\n")).unwrap();
-    assert_clean_failure(&report(&run), "visits.csv:3: expected 9 fields, found 3");
+    assert_clean_failure(&report(&run), "visits.csv:3: expected 10 fields, found 3");
     std::fs::remove_dir_all(&run).unwrap();
 }
 

@@ -26,7 +26,8 @@ struct AgentReport {
 }
 
 /// A stand-in agent: answers every control tick with a command (steer away from what the
-/// front beams see) and a tick-done; quits (dropping its node) at `die_at_s` if given.
+/// front beams see, its goal the vertex it starts on in grid-test: 0 or 24) and a tick-done;
+/// quits (dropping its node) at `die_at_s` if given.
 fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentReport {
     let bus = BusNode::open(run, me).unwrap();
     let mut clock = bus.subscriber::<ClockTick>().unwrap();
@@ -80,7 +81,8 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentRepor
             report.control_ticks += 1;
             thread::sleep(pace);
             let turn = if front < 1.0 { 1.5 } else { 0.0 };
-            let c = VelocityCommand { agent: me, vx: 0.4, vy: 0.0, omega: turn, goal: bus::wire::NO_GOAL };
+            let goal = if me == 0 { 0 } else { 24 };
+            let c = VelocityCommand { agent: me, vx: 0.4, vy: 0.0, omega: turn, goal };
             cmd.send(&c, 0, now, now).unwrap();
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
             wakers.wake(&bus, WORLD).unwrap();
@@ -121,6 +123,15 @@ fn lockstep_run_with_agents_then_a_dead_agent_is_dropped_deterministically() {
     let base = std::env::temp_dir().join(format!("world-process-{}", std::process::id()));
     let (out, reports) = run_world(&base.join("a"), None);
     assert!(out.contains("0 agents dropped"), "{out}");
+    // the goal each agent sends reaches the monitor: it is where the robot is at the first
+    // command, so a goal visit follows the start visit at once
+    let visits = std::fs::read_to_string(base.join("a").join("visits.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = visits.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    for (robot, target) in [("0", "0"), ("1", "24")] {
+        let kinds: Vec<&str> =
+            rows.iter().filter(|r| r[1] == robot && r[2] == target).map(|r| r[5]).collect();
+        assert_eq!(kinds, ["start", "goal"], "robot {robot}:\n{visits}");
+    }
     for r in &reports {
         assert!(r.saw_final, "{r:?}");
         assert_eq!(r.control_ticks, 300, "30 s at 10 Hz: {r:?}");

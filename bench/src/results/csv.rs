@@ -7,8 +7,8 @@ use super::ResultsError;
 use std::path::Path;
 use std::str::FromStr;
 
-/// Header of a trial's `visits.csv`.
-pub const TRIAL_VISITS_HEADER: &str = "time_s,robot,target,interval_s,interferences";
+/// Header of a trial's `visits.csv` (`kind`: `start`, `goal` or `passed`, see the world's monitor).
+pub const TRIAL_VISITS_HEADER: &str = "time_s,robot,target,interval_s,interferences,kind";
 /// Header of a trial's `timeseries.csv`.
 pub const TRIAL_TIMESERIES_HEADER: &str = "time_s,window_intervals,window_min_s,window_mean_s,window_std_s,window_max_s,idleness_mean_s,idleness_max_s,total_visits,interferences";
 /// Columns the run-level files put in front of the per-trial columns.
@@ -23,6 +23,8 @@ pub struct Visit {
     /// None on the target's first visit.
     pub interval_s: Option<f64>,
     pub interferences: u64,
+    /// Why the visit counted: `start`, `goal` or `passed`.
+    pub kind: String,
 }
 
 /// One 180-second window of the time series.
@@ -160,10 +162,11 @@ fn visit(f: &mut Fields) -> Result<Visit, ResultsError> {
     let target = f.parse()?;
     let interval_s = f.opt_f64()?;
     let interferences = f.parse()?;
+    let kind = f.text()?;
     if interval_s.is_some_and(|v| v < 0.0) {
         return Err(f.err("column interval_s: a waiting time cannot be negative".into()));
     }
-    Ok(Visit { time_s, robot, target, interval_s, interferences })
+    Ok(Visit { time_s, robot, target, interval_s, interferences, kind })
 }
 
 fn window(f: &mut Fields) -> Result<Window, ResultsError> {

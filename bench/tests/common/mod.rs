@@ -65,7 +65,7 @@ pub fn write_trial(run: &Path, method: &str, agents: u32, trial: u32) {
     let dir = run.join(trial_dir(method, agents, trial));
     std::fs::create_dir_all(&dir).unwrap();
     let mut last = [None::<f64>; 4];
-    let mut csv = String::from("time_s,robot,target,interval_s,interferences\n");
+    let mut csv = String::from("time_s,robot,target,interval_s,interferences,kind\n");
     let mut intervals: Vec<(f64, f64)> = Vec::new();
     let mut per_target: Vec<Vec<f64>> = vec![Vec::new(); 4];
     let mut counts = [0u64; 4];
@@ -76,12 +76,12 @@ pub fn write_trial(run: &Path, method: &str, agents: u32, trial: u32) {
         let interferences = (i / 50) as u64;
         match interval {
             Some(w) => {
-                let _ = writeln!(csv, "{t:.3},{robot},{g},{w:.3},{interferences}");
+                let _ = writeln!(csv, "{t:.3},{robot},{g},{w:.3},{interferences},goal");
                 intervals.push((t, w));
                 per_target[g as usize].push(w);
             }
             None => {
-                let _ = writeln!(csv, "{t:.3},{robot},{g},,{interferences}");
+                let _ = writeln!(csv, "{t:.3},{robot},{g},,{interferences},goal");
             }
         }
     }
