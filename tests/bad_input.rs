@@ -549,7 +549,11 @@ fn cases() -> Vec<Case> {
                 ],
                 args: vec!["run", "--scenario", "{dir}/island.toml", "--quiet", "--out", "{dir}/out"],
             },
-            expect: vec!["island.graph:", "not strongly connected", "vertex 24 cannot be reached from vertex 0"],
+            expect: vec![
+                "island.graph:",
+                "not strongly connected",
+                "vertex 24 cannot be reached from vertex 0",
+            ],
         },
         Case {
             name: "validate: a patrol graph that is not strongly connected",
@@ -560,7 +564,15 @@ fn cases() -> Vec<Case> {
             name: "world: --duration 200h",
             input: Input::Raw {
                 files: vec![],
-                args: vec!["world", "--scenario", "{dir}/scenario.toml", "--duration", "200h", "--out", "{dir}/out"],
+                args: vec![
+                    "world",
+                    "--scenario",
+                    "{dir}/scenario.toml",
+                    "--duration",
+                    "200h",
+                    "--out",
+                    "{dir}/out",
+                ],
             },
             expect: vec!["--duration", "7 days"],
         },
@@ -568,7 +580,15 @@ fn cases() -> Vec<Case> {
             name: "world: --agents beyond the bus",
             input: Input::Raw {
                 files: vec![],
-                args: vec!["world", "--scenario", "{dir}/scenario.toml", "--agents", "65", "--out", "{dir}/out"],
+                args: vec![
+                    "world",
+                    "--scenario",
+                    "{dir}/scenario.toml",
+                    "--agents",
+                    "65",
+                    "--out",
+                    "{dir}/out",
+                ],
             },
             expect: vec!["--agents", "team of 65", "1 to 64"],
         },
@@ -580,7 +600,10 @@ fn cases() -> Vec<Case> {
         },
         Case {
             name: "report: malformed summary.json",
-            input: Input::Raw { files: vec![("summary.json", "{\"trials\": [".into())], args: vec!["report", "{dir}"] },
+            input: Input::Raw {
+                files: vec![("summary.json", "{\"trials\": [".into())],
+                args: vec!["report", "{dir}"],
+            },
             expect: vec!["summary.json"],
         },
         Case {

@@ -165,7 +165,10 @@ fn check_teams(s: &Scenario, plan: &RunPlan) -> Result<(), CheckError> {
             return Err(bad_value(
                 s,
                 plan.teams_from,
-                format!("a team of {team}: teams have 1 to {} robots (the most the bus carries)", plan.max_team),
+                format!(
+                    "a team of {team}: teams have 1 to {} robots (the most the bus carries)",
+                    plan.max_team
+                ),
             ));
         }
     }
@@ -186,7 +189,10 @@ fn check_robots(s: &Scenario) -> Result<(), CheckError> {
             return Err(bad_value(
                 s,
                 &format!("robots[{i}].max_acceleration"),
-                format!("{} m/s² is above the plausible bound of {MAX_ACCELERATION} m/s²", c.max_acceleration),
+                format!(
+                    "{} m/s² is above the plausible bound of {MAX_ACCELERATION} m/s²",
+                    c.max_acceleration
+                ),
             ));
         }
     }

@@ -96,7 +96,8 @@ fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 pub fn plan(s: &Scenario, team: usize) -> Result<TeamStarts, ScenarioError> {
     let obstacles = Obstacles::new(s);
     let n = s.robots.len();
-    let asked: Vec<Option<[f64; 2]>> = (0..team).map(|k| if k < n { s.robots[k].start } else { None }).collect();
+    let asked: Vec<Option<[f64; 2]>> =
+        (0..team).map(|k| if k < n { s.robots[k].start } else { None }).collect();
     for (k, p) in asked.iter().enumerate() {
         if let Some(p) = p {
             check_asked(s, &obstacles, k, *p)?;

@@ -37,7 +37,8 @@ fn grid_text() -> String {
 /// grid-test with `edit` applied to its TOML and, if given, another graph file.
 fn grid(edit: impl Fn(String) -> String, graph: Option<&str>) -> Result<Scenario, ScenarioError> {
     let base = embedded::find("grid-test").unwrap();
-    let replaced = graph.map(|g| (PathBuf::from("maps/grid/grid.graph"), g.as_bytes().to_vec())).into_iter().collect();
+    let replaced =
+        graph.map(|g| (PathBuf::from("maps/grid/grid.graph"), g.as_bytes().to_vec())).into_iter().collect();
     let text = edit(grid_text());
     spec::parse(&Overlay { base, replaced }, &text, Path::new(base.toml))
 }
@@ -89,8 +90,11 @@ fn robots_without_a_start_are_spread_over_the_graph() {
     assert_eq!(a.poses[1].position, s.graph.vertices[24].position_m);
     assert_eq!(starts::plan(&s, 2).unwrap(), a, "deterministic");
     // one robot asks for the centre (vertex 12): the corners come next, equals by lowest id
-    let s = grid(|t| t.replace("start_vertex = 0\n", "start_vertex = 12\n").replace("start_vertex = 24\n", ""), None)
-        .unwrap();
+    let s = grid(
+        |t| t.replace("start_vertex = 0\n", "start_vertex = 12\n").replace("start_vertex = 24\n", ""),
+        None,
+    )
+    .unwrap();
     let team = starts::plan(&s, 5).unwrap();
     let vertices: Vec<u32> = team.poses.iter().map(|p| p.vertex.unwrap()).collect();
     assert_eq!(vertices, vec![12, 0, 4, 20, 24]);
@@ -121,7 +125,11 @@ fn robots_asked_to_start_on_one_vertex_are_moved_apart_with_a_warning() {
     let moved = dist(team.poses[1].position, s.graph.vertices[0].position_m);
     assert!(moved < 0.5, "moved to a nearby spot, not {moved} m away");
     assert_eq!(team.warnings.len(), 1);
-    assert!(team.warnings[0].contains("robots 0 and 1 would start on the same spot (vertex 0)"), "{:?}", team.warnings);
+    assert!(
+        team.warnings[0].contains("robots 0 and 1 would start on the same spot (vertex 0)"),
+        "{:?}",
+        team.warnings
+    );
 }
 
 #[test]
@@ -132,10 +140,7 @@ fn a_start_inside_a_wall_closed_at_time_zero_is_refused() {
     let s = grid(|_| text.clone(), None).unwrap();
     let e = check_grid(&s, &[2]).unwrap_err().to_string();
     let line = line_of(&text, "start = [7.2, 10.05]");
-    assert!(
-        e.starts_with(&format!("scenarios/grid-test.toml:{line}: field 'robots[1].start'")),
-        "{e}"
-    );
+    assert!(e.starts_with(&format!("scenarios/grid-test.toml:{line}: field 'robots[1].start'")), "{e}");
     assert!(e.contains("inside the moving wall 'corridor-1' where it stands at t = 0 (closed)"), "{e}");
     // open at t = 0, the wall stands elsewhere and the spot is free
     let s = grid(|t| t.replace("start_vertex = 24", "start = [7.2, 10.05]"), None).unwrap();
@@ -148,7 +153,8 @@ fn column_graph(arcs: &[(u32, u32)], coincide: Option<u32>) -> String {
     let mut text = String::from("4 344 344 0.075 0 0\n");
     for v in 0..4u32 {
         let y = if coincide == Some(v) { 325 } else { 325 - 76 * v };
-        let out: Vec<String> = arcs.iter().filter(|(a, _)| *a == v).map(|(_, b)| format!("{b} N 76")).collect();
+        let out: Vec<String> =
+            arcs.iter().filter(|(a, _)| *a == v).map(|(_, b)| format!("{b} N 76")).collect();
         text.push_str(&format!("{v} 19 {y} {} {}\n", out.len(), out.join(" ")));
     }
     text
@@ -177,10 +183,15 @@ fn a_graph_that_is_not_strongly_connected_is_refused_naming_a_pair() {
 #[test]
 fn coincident_vertices_are_accepted_with_a_warning() {
     let both = [(0, 1), (1, 0), (1, 2), (2, 1), (2, 3), (3, 2)];
-    let s = grid(|t| t.replace("start_vertex = 24", "start_vertex = 1"), Some(&column_graph(&both, Some(3)))).unwrap();
+    let s = grid(|t| t.replace("start_vertex = 24", "start_vertex = 1"), Some(&column_graph(&both, Some(3))))
+        .unwrap();
     let checked = check_grid(&s, &[2]).unwrap();
     assert_eq!(checked.warnings.len(), 1, "{:?}", checked.warnings);
-    assert!(checked.warnings[0].contains("vertices 0 and 3 are at the same position (1.425, 24.375) m"), "{:?}", checked.warnings);
+    assert!(
+        checked.warnings[0].contains("vertices 0 and 3 are at the same position (1.425, 24.375) m"),
+        "{:?}",
+        checked.warnings
+    );
 }
 
 #[test]
@@ -196,7 +207,10 @@ fn implausible_values_are_refused_with_the_bound_in_the_message() {
     let text = grid_text().replace("duration = \"5m\"", "duration = \"200h\"");
     let long = grid(|_| text.clone(), None).unwrap();
     let e = check_grid(&long, &[2]).unwrap_err().to_string();
-    assert!(e.starts_with(&format!("scenarios/grid-test.toml:{}: field 'duration': ", line_of(&text, "200h"))), "{e}");
+    assert!(
+        e.starts_with(&format!("scenarios/grid-test.toml:{}: field 'duration': ", line_of(&text, "200h"))),
+        "{e}"
+    );
     assert!(e.contains("7 days"), "{e}");
 
     let e = check::check(&s, &plan(&[2, 65], s.duration, "duration")).unwrap_err().to_string();
@@ -206,7 +220,12 @@ fn implausible_values_are_refused_with_the_bound_in_the_message() {
     for (from, to, field, bound) in [
         ("max_velocity = 0.4", "max_velocity = 10.5", "robots[0].max_velocity", "10 m/s"),
         ("max_velocity = 0.15", "max_velocity = 400", "robots[1].max_velocity", "10 m/s"),
-        ("max_acceleration = 1.0\nmass = 0.01", "max_acceleration = 20.1\nmass = 0.01", "robots[1].max_acceleration", "20 m/s²"),
+        (
+            "max_acceleration = 1.0\nmass = 0.01",
+            "max_acceleration = 20.1\nmass = 0.01",
+            "robots[1].max_acceleration",
+            "20 m/s²",
+        ),
     ] {
         let text = grid_text().replace(from, to);
         let s = grid(|_| text.clone(), None).unwrap();
@@ -238,7 +257,8 @@ fn arena(dir: &Path, graph: &str) -> PathBuf {
     )
     .unwrap();
     std::fs::write(dir.join("arena.graph"), graph).unwrap();
-    let urdf = embedded::find("grid-test").unwrap().files.iter().find(|f| f.path == "robots/robot_0.urdf").unwrap();
+    let urdf =
+        embedded::find("grid-test").unwrap().files.iter().find(|f| f.path == "robots/robot_0.urdf").unwrap();
     std::fs::write(dir.join("r.urdf"), urdf.bytes).unwrap();
     let toml = "name = \"arena\"\nduration = \"1m\"\nmap = \"arena.yaml\"\ngraph = \"arena.graph\"\n\
                 [[robots]]\nname = \"R0\"\nurdf = \"r.urdf\"\nmax_velocity = 0.4\nmax_acceleration = 1.0\nstart_vertex = 0\n\
@@ -269,7 +289,13 @@ fn a_graph_at_negative_pixels_on_a_map_with_an_offset_origin_is_valid() {
     let off = ARENA_GRAPH.replacen("3\n30\n-80", "3\n-120\n-80", 1);
     let e = spec::load(&arena(&dir, &off)).unwrap_err().to_string();
     let graph_file = dir.join("arena.graph");
-    assert!(e.starts_with(&format!("{}:38: vertex 3 at (-120, -80) px = (-6.000, -4.000) m lies outside the map", graph_file.display())), "{e}");
+    assert!(
+        e.starts_with(&format!(
+            "{}:38: vertex 3 at (-120, -80) px = (-6.000, -4.000) m lies outside the map",
+            graph_file.display()
+        )),
+        "{e}"
+    );
     assert!(e.contains("(x -5.375 .. 5.375 m, y -5.250 .. 5.250 m)"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

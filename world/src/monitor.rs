@@ -280,7 +280,14 @@ impl Monitor {
         }
         self.last_visit[t] = Some(now);
         self.visits_per_target[t] += 1;
-        self.visits.push(Visit { time: now, robot, target, interval, interferences: self.interferences, kind });
+        self.visits.push(Visit {
+            time: now,
+            robot,
+            target,
+            interval,
+            interferences: self.interferences,
+            kind,
+        });
     }
 
     fn push_row(&mut self, t: SimTime) {

@@ -44,7 +44,10 @@ fn very_fast_robot_does_not_tunnel_through_a_one_pixel_wall() {
 fn velocity_and_acceleration_limits_hold() {
     let s = common::grid_variant(&[("count = 1", "count = 0"), ("start_vertex = 0", "start_vertex = 12")]);
     let mut w = World::new(&s, 2, 1).unwrap();
-    let cmd = [VelocityCommand { linear: 5.0, angular: 0.0, goal: None }, VelocityCommand { linear: 5.0, angular: 0.0, goal: None }];
+    let cmd = [
+        VelocityCommand { linear: 5.0, angular: 0.0, goal: None },
+        VelocityCommand { linear: 5.0, angular: 0.0, goal: None },
+    ];
     let x0 = w.robot_pose(0).x;
     w.step_physics(&cmd);
     // after one 20 ms step at 1 m/s^2 the speed is at most 0.02 m/s

@@ -176,6 +176,9 @@ fn coincident_vertices_pass_with_a_warning() {
     let (code, out, err) = validate(&p);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("patrol graph is valid: 3 vertices"), "{out}");
-    assert!(err.starts_with("warning: ") && err.contains("vertices 0 and 2 are at the same position"), "{err}");
+    assert!(
+        err.starts_with("warning: ") && err.contains("vertices 0 and 2 are at the same position"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
