@@ -29,12 +29,12 @@
 //! - Never-visited targets wait `never_visited_s` (Fig. 6 "BIG_NUMBER").
 //! - One negotiation at a time: an agent with its own negotiation open, or with a reply waiting
 //!   for its award, answers announces only for tasks already in its plan (it defends them if
-//!   better, else gives them up to the announcer; that is how duplicate allocations get
-//!   exposed). A full plan may answer when its next task is its own choice, nobody else relies
-//!   on it (it is not promised) and it is not being defended in another negotiation (a won task
-//!   replaces it); while such a reply waits, that next task is neither defended nor given up.
-//!   So every decision can be carried out: every `SelfAllocated`, ack and lost-ack
-//!   self-allocation is an allocation.
+//!   better, else gives them up to the announcer unless others record them as ours, below; that
+//!   is how duplicate allocations get exposed). A full plan may answer when its next task is its
+//!   own choice, nobody else relies on it (it is not promised) and it is not being defended in
+//!   another negotiation (a won task replaces it); while such a reply waits, that next task is
+//!   neither defended nor given up. So every decision can be carried out: every `SelfAllocated`,
+//!   ack and lost-ack self-allocation is an allocation.
 //! - Step D informs everyone: the announcer acknowledges the winner and broadcasts the award
 //!   ("not you", naming the winner and its offer) to every agent, which records the winner's
 //!   claim; with `notify_self_allocation` it broadcasts the award also when it keeps the task
@@ -57,6 +57,15 @@
 //!   naming another winner for a task in the plan drops it unless our own offer for it was
 //!   better (lower, ties to the lower id; our offer is the last one we sent for it), so of two
 //!   crossing awards one holder keeps the task.
+//! - Giving a held task up to a better announcer (on its announce, before any award) is only for
+//!   a task nobody else records as ours: not promised, and not defended by an offer of ours
+//!   still waiting for its award. Everyone who heard an award naming us records our claim, and
+//!   only our completion or our own announce of the task voids it; the announcer, finding no
+//!   better offer, keeps the task without telling anyone (Step D) and, as its own choice, may
+//!   replace it with a won task. A claim on us would then outlive our intent with the task in
+//!   no plan, unserved for good (a stale claim is taken over only by an idle agent). Such a
+//!   task stays in our plan instead, without an answer to the announce: the announcer takes
+//!   it too, a temporary duplicate (Sect. 4.1) that the first completion resolves.
 //! - An interruption (Fig. 6 C) applies the arcs measured so far to the agent's own costs only
 //!   (so it routes around a blocked arc); observations up to the next completion are discarded.
 //! - Takeover: a claim by another agent older than `takeover_factor` x its announced cost plus
@@ -734,6 +743,14 @@ impl Saude {
         }
         let mine = self.offer_for(task);
         if in_plan && mine >= their {
+            // Others record a promised task, or one our waiting offer defends (its award will
+            // name us), as ours; the announcer would keep it silently and may replace it, and
+            // then nothing voids their claim. Keep it: a duplicate the first completion ends.
+            let promised =
+                [self.current, self.next].into_iter().flatten().any(|c| c.task == task && c.promised);
+            if promised || self.pending.iter().any(|p| p.in_plan && p.task == task) {
+                return;
+            }
             // The announcer is better placed for a task we hold: it will take it, so let it go
             // now instead of racing it there (a duplicate resolved before it costs a trip).
             out.event(ProtocolEvent::TakenOver { task, by: from });

@@ -486,3 +486,73 @@ fn sect41_crossing_awards_keep_the_better_offer() {
         assert_eq!((b.goal() == Some(4), dropped), (keeps, !keeps), "their offer {theirs}");
     }
 }
+
+/// Giving a held task up to a better announcer is only for a task nobody else records as ours.
+/// Three agents, 4 unserved. B (1) at 3 takes 4 by its own negotiation (3 -> 4 = 10 m = 20 s;
+/// nobody answers). C (2) at 0 announces 4 at 2.0 s with 0 -> 4 = 40 m = 80 s: B defends it
+/// with 20 s. A (0), 4 m short of 4 on 3 -> 4, announces 4 at 2.0 s with 4 m = 8 s, better than
+/// B's 20 s. C's window closes at 3.5 s: it awards 4 to B (ack, and the award "B at 20 s" to
+/// everyone, who record B's claim). A heard no better offer and keeps 4 without telling anyone.
+/// Whether A's announce reaches B while B's offer to C waits (2.3 s) or after C's ack made 4
+/// promised (3.7 s), B must keep 4 and stay silent: had it given 4 up to A, the claim everyone
+/// holds for B would rest on A's silent choice, which A may replace by a won task, and nothing
+/// would void it. A and B both hold 4 until the first completion.
+#[test]
+fn sect41_a_task_others_record_as_ours_is_not_given_up_to_an_announcer() {
+    for a_before_award in [true, false] {
+        let cfg = no_capability();
+        let (mut a, mut b, mut c) = (agent(0, 3, 3, cfg), agent(1, 3, 3, cfg), agent(2, 3, 0, cfg));
+        for x in [&mut a, &mut b, &mut c] {
+            serve_all_but(x, &[4]);
+        }
+        let mut out = Outbox::new();
+        b.start(t(0.0), &mut out);
+        b.on_tick(t(1.5), &mut out);
+        assert_eq!(b.goal(), Some(4));
+        out.clear();
+
+        c.start(t(2.0), &mut out);
+        let (msgs, _) = take(&mut out);
+        let by_c = find(&msgs, |b| matches!(b, Body::TaskRequest { task: 4, .. })).expect("C announces 4");
+        assert_eq!(by_c.body, Body::TaskRequest { round: 1, task: 4, offer: 80.0 });
+        a.on_position(Position { last: 3, toward: Some((4, 4 * M)) });
+        a.start(t(2.0), &mut out);
+        let (msgs, _) = take(&mut out);
+        let by_a = find(&msgs, |b| matches!(b, Body::TaskRequest { task: 4, .. })).expect("A announces 4");
+        assert_eq!(by_a.body, Body::TaskRequest { round: 1, task: 4, offer: 8.0 });
+
+        b.on_message(t(2.1), &by_c, &mut out);
+        let (msgs, _) = take(&mut out);
+        let defence = find(&msgs, |b| matches!(b, Body::Offer { task: 4, .. })).expect("B defends 4");
+        assert_eq!(defence.body, Body::Offer { round: 1, task: 4, offer: 20.0 });
+        c.on_message(t(2.2), &defence, &mut out);
+
+        let hear_a = |b: &mut Saude, at: f64| {
+            let mut out = Outbox::new();
+            b.on_message(t(at), &by_a, &mut out);
+            let (msgs, events) = take(&mut out);
+            assert!(msgs.is_empty() && events.is_empty(), "A before the award {a_before_award}: {events:?}");
+        };
+        if a_before_award {
+            hear_a(&mut b, 2.3);
+        }
+        c.on_tick(t(3.5), &mut out);
+        let (msgs, events) = take(&mut out);
+        assert!(events.contains(&ProtocolEvent::NegotiationDecided {
+            task: 4,
+            outcome: Outcome::Awarded { winner: 1 }
+        }));
+        assert_eq!(c.claim_holder(4), Some(1));
+        a.on_tick(t(3.5), &mut out);
+        assert_eq!(a.goal(), Some(4), "A heard no better offer: it keeps 4 too");
+        out.clear();
+        for m in msgs.iter().filter(|m| matches!(m.body, Body::Ack { .. } | Body::NotYou { .. })) {
+            b.on_message(t(3.6), m, &mut out);
+        }
+        out.clear();
+        if !a_before_award {
+            hear_a(&mut b, 3.7);
+        }
+        assert_eq!(b.goal(), Some(4), "A before the award {a_before_award}: the award names B");
+    }
+}
