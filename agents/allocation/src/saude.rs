@@ -55,8 +55,8 @@
 //!   whoever holds it, and the sender's own claim on v. An announce of v by its claim's holder
 //!   voids the claim (nobody announces a task of its own plan: the holder gave it up). An award
 //!   naming another winner for a task in the plan drops it unless our own offer for it was
-//!   better (lower, ties to the lower id; our offer is the last one we sent for it), so of two
-//!   crossing awards one holder keeps the task.
+//!   better (lower, ties to the lower id), so of two crossing awards one holder keeps the task.
+//!   Our offer is the one its announcer kept: the lowest we sent in the last round for it.
 //! - Giving a held task up to a better announcer (on its announce, before any award) is only for
 //!   a task nobody else records as ours: not promised, and not defended by an offer of ours
 //!   still waiting for its award. Everyone who heard an award naming us records our claim, and
@@ -178,8 +178,9 @@ struct Commit {
     task: u32,
     since: SimTime,
     expected_s: f64,
-    /// The last Eq. 4 offer we sent for it (when we took it, or defending it), seconds: what a
-    /// crossing award's offer is compared with.
+    /// Our Eq. 4 offer for it in the last round that decided or defended it (the lowest we sent
+    /// in that round, as its announcer keeps), seconds: what a crossing award's offer is compared
+    /// with.
     offer_s: f64,
     /// Others hold a claim for us (won in another agent's negotiation, or our own award was
     /// broadcast), so it is never replaced.
@@ -201,7 +202,8 @@ struct Pending {
     announcer: AgentId,
     round: u32,
     task: u32,
-    /// Our offer, seconds.
+    /// Our lowest offer of this round (one is sent for each copy of the announce), seconds: the
+    /// announcer keeps the lowest it hears.
     offer: f64,
     deadline: SimTime,
     in_plan: bool,
@@ -761,16 +763,32 @@ impl Saude {
         if mine < their {
             // Each copy of the announce gets its answer: that repeats a lost offer.
             out.send(self.id, Recipient::One(from), Body::Offer { round, task, offer: mine });
-            // Defending a task we hold: the award, if any, carries this offer, so crossing
-            // awards compare the offers their announcers saw.
+            // The offer changes as we move, and the announcer keeps the lowest it heard: the
+            // reply records the lowest sent this round, the offer its award carries (or lower,
+            // if that one was lost on the way).
+            let kept = match self.pending.iter_mut().find(|p| p.announcer == from && p.round == round) {
+                Some(p) => {
+                    p.offer = p.offer.min(mine);
+                    p.offer
+                }
+                None => {
+                    let deadline = now + self.cfg.ack_timeout;
+                    self.pending.push(Pending {
+                        announcer: from,
+                        round,
+                        task,
+                        offer: mine,
+                        deadline,
+                        in_plan,
+                    });
+                    mine
+                }
+            };
+            // Defending a task we hold: crossing awards compare the offers their announcers kept.
             for c in [&mut self.current, &mut self.next].into_iter().flatten() {
                 if c.task == task {
-                    c.offer_s = mine;
+                    c.offer_s = kept;
                 }
-            }
-            if !already {
-                let deadline = now + self.cfg.ack_timeout;
-                self.pending.push(Pending { announcer: from, round, task, offer: mine, deadline, in_plan });
             }
         }
     }

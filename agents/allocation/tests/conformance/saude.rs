@@ -556,3 +556,86 @@ fn sect41_a_task_others_record_as_ours_is_not_given_up_to_an_announcer() {
         assert_eq!(b.goal(), Some(4), "A before the award {a_before_award}: the award names B");
     }
 }
+
+/// Crossing awards (Sect. 4.1) compare the offer each announcer kept. Four agents, 4 unserved.
+/// A (0) at 0 announces 4 at t0 with 0 -> 4 = 40 m = 80 s and repeats it at t0 + 0.4 and
+/// t0 + 0.8 s, before any offer reaches it. B (1) answers each copy from where it is then: at 2
+/// (t0 + 0.1 s), 2 -> 4 = 20 m = 40 s; 5 m short of 3 on 2 -> 3 (t0 + 0.5 s), 5 + 10 = 15 m =
+/// 30 s; 5 m short of 2 on 3 -> 2 (t0 + 0.9 s), 5 + 20 = 25 m = 50 s. A hears the three at
+/// t0 + 1.0 s and keeps the lowest: at t0 + 1.5 s it awards 4 to B at 30 s. Either B replies
+/// for a task it does not hold (t0 = 0) and takes 4 at 30 s, by the ack or, the ack lost, after
+/// `ack_timeout` = 3 s from t0 + 0.1 s; or it defends 4, taken at 1.5 s by its own negotiation
+/// (2 -> 4 = 40 s, nobody answered; t0 = 2), at 30 s. C's crossing award names D (3) at 35 s:
+/// B keeps 4 (30 < 35), and D, comparing its 35 s with A's award of B at 30 s, drops it. Had B
+/// kept its first offer (40 s) or its last (50 s), it would drop 4 too, and nobody would hold
+/// it while everyone records a claim on it.
+#[test]
+fn sect41_crossing_awards_compare_the_offer_the_announcer_kept() {
+    for (holds, ack_lost) in [(false, false), (false, true), (true, false)] {
+        let case = format!("B holds 4 {holds}, ack lost {ack_lost}");
+        let cfg = no_capability();
+        let (mut a, mut b) = (agent(0, 4, 0, cfg), agent(1, 4, 2, cfg));
+        for x in [&mut a, &mut b] {
+            serve_all_but(x, &[4]);
+        }
+        let mut out = Outbox::new();
+        let t0 = if holds {
+            b.start(t(0.0), &mut out);
+            b.on_tick(t(1.5), &mut out);
+            assert_eq!(b.goal(), Some(4));
+            out.clear();
+            2.0
+        } else {
+            0.0
+        };
+        a.start(t(t0), &mut out);
+        for at in [0.4, 0.8] {
+            a.on_tick(t(t0 + at), &mut out);
+        }
+        let (msgs, _) = take(&mut out);
+        let copies: Vec<Message> =
+            msgs.into_iter().filter(|m| matches!(m.body, Body::TaskRequest { task: 4, .. })).collect();
+        assert_eq!(copies.len(), 3, "{copies:?}");
+        assert_eq!(copies[0].body, Body::TaskRequest { round: 1, task: 4, offer: 80.0 });
+
+        let places = [
+            Position::at(2),
+            Position { last: 2, toward: Some((3, 5 * M)) },
+            Position { last: 3, toward: Some((2, 5 * M)) },
+        ];
+        for ((copy, place), at) in copies.iter().zip(places).zip([0.1, 0.5, 0.9]) {
+            b.on_position(place);
+            b.on_message(t(t0 + at), copy, &mut out);
+        }
+        let (msgs, _) = take(&mut out);
+        let replies: Vec<Message> =
+            msgs.into_iter().filter(|m| matches!(m.body, Body::Offer { .. })).collect();
+        let sent: Vec<Body> = replies.iter().map(|m| m.body).collect();
+        let offer = |offer| Body::Offer { round: 1, task: 4, offer };
+        assert_eq!(sent, vec![offer(40.0), offer(30.0), offer(50.0)], "{case}");
+        for r in &replies {
+            a.on_message(t(t0 + 1.0), r, &mut out);
+        }
+        a.on_tick(t(t0 + 1.5), &mut out);
+        let (msgs, _) = take(&mut out);
+        let award = find(&msgs, |b| matches!(b, Body::NotYou { .. })).expect("A awards 4");
+        assert_eq!(award.body, Body::NotYou { round: 1, task: 4, winner: 1, winner_offer: 30.0 });
+        if ack_lost {
+            b.on_tick(t(t0 + 3.1), &mut out);
+        } else {
+            let ack = find(&msgs, |b| matches!(b, Body::Ack { .. })).expect("ack");
+            b.on_message(t(t0 + 1.6), &ack, &mut out);
+        }
+        assert_eq!(b.goal(), Some(4), "{case}");
+        out.clear();
+
+        let crossing = Body::NotYou { round: 7, task: 4, winner: 3, winner_offer: 35.0 };
+        b.on_message(t(t0 + 3.2), &Message { sender: 2, to: Recipient::All, body: crossing }, &mut out);
+        let (_, events) = take(&mut out);
+        assert!(
+            !events.iter().any(|e| matches!(e, ProtocolEvent::DuplicateDetected { task: 4, .. })),
+            "{case}: {events:?}"
+        );
+        assert_eq!(b.goal(), Some(4), "{case}: B's kept 30 s beats D's 35 s");
+    }
+}
