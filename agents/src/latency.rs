@@ -568,9 +568,7 @@ fn prepare(
         start,
         velocity,
         score: CapabilityScore { sigma_p: 50.0, sigma_n: 5.0 },
-        saude: Default::default(),
-        dtag: Default::default(),
-        ssi: Default::default(),
+        params: Default::default(),
     };
     let mut strategy = allocation::build(Method::Saude, setup).map_err(|e| e.to_string())?;
     let now = monotonic_sim();

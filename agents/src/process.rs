@@ -132,9 +132,7 @@ pub fn build_brain(scenario: &Scenario, opts: &AgentOptions, start: [f64; 2]) ->
         start: start_vertex,
         velocity: robot.capabilities.max_velocity,
         score: score(&task, &model),
-        saude: Default::default(),
-        dtag: Default::default(),
-        ssi: Default::default(),
+        params: Default::default(),
     };
     let strategy = allocation::build(opts.method, setup).map_err(|e| fail!("{e}"))?;
     let limits = Limits {

@@ -80,9 +80,9 @@ fn row(graph: &CsrGraph, o: &Options, robots: usize, value: &str) -> Result<Stri
         cfg.duration = SimDuration::from_secs(o.minutes * 60);
         cfg.dynamics = Some(Dynamics { period: SimDuration::from_secs(600), edges: 4, factor: 3.0 });
         for (k, v) in &o.set {
-            cfg.saude.set(k, v).map_err(|e| e.to_string())?;
+            cfg.params.saude.set(k, v).map_err(|e| e.to_string())?;
         }
-        cfg.saude.set(&o.key, value).map_err(|e| e.to_string())?;
+        cfg.params.saude.set(&o.key, value).map_err(|e| e.to_string())?;
         let r = sim::run(graph, &cfg).map_err(|e| e.to_string())?;
         pooled.extend_from_slice(r.monitor.intervals());
         means.push(r.monitor.waiting().mean);

@@ -4,11 +4,12 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::capability::CapabilityScore;
-use crate::dtag::{Dtag, DtagConfig, TooManyVertices};
+use crate::dtag::{Dtag, TooManyVertices};
 use crate::graph::CsrGraph;
 use crate::message::AgentId;
-use crate::saude::{Saude, SaudeConfig};
-use crate::ssi::{BidRule, Ssi, SsiConfig};
+use crate::method_params::MethodParams;
+use crate::saude::Saude;
+use crate::ssi::{BidRule, Ssi};
 use crate::strategy::Strategy;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -73,19 +74,18 @@ pub struct AgentSetup {
     pub velocity: f64,
     /// Eq. 5/6 capability sums (SAUDE only).
     pub score: CapabilityScore,
-    pub saude: SaudeConfig,
-    pub dtag: DtagConfig,
-    pub ssi: SsiConfig,
+    /// Every method's parameters; `build` takes the section of the method it builds.
+    pub params: MethodParams,
 }
 
 /// Build `method` for one agent.
 pub fn build(method: Method, s: AgentSetup) -> Result<Box<dyn Strategy>, TooManyVertices> {
     Ok(match method {
         Method::Saude => {
-            Box::new(Saude::new(s.id, s.n_agents, s.graph, s.start, s.velocity, s.score, s.saude))
+            Box::new(Saude::new(s.id, s.n_agents, s.graph, s.start, s.velocity, s.score, s.params.saude))
         }
-        Method::Dtag => Box::new(Dtag::new(s.id, s.graph, s.start, s.dtag)?),
-        Method::Dtap => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Partition, s.ssi)?),
-        Method::Dtas => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Tour, s.ssi)?),
+        Method::Dtag => Box::new(Dtag::new(s.id, s.graph, s.start, s.params.dtag)?),
+        Method::Dtap => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Partition, s.params.dtap)?),
+        Method::Dtas => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Tour, s.params.dtas)?),
     })
 }

@@ -23,16 +23,15 @@ use scenario::faults::{Delivery, FaultCounters, FaultInjector, FaultModel};
 use scenario::time::{SimDuration, SimTime};
 
 use crate::capability::{self, CapabilityModel, TaskDescription};
-use crate::dtag::{DtagConfig, TooManyVertices};
+use crate::dtag::TooManyVertices;
 use crate::graph::{Cost, CsrGraph};
-use crate::interference::{InterferenceRule, InterferenceWatch};
+use crate::interference::InterferenceWatch;
 use crate::message::{
     AgentId, ArcObservation, GoalUpdate, Message, Outbox, Outcome, Position, ProtocolEvent, Recipient,
 };
 use crate::method::{AgentSetup, Method, build};
+use crate::method_params::MethodParams;
 use crate::monitor::Monitor;
-use crate::saude::SaudeConfig;
-use crate::ssi::SsiConfig;
 use crate::strategy::Strategy;
 
 /// One simulated robot.
@@ -63,11 +62,8 @@ pub struct SimConfig {
     pub seed: u64,
     pub faults: FaultModel,
     pub task: TaskDescription,
-    pub saude: SaudeConfig,
-    pub dtag: DtagConfig,
-    pub ssi: SsiConfig,
-    /// The body's interference rule, applied to every method.
-    pub interference: InterferenceRule,
+    /// Every method's parameters and the body's interference rule (applied to every method).
+    pub params: MethodParams,
     pub dynamics: Option<Dynamics>,
     /// A visit counts as an unresolved duplicate if another robot still heads for the same target,
     /// with a goal set before the visit, this long after it.
@@ -88,10 +84,7 @@ impl SimConfig {
             seed,
             faults: FaultModel::none(),
             task,
-            saude: SaudeConfig::default(),
-            dtag: DtagConfig::default(),
-            ssi: SsiConfig::default(),
-            interference: InterferenceRule::default(),
+            params: MethodParams::default(),
             dynamics: None,
             duplicate_grace: SimDuration::from_secs(5),
         }
@@ -260,9 +253,7 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
             start: r.start,
             velocity: r.velocity,
             score: capability::score(&cfg.task, &model),
-            saude: cfg.saude,
-            dtag: cfg.dtag,
-            ssi: cfg.ssi,
+            params: cfg.params.clone(),
         };
         agents.push(build(cfg.method, setup).map_err(SimError::Graph)?);
     }
@@ -438,7 +429,7 @@ impl<'a> Sim<'a> {
                 .filter(|&(j, _)| j != i)
                 .map(|(j, &p)| (j as AgentId, place_xy(graph, p)));
             let me = place_xy(graph, places[i]);
-            if self.watches[i].check(&self.cfg.interference, self.now, i as AgentId, me, others) {
+            if self.watches[i].check(&self.cfg.params.interference, self.now, i as AgentId, me, others) {
                 self.bus.events.interferences += 1;
                 self.agents[i].on_interference(self.now, &mut self.out);
                 self.bus.route(i, self.now, &mut self.out);

@@ -502,9 +502,7 @@ fn interference_pauses_every_method() {
                         &cfg.task,
                         &allocation::capability::CapabilityModel::virtual_robot(0.05, 0.1),
                     ),
-                    saude: cfg.saude,
-                    dtag: cfg.dtag,
-                    ssi: cfg.ssi,
+                    params: cfg.params.clone(),
                 };
                 let inner = allocation::build(method, setup).unwrap();
                 Box::new(Spy { inner, now: SimTime::ZERO, seen: seen[i as usize].clone() })
