@@ -30,6 +30,8 @@
 //! initially_closed = false; toggle_at = ["10m", "20m"]; move_time = "3s"
 //! [people]                  # walking people: count, speed, radius, walk = "60s", rest = "120s"
 //! [faults]                  # optional fault model: scenario::faults::FaultConfig (rules = [...])
+//! [methods.saude]           # optional method parameters, section.key as `run --set` takes them
+//! window = "1.5s"           # (sections saude, dtap, dtas, dtag, interference; see docs/fidelity.md)
 //! [experiment]              # optional, read by patrolbench: methods, agents, trials, duration...
 //! ```
 
@@ -128,6 +130,15 @@ impl VisitCounting {
             VisitCounting::Passed => "passed",
         }
     }
+}
+
+/// One method parameter set by the scenario: `name` is `section.key` (e.g. `saude.window`),
+/// `value` its text form, `line` where the file sets it (0 if not found).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MethodSetting {
+    pub name: String,
+    pub value: String,
+    pub line: usize,
 }
 
 /// The monitor's parameters.
@@ -231,6 +242,8 @@ pub struct Scenario {
     pub people: PeopleSpec,
     /// The `[faults]` table (validated with [`FaultConfig::validate`]); `None` = no faults.
     pub faults: Option<FaultConfig>,
+    /// The `[methods.<section>]` settings in file order of sections and keys.
+    pub method_settings: Vec<MethodSetting>,
     /// The TOML text, so later checks ([`crate::check`]) can name the line of a field.
     pub(crate) text: String,
 }
@@ -278,6 +291,9 @@ struct RawScenario {
     people: RawPeople,
     #[serde(default)]
     faults: Option<FaultConfig>,
+    /// `[methods.<section>]` tables: checked by the allocation core, which knows the keys.
+    #[serde(default)]
+    methods: std::collections::BTreeMap<String, std::collections::BTreeMap<String, toml::Value>>,
     /// The harness's `[experiment]` table (methods, team sizes, trials...): read and checked by
     /// `patrolbench`, not by the world or the agents.
     #[serde(default)]
@@ -606,8 +622,34 @@ impl Validator<'_> {
             walls,
             people,
             faults: raw.faults,
+            method_settings: self.method_settings(&raw.methods)?,
             text: self.text.to_string(),
         })
+    }
+
+    fn method_settings(
+        &self,
+        tables: &std::collections::BTreeMap<String, std::collections::BTreeMap<String, toml::Value>>,
+    ) -> Result<Vec<MethodSetting>, ScenarioError> {
+        let mut settings = Vec::new();
+        for (section, keys) in tables {
+            for (key, value) in keys {
+                let field = format!("methods.{section}.{key}");
+                let value = match value {
+                    toml::Value::String(s) => s.clone(),
+                    toml::Value::Integer(i) => i.to_string(),
+                    toml::Value::Float(f) => f.to_string(),
+                    toml::Value::Boolean(b) => b.to_string(),
+                    _ => return Err(self.err(&field, "must be a number, true/false or a string")),
+                };
+                settings.push(MethodSetting {
+                    name: format!("{section}.{key}"),
+                    value,
+                    line: locate_field(self.text, &field),
+                });
+            }
+        }
+        Ok(settings)
     }
 
     /// Wrap an error found in a referenced file with the scenario field that named it.

@@ -3,6 +3,8 @@
 //! for every method). The scenario's `[methods.<section>]` tables and `run --set` go through
 //! [`MethodParams::set`]; `summary.json` records [`MethodParams::entries_for`] per trial.
 
+use scenario::spec::{Scenario, ScenarioError};
+
 use crate::dtag::DtagConfig;
 use crate::interference::InterferenceRule;
 use crate::method::Method;
@@ -74,6 +76,30 @@ impl MethodParams {
         settings: impl IntoIterator<Item = (&'a str, &'a str)>,
     ) -> Result<(), MethodParamError> {
         settings.into_iter().try_for_each(|(name, value)| self.set(name, value))
+    }
+
+    /// The scenario's `[methods.*]` settings, then `overrides` (`section.key`, value; e.g. from
+    /// `run --set`). A bad scenario setting names the file, line and field; a bad override names
+    /// the `--set` it came from.
+    pub fn from_scenario(scenario: &Scenario, overrides: &[(String, String)]) -> Result<Self, ScenarioError> {
+        let mut params = MethodParams::default();
+        for s in &scenario.method_settings {
+            params.set(&s.name, &s.value).map_err(|e| ScenarioError {
+                file: scenario.file.clone(),
+                line: s.line,
+                field: Some(format!("methods.{}", s.name)),
+                message: e.to_string(),
+            })?;
+        }
+        for (name, value) in overrides {
+            params.set(name, value).map_err(|e| ScenarioError {
+                file: "--set".into(),
+                line: 0,
+                field: Some(name.clone()),
+                message: e.to_string(),
+            })?;
+        }
+        Ok(params)
     }
 
     /// The parameters that govern `method`: its own section and the interference rule, as
