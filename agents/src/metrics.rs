@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use allocation::ProtocolEvent;
 use allocation::message::Outcome;
+use bus::faults::MessageKind;
 use hdrhistogram::Histogram;
 use scenario::time::SimTime;
 use serde::{Deserialize, Serialize};
@@ -154,6 +155,26 @@ impl GoalLog {
 
 /// Message counts per kind name.
 pub type KindCounts = BTreeMap<String, u64>;
+
+/// Message counts per kind, counted without allocating (once per message received), turned
+/// into [`KindCounts`] for the report.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct KindTally([u64; MessageKind::COUNT]);
+
+impl KindTally {
+    pub fn add(&mut self, kind: MessageKind) {
+        self.0[kind as usize] += 1;
+    }
+
+    /// The kinds counted at least once, by name.
+    pub fn counts(&self) -> KindCounts {
+        MessageKind::ALL
+            .iter()
+            .filter(|&&k| self.0[k as usize] > 0)
+            .map(|&k| (k.name().to_string(), self.0[k as usize]))
+            .collect()
+    }
+}
 
 /// The JSON report of one agent (`agent-<id>.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
