@@ -17,6 +17,7 @@ use std::fmt;
 use std::time::Instant;
 
 use allocation::graph::{CsrGraph, metres_to_cost};
+use allocation::interference::{InterferenceRule, InterferenceWatch};
 use allocation::message::{ArcObservation, Position};
 use allocation::{Body, GoalUpdate, Message, Outbox, Strategy};
 use glam::DVec2;
@@ -49,6 +50,9 @@ pub struct CoreConfig {
     /// The control period (s).
     pub dt: f64,
     pub nav: NavParams,
+    /// The interference rule every method's robot follows (shared/docs/baselines.md: the
+    /// reference checks it in its agent base class, whatever the algorithm).
+    pub interference: InterferenceRule,
 }
 
 /// Everything one control tick delivers to the agent.
@@ -73,6 +77,8 @@ pub struct TickOutput {
     pub command: Command,
     /// The vertex the robot drives to (the goal it holds), if any.
     pub goal: Option<u32>,
+    /// Interferences this agent reported so far in the run.
+    pub interferences: u64,
     pub messages: Vec<Message>,
     /// What the agent's log should say about this tick.
     pub notes: Vec<Note>,
@@ -83,6 +89,7 @@ impl Default for TickOutput {
         TickOutput {
             command: Command::default(),
             goal: None,
+            interferences: 0,
             messages: Vec::with_capacity(64),
             notes: Vec::with_capacity(4),
         }
@@ -93,6 +100,7 @@ impl TickOutput {
     fn clear(&mut self) {
         self.command = Command::default();
         self.goal = None;
+        self.interferences = 0;
         self.messages.clear();
         self.notes.clear();
     }
@@ -140,6 +148,7 @@ pub struct AgentCore {
     route: Route,
     out: Outbox,
     started: bool,
+    interference: InterferenceWatch,
     /// Peers whose robots were alive in the last tick's input (bit i = agent i).
     peers_alive: u64,
     metrics: AgentMetrics,
@@ -161,6 +170,7 @@ impl AgentCore {
             route: Route::new(),
             out: Outbox::new(),
             started: false,
+            interference: InterferenceWatch::default(),
             peers_alive: 0,
             metrics: AgentMetrics::new(),
             received: KindTally::default(),
@@ -195,9 +205,11 @@ impl AgentCore {
         if let Some(r) = self.brain.router.as_mut() {
             r.expire(now, &self.brain.graph);
         }
+        self.check_interference(input);
         output.command = self.navigate(input, &mut output.notes);
         self.goals.note(now, self.route.goal);
         output.goal = self.route.goal;
+        output.interferences = self.metrics.tasks.interferences;
         for e in &self.out.events {
             self.metrics.record(e, input.wall, now);
         }
@@ -238,20 +250,52 @@ impl AgentCore {
         }
     }
 
+    /// The interference rule: a lower-id robot close by makes the robot report it (the
+    /// strategy decides what the report means for its goal) and stand still for the pause.
+    fn check_interference(&mut self, input: &TickInput<'_>) {
+        let at = [input.pose.position.x, input.pose.position.y];
+        let others = input.others.iter().map(|&(id, p)| (id, [p.x, p.y]));
+        if self.interference.check(&self.cfg.interference, input.now, self.cfg.agent, at, others) {
+            self.metrics.tasks.interferences += 1;
+            self.brain.strategy.on_interference(input.now, &mut self.out);
+        }
+    }
+
     /// Follow the goal: route changes, one navigator step, and what it found.
     fn navigate(&mut self, input: &TickInput<'_>, notes: &mut Vec<Note>) -> Command {
         let pose = input.pose;
         self.meter.advance(pose.position);
         self.apply_goal(pose.position);
-        let traffic = nearest_traffic(input.others, self.cfg.agent, pose);
-        let (command, event) = self.nav.step_in_traffic(pose, input.scan, traffic, self.cfg.dt);
+        let (command, event) = if self.interference.paused(input.now) {
+            // Stopped after an interference: brake at the robot's own limit and keep the route
+            // (the reference robot stops for the pause and then resumes; a strategy that cancels
+            // its goal on interference says so with its own goal update).
+            (self.nav.hold(self.cfg.dt), NavEvent::None)
+        } else {
+            let traffic = nearest_traffic(input.others, self.cfg.agent, pose);
+            self.nav.step_in_traffic(pose, input.scan, traffic, self.cfg.dt)
+        };
+        let mut at_vertex = false;
         match event {
-            NavEvent::Reached(i) => self.on_reached(input.now, i),
+            NavEvent::Reached(i) => at_vertex = self.on_reached(input.now, i),
             NavEvent::Blocked(i) => self.on_blocked(input.now, i, pose, notes),
             NavEvent::None => {}
         }
         self.apply_goal(pose.position);
+        if !at_vertex {
+            self.report_driving(pose.position);
+        }
         command
+    }
+
+    /// While the robot drives toward a vertex, tell the strategy where it is: the last vertex
+    /// reached, the vertex ahead, and the length of the planned route left to it.
+    fn report_driving(&mut self, position: DVec2) {
+        let Some(i) = self.nav.next_waypoint() else { return };
+        let Some((j, ahead)) = self.route.next_vertex_from(i) else { return };
+        let left = self.nav.length_to(j, position);
+        let last = self.meter.from.unwrap_or_else(|| self.brain.strategy.position());
+        self.brain.strategy.on_position(Position { last, toward: Some((ahead, metres_to_cost(left))) });
     }
 
     fn apply_goal(&mut self, position: DVec2) {
@@ -261,8 +305,9 @@ impl AgentCore {
         }
     }
 
-    fn on_reached(&mut self, now: SimTime, waypoint: usize) {
-        let Some(v) = self.route.vertex_at(waypoint) else { return };
+    /// A waypoint was reached; true when it is a patrol-graph vertex.
+    fn on_reached(&mut self, now: SimTime, waypoint: usize) -> bool {
+        let Some(v) = self.route.vertex_at(waypoint) else { return false };
         let strategy = &mut self.brain.strategy;
         if let Some(obs) = self.meter.arrive(v, &self.brain.graph) {
             self.arcs.driven.push(ArcEvent { from: obs.from, to: obs.to, at_s: now.as_secs_f64() });
@@ -278,11 +323,12 @@ impl AgentCore {
             self.route.goal = None;
             strategy.on_interrupted(now, &mut self.out);
         }
+        true
     }
 
     fn on_blocked(&mut self, now: SimTime, waypoint: usize, pose: Pose, notes: &mut Vec<Note>) {
         self.metrics.tasks.blocked_arcs += 1;
-        let next_vertex = self.route.next_vertex_from(waypoint);
+        let next_vertex = self.route.next_vertex_from(waypoint).map(|(_, v)| v);
         if let (Some(from), Some(to)) = (self.meter.from, next_vertex)
             && from != to
         {
@@ -299,9 +345,34 @@ impl AgentCore {
                 length: metres_to_cost(BLOCKED_ARC_METRES),
             });
         }
+        // The robot stays where it is, on the near side of the block: it stops (a new goal
+        // starts a route back through the last vertex reached) and the strategy learns that it
+        // is that far from the last vertex, before it chooses again.
+        self.nav.clear_route();
         self.route.goal = None;
         self.route.came_back_from_block = true;
+        if let Some(last) = self.meter.from {
+            let back = self.way_back(pose.position, last);
+            self.brain.strategy.on_position(Position { last, toward: Some((last, metres_to_cost(back))) });
+        }
         self.brain.strategy.on_interrupted(now, &mut self.out);
+    }
+
+    /// Length of the way from `position` back to `vertex` on the static map (straight when the
+    /// map has none).
+    fn way_back(&mut self, position: DVec2, vertex: u32) -> f64 {
+        let target = vertex_pos(&self.brain.graph, vertex);
+        let leg = &mut self.route.leg;
+        if !self.brain.planner.plan(position, target, leg) {
+            return (target - position).length();
+        }
+        let mut from = position;
+        let mut length = 0.0;
+        for &p in leg.iter() {
+            length += (p - from).length();
+            from = p;
+        }
+        length
     }
 
     /// What the core measured, for the agent's report.
@@ -398,9 +469,10 @@ impl Route {
         self.vertex_of.get(waypoint).copied().flatten()
     }
 
-    /// The first patrol-graph vertex at or after `waypoint`.
-    fn next_vertex_from(&self, waypoint: usize) -> Option<u32> {
-        self.vertex_of.get(waypoint..).and_then(|rest| rest.iter().flatten().next().copied())
+    /// The first patrol-graph vertex at or after `waypoint`, with its waypoint index.
+    fn next_vertex_from(&self, waypoint: usize) -> Option<(usize, u32)> {
+        let rest = self.vertex_of.get(waypoint..)?;
+        rest.iter().enumerate().find_map(|(k, v)| v.map(|v| (waypoint + k, v)))
     }
 
     /// Turn a strategy's goal decision into a route for the navigator: the vertices of the

@@ -60,6 +60,9 @@ pub struct TaskCounts {
     pub retransmissions: u64,
     pub targets_reached: u64,
     pub blocked_arcs: u64,
+    /// Interferences this agent reported (the rule of `allocation::interference`, every method).
+    #[serde(default)]
+    pub interferences: u64,
 }
 
 /// Everything an agent measures.

@@ -298,13 +298,33 @@ impl Navigator {
 
     /// Length of the rest of the route from `position`.
     fn remaining_length(&self, position: DVec2) -> f64 {
+        self.length_to(self.route.len().saturating_sub(1), position)
+    }
+
+    /// Length of the route from `position` through the waypoints still ahead up to waypoint
+    /// `last` (0 when `last` is behind).
+    pub fn length_to(&self, last: usize, position: DVec2) -> f64 {
         let mut length = 0.0;
         let mut from = position;
-        for &w in &self.route[self.next..] {
+        for &w in self.route.get(self.next..=last).unwrap_or(&[]) {
             length += (w - from).length();
             from = w;
         }
         length
+    }
+
+    /// Stand still for one step of `dt` seconds (braking within the acceleration limit) while
+    /// keeping the route; the standstill does not count against progress.
+    pub fn hold(&mut self, dt: f64) -> Command {
+        self.reset_progress();
+        self.brake(dt)
+    }
+
+    /// Drop the route and brake.
+    pub fn clear_route(&mut self) {
+        self.route.clear();
+        self.next = 0;
+        self.reset_progress();
     }
 }
 

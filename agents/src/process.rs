@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 
 use allocation::capability::{CapabilityModel, TaskDescription, score};
 use allocation::graph::CsrGraph;
+use allocation::interference::InterferenceRule;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
@@ -285,14 +286,21 @@ impl Endpoints {
                 self.wakers.wake_mask(&self.bus, report.delivered_to)?;
             }
         }
-        let command = VelocityCommand {
-            agent: self.me,
-            vx: output.command.velocity,
-            vy: 0.0,
-            omega: output.command.turn_rate,
-        };
-        self.commands.send(&command, 0, now, now)?;
+        self.commands.send(&velocity_command(self.me, output), 0, now, now)?;
         Ok(())
+    }
+}
+
+/// The command to the world for one tick's output: the velocity, the goal and the
+/// interference count.
+fn velocity_command(agent: u32, output: &TickOutput) -> VelocityCommand {
+    VelocityCommand {
+        agent,
+        goal: output.goal.unwrap_or(wire::NO_GOAL),
+        vx: output.command.velocity,
+        vy: 0.0,
+        omega: output.command.turn_rate,
+        interferences: output.interferences.min(u32::MAX as u64) as u32,
     }
 }
 
@@ -438,6 +446,7 @@ impl<'a> Shell<'a> {
                 agent: self.opts.agent,
                 dt: self.control_period.as_secs_f64(),
                 nav: NavParams::default(),
+                interference: InterferenceRule::default(),
             };
             self.core = Some(AgentCore::new(brain, cfg));
         }
@@ -524,5 +533,24 @@ impl<'a> Shell<'a> {
             path_update,
             exit_reason: exit_reason.to_string(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_velocity_command_carries_the_goal_and_the_interference_count() {
+        let mut out = TickOutput {
+            command: crate::nav::Command { velocity: 0.3, turn_rate: -0.5 },
+            goal: Some(7),
+            interferences: 4,
+            ..TickOutput::default()
+        };
+        let c = velocity_command(2, &out);
+        assert_eq!((c.agent, c.goal, c.vx, c.vy, c.omega, c.interferences), (2, 7, 0.3, 0.0, -0.5, 4));
+        out.goal = None;
+        assert_eq!(velocity_command(2, &out).goal, wire::NO_GOAL);
     }
 }

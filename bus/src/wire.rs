@@ -294,15 +294,24 @@ impl LaserScan {
 }
 
 /// Velocity command in the robot frame: `vx` forward, `vy` lateral (holonomic drives only; a
-/// differential drive ignores it), `omega` yaw rate.
+/// differential drive ignores it), `omega` yaw rate; with it, what the world's monitor needs to
+/// know of the agent's mind: its goal and its interference count.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct VelocityCommand {
     pub agent: ParticipantId,
+    /// The patrol-graph vertex the robot drives to (the goal it chose), [`NO_GOAL`] for none.
+    pub goal: u32,
     pub vx: f64,
     pub vy: f64,
     pub omega: f64,
+    /// Interferences this agent reported so far in the run (cumulative; the interference rule
+    /// runs in the agent, see `allocation::interference`).
+    pub interferences: u32,
 }
+
+/// [`VelocityCommand::goal`] of a robot that holds no goal.
+pub const NO_GOAL: u32 = u32::MAX;
 
 /// The updated cost distribution of one arc (paper Fig. 5: bounds a, b, the last observed
 /// cost and the Phi^-1(alpha) cost), in the allocation core's integer cost unit, so the mapping

@@ -80,7 +80,14 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentRepor
             report.control_ticks += 1;
             thread::sleep(pace);
             let turn = if front < 1.0 { 1.5 } else { 0.0 };
-            cmd.send(&VelocityCommand { agent: me, vx: 0.4, vy: 0.0, omega: turn }, 0, now, now).unwrap();
+            let c = VelocityCommand {
+                agent: me,
+                goal: bus::wire::NO_GOAL,
+                vx: 0.4,
+                omega: turn,
+                ..Default::default()
+            };
+            cmd.send(&c, 0, now, now).unwrap();
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
             wakers.wake(&bus, WORLD).unwrap();
         }
