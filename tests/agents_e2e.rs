@@ -205,3 +205,138 @@ fn a_team_of_24_agent_processes_completes_five_minutes() {
     assert!(t["sim_seconds"].as_f64().unwrap() >= 300.0 - 0.2);
     assert!(t["waiting"]["count"].as_u64().unwrap() > 0);
 }
+
+/// A generated floor plan: a room (x 0.5..7, y 0.5..5.5 m) with two dead-end corridors to the
+/// east, one 0.40 m wide (the robots are 0.356 m across) and 3.5 m long, one 0.5 m wide and
+/// 2.5 m long, a dead-end vertex 0.3 m before each end wall. Cells of 0.05 m, in integer cell
+/// coordinates so the corridors are exactly as wide as written.
+struct DeadEndMap;
+
+impl DeadEndMap {
+    const W: usize = 240;
+    const H: usize = 120;
+    /// Free rectangles as cell ranges [col0, col1) x [row0, row1), rows from the bottom.
+    const FREE: [(usize, usize, usize, usize); 3] =
+        [(10, 140, 10, 110), (138, 210, 86, 94), (138, 190, 25, 35)];
+    /// Vertices (cells) and undirected edges; 6 and 7 are the dead ends.
+    const VERTICES: [(usize, usize); 8] =
+        [(30, 30), (80, 30), (126, 30), (30, 90), (80, 90), (126, 90), (204, 90), (184, 30)];
+    const EDGES: [(usize, usize); 9] =
+        [(0, 1), (1, 2), (3, 4), (4, 5), (0, 3), (1, 4), (2, 5), (5, 6), (2, 7)];
+
+    fn write(dir: &Path) -> std::path::PathBuf {
+        let free = |c: usize, r: usize| {
+            Self::FREE.iter().any(|&(c0, c1, r0, r1)| c >= c0 && c < c1 && r >= r0 && r < r1)
+        };
+        let mut pgm = format!("P5\n{} {}\n255\n", Self::W, Self::H).into_bytes();
+        for r in (0..Self::H).rev() {
+            pgm.extend((0..Self::W).map(|c| if free(c, r) { 254u8 } else { 0 }));
+        }
+        std::fs::write(dir.join("deadend.pgm"), pgm).unwrap();
+        std::fs::write(
+            dir.join("deadend.yaml"),
+            "image: deadend.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        )
+        .unwrap();
+        let mut graph = format!("{} {} {} 0.05 0 0\n", Self::VERTICES.len(), Self::W, Self::H);
+        for (i, &(x, y)) in Self::VERTICES.iter().enumerate() {
+            let nbs: Vec<usize> = Self::EDGES
+                .iter()
+                .filter_map(|&(a, b)| {
+                    if a == i {
+                        Some(b)
+                    } else if b == i {
+                        Some(a)
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            graph += &format!("{i} {x} {y} {}", nbs.len());
+            for j in nbs {
+                let (u, v) = Self::VERTICES[j];
+                let (dx, dy) = (u as f64 - x as f64, v as f64 - y as f64);
+                // compass label (informational in the format)
+                let dir = if dx.abs() > dy.abs() {
+                    if dx > 0.0 { "E" } else { "W" }
+                } else if dy > 0.0 {
+                    "N"
+                } else {
+                    "S"
+                };
+                graph += &format!(" {j} {dir} {}", (dx * dx + dy * dy).sqrt().round());
+            }
+            graph += "\n";
+        }
+        std::fs::write(dir.join("deadend.graph"), graph).unwrap();
+        let robots = workspace_root().join("scenario/robots");
+        let mut toml = String::from(
+            "name = \"deadend\"\ndescription = \"generated: a room with two dead-end corridors\"\nduration = \"30m\"\n\
+             seed = 3\nmap = \"deadend.yaml\"\ngraph = \"deadend.graph\"\n",
+        );
+        // two fast robots and a slow one, starting in the room
+        for (k, (start, v)) in [(0, 0.4), (5, 0.4), (2, 0.15)].into_iter().enumerate() {
+            toml += &format!(
+                "\n[[robots]]\nname = \"R{k}\"\nurdf = \"{}\"\nmax_velocity = {v}\nmax_acceleration = 1.0\nmass = 0.1\n\
+                 sensor = \"laser\"\nstart_vertex = {start}\n",
+                robots.join(format!("robot_{k}.urdf")).display()
+            );
+        }
+        let file = dir.join("deadend.toml");
+        std::fs::write(&file, toml).unwrap();
+        file
+    }
+}
+
+/// Robots never silently stuck: every method's team of three drives in and out of two
+/// dead-end corridors (one a robot wide) for 30 simulated minutes; no robot is ever stuck (no
+/// minute without progress), none gives up, no arc into a dead end is marked blocked, and both
+/// dead ends are served throughout.
+#[test]
+fn robots_patrol_dead_end_corridors_without_getting_stuck() {
+    let out = scratch("e2e-deadend");
+    let scenario = DeadEndMap::write(&out);
+    let run = out.join("run");
+    let o = run_patrolbench(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--methods",
+        "saude,dtap,dtas,dtag",
+        "--agents",
+        "3",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", describe(&o));
+    let summary = read_json(&run.join("summary.json"));
+    for t in summary["trials"].as_array().unwrap() {
+        let m = t["method"].as_str().unwrap();
+        assert_eq!(t["processes"]["exited_ok"], t["processes"]["started"], "{m}: {}", t["processes"]);
+    }
+    for trial in trials(&run) {
+        let name = trial.file_name().unwrap().to_string_lossy().to_string();
+        let visits = std::fs::read_to_string(trial.join("visits.csv")).unwrap();
+        let mut late = [0u32; 2];
+        for row in visits.lines().skip(1) {
+            let f: Vec<&str> = row.split(',').collect();
+            let (time, target): (f64, usize) = (f[0].parse().unwrap(), f[2].parse().unwrap());
+            if target >= 6 && time > 900.0 {
+                late[target - 6] += 1;
+            }
+        }
+        assert!(late.iter().all(|&n| n >= 2), "{name}: dead ends 6, 7 visited {late:?} times after 15 min");
+        for r in agent_reports(&trial) {
+            let who = format!("{name} agent {}", r["agent"]);
+            assert_eq!(r["exit_reason"], "final tick", "{who}");
+            assert_eq!(r["stuck_s"].as_f64(), Some(0.0), "{who}: stuck");
+            assert!(r.get("gave_up").is_none(), "{who}: {}", r["gave_up"]);
+            assert!(r["distance_m"].as_f64().unwrap() > 50.0, "{who}: {}", r["distance_m"]);
+            for b in r["arcs_blocked"].as_array().unwrap() {
+                let (a, z) = (b["from"].as_u64().unwrap(), b["to"].as_u64().unwrap());
+                assert!(a < 6 && z < 6, "{who}: arc {a} -> {z} into or out of a dead end marked blocked");
+            }
+        }
+    }
+}

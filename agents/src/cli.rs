@@ -59,7 +59,11 @@ fn parse_method(s: &str) -> Result<allocation::Method, String> {
     s.parse().map_err(|e: allocation::method::UnknownMethod| e.to_string())
 }
 
-/// Parse `args` (program name first) and run the agent; errors go to stderr, exit code 2.
+/// Exit status of an agent that gave up because its robot was stuck (bad input is 2).
+pub const EXIT_STUCK: u8 = 3;
+
+/// Parse `args` (program name first) and run the agent; errors go to stderr, exit code 2; a
+/// robot stuck too long, exit code [`EXIT_STUCK`].
 pub fn main_with_args<I, T>(args: I) -> ExitCode
 where
     I: IntoIterator<Item = T>,
@@ -88,7 +92,14 @@ where
         spin: args.spin,
     };
     match crate::process::run(&opts) {
-        Ok(_) => ExitCode::SUCCESS,
+        Ok(report) => match report.gave_up {
+            // the last line on stderr names the reason
+            Some(why) => {
+                eprintln!("agent {}: exiting with status {EXIT_STUCK}: {why}", opts.agent);
+                ExitCode::from(EXIT_STUCK)
+            }
+            None => ExitCode::SUCCESS,
+        },
         Err(e) => {
             eprintln!("agent {}: error: {e}", opts.agent);
             ExitCode::from(2)

@@ -9,17 +9,18 @@
 //! ([`crate::process`]) is a thin shell that moves these values over the bus; tests drive the
 //! core tick by tick without processes.
 //!
+//! The body also watches itself ([`crate::watchdog`]): distance driven, idle spells and their
+//! reasons, stuck spells (a warning after a minute, giving up after five).
+//!
 //! Steady-state ticks allocate nothing: every buffer is reused (a new goal reuses the route's
 //! buffers; only the first drive of an arc plans and caches its polyline).
 
-use std::collections::BTreeMap;
-use std::fmt;
 use std::time::Instant;
 
 use allocation::graph::{CsrGraph, metres_to_cost};
 use allocation::interference::{InterferenceRule, InterferenceWatch};
 use allocation::message::{ArcObservation, Position};
-use allocation::{Body, GoalUpdate, Message, Outbox, Strategy};
+use allocation::{Body, Message, Outbox, Strategy};
 use glam::DVec2;
 use scenario::time::SimTime;
 
@@ -28,7 +29,10 @@ use crate::metrics::{
     AgentMetrics, ArcEvent, GoalChange, GoalLog, KindCounts, KindTally, Percentiles, TaskCounts,
 };
 use crate::nav::{Command, Limits, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
+pub use crate::notes::Note;
+use crate::route::{Applied, Route, vertex_pos};
 use crate::router::{BLOCKED_ARC_METRES, Router};
+use crate::watchdog::{Finding, IdleReason, StuckRule, Watchdog, free_space};
 use crate::wire_map;
 
 /// The strategy and everything it was built from.
@@ -53,6 +57,31 @@ pub struct CoreConfig {
     /// The interference rule every method's robot follows (shared/docs/baselines.md: the
     /// reference checks it in its agent base class, whatever the algorithm).
     pub interference: InterferenceRule,
+    /// When the robot counts as stuck, and when it gives up.
+    pub stuck: StuckRule,
+    /// A robot that finds the only exit of a dead-end vertex blocked within this distance (m)
+    /// of the vertex keeps recovering instead of marking it blocked (marking it leaves it no
+    /// way out, and the cause is usually its own manoeuvring, not the arc). 0: mark it like any
+    /// other arc.
+    pub dead_end_radius_m: f64,
+    /// In and out of a dead end the robot coming out has right of way (off: the lower id goes
+    /// first everywhere).
+    pub dead_end_right_of_way: bool,
+}
+
+impl CoreConfig {
+    /// The defaults for agent `agent` with control period `dt` (s).
+    pub fn new(agent: u32, dt: f64) -> Self {
+        CoreConfig {
+            agent,
+            dt,
+            nav: NavParams::default(),
+            interference: InterferenceRule::default(),
+            stuck: StuckRule::default(),
+            dead_end_radius_m: 1.0,
+            dead_end_right_of_way: true,
+        }
+    }
 }
 
 /// Everything one control tick delivers to the agent.
@@ -82,6 +111,8 @@ pub struct TickOutput {
     pub messages: Vec<Message>,
     /// What the agent's log should say about this tick.
     pub notes: Vec<Note>,
+    /// The robot was stuck too long: the agent gives up (the last note says why).
+    pub gave_up: bool,
 }
 
 impl Default for TickOutput {
@@ -92,6 +123,7 @@ impl Default for TickOutput {
             interferences: 0,
             messages: Vec::with_capacity(64),
             notes: Vec::with_capacity(4),
+            gave_up: false,
         }
     }
 }
@@ -103,25 +135,7 @@ impl TickOutput {
         self.interferences = 0;
         self.messages.clear();
         self.notes.clear();
-    }
-}
-
-/// A line for the agent's log (stderr), built only when something noteworthy happened.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Note {
-    /// Navigation found the arc `from -> to` blocked.
-    ArcBlocked { from: u32, to: u32, at: SimTime, pose: Pose },
-}
-
-impl fmt::Display for Note {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match *self {
-            Note::ArcBlocked { from, to, at, pose } => write!(
-                f,
-                "arc {from} -> {to} blocked at t={at} near ({:.2}, {:.2}) heading {:.2}",
-                pose.position.x, pose.position.y, pose.heading
-            ),
-        }
+        self.gave_up = false;
     }
 }
 
@@ -137,6 +151,9 @@ pub struct CoreSummary {
     pub negotiation_wall: Percentiles,
     pub negotiation_sim: Percentiles,
     pub path_update: Percentiles,
+    pub distance_m: f64,
+    pub idle_s: f64,
+    pub stuck_s: f64,
 }
 
 /// One agent's per-tick logic (see the module doc).
@@ -155,6 +172,10 @@ pub struct AgentCore {
     received: KindTally,
     arcs: ArcLog,
     goals: GoalLog,
+    watchdog: Watchdog,
+    /// The dead-end vertex the robot was last noted failing to leave (one note per vertex and
+    /// spell).
+    dead_end_noted: Option<u32>,
 }
 
 impl AgentCore {
@@ -167,7 +188,7 @@ impl AgentCore {
             brain,
             nav,
             meter,
-            route: Route::new(),
+            route: Route::default(),
             out: Outbox::new(),
             started: false,
             interference: InterferenceWatch::default(),
@@ -176,6 +197,8 @@ impl AgentCore {
             received: KindTally::default(),
             arcs: ArcLog::default(),
             goals: GoalLog::default(),
+            watchdog: Watchdog::new(cfg.stuck),
+            dead_end_noted: None,
         }
     }
 
@@ -206,7 +229,8 @@ impl AgentCore {
             r.expire(now, &self.brain.graph);
         }
         self.check_interference(input);
-        output.command = self.navigate(input, &mut output.notes);
+        let at_vertex = self.navigate(input, output);
+        self.watch(input, at_vertex, output);
         self.goals.note(now, self.route.goal);
         output.goal = self.route.goal;
         output.interferences = self.metrics.tasks.interferences;
@@ -261,31 +285,64 @@ impl AgentCore {
         }
     }
 
-    /// Follow the goal: route changes, one navigator step, and what it found.
-    fn navigate(&mut self, input: &TickInput<'_>, notes: &mut Vec<Note>) -> Command {
+    /// Follow the goal: route changes, one navigator step, and what it found. True when a
+    /// patrol-graph vertex was reached.
+    fn navigate(&mut self, input: &TickInput<'_>, output: &mut TickOutput) -> bool {
         let pose = input.pose;
         self.meter.advance(pose.position);
-        self.apply_goal(pose.position);
+        self.apply_goal(input.now, pose.position);
         let (command, event) = if self.interference.paused(input.now) {
             // Stopped after an interference: brake at the robot's own limit and keep the route
             // (the reference robot stops for the pause and then resumes; a strategy that cancels
             // its goal on interference says so with its own goal update).
             (self.nav.hold(self.cfg.dt), NavEvent::None)
         } else {
-            let traffic = nearest_traffic(input.others, self.cfg.agent, pose);
+            let rule = self.right_of_way();
+            let radius = self.brain.limits.radius;
+            let traffic = nearest_traffic(input.others, self.cfg.agent, pose, rule, input.scan, radius);
             self.nav.step_in_traffic(pose, input.scan, traffic, self.cfg.dt)
         };
+        output.command = command;
         let mut at_vertex = false;
         match event {
             NavEvent::Reached(i) => at_vertex = self.on_reached(input.now, i),
-            NavEvent::Blocked(i) => self.on_blocked(input.now, i, pose, notes),
+            NavEvent::Blocked(i) => self.on_blocked(input.now, i, pose, &mut output.notes),
+            NavEvent::Replan(i) => {
+                self.route.replan(&mut self.brain, &mut self.nav, pose.position, i, false);
+            }
             NavEvent::None => {}
         }
-        self.apply_goal(pose.position);
+        self.apply_goal(input.now, pose.position);
+        if !self.interference.paused(input.now) {
+            self.route.end_pause(&mut self.nav);
+        }
         if !at_vertex {
             self.report_driving(pose.position);
         }
-        command
+        at_vertex
+    }
+
+    /// The body's health check of this tick (see [`crate::watchdog`]).
+    fn watch(&mut self, input: &TickInput<'_>, at_vertex: bool, output: &mut TickOutput) {
+        let pose = input.pose;
+        let rule = self.cfg.stuck;
+        let free = free_space(input.scan, self.brain.limits.radius, rule.free_space_m);
+        let has_goal = self.route.goal.is_some();
+        let waiting = self.interference.paused(input.now);
+        let (now, goal) = (input.now, self.route.goal);
+        let finding =
+            self.watchdog.observe(now, self.cfg.dt, pose.position, has_goal, waiting, at_vertex, free);
+        let note = match finding {
+            Finding::Fine => return,
+            Finding::Idle { since, reason } => Note::Idle { since, reason, pose },
+            Finding::Stuck { since } => Note::Stuck { since, at: now, goal, pose },
+            Finding::Unstuck { after_s } => Note::Unstuck { at: now, after_s },
+            Finding::GiveUp { since } => {
+                output.gave_up = true;
+                Note::GiveUp { since, at: now, goal, pose }
+            }
+        };
+        output.notes.push(note);
     }
 
     /// While the robot drives toward a vertex, tell the strategy where it is: the last vertex
@@ -298,10 +355,20 @@ impl AgentCore {
         self.brain.strategy.on_position(Position { last, toward: Some((ahead, metres_to_cost(left))) });
     }
 
-    fn apply_goal(&mut self, position: DVec2) {
+    fn apply_goal(&mut self, now: SimTime, position: DVec2) {
         let start_hint = if self.route.came_back_from_block { self.meter.from } else { None };
-        if self.route.apply(&mut self.out, &mut self.brain, &mut self.nav, position, start_hint) {
-            self.route.came_back_from_block = false;
+        let pausing = self.interference.paused(now);
+        match self.route.apply(&mut self.out, &mut self.brain, &mut self.nav, position, start_hint, pausing) {
+            Applied::NewRoute => self.route.came_back_from_block = false,
+            Applied::Resumed => {}
+            Applied::Stopped => {
+                self.watchdog.idle_reason = if self.interference.paused(now) {
+                    IdleReason::Interference
+                } else {
+                    IdleReason::Dropped
+                };
+            }
+            Applied::Unchanged => {}
         }
     }
 
@@ -314,21 +381,65 @@ impl AgentCore {
             strategy.on_arc_observed(obs);
         }
         strategy.on_position(Position::at(v));
+        self.dead_end_noted = None;
         if Some(v) == self.route.goal && self.nav.is_idle() {
             self.metrics.tasks.targets_reached += 1;
             self.route.goal = None;
+            self.watchdog.idle_reason = IdleReason::Arrived(v);
             strategy.on_arrived(now, v, &mut self.out);
-        } else if self.nav.is_idle() && self.route.goal.is_some() {
+        } else if let Some(goal) = self.route.goal.filter(|_| self.nav.is_idle()) {
             // the route ended short of the goal (no path in the agent's graph)
             self.route.goal = None;
+            self.watchdog.idle_reason = IdleReason::NoPath(goal);
             strategy.on_interrupted(now, &mut self.out);
         }
         true
     }
 
+    /// The traffic rule for the arc being driven: in and out of a dead end (a vertex with one
+    /// neighbour) the robot coming out goes first, whatever the ids (two robots meeting in a
+    /// dead-end corridor one robot wide could otherwise wait for each other forever).
+    fn right_of_way(&self) -> RightOfWay {
+        let g = &self.brain.graph;
+        let ahead = self.nav.next_waypoint().and_then(|i| self.route.next_vertex_from(i)).map(|(_, v)| v);
+        let (Some(last), Some(ahead)) = (self.meter.from, ahead) else { return RightOfWay::ById };
+        if !self.cfg.dead_end_right_of_way || last == ahead {
+            RightOfWay::ById
+        } else if g.out_arcs(ahead).len() == 1 {
+            RightOfWay::GiveWay
+        } else if g.out_arcs(last).len() == 1 {
+            RightOfWay::Go
+        } else {
+            RightOfWay::ById
+        }
+    }
+
+    /// Whether the arc `from -> to` is the only way out of `from`, and the robot (at `position`)
+    /// is still at `from`: the dead-end case of [`CoreConfig::dead_end_radius_m`].
+    fn leaving_dead_end(&self, from: u32, to: u32, position: DVec2) -> bool {
+        let g = &self.brain.graph;
+        let radius = self.cfg.dead_end_radius_m;
+        radius > 0.0
+            && g.out_arcs(from).len() == 1
+            && g.arc_between(from, to).is_some()
+            && (position - vertex_pos(g, from)).length() <= radius
+    }
+
     fn on_blocked(&mut self, now: SimTime, waypoint: usize, pose: Pose, notes: &mut Vec<Note>) {
-        self.metrics.tasks.blocked_arcs += 1;
         let next_vertex = self.route.next_vertex_from(waypoint).map(|(_, v)| v);
+        if let (Some(from), Some(to)) = (self.meter.from, next_vertex)
+            && self.leaving_dead_end(from, to, pose.position)
+        {
+            // Keep the goal and try again from here, with a new recovery allowance; the
+            // watchdog reports the robot if it never gets out.
+            if self.dead_end_noted != Some(from) {
+                self.dead_end_noted = Some(from);
+                notes.push(Note::DeadEnd { vertex: from, toward: to, at: now, pose });
+            }
+            self.route.replan(&mut self.brain, &mut self.nav, pose.position, waypoint, true);
+            return;
+        }
+        self.metrics.tasks.blocked_arcs += 1;
         if let (Some(from), Some(to)) = (self.meter.from, next_vertex)
             && from != to
         {
@@ -348,9 +459,12 @@ impl AgentCore {
         // The robot stays where it is, on the near side of the block: it stops (a new goal
         // starts a route back through the last vertex reached) and the strategy learns that it
         // is that far from the last vertex, before it chooses again.
-        self.nav.clear_route();
-        self.route.goal = None;
+        self.route.drop_route(&mut self.nav);
         self.route.came_back_from_block = true;
+        self.watchdog.idle_reason = match (self.meter.from, next_vertex) {
+            (Some(from), Some(to)) => IdleReason::Blocked(from, to),
+            _ => IdleReason::Dropped,
+        };
         if let Some(last) = self.meter.from {
             let back = self.way_back(pose.position, last);
             self.brain.strategy.on_position(Position { last, toward: Some((last, metres_to_cost(back))) });
@@ -387,6 +501,9 @@ impl AgentCore {
             negotiation_wall: Percentiles::of(&self.metrics.negotiation_wall),
             negotiation_sim: Percentiles::of(&self.metrics.negotiation_sim),
             path_update: Percentiles::of(&self.metrics.path_update),
+            distance_m: self.watchdog.distance_m,
+            idle_s: self.watchdog.idle_s,
+            stuck_s: self.watchdog.stuck_s,
         }
     }
 }
@@ -436,145 +553,75 @@ impl ArcLog {
     }
 }
 
-/// The route the navigator follows toward the goal, and the buffers that build it.
-struct Route {
-    /// The goal vertex being driven to.
-    goal: Option<u32>,
-    /// For each navigator waypoint, the patrol-graph vertex it is (None for intermediate points).
-    vertex_of: Vec<Option<u32>>,
-    /// After a blocked arc the next route starts back at the last vertex reached, not at the
-    /// nearest one (which may lie behind the obstacle).
-    came_back_from_block: bool,
-    /// Planned polylines of the arcs driven so far, by (from, to) vertex.
-    arc_paths: BTreeMap<(u32, u32), Vec<DVec2>>,
-    hops: Vec<u32>,
-    points: Vec<DVec2>,
-    leg: Vec<DVec2>,
+/// Who gives way to the robot ahead.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RightOfWay {
+    /// The lower id goes first.
+    ById,
+    /// This robot drives into a dead end: whoever is ahead is coming out (or sits at its end),
+    /// and cannot give way.
+    GiveWay,
+    /// This robot comes out of a dead end: it has no room to give way.
+    Go,
 }
 
-impl Route {
-    fn new() -> Self {
-        Route {
-            goal: None,
-            vertex_of: Vec::with_capacity(256),
-            came_back_from_block: false,
-            arc_paths: BTreeMap::new(),
-            hops: Vec::with_capacity(64),
-            points: Vec::with_capacity(256),
-            leg: Vec::with_capacity(64),
-        }
-    }
-
-    fn vertex_at(&self, waypoint: usize) -> Option<u32> {
-        self.vertex_of.get(waypoint).copied().flatten()
-    }
-
-    /// The first patrol-graph vertex at or after `waypoint`, with its waypoint index.
-    fn next_vertex_from(&self, waypoint: usize) -> Option<(usize, u32)> {
-        let rest = self.vertex_of.get(waypoint..)?;
-        rest.iter().enumerate().find_map(|(k, v)| v.map(|v| (waypoint + k, v)))
-    }
-
-    /// Turn a strategy's goal decision into a route for the navigator: the vertices of the
-    /// strategy's shortest path, each leg planned on the occupancy map. `start_hint` is the
-    /// vertex to start from instead of the nearest one (after a blocked arc: the last vertex
-    /// reached). Returns true when it built a new route.
-    fn apply(
-        &mut self,
-        out: &mut Outbox,
-        b: &mut Brain,
-        nav: &mut Navigator,
-        position: DVec2,
-        start_hint: Option<u32>,
-    ) -> bool {
-        let goal = match std::mem::take(&mut out.goal) {
-            GoalUpdate::Unchanged => return false,
-            GoalUpdate::Stop => {
-                self.goal = None;
-                self.vertex_of.clear();
-                nav.set_route(std::iter::empty());
-                return false;
-            }
-            GoalUpdate::Go(g) => g,
-        };
-        if self.goal == Some(goal) && !nav.is_idle() {
-            return false;
-        }
-        // The vertex sequence, from the vertex nearest to the robot (it may be between two).
-        let nearest = b.graph.nearest_vertex([position.x, position.y]).unwrap_or(b.strategy.position());
-        let from = start_hint.unwrap_or(nearest);
-        self.hops.clear();
-        self.hops.push(from);
-        let mut v = from;
-        while v != goal && self.hops.len() <= b.graph.vertex_count() {
-            let hop = match &b.router {
-                Some(r) => r.next_hop(v, goal),
-                None => b.strategy.path_next_hop(v, goal),
-            };
-            match hop {
-                Some(n) => {
-                    self.hops.push(n);
-                    v = n;
-                }
-                None => break,
-            }
-        }
-        self.points.clear();
-        self.vertex_of.clear();
-        // first leg: from where the robot is to the first vertex
-        let first = vertex_pos(&b.graph, from);
-        if b.planner.plan(position, first, &mut self.leg) {
-            for &p in &self.leg[..self.leg.len() - 1] {
-                self.points.push(p);
-                self.vertex_of.push(None);
-            }
-        }
-        self.points.push(first);
-        self.vertex_of.push(Some(from));
-        for i in 1..self.hops.len() {
-            let (u, w) = (self.hops[i - 1], self.hops[i]);
-            let (pu, pw) = (vertex_pos(&b.graph, u), vertex_pos(&b.graph, w));
-            let planner = &mut b.planner;
-            let path = self.arc_paths.entry((u, w)).or_insert_with(|| {
-                let mut p = Vec::new();
-                if !planner.plan(pu, pw, &mut p) {
-                    p = vec![pw]; // no way on the static map: drive straight, the sensor decides
-                }
-                p
-            });
-            for &p in &path[..path.len() - 1] {
-                self.points.push(p);
-                self.vertex_of.push(None);
-            }
-            self.points.push(pw);
-            self.vertex_of.push(Some(w));
-        }
-        self.goal = Some(goal);
-        nav.set_route(self.points.iter().copied());
-        true
-    }
-}
-
-fn vertex_pos(g: &CsrGraph, v: u32) -> DVec2 {
-    let p = g.position(v);
-    DVec2::new(p[0], p[1])
-}
-
-/// The nearest other robot within the front half-plane's wide cone, for the traffic rules.
-fn nearest_traffic(others: &[(u32, DVec2)], me: u32, pose: Pose) -> Option<Traffic> {
+/// The nearest other robot within the front half-plane's wide cone, for the traffic rules;
+/// robots the scan shows to be behind a wall are not traffic (two robots on either side of a
+/// closed door would otherwise wait for each other forever).
+fn nearest_traffic(
+    others: &[(u32, DVec2)],
+    me: u32,
+    pose: Pose,
+    rule: RightOfWay,
+    scan: Option<ScanView<'_>>,
+    radius: f64,
+) -> Option<Traffic> {
     others
         .iter()
         .filter_map(|&(id, p)| {
             let rel = p - pose.position;
             let bearing = crate::nav::wrap_angle(rel.y.atan2(rel.x) - pose.heading);
-            (bearing.abs() < TRAFFIC_CONE_RAD).then(|| Traffic {
-                distance: rel.length(),
+            let has_priority = match rule {
+                RightOfWay::ById => id < me,
+                RightOfWay::GiveWay => true,
+                RightOfWay::Go => false,
+            };
+            let distance = rel.length();
+            let visible = scan.is_none_or(|s| !occluded(s, bearing, distance - radius));
+            // coming out of a dead end, it cannot give way: this robot clears the way
+            let must_clear = rule == RightOfWay::GiveWay;
+            (bearing.abs() < TRAFFIC_CONE_RAD && visible).then_some(Traffic {
+                distance,
                 bearing,
-                has_priority: id < me,
+                has_priority,
+                must_clear,
             })
         })
         .min_by(|a, b| a.distance.total_cmp(&b.distance))
 }
+
+/// Whether the scan sees something clearly nearer than `near_side` (m) at `bearing` (robot
+/// frame): the beams around it all end before. Unknown (outside the scan's view): false.
+fn occluded(scan: ScanView<'_>, bearing: f64, near_side: f64) -> bool {
+    let inc = scan.angle_increment as f64;
+    if inc <= 0.0 {
+        return false;
+    }
+    let i = ((crate::nav::wrap_angle(bearing - scan.angle_min as f64)) / inc).round() as i64;
+    let n = scan.ranges.len() as i64;
+    let seen = (i - 1..=i + 1).filter(|&k| (0..n).contains(&k)).map(|k| scan.ranges[k as usize]);
+    let mut any = false;
+    for r in seen {
+        any = true;
+        if !r.is_finite() || r >= scan.range_max || r as f64 >= near_side - OCCLUSION_MARGIN_M {
+            return false;
+        }
+    }
+    any
+}
+
+/// A return this much (m) before another robot's near side is something between the two.
+const OCCLUSION_MARGIN_M: f64 = 0.15;
 
 /// Half-width of the cone ahead in which another robot counts as traffic (rad, about 70 deg).
 const TRAFFIC_CONE_RAD: f64 = 1.22;

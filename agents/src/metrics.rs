@@ -213,6 +213,19 @@ pub struct AgentReport {
     /// Every change of the agent's goal, in order (see [`GoalChange`]).
     #[serde(default)]
     pub goals: Vec<GoalChange>,
-    /// Why the agent stopped: "final tick", "world gone", "shutdown signal".
+    /// Distance the robot drove (m, its pose integrated per control tick).
+    #[serde(default)]
+    pub distance_m: f64,
+    /// Sim time the robot held no goal (s).
+    #[serde(default)]
+    pub idle_s: f64,
+    /// Sim time in stuck spells (s): no progress for at least a minute with a goal and free
+    /// space around, each spell counted from its start.
+    #[serde(default)]
+    pub stuck_s: f64,
+    /// Why the agent gave up, when it did (its robot was stuck too long).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gave_up: Option<String>,
+    /// Why the agent stopped: "final tick", "world gone", "shutdown signal", "stuck".
     pub exit_reason: String,
 }

@@ -5,9 +5,15 @@
 //! Pure logic: pose, scan and waypoints in, a unicycle velocity command (v, omega) and events out.
 //! The agent process feeds it at the control rate; tests drive it with synthetic scans.
 //!
-//! Blocked arcs: a robot that makes no progress toward its next waypoint for `stuck_after` while
-//! its sensor sees an obstacle ahead closer than `blocked_range` reports the arc as blocked. The
-//! agent turns that into an observation with a high cost, so the planner routes around it and the
+//! "In the way" means in the path the robot's disc sweeps toward a direction (not any obstacle
+//! in a cone): a corridor one robot wide is driveable, and a waypoint in front of a wall (a dead
+//! end's vertex) is approached straight rather than steered away from.
+//!
+//! No progress: a robot that makes no progress toward its next waypoint for `stuck_after` first
+//! recovers (turns in place to face the waypoint, backs up a little, asks for a new plan:
+//! [`NavEvent::Replan`]); if the next window passes without progress too, while its sensor sees
+//! an obstacle in its path closer than `blocked_range`, it reports the arc as blocked. The agent
+//! turns that into an observation with a high cost, so the planner routes around it and the
 //! information spreads with the next task-complete message.
 
 use glam::DVec2;
@@ -36,14 +42,15 @@ pub struct NavParams {
     pub slow_clearance: f64,
     /// Clearance (m, from the robot's edge) below which it does not drive forward.
     pub stop_clearance: f64,
-    /// Half-width of the cone (rad) ahead that counts as "in the way".
-    pub forward_cone: f64,
     /// No progress for this long (s) with an obstacle ahead means the arc is blocked.
     pub stuck_after: f64,
     /// Progress smaller than this (m) over `stuck_after` counts as none.
     pub min_progress: f64,
     /// An obstacle closer than this (m, from the centre) ahead is what makes "no progress" a block.
     pub blocked_range: f64,
+    /// Recover (turn, back up, re-plan) once before reporting a block. Off: report at once, as
+    /// a navigator without recovery behaviours would.
+    pub recovery: bool,
 }
 
 impl Default for NavParams {
@@ -53,10 +60,10 @@ impl Default for NavParams {
             turn_gain: 2.0,
             slow_clearance: 0.6,
             stop_clearance: 0.12,
-            forward_cone: 0.45,
             stuck_after: 8.0,
             min_progress: 0.15,
             blocked_range: 1.2,
+            recovery: true,
         }
     }
 }
@@ -95,6 +102,9 @@ pub struct Traffic {
     pub bearing: f64,
     /// True when it has right of way (the rule: the lower robot id goes first).
     pub has_priority: bool,
+    /// It has right of way and no room to give way itself (it comes out of a dead end): this
+    /// robot backs off out of its way whenever close, and never goes on regardless.
+    pub must_clear: bool,
 }
 
 /// What happened during one control step.
@@ -107,6 +117,19 @@ pub enum NavEvent {
     /// No progress toward the waypoint with this index, with an obstacle ahead: the arc into it is
     /// blocked.
     Blocked(usize),
+    /// Recovery from no progress toward the waypoint with this index is done: plan the way on
+    /// from where the robot is now (the route is kept if nobody does).
+    Replan(usize),
+}
+
+/// The recovery behaviour after a window without progress.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Recovery {
+    None,
+    /// Turning in place to face the waypoint, for at most this long (s).
+    Turning(f64),
+    /// Backing up, for at most this long (s).
+    Backing(f64),
 }
 
 /// Follows a route of waypoints (the patrol-graph vertices of a shortest path).
@@ -124,6 +147,13 @@ pub struct Navigator {
     yielding_for: f64,
     /// While positive, it ignores its duty to give way (breaks a standoff that lasted too long).
     defiant_for: f64,
+    recovery: Recovery,
+    /// A recovery was tried for the current waypoint, when the robot was this far from it (m);
+    /// only getting closer than that (by `min_progress`) earns another one.
+    recovered_at: Option<f64>,
+    /// This step's scan hits in the robot frame (reused buffer), and whether there is a scan.
+    hits: Vec<DVec2>,
+    scanned: bool,
 }
 
 impl Navigator {
@@ -138,6 +168,10 @@ impl Navigator {
             progress_age: 0.0,
             yielding_for: 0.0,
             defiant_for: 0.0,
+            recovery: Recovery::None,
+            recovered_at: None,
+            hits: Vec::with_capacity(1024),
+            scanned: false,
         }
     }
 
@@ -147,9 +181,17 @@ impl Navigator {
 
     /// Replace the route (keeps the current speed: the robot does not stop to re-plan).
     pub fn set_route(&mut self, waypoints: impl IntoIterator<Item = DVec2>) {
+        self.replan_route(waypoints);
+        self.recovered_at = None;
+    }
+
+    /// Replace the route after a [`NavEvent::Replan`]: the recovery already tried still counts,
+    /// so that no progress on the new route either is reported as a block.
+    pub fn replan_route(&mut self, waypoints: impl IntoIterator<Item = DVec2>) {
         self.route.clear();
         self.route.extend(waypoints);
         self.next = 0;
+        self.recovery = Recovery::None;
         self.reset_progress();
     }
 
@@ -189,18 +231,26 @@ impl Navigator {
         let Some(target) = self.route.get(self.next).copied() else {
             return (self.brake(dt), NavEvent::None);
         };
+        self.load_scan(scan);
         let to_target = target - pose.position;
         let distance = to_target.length();
         if distance <= self.params.waypoint_tolerance {
             let reached = self.next;
             self.next += 1;
             self.reset_progress();
+            self.recovery = Recovery::None;
+            self.recovered_at = None;
             let command = if self.is_idle() { self.brake(dt) } else { self.drive(pose, scan, traffic, dt) };
             return (command, NavEvent::Reached(reached));
         }
+        let bearing = wrap_angle(to_target.y.atan2(to_target.x) - pose.heading);
+        if self.recovery != Recovery::None {
+            return self.recover(bearing, dt);
+        }
 
-        // Progress window: no meaningful approach for `stuck_after` seconds with an obstacle ahead
-        // means the arc is blocked; without an obstacle (e.g. turning on the spot) it does not.
+        // Progress window: no meaningful approach for `stuck_after` seconds means recovery, then
+        // (still none) a block if an obstacle is in the way; without one (e.g. turning on the
+        // spot) it does not.
         if self.progress_ref == f64::MAX {
             self.progress_ref = distance;
         }
@@ -210,10 +260,18 @@ impl Navigator {
         if self.progress_ref - distance >= self.params.min_progress || robot_in_the_way {
             self.progress_ref = distance;
             self.progress_age = 0.0;
+            // backing up and driving back to where it was stuck is no progress
+            if self.recovered_at.is_some_and(|d| distance <= d - self.params.min_progress) {
+                self.recovered_at = None;
+            }
         } else if self.progress_age >= self.params.stuck_after {
-            let bearing = wrap_angle(to_target.y.atan2(to_target.x) - pose.heading);
-            let ahead =
-                scan.map_or(f64::INFINITY, |s| clearance_towards(s, bearing, self.params.forward_cone));
+            if self.params.recovery && self.recovered_at.is_none() {
+                self.recovered_at = Some(distance);
+                self.recovery = Recovery::Turning(RECOVERY_TURN_S);
+                self.reset_progress();
+                return self.recover(bearing, dt);
+            }
+            let ahead = self.swept(bearing) + self.limits.radius;
             // An obstacle toward the waypoint, or twice the window without progress at all
             // (e.g. sliding along a wall with the waypoint out of the sensor's view).
             if ahead < self.params.blocked_range.min(distance)
@@ -225,6 +283,46 @@ impl Navigator {
             }
         }
         (self.drive(pose, scan, traffic, dt), event)
+    }
+
+    /// One step of the recovery: turn in place to face the waypoint (at `bearing`), then back up
+    /// while the way behind is free, then ask for a new plan.
+    fn recover(&mut self, bearing: f64, dt: f64) -> (Command, NavEvent) {
+        let step = self.limits.max_acceleration * dt;
+        match self.recovery {
+            Recovery::Turning(left) => {
+                let left = left - dt;
+                self.recovery = if bearing.abs() < FACING_RAD || left <= 0.0 {
+                    Recovery::Backing(BACKUP_S)
+                } else {
+                    Recovery::Turning(left)
+                };
+                self.velocity = approach(self.velocity, 0.0, step);
+                let turn = if bearing.abs() < FACING_RAD {
+                    0.0
+                } else {
+                    self.limits.max_turn_rate * bearing.signum()
+                };
+                (Command { velocity: self.velocity, turn_rate: turn }, NavEvent::None)
+            }
+            Recovery::Backing(left) => {
+                let behind = self.swept(std::f64::consts::PI);
+                let left = left - dt;
+                if left <= 0.0 || behind < BACKUP_CLEARANCE_M {
+                    self.recovery = Recovery::None;
+                    self.reset_progress();
+                    self.velocity = approach(self.velocity, 0.0, step);
+                    return (
+                        Command { velocity: self.velocity, turn_rate: 0.0 },
+                        NavEvent::Replan(self.next),
+                    );
+                }
+                self.recovery = Recovery::Backing(left);
+                self.velocity = approach(self.velocity, -BACKUP_SPEED.min(self.limits.max_velocity), step);
+                (Command { velocity: self.velocity, turn_rate: 0.0 }, NavEvent::None)
+            }
+            Recovery::None => (self.brake(dt), NavEvent::None),
+        }
     }
 
     fn brake(&mut self, dt: f64) -> Command {
@@ -243,14 +341,15 @@ impl Navigator {
         let to_target = target - pose.position;
         let mut bearing = wrap_angle(to_target.y.atan2(to_target.x) - pose.heading);
 
-        // Reactive avoidance: if the way toward the waypoint is obstructed, steer toward the
-        // freest nearby direction, preferring directions close to the waypoint's bearing.
-        let mut clearance = f64::INFINITY;
+        // Reactive avoidance: if the way toward the waypoint is obstructed before the waypoint,
+        // steer toward the freest nearby direction, preferring directions close to the
+        // waypoint's bearing. An obstacle beyond the waypoint (the end wall of a dead end) is no
+        // reason to steer away: the robot stops short of it anyway.
+        let clearance = self.swept(0.0);
         if let Some(scan) = scan {
-            clearance = clearance_towards(scan, 0.0, self.params.forward_cone) - self.limits.radius;
-            let toward_goal = clearance_towards(scan, bearing, self.params.forward_cone) - self.limits.radius;
-            if toward_goal < self.params.slow_clearance {
-                bearing = best_heading(scan, bearing, self.limits.radius, self.params);
+            let toward_goal = self.swept(bearing);
+            if toward_goal < self.params.slow_clearance && toward_goal < to_target.length() {
+                bearing = best_heading(scan, &self.hits, bearing, self.limits.radius, self.params);
             }
         }
 
@@ -274,11 +373,19 @@ impl Navigator {
         let mut yielding = false;
         if let Some(t) = traffic.filter(|t| t.distance < TRAFFIC_RANGE_M) {
             let closeness = 1.0 - t.distance / TRAFFIC_RANGE_M;
-            bearing = wrap_angle(bearing - KEEP_RIGHT_RAD * closeness);
-            if t.has_priority && self.defiant_for <= 0.0 && t.distance < GIVE_WAY_M {
-                yielding = true;
-                desired =
-                    if t.distance < BACK_OFF_M { -self.limits.max_velocity.min(BACK_OFF_SPEED) } else { 0.0 };
+            // Keep right only where there is room to: in a corridor one robot wide it would
+            // steer into the wall, and the robots could not pass anyway.
+            let right = wrap_angle(bearing - KEEP_RIGHT_RAD * closeness);
+            if self.swept(right) >= self.params.slow_clearance {
+                bearing = right;
+            }
+            if t.has_priority && (self.defiant_for <= 0.0 || t.must_clear) && t.distance < GIVE_WAY_M {
+                yielding = !t.must_clear;
+                desired = if t.distance < BACK_OFF_M || t.must_clear {
+                    -self.limits.max_velocity.min(BACK_OFF_SPEED)
+                } else {
+                    0.0
+                };
             }
         }
         if yielding {
@@ -294,6 +401,29 @@ impl Navigator {
         let turn_rate =
             (self.params.turn_gain * bearing).clamp(-self.limits.max_turn_rate, self.limits.max_turn_rate);
         Command { velocity: self.velocity, turn_rate }
+    }
+
+    /// Keep this step's scan hits in the robot frame (the swept-path checks use them several
+    /// times a step).
+    fn load_scan(&mut self, scan: Option<ScanView<'_>>) {
+        self.hits.clear();
+        self.scanned = scan.is_some();
+        if let Some(s) = scan {
+            for (i, &r) in s.ranges.iter().enumerate() {
+                if r.is_finite() && r < s.range_max {
+                    let a = s.angle_min as f64 + i as f64 * s.angle_increment as f64;
+                    self.hits.push(DVec2::new(a.cos(), a.sin()) * r as f64);
+                }
+            }
+        }
+    }
+
+    /// [`swept_clearance`] of this step's scan (infinity without one).
+    fn swept(&self, direction: f64) -> f64 {
+        if !self.scanned {
+            return f64::INFINITY;
+        }
+        swept_through(&self.hits, direction, self.limits.radius)
     }
 
     /// Length of the rest of the route from `position`.
@@ -341,6 +471,20 @@ const KEEP_RIGHT_RAD: f64 = 0.6;
 const MAX_YIELD_S: f64 = 20.0;
 const DEFIANT_S: f64 = 8.0;
 
+/// Recovery: the longest turn toward the waypoint (s), the heading error that counts as facing it
+/// (rad), how long and how fast the robot then backs up (s, m/s), and the least free way behind
+/// (m) it needs to.
+const RECOVERY_TURN_S: f64 = 4.0;
+const FACING_RAD: f64 = 0.15;
+const BACKUP_S: f64 = 2.0;
+const BACKUP_SPEED: f64 = 0.1;
+const BACKUP_CLEARANCE_M: f64 = 0.05;
+
+/// What is in the robot's way: obstacles within this fraction of its radius of the line it
+/// drives along. The robots are frictionless discs: one that touches an obstacle further out
+/// (a corridor's side wall it grazes, a corner it passes) slides along it rather than stops.
+const HEAD_ON_FRACTION: f64 = 0.75;
+
 /// Move `value` toward `goal` by at most `step`.
 fn approach(value: f64, goal: f64, step: f64) -> f64 {
     if value < goal { (value + step).min(goal) } else { (value - step).max(goal) }
@@ -357,41 +501,50 @@ pub fn wrap_angle(a: f64) -> f64 {
     a
 }
 
-/// The smallest range within `half_width` of `bearing` (robot frame), or infinity when the scan
-/// does not cover that direction.
-pub fn clearance_towards(scan: ScanView<'_>, bearing: f64, half_width: f64) -> f64 {
-    let n = scan.ranges.len();
-    let inc = scan.angle_increment as f64;
-    if n == 0 || inc <= 0.0 {
-        return f64::INFINITY;
-    }
-    // Beams are evenly spaced: the ones within the cone are a contiguous run of indices (two
-    // runs when the cone wraps around a full-circle scan).
-    let full_circle = inc * n as f64 >= std::f64::consts::TAU - 1e-9;
-    let centre = wrap_angle(bearing - scan.angle_min as f64);
-    let centre = if full_circle || centre >= -half_width { centre } else { centre + std::f64::consts::TAU };
-    let lo = ((centre - half_width) / inc).ceil() as i64;
-    let hi = ((centre + half_width) / inc).floor() as i64;
+/// How far the robot's disc of `radius` can move from its pose in `direction` (robot frame, rad)
+/// before it runs into something the scan sees (m; infinity when nothing is in its way). Only
+/// what lies head-on counts (within [`HEAD_ON_FRACTION`] of the radius of its line): a
+/// corridor's side walls beside the robot are not in its way, even in a corridor one robot wide.
+pub fn swept_clearance(scan: ScanView<'_>, direction: f64, radius: f64) -> f64 {
+    let hits = scan.ranges.iter().enumerate().filter(|(_, r)| r.is_finite() && **r < scan.range_max).map(
+        |(i, &r)| {
+            let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+            DVec2::new(a.cos(), a.sin()) * r as f64
+        },
+    );
+    swept_through(hits, direction, radius)
+}
+
+/// [`swept_clearance`] over scan hits given in the robot frame.
+fn swept_through(
+    hits: impl IntoIterator<Item = impl std::borrow::Borrow<DVec2>>,
+    direction: f64,
+    radius: f64,
+) -> f64 {
+    let half = radius * HEAD_ON_FRACTION;
+    let (sin_d, cos_d) = direction.sin_cos();
     let mut nearest = f64::INFINITY;
-    for i in lo..=hi {
-        let idx = if full_circle {
-            i.rem_euclid(n as i64) as usize
-        } else if i < 0 || i >= n as i64 {
+    for p in hits {
+        let p = *p.borrow();
+        // the hit point in a frame whose x axis is `direction`
+        let x = p.x * cos_d + p.y * sin_d;
+        let y = p.y * cos_d - p.x * sin_d;
+        if x <= 0.0 || y.abs() >= half {
             continue;
-        } else {
-            i as usize
-        };
-        let r = scan.ranges[idx];
-        if r.is_finite() && r < scan.range_max {
-            nearest = nearest.min(r as f64);
         }
+        nearest = nearest.min((x - (radius * radius - y * y).sqrt()).max(0.0));
     }
     nearest
 }
 
-/// Among the scan's directions, the one with enough clearance closest to `goal_bearing`; the goal
-/// bearing itself when nothing better is seen.
-fn best_heading(scan: ScanView<'_>, goal_bearing: f64, radius: f64, p: NavParams) -> f64 {
+/// Steering around an obstacle turns at most this far from the waypoint's bearing (rad, about
+/// 70 degrees): going around a person or a robot needs less, and sliding along a wall that
+/// closes the way (at 90 degrees) only delays finding the arc blocked.
+const MAX_DEFLECTION_RAD: f64 = 1.22;
+
+/// Among the scan's directions within [`MAX_DEFLECTION_RAD`] of `goal_bearing`, the one with
+/// enough clearance closest to it; the goal bearing itself when nothing better is seen.
+fn best_heading(scan: ScanView<'_>, hits: &[DVec2], goal_bearing: f64, radius: f64, p: NavParams) -> f64 {
     let mut best = goal_bearing;
     let mut best_score = f64::NEG_INFINITY;
     let n = scan.ranges.len();
@@ -399,12 +552,16 @@ fn best_heading(scan: ScanView<'_>, goal_bearing: f64, radius: f64, p: NavParams
     let stride = ((0.035 / (scan.angle_increment as f64).max(1e-6)).round() as usize).max(1);
     for i in (0..n).step_by(stride) {
         let angle = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
-        let free = clearance_towards(scan, angle, p.forward_cone * 0.5) - radius;
+        let off = wrap_angle(angle - goal_bearing).abs();
+        if off > MAX_DEFLECTION_RAD {
+            continue;
+        }
+        let free = swept_through(hits, angle, radius);
         if free < p.slow_clearance {
             continue;
         }
         // prefer directions near the goal; more clearance helps up to a point
-        let score = -wrap_angle(angle - goal_bearing).abs() + 0.2 * free.min(2.0);
+        let score = -off + 0.2 * free.min(2.0);
         if score > best_score {
             best_score = score;
             best = angle;
@@ -460,7 +617,7 @@ mod tests {
         let wall_x = 1.5;
         let mut ranges = vec![0f32; 181];
         let mut blocked = false;
-        for _ in 0..300 {
+        for _ in 0..600 {
             // a wall spanning the whole corridor at x = wall_x, seen by a 180-degree laser
             for (i, r) in ranges.iter_mut().enumerate() {
                 let a = -std::f64::consts::FRAC_PI_2 + i as f64 * std::f64::consts::PI / 180.0 + pose.heading;
@@ -484,36 +641,110 @@ mod tests {
         assert!(blocked, "the blocked arc was not detected; robot at {:?}", pose);
     }
 
+    /// A 360-beam full-circle scan of the axis-aligned walls x = `wx` (ahead) and y = +-`wy`
+    /// (a corridor), seen from the origin with heading 0.
+    fn corridor_scan(wx: f64, wy: f64) -> Vec<f32> {
+        (0..360)
+            .map(|i| {
+                let a = -std::f64::consts::PI + i as f64 * std::f64::consts::TAU / 360.0;
+                let (c, s) = (a.cos(), a.sin());
+                let tx = if c > 1e-9 { wx / c } else { f64::INFINITY };
+                let ty = if s.abs() > 1e-9 { wy / s.abs() } else { f64::INFINITY };
+                tx.min(ty).min(9.0) as f32
+            })
+            .collect()
+    }
+
     #[test]
-    fn clearance_in_a_cone_matches_a_scan_of_every_beam() {
-        let brute = |scan: ScanView<'_>, bearing: f64, half: f64| {
-            let mut m = f64::INFINITY;
-            for (i, &r) in scan.ranges.iter().enumerate() {
-                let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
-                if wrap_angle(a - bearing).abs() <= half && r < scan.range_max {
-                    m = m.min(r as f64);
+    fn what_is_in_the_way_is_what_the_disc_runs_into_head_on() {
+        let ranges = corridor_scan(2.0, 0.2);
+        let scan = ScanView {
+            ranges: &ranges,
+            angle_min: -std::f32::consts::PI,
+            angle_increment: std::f32::consts::TAU / 360.0,
+            range_max: 10.0,
+        };
+        let r = 0.178;
+        // A corridor 0.4 m wide: its side walls, 0.022 m beside the disc, are not in the way; the
+        // end wall 2 m ahead is, at 2 - r (beam quantisation: within a few mm).
+        let ahead = swept_clearance(scan, 0.0, r);
+        assert!((ahead - (2.0 - r)).abs() < 0.01, "{ahead}");
+        // Straight at the side wall it is 0.2 - r away; backwards nothing is in the way for 9 m.
+        let side = swept_clearance(scan, std::f64::consts::FRAC_PI_2, r);
+        assert!((side - (0.2 - r)).abs() < 0.01, "{side}");
+        assert!(swept_clearance(scan, std::f64::consts::PI, r) > 8.0);
+        // A cone-shaped test (the nearest range within 26 degrees of ahead) sees the side walls.
+        let cone = (0..360)
+            .filter(|&i| (-std::f64::consts::PI + i as f64 * std::f64::consts::TAU / 360.0).abs() < 0.45)
+            .map(|i| ranges[i] as f64)
+            .fold(f64::INFINITY, f64::min);
+        assert!(cone - r < 0.5, "{cone}");
+    }
+
+    #[test]
+    fn a_waypoint_in_front_of_a_wall_is_approached_straight() {
+        // the waypoint 0.4 m ahead, a wall 0.3 m beyond it, open to both sides
+        let ranges = corridor_scan(0.7, 3.0);
+        let scan = ScanView {
+            ranges: &ranges,
+            angle_min: -std::f32::consts::PI,
+            angle_increment: std::f32::consts::TAU / 360.0,
+            range_max: 10.0,
+        };
+        let mut nav = Navigator::new(limits(), NavParams::default());
+        nav.set_route([DVec2::new(0.4, 0.0)]);
+        let (c, _) = nav.step(Pose::default(), Some(scan), 0.1);
+        assert!(c.turn_rate.abs() < 1e-6 && c.velocity > 0.0, "{c:?}");
+        // a pillar (0.1 m radius) before a waypoint 1 m ahead, at 0.45 m, is steered around
+        nav.set_route([DVec2::new(1.0, 0.0)]);
+        let ranges: Vec<f32> = (0..360)
+            .map(|i| {
+                let a = -std::f64::consts::PI + i as f64 * std::f64::consts::TAU / 360.0;
+                let d = DVec2::new(a.cos(), a.sin());
+                let m = DVec2::new(-0.45, 0.0);
+                let (b, c) = (m.dot(d), m.length_squared() - 0.01);
+                let disc = b * b - c;
+                if disc >= 0.0 && -b - disc.sqrt() > 0.0 { (-b - disc.sqrt()) as f32 } else { 9.0 }
+            })
+            .collect();
+        let scan = ScanView { ranges: &ranges, ..scan };
+        let (c, _) = nav.step(Pose::default(), Some(scan), 0.1);
+        assert!(c.turn_rate.abs() > 0.5, "{c:?}");
+    }
+
+    #[test]
+    fn no_progress_first_recovers_then_reports_a_block() {
+        // a wall 0.6 m ahead across everything, the waypoint 3 m ahead behind it
+        let ranges = corridor_scan(0.6, 9.0);
+        let scan = ScanView {
+            ranges: &ranges,
+            angle_min: -std::f32::consts::PI,
+            angle_increment: std::f32::consts::TAU / 360.0,
+            range_max: 10.0,
+        };
+        for recovery in [true, false] {
+            let mut nav = Navigator::new(limits(), NavParams { recovery, ..NavParams::default() });
+            nav.set_route([DVec2::new(3.0, 0.0)]);
+            let mut events = Vec::new();
+            let mut reversed = false;
+            // the robot stays put (the scan is from the origin; it cannot get closer anyway)
+            for k in 0..400 {
+                let (c, e) = nav.step(Pose::default(), Some(scan), 0.1);
+                reversed |= c.velocity < 0.0;
+                if e != NavEvent::None {
+                    events.push((k, e));
+                }
+                if matches!(e, NavEvent::Blocked(_)) {
+                    break;
                 }
             }
-            m
-        };
-        for (fov_deg, beams) in [(270.0f32, 360usize), (360.0, 360), (58.0, 64)] {
-            let inc = fov_deg.to_radians() / if fov_deg >= 360.0 { beams as f32 } else { (beams - 1) as f32 };
-            let ranges: Vec<f32> = (0..beams).map(|i| 1.0 + ((i * 37) % 101) as f32 * 0.05).collect();
-            let scan = ScanView {
-                ranges: &ranges,
-                angle_min: -fov_deg.to_radians() / 2.0,
-                angle_increment: inc,
-                range_max: 10.0,
-            };
-            for k in 0..200 {
-                let bearing = -3.3 + k as f64 * 0.033;
-                for half in [0.05, 0.225, 0.45, 1.0] {
-                    let (a, b) = (clearance_towards(scan, bearing, half), brute(scan, bearing, half));
-                    assert!(
-                        a == b || (a - b).abs() < 1e-9 || (a.is_infinite() && b.is_infinite()),
-                        "fov {fov_deg} bearing {bearing} half {half}: {a} vs {b}"
-                    );
-                }
+            let kinds: Vec<NavEvent> = events.iter().map(|e| e.1).collect();
+            if recovery {
+                assert_eq!(kinds, vec![NavEvent::Replan(0), NavEvent::Blocked(0)], "{events:?}");
+                assert!(reversed, "it did not back up");
+            } else {
+                assert_eq!(kinds, vec![NavEvent::Blocked(0)], "{events:?}");
+                assert_eq!(events[0].0, 80, "{events:?}");
             }
         }
     }

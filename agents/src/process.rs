@@ -13,7 +13,10 @@
 //!   clock.
 //!
 //! It exits 0 on the world's final tick, on SIGTERM/SIGINT, or when the world has gone away,
-//! writing `agent-<id>.json` (see [`crate::metrics`]) into the trial folder first.
+//! writing `agent-<id>.json` (see [`crate::metrics`]) into the trial folder first; when its robot
+//! has been stuck too long (see [`crate::watchdog`]) it writes the report and exits with status
+//! [`crate::cli::EXIT_STUCK`]. Its log (blocked arcs, idle spells, stuck warnings) is its stdout,
+//! warnings go to stderr too.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -21,7 +24,6 @@ use std::time::{Duration, Instant};
 
 use allocation::capability::{CapabilityModel, TaskDescription, score};
 use allocation::graph::CsrGraph;
-use allocation::interference::InterferenceRule;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
@@ -36,7 +38,7 @@ use scenario::time::{SimDuration, SimTime};
 use crate::core::{AgentCore, Brain, CoreConfig, CoreSummary, TickInput, TickOutput};
 use crate::gridpath::GridPlanner;
 use crate::metrics::{AgentReport, KindTally};
-use crate::nav::{Limits, NavParams, Pose, ScanView};
+use crate::nav::{Limits, Pose, ScanView};
 use crate::router::Router;
 use crate::wire_map;
 
@@ -151,6 +153,9 @@ pub fn build_brain(
     let router = (opts.method != Method::Saude).then(|| Router::new(&graph));
     Ok(Brain { strategy, graph, limits, planner, router })
 }
+
+/// The exit reason of an agent that gave up because its robot was stuck.
+pub const EXIT_REASON_STUCK: &str = "stuck";
 
 /// Clearance kept from walls when planning, beyond the robot's radius (m).
 const PLANNING_MARGIN_M: f64 = 0.05;
@@ -321,6 +326,8 @@ struct Shell<'a> {
     now: SimTime,
     last_answered: Option<u64>,
     last_tick_wall: Instant,
+    /// Why the agent gave up (it was stuck too long), if it did.
+    gave_up: Option<String>,
 }
 
 impl<'a> Shell<'a> {
@@ -345,6 +352,7 @@ impl<'a> Shell<'a> {
             now: SimTime::ZERO,
             last_answered: None,
             last_tick_wall: Instant::now(),
+            gave_up: None,
         }
     }
 
@@ -413,6 +421,9 @@ impl<'a> Shell<'a> {
             }
         }
         ep.answer(tick.tick, self.now)?;
+        if self.gave_up.is_some() {
+            return Ok(Some(EXIT_REASON_STUCK));
+        }
         if acted {
             // Idle until the next tick: loan the next broadcast's sample now (`Publisher::arm`).
             ep.coord_out.arm(ep.others_mask)?;
@@ -442,12 +453,7 @@ impl<'a> Shell<'a> {
     fn control_tick(&mut self, ep: &mut Endpoints, pose_w: RobotPose) -> Result<(), AgentError> {
         if self.core.is_none() {
             let brain = build_brain(self.scenario, self.opts, &self.task, [pose_w.x, pose_w.y])?;
-            let cfg = CoreConfig {
-                agent: self.opts.agent,
-                dt: self.control_period.as_secs_f64(),
-                nav: NavParams::default(),
-                interference: InterferenceRule::default(),
-            };
+            let cfg = CoreConfig::new(self.opts.agent, self.control_period.as_secs_f64());
             self.core = Some(AgentCore::new(brain, cfg));
         }
         let core = self.core.as_mut().expect("built above");
@@ -472,8 +478,15 @@ impl<'a> Shell<'a> {
         };
         core.tick(&input, &mut self.output);
         drop(scan_sample);
+        // The agent's log is its stdout (agent-<id>.log); warnings go to stderr too.
         for note in &self.output.notes {
-            eprintln!("agent {}: {note}", self.opts.agent);
+            println!("agent {}: t={now}: {note}", self.opts.agent);
+            if note.is_warning() {
+                eprintln!("agent {}: {note}", self.opts.agent);
+            }
+        }
+        if self.output.gave_up {
+            self.gave_up = self.output.notes.last().map(|n| n.to_string());
         }
         let deliver_at = if ep.realtime { now } else { now + self.control_period };
         ep.send(&mut self.injector, &self.output, now, deliver_at)
@@ -510,6 +523,9 @@ impl<'a> Shell<'a> {
             negotiation_wall,
             negotiation_sim,
             path_update,
+            distance_m,
+            idle_s,
+            stuck_s,
         } = core;
         AgentReport {
             agent: self.opts.agent,
@@ -531,6 +547,10 @@ impl<'a> Shell<'a> {
             negotiation_wall,
             negotiation_sim,
             path_update,
+            distance_m,
+            idle_s,
+            stuck_s,
+            gave_up: self.gave_up.clone(),
             exit_reason: exit_reason.to_string(),
         }
     }

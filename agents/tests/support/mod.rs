@@ -13,9 +13,8 @@ use std::time::Instant;
 
 use agents::core::{AgentCore, Brain, CoreConfig, TickInput, TickOutput};
 use agents::gridpath::GridPlanner;
-use agents::nav::{Command, Limits, NavParams, Pose, ScanView};
+use agents::nav::{Command, Limits, Pose, ScanView};
 use allocation::graph::{CsrGraph, EdgeSpec, metres_to_cost};
-use allocation::interference::InterferenceRule;
 use allocation::message::{ArcObservation, Position};
 use allocation::paths::PairTable;
 use allocation::{Message, Outbox, Strategy};
@@ -89,9 +88,12 @@ pub struct Log {
 
 /// A strategy that drives to a fixed list of goals in turn, records every call, gives its goal up
 /// when interrupted (unless `silent_on_interrupt`: then it says nothing) and keeps it on
-/// interference (as SAUDE does).
+/// interference (as SAUDE does; with `drop_on_interference` it drops it for 3 s and takes it up
+/// again, as the baselines do).
 pub struct Scripted {
     pub silent_on_interrupt: bool,
+    pub drop_on_interference: bool,
+    paused_until: Option<SimTime>,
     at: u32,
     goals: VecDeque<u32>,
     goal: Option<u32>,
@@ -105,6 +107,8 @@ impl Scripted {
         let log = Rc::new(RefCell::new(Log::default()));
         let s = Scripted {
             silent_on_interrupt: false,
+            drop_on_interference: false,
+            paused_until: None,
             at: start,
             goals: goals.iter().copied().collect(),
             goal: None,
@@ -122,8 +126,12 @@ impl Strategy for Scripted {
         out.go(self.goal);
     }
     fn on_message(&mut self, _now: SimTime, _msg: &Message, _out: &mut Outbox) {}
-    fn on_tick(&mut self, now: SimTime, _out: &mut Outbox) {
+    fn on_tick(&mut self, now: SimTime, out: &mut Outbox) {
         self.now = now;
+        if self.paused_until.is_some_and(|t| t <= now) {
+            self.paused_until = None;
+            out.go(self.goal);
+        }
     }
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
         self.log.borrow_mut().arrived.push((now, vertex));
@@ -144,8 +152,12 @@ impl Strategy for Scripted {
             out.go(None);
         }
     }
-    fn on_interference(&mut self, now: SimTime, _out: &mut Outbox) {
+    fn on_interference(&mut self, now: SimTime, out: &mut Outbox) {
         self.log.borrow_mut().interferences.push(now);
+        if self.drop_on_interference {
+            self.paused_until = Some(now + scenario::time::SimDuration::from_secs(3));
+            out.go(None);
+        }
     }
     fn goal(&self) -> Option<u32> {
         self.goal
@@ -163,11 +175,22 @@ impl Strategy for Scripted {
 
 /// A core for agent `agent` on `map` (the static map it plans on) with `strategy`.
 pub fn new_core(agent: u32, map: &OccupancyMap, graph: CsrGraph, strategy: Box<dyn Strategy>) -> AgentCore {
+    new_core_with(agent, map, graph, strategy, |_| {})
+}
+
+/// [`new_core`] with the configuration changed by `tune`.
+pub fn new_core_with(
+    agent: u32,
+    map: &OccupancyMap,
+    graph: CsrGraph,
+    strategy: Box<dyn Strategy>,
+    tune: impl FnOnce(&mut CoreConfig),
+) -> AgentCore {
     let limits = limits();
     let brain =
         Brain { strategy, graph, limits, planner: GridPlanner::new(map, limits.radius, 0.05), router: None };
-    let cfg =
-        CoreConfig { agent, dt: DT, nav: NavParams::default(), interference: InterferenceRule::default() };
+    let mut cfg = CoreConfig::new(agent, DT);
+    tune(&mut cfg);
     AgentCore::new(brain, cfg)
 }
 
@@ -193,30 +216,55 @@ impl Body {
         }
     }
 
-    /// Integrate one command over `DT`; a step into a wall is not taken.
-    pub fn advance(&mut self, c: Command) {
+    /// Integrate one command over `DT`; a step into a wall or another robot (at `others`)
+    /// slides along it (the part of the step along x or y that stays free is taken), like a ball
+    /// in the physics world.
+    pub fn advance(&mut self, c: Command, others: &[(u32, DVec2)]) {
         let heading = agents::nav::wrap_angle(self.pose.heading + c.turn_rate * DT);
-        let p = self.pose.position + DVec2::new(heading.cos(), heading.sin()) * c.velocity * DT;
+        let step = DVec2::new(heading.cos(), heading.sin()) * c.velocity * DT;
         self.pose.heading = heading;
-        if self.world.disc_is_free(p.x, p.y, self.radius) {
-            self.pose.position = p;
+        let p0 = self.pose.position;
+        let free = |p: DVec2| {
+            self.world.disc_is_free(p.x, p.y, self.radius)
+                && others.iter().all(|&(_, o)| (p - o).length() >= 2.0 * self.radius)
+        };
+        for p in [p0 + step, p0 + DVec2::new(step.x, 0.0), p0 + DVec2::new(0.0, step.y)] {
+            if free(p) {
+                self.pose.position = p;
+                return;
+            }
         }
     }
 
-    fn cast(&mut self) {
+    /// The laser: walls of the world and the other robots' discs (at `others`).
+    fn cast(&mut self, others: &[(u32, DVec2)]) {
         let inc = 270f64.to_radians() / (BEAMS - 1) as f64;
+        let p = self.pose.position;
         for (i, r) in self.ranges.iter_mut().enumerate() {
             let a = self.pose.heading - 135f64.to_radians() + i as f64 * inc;
             let d = DVec2::new(a.cos(), a.sin());
             let mut t = 0.0;
             *r = RANGE_MAX;
             while t < RANGE_MAX as f64 {
-                let q = self.pose.position + d * t;
+                let q = p + d * t;
                 if self.world.blocked_at(q.x, q.y) {
                     *r = t as f32;
                     break;
                 }
                 t += RES / 2.0;
+            }
+            for &(_, o) in others {
+                // ray-disc intersection
+                let m = p - o;
+                let b = m.dot(d);
+                let c = m.length_squared() - self.radius * self.radius;
+                let disc = b * b - c;
+                if disc >= 0.0 {
+                    let hit = -b - disc.sqrt();
+                    if hit > 0.0 && hit < *r as f64 {
+                        *r = hit as f32;
+                    }
+                }
             }
         }
     }
@@ -230,7 +278,7 @@ impl Body {
         others: &[(u32, DVec2)],
         out: &mut TickOutput,
     ) {
-        self.cast();
+        self.cast(others);
         let scan = ScanView {
             ranges: &self.ranges,
             angle_min: -135f32.to_radians(),
@@ -240,7 +288,7 @@ impl Body {
         let input =
             TickInput { now, wall: Instant::now(), pose: self.pose, others, scan: Some(scan), messages: &[] };
         core.tick(&input, out);
-        self.advance(out.command);
+        self.advance(out.command, others);
     }
 }
 
