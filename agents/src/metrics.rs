@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use allocation::ProtocolEvent;
 use allocation::message::Outcome;
+use bus::faults::MessageKind;
 use hdrhistogram::Histogram;
 use scenario::time::SimTime;
 use serde::{Deserialize, Serialize};
@@ -59,6 +60,9 @@ pub struct TaskCounts {
     pub retransmissions: u64,
     pub targets_reached: u64,
     pub blocked_arcs: u64,
+    /// Interferences this agent reported (the rule of `allocation::interference`, every method).
+    #[serde(default)]
+    pub interferences: u64,
 }
 
 /// Everything an agent measures.
@@ -155,6 +159,26 @@ impl GoalLog {
 /// Message counts per kind name.
 pub type KindCounts = BTreeMap<String, u64>;
 
+/// Message counts per kind, counted without allocating (once per message received), turned
+/// into [`KindCounts`] for the report.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct KindTally([u64; MessageKind::COUNT]);
+
+impl KindTally {
+    pub fn add(&mut self, kind: MessageKind) {
+        self.0[kind as usize] += 1;
+    }
+
+    /// The kinds counted at least once, by name.
+    pub fn counts(&self) -> KindCounts {
+        MessageKind::ALL
+            .iter()
+            .filter(|&&k| self.0[k as usize] > 0)
+            .map(|&k| (k.name().to_string(), self.0[k as usize]))
+            .collect()
+    }
+}
+
 /// The JSON report of one agent (`agent-<id>.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AgentReport {
@@ -189,6 +213,19 @@ pub struct AgentReport {
     /// Every change of the agent's goal, in order (see [`GoalChange`]).
     #[serde(default)]
     pub goals: Vec<GoalChange>,
-    /// Why the agent stopped: "final tick", "world gone", "shutdown signal".
+    /// Distance the robot drove (m, its pose integrated per control tick).
+    #[serde(default)]
+    pub distance_m: f64,
+    /// Sim time the robot held no goal (s).
+    #[serde(default)]
+    pub idle_s: f64,
+    /// Sim time in stuck spells (s): no progress for at least a minute with a goal and free
+    /// space around, each spell counted from its start.
+    #[serde(default)]
+    pub stuck_s: f64,
+    /// Why the agent gave up, when it did (its robot was stuck too long).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gave_up: Option<String>,
+    /// Why the agent stopped: "final tick", "world gone", "shutdown signal", "stuck".
     pub exit_reason: String,
 }

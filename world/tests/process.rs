@@ -82,7 +82,7 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentRepor
             thread::sleep(pace);
             let turn = if front < 1.0 { 1.5 } else { 0.0 };
             let goal = if me == 0 { 0 } else { 24 };
-            let c = VelocityCommand { agent: me, vx: 0.4, vy: 0.0, omega: turn, goal };
+            let c = VelocityCommand { agent: me, vx: 0.4, omega: turn, goal, ..Default::default() };
             cmd.send(&c, 0, now, now).unwrap();
             done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
             wakers.wake(&bus, WORLD).unwrap();
