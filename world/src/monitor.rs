@@ -17,9 +17,9 @@
 //!     the robot's goal);
 //! - the interval of a visit is the time since the previous visit of that target by any robot;
 //!   a target's first visit has no interval (the patrolling simulator's rule);
-//! - an interference is counted for robot i when a robot with a lower id is within 2 m of it,
-//!   at most once every 10 s per robot (the rule the baselines use, applied by the monitor so
-//!   the count is the same whatever method runs);
+//! - interferences are the ones the agents' bodies report (`allocation::interference`, one rule
+//!   for every method, applied where the robot stops for it): each agent's command carries its
+//!   cumulative count, and the monitor sums the increments (a restarted agent counts from 0);
 //! - `robots_inside_walls` counts samples (robot, physics tick) with the robot's centre on a
 //!   blocked cell of the map: physics should keep it at 0.
 
@@ -30,10 +30,6 @@ use scenario::map::OccupancyMap;
 use scenario::spec::{MonitorSpec, VisitCounting};
 use scenario::time::SimDuration;
 use serde_json::{Value, json};
-
-/// Interference rule parameters (baselines.md).
-pub const INTERFERENCE_DISTANCE: f64 = 2.0;
-pub const INTERFERENCE_MIN_GAP: SimDuration = SimDuration::from_secs(10);
 
 /// Why a visit counted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -128,7 +124,8 @@ pub struct Monitor {
     intervals_per_target: Vec<Vec<f64>>,
     visits: Vec<Visit>,
     interferences: u64,
-    last_interference: Vec<Option<SimTime>>,
+    /// Each robot's last reported cumulative interference count.
+    interferences_reported: Vec<u32>,
     window: Vec<f64>,
     next_row: SimTime,
     rows: Vec<TimeseriesRow>,
@@ -154,7 +151,7 @@ impl Monitor {
             intervals_per_target: vec![Vec::new(); n],
             visits: Vec::new(),
             interferences: 0,
-            last_interference: vec![None; robots],
+            interferences_reported: vec![0; robots],
             window: Vec::new(),
             next_row: SimTime::ZERO + period,
             rows: Vec::new(),
@@ -200,7 +197,15 @@ impl Monitor {
                 VisitCounting::Goal => self.count_goal(now, r, *p, goal, at_start),
             }
         }
-        self.count_interferences(now, positions, alive);
+    }
+
+    /// Robot `r`'s agent reports `cumulative` interferences so far (from its command); a count
+    /// lower than the last one is a restarted agent counting again from 0.
+    pub fn report_interferences(&mut self, r: usize, cumulative: u32) {
+        let Some(last) = self.interferences_reported.get_mut(r) else { return };
+        let new = if cumulative >= *last { cumulative - *last } else { cumulative };
+        self.interferences += u64::from(new);
+        *last = cumulative;
     }
 
     fn within(&self, p: [f64; 2], target: usize) -> bool {
@@ -244,30 +249,6 @@ impl Monitor {
         {
             self.goal_counted[r] = true;
             self.record_visit(now, r as u32, g, VisitKind::Goal);
-        }
-    }
-
-    /// Robot i interferes when a live robot with a lower id is within
-    /// [`INTERFERENCE_DISTANCE`], counted at most once per [`INTERFERENCE_MIN_GAP`] per robot.
-    fn count_interferences(&mut self, now: SimTime, positions: &[[f64; 2]], alive: &[bool]) {
-        for i in 1..positions.len().min(self.robots) {
-            if !alive[i]
-                || self.last_interference[i].is_some_and(|t| now.saturating_since(t) < INTERFERENCE_MIN_GAP)
-            {
-                continue;
-            }
-            let p = positions[i];
-            let close = (0..i).any(|j| {
-                alive[j] && {
-                    let dx = positions[j][0] - p[0];
-                    let dy = positions[j][1] - p[1];
-                    dx * dx + dy * dy <= INTERFERENCE_DISTANCE * INTERFERENCE_DISTANCE
-                }
-            });
-            if close {
-                self.interferences += 1;
-                self.last_interference[i] = Some(now);
-            }
         }
     }
 
@@ -543,23 +524,17 @@ mod tests {
     }
 
     #[test]
-    fn interference_needs_a_lower_id_within_two_metres_and_waits_ten_seconds() {
-        let map = open_map();
+    fn interferences_are_the_sum_of_the_agents_reports_and_a_restart_counts_from_zero() {
         let mut m = Monitor::new(vec![[19.0, 19.0]], 2, &spec(VisitCounting::Goal, 180));
-        let pos = [[5.0, 5.0], [6.5, 5.0]];
-        for s in 0..25 {
-            m.observe(SimTime(s * 1_000_000), &pos, &[true, true], &[None, None], &map);
-        }
-        assert_eq!(m.interferences(), 3); // at 0, 10 and 20 s
-        // the higher id is the one that interferes; a dead lower id does not count
-        let mut m = Monitor::new(vec![[19.0, 19.0]], 2, &spec(VisitCounting::Goal, 180));
-        for s in 0..25 {
-            m.observe(SimTime(s * 1_000_000), &pos, &[false, true], &[None, None], &map);
-        }
-        assert_eq!(m.interferences(), 0);
-        let mut m = Monitor::new(vec![[19.0, 19.0]], 2, &spec(VisitCounting::Goal, 180));
-        m.observe(t(0), &[[5.0, 5.0], [7.01, 5.0]], &[true, true], &[None, None], &map);
-        assert_eq!(m.interferences(), 0, "2.01 m apart is not within 2 m");
+        m.report_interferences(0, 2);
+        m.report_interferences(1, 1);
+        m.report_interferences(0, 2); // the same cumulative count again: nothing new
+        assert_eq!(m.interferences(), 3);
+        m.report_interferences(0, 3);
+        m.report_interferences(0, 1); // restarted: its count starts again
+        assert_eq!(m.interferences(), 5);
+        m.report_interferences(7, 9); // no such robot
+        assert_eq!(m.interferences(), 5);
     }
 
     #[test]

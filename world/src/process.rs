@@ -157,7 +157,12 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 rejoin_if_restarted(c.agent, &mut clock, &mut world, &mut outcome, opts, wall);
                 if let Some(slot) = commands.get_mut(c.agent as usize) {
                     let goal = (c.goal != NO_GOAL).then_some(c.goal);
-                    *slot = VelocityCommand { linear: c.vx, angular: c.omega, goal };
+                    *slot = VelocityCommand {
+                        linear: c.vx,
+                        angular: c.omega,
+                        goal,
+                        interferences: c.interferences,
+                    };
                     heard.insert(c.agent);
                     clock.heard_from(c.agent, wall);
                 }

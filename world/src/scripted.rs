@@ -76,7 +76,7 @@ impl ScriptedDriver {
             let max_v = world.robots()[i].max_velocity;
             let linear = if err.abs() > 0.6 { 0.0 } else { max_v * err.cos() };
             let angular = (2.5 * err).clamp(-2.0, 2.0);
-            out.push(VelocityCommand { linear, angular, goal: Some(self.goals[i]) });
+            out.push(VelocityCommand { linear, angular, goal: Some(self.goals[i]), interferences: 0 });
         }
     }
 }

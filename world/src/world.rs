@@ -46,6 +46,8 @@ pub struct VelocityCommand {
     pub linear: f64,
     pub angular: f64,
     pub goal: Option<u32>,
+    /// The agent's cumulative interference count (its body applies the rule).
+    pub interferences: u32,
 }
 
 /// A planar pose in the map frame.
@@ -357,6 +359,9 @@ impl World {
                 VelocityCommand::default()
             };
             self.goals[i] = cmd.goal;
+            if r.alive {
+                self.monitor.report_interferences(i, cmd.interferences);
+            }
             let want = finite(cmd.linear).clamp(-r.max_velocity, r.max_velocity);
             let dv = r.max_acceleration * dt;
             r.speed += (want - r.speed).clamp(-dv, dv);

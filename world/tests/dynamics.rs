@@ -114,7 +114,7 @@ fn odometry_tracks_the_robot_and_drifts_only_with_noise() {
         let s =
             common::grid_variant(&[("count = 1", "count = 0"), ("[[robots]]\nname = \"Robot_0\"", noise)]);
         let mut w = World::new(&s, 1, 4).unwrap();
-        let cmd = [VelocityCommand { linear: 0.3, angular: 0.2, goal: None }];
+        let cmd = [VelocityCommand { linear: 0.3, angular: 0.2, goal: None, interferences: 0 }];
         for _ in 0..(30 * 50) {
             w.step_physics(&cmd);
         }

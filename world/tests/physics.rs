@@ -16,7 +16,7 @@ fn drive_into_north_wall(max_velocity: &str, max_acc: &str, seconds: u64) {
     let mut w = World::new(&s, 1, 1).unwrap();
     let r = w.robots()[0].radius;
     let v = w.robots()[0].max_velocity;
-    let cmd = [VelocityCommand { linear: v, angular: 0.0, goal: None }];
+    let cmd = [VelocityCommand { linear: v, angular: 0.0, goal: None, interferences: 0 }];
     let mut max_y: f64 = 0.0;
     for _ in 0..seconds * 50 {
         w.step_physics(&cmd);
@@ -45,8 +45,8 @@ fn velocity_and_acceleration_limits_hold() {
     let s = common::grid_variant(&[("count = 1", "count = 0"), ("start_vertex = 0", "start_vertex = 12")]);
     let mut w = World::new(&s, 2, 1).unwrap();
     let cmd = [
-        VelocityCommand { linear: 5.0, angular: 0.0, goal: None },
-        VelocityCommand { linear: 5.0, angular: 0.0, goal: None },
+        VelocityCommand { linear: 5.0, angular: 0.0, goal: None, interferences: 0 },
+        VelocityCommand { linear: 5.0, angular: 0.0, goal: None, interferences: 0 },
     ];
     let x0 = w.robot_pose(0).x;
     w.step_physics(&cmd);
