@@ -29,7 +29,27 @@ pub struct CleanupReport {
     pub failed: usize,
     /// Why each failed node failed.
     pub failures: Vec<String>,
+    /// Runs whose whole state was removed ([`cleanup_stale_runs`]): no process of theirs is
+    /// alive any more.
+    pub removed_runs: Vec<RemovedRun>,
 }
+
+/// A dead run [`cleanup_stale_runs`] removed from shared memory.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RemovedRun {
+    pub run_id: u64,
+    /// Its host domain ([`crate::hosts`]).
+    pub host: String,
+    /// Its dead nodes cleaned in this pass.
+    pub dead_nodes: usize,
+    /// Its entries in `/dev/shm` (the iceoryx2 root included) before and after.
+    pub entries_before: usize,
+    pub entries_after: usize,
+}
+
+/// A run whose entries show no dead node may still be starting (its first node not created
+/// yet) or be another tool's: its run-wide state is only removed once it is this old.
+const ORPHAN_AGE: std::time::Duration = std::time::Duration::from_secs(120);
 
 /// Remove the stale resources of every dead node of run `run_id`. Live nodes are untouched, so
 /// this is safe to call while the run's other processes are alive.
@@ -140,10 +160,18 @@ fn run_of_entry(name: &str) -> Option<(u64, String)> {
 }
 
 /// Clean the dead nodes of every run found on this machine, and remove what is left of runs
-/// with no live node (start-up hygiene for the harness; runs still alive are left alone).
+/// with no live node (start-up hygiene for the harness, e.g. after it was SIGKILLed; runs still
+/// alive are left alone). Which runs it removed is in [`CleanupReport::removed_runs`].
+///
+/// A run's state goes only when none of its nodes is alive and it had a dead node (its
+/// processes died: what a SIGKILLed harness and its children leave), or when nothing of it is
+/// younger than [`ORPHAN_AGE`]: a run of another harness that is just starting has entries
+/// before its first node is alive, and no dead one.
 pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
     let mut total = CleanupReport::default();
     for (run, host) in runs_with_leftovers() {
+        let entries_before = run_leftovers_in(run, &host).len();
+        let old_enough = newest_entry_age(run, &host).is_some_and(|age| age >= ORPHAN_AGE);
         // A run of a build from before the iceoryx2 root moved keeps its nodes in iceoryx2's
         // default root: clean those there too, and count them (alive or not) before removing
         // anything run-wide.
@@ -155,8 +183,15 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
         r.cleaned += old.cleaned;
         r.failed += old.failed;
         r.failures.extend(old.failures);
-        if r.alive == 0 && r.failed == 0 {
+        if r.alive == 0 && r.failed == 0 && (r.cleaned > 0 || old_enough) {
             remove_run_wide_state(run, &host)?;
+            total.removed_runs.push(RemovedRun {
+                run_id: run,
+                host: host.clone(),
+                dead_nodes: r.cleaned,
+                entries_before,
+                entries_after: run_leftovers_in(run, &host).len(),
+            });
         }
         total.alive += r.alive;
         total.cleaned += r.cleaned;
@@ -164,6 +199,16 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
         total.failures.extend(r.failures);
     }
     Ok(total)
+}
+
+/// How long ago the most recently changed entry of a run was changed (None: no entry).
+fn newest_entry_age(run_id: u64, host: &str) -> Option<std::time::Duration> {
+    let now = std::time::SystemTime::now();
+    run_leftovers_in(run_id, host)
+        .iter()
+        .filter_map(|p| std::fs::symlink_metadata(p).and_then(|m| m.modified()).ok())
+        .map(|t| now.duration_since(t).unwrap_or_default())
+        .min()
 }
 
 /// Every entry of run `run_id` still present in `/dev/shm`, the iceoryx2 root included. Empty

@@ -12,7 +12,7 @@ use iceoryx2::node::{Node, NodeBuilder, NodeWaitFailure};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as RawPublisher;
 use iceoryx2::port::subscriber::Subscriber as RawSubscriber;
-use iceoryx2::prelude::{EventId, NodeName, ipc};
+use iceoryx2::prelude::{EventId, NodeName, SignalHandlingMode, ipc};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
@@ -70,6 +70,17 @@ impl BusNode {
     /// SIGINT/SIGTERM handling right away (iceoryx2 installs it lazily; without this a process
     /// killed by SIGTERM before its first wait would leave a dead node behind).
     pub fn open(run_id: u64, me: ParticipantId) -> Result<BusNode, BusError> {
+        Self::open_with(run_id, me, SignalHandlingMode::HandleTerminationRequests)
+    }
+
+    /// [`BusNode::open`] for a process that handles SIGINT and SIGTERM itself (the harness, see
+    /// [`crate::waiter::take_termination_signals`]): the node never looks at iceoryx2's signal
+    /// latch, so its [`BusNode::shutdown_requested`] only reports a latched shutdown.
+    pub fn open_with_own_signals(run_id: u64, me: ParticipantId) -> Result<BusNode, BusError> {
+        Self::open_with(run_id, me, SignalHandlingMode::Disabled)
+    }
+
+    fn open_with(run_id: u64, me: ParticipantId, signals: SignalHandlingMode) -> Result<BusNode, BusError> {
         if me as usize >= MAX_PARTICIPANTS {
             return Err(BusError::new(
                 format!("participant id {me}"),
@@ -82,6 +93,7 @@ impl BusNode {
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
+            .signal_handling_mode(signals)
             .create::<ipc::Service>()
             .map_err(|e| BusError::new(format!("create node {name}"), e))?;
         let bus = BusNode { node, run_id, me };

@@ -66,6 +66,9 @@
 //!   kills a process outright: a [`Waiter`] returns [`WaitOutcome::Shutdown`], and a loop that
 //!   does not wait (e.g. a busy world) must poll [`BusNode::shutdown_requested`]. Dropping the
 //!   endpoints and the node then removes everything the process created.
+//! - A process that handles SIGINT/SIGTERM itself (the harness) installs its handler with
+//!   [`waiter::take_termination_signals`] (iceoryx2 would replace one installed earlier, lazily)
+//!   and opens its nodes with [`BusNode::open_with_own_signals`].
 //! - The harness calls [`cleanup::cleanup_stale_runs`] at start-up, [`cleanup::cleanup_dead_nodes`]
 //!   when it notices a child died (before restarting it), and [`cleanup::remove_run`] after a
 //!   run; [`cleanup::leftovers`] then lists anything still in `/dev/shm` (the iceoryx2 root included).

@@ -41,6 +41,7 @@
 
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -343,5 +344,64 @@ fn periodic_timer(period: Duration) -> Result<OwnedFd, BusError> {
             ));
         }
         Ok(fd)
+    }
+}
+
+/// The handler [`take_termination_signals`] installed, and the one it replaced per signal (0:
+/// none to chain to).
+static OWN_HANDLER: AtomicUsize = AtomicUsize::new(0);
+static CHAINED_INT: AtomicUsize = AtomicUsize::new(0);
+static CHAINED_TERM: AtomicUsize = AtomicUsize::new(0);
+
+/// Make SIGINT and SIGTERM call `handler` in this process, for a process that handles them
+/// itself (the harness) while it also has iceoryx2 nodes.
+///
+/// iceoryx2 installs its own catcher for SIGINT, SIGTERM and a dozen other signals the first
+/// time anything in the process touches its signal singleton (a node's wait, zeroing new shared
+/// memory, a [`Waiter`]), and never again: installed before that moment, `handler` would be
+/// replaced at the first node a trial opens (the harness then ignored Ctrl-C). So the singleton
+/// is touched here first, and `handler` goes over it. iceoryx2's catcher is still called after
+/// `handler` (chained), so a [`Waiter`] or a node in the default mode in this process still sees
+/// the signal. `handler` must be async-signal-safe.
+pub fn take_termination_signals(handler: extern "C" fn(libc::c_int)) {
+    // Initialises the singleton (its catchers installed now); nothing to fetch this early.
+    let _ = SignalHandler::last_signal();
+    OWN_HANDLER.store(handler as usize, AtomicOrdering::SeqCst);
+    for (signal, chained) in [(libc::SIGINT, &CHAINED_INT), (libc::SIGTERM, &CHAINED_TERM)] {
+        // SAFETY: sigaction with zero-initialised, fully set-up structs; the trampoline only
+        // loads atomics and calls async-signal-safe handlers.
+        unsafe {
+            let mut action: libc::sigaction = std::mem::zeroed();
+            action.sa_sigaction = termination_trampoline as extern "C" fn(libc::c_int) as libc::sighandler_t;
+            action.sa_flags = libc::SA_RESTART;
+            libc::sigemptyset(&mut action.sa_mask);
+            let mut previous: libc::sigaction = std::mem::zeroed();
+            if libc::sigaction(signal, &action, &mut previous) != 0 {
+                continue;
+            }
+            let old = previous.sa_sigaction;
+            let plain = previous.sa_flags & libc::SA_SIGINFO == 0;
+            let is_function = old != libc::SIG_DFL && old != libc::SIG_IGN;
+            let is_ours = old == action.sa_sigaction;
+            if plain && is_function && !is_ours {
+                chained.store(old, AtomicOrdering::SeqCst);
+            }
+        }
+    }
+}
+
+extern "C" fn termination_trampoline(signal: libc::c_int) {
+    let own = OWN_HANDLER.load(AtomicOrdering::SeqCst);
+    let chained = match signal {
+        libc::SIGINT => CHAINED_INT.load(AtomicOrdering::SeqCst),
+        libc::SIGTERM => CHAINED_TERM.load(AtomicOrdering::SeqCst),
+        _ => 0,
+    };
+    for f in [own, chained] {
+        if f != 0 {
+            // SAFETY: both were stored from `extern "C" fn(c_int)` handlers (see above).
+            let f: extern "C" fn(libc::c_int) = unsafe { std::mem::transmute(f) };
+            f(signal);
+        }
     }
 }
