@@ -2,6 +2,8 @@
 //! acknowledgement loss, SIGKILL of an agent (with and without restart), SIGKILL of the world,
 //! and the message faults of the command line (bursty loss, latency with jitter, duplication,
 //! reordering, a partition) all at once. Every run is lockstep, so it goes as fast as the CPU.
+//! An injected death is never a failed trial: a killed agent's trial is `ok`, a killed world's
+//! `no-results`, and both runs exit 0.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -124,6 +126,7 @@ fn after_one_agent_is_killed_the_other_three_visit_every_target() {
     assert_eq!(deaths[0]["injected"], true);
     assert!(deaths[0]["how"].as_str().unwrap().contains("signal 9"), "{procs}");
     assert_eq!(t["faults"]["crashes"], 1);
+    assert_eq!(t["status"], "ok", "an injected crash is the experiment, not a failure: {t}");
 
     let all = visits(&run);
     let after: BTreeSet<u32> =
@@ -165,6 +168,12 @@ fn when_the_world_is_killed_the_agents_exit_cleanly_and_the_harness_reports_it()
     assert!(!stderr.contains("panicked"), "{}", describe(&o));
     assert!(stdout.contains("injected") && stdout.contains("world"), "{}", describe(&o));
     assert!(stdout.contains("no results"), "{}", describe(&o));
+    // No results by design is not a failure: the run exits 0, and the trial says why.
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let t = only_trial(&run);
+    assert_eq!(t["status"], "no-results", "{t}");
+    assert!(t["failure"]["reason"].as_str().unwrap().contains("on purpose"), "{t}");
+    assert_eq!(t["waiting"]["count"], 0, "{t}");
     let dir = run.join("trials/saude-4r-t1");
     for agent in 0..4 {
         let report = read_json(&dir.join(format!("agent-{agent}.json")));

@@ -12,7 +12,7 @@ use scenario::time::{SimDuration, parse_duration};
 
 use crate::plan::{self, Method};
 use crate::presets::{self, Experiment};
-use crate::run::{self, RunConfig, RunError};
+use crate::run::{self, RunConfig};
 use crate::trial::{self, ClockMode, KillSpec, KillTarget};
 
 #[derive(Parser)]
@@ -235,7 +235,10 @@ pub fn main() -> ExitCode {
     }
     match cli.command {
         Command::World { args } => world_role(prefixed("world", args)),
-        Command::Agent { args } => agents::cli::main_with_args(prefixed("agent", args)),
+        Command::Agent { args } => match test_agent_exit(&args) {
+            Some(code) => code,
+            None => agents::cli::main_with_args(prefixed("agent", args)),
+        },
         Command::LatencyAgent { args } => agents::latency::main_with_args(prefixed("latency-agent", args)),
         Command::Latency(args) => match crate::latency::resolve(&args, default_out) {
             Err(msg) => {
@@ -256,6 +259,43 @@ pub fn main() -> ExitCode {
             Ok(cfg) => run_command(&cfg),
         },
     }
+}
+
+/// The test hook that makes agents fail: `PATROLBENCH_TEST_AGENT_EXIT=METHOD:AGENTS:CODE`
+/// (AGENTS `all` or comma-separated ids, e.g. `dtag:all:2`) makes the agent processes of that
+/// method exit with CODE at start-up, after one error line on stderr, as an agent that gives up
+/// does; the harness inherits the variable to its children. A malformed value fails the agent
+/// with status 2 and says why.
+pub const TEST_AGENT_EXIT_ENV: &str = "PATROLBENCH_TEST_AGENT_EXIT";
+
+fn test_agent_exit(args: &[OsString]) -> Option<ExitCode> {
+    let spec = std::env::var(TEST_AGENT_EXIT_ENV).ok()?;
+    let arg = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .map(|v| v.to_string_lossy().into_owned())
+    };
+    let (method, agent) = (arg("--method")?, arg("--agent")?);
+    let parts: Vec<&str> = spec.split(':').collect();
+    let parsed = match parts.as_slice() {
+        [m, who, code] => code.parse::<u8>().ok().map(|c| (*m, *who, c)),
+        _ => None,
+    };
+    let Some((m, who, code)) = parsed else {
+        eprintln!(
+            "agent {agent}: {TEST_AGENT_EXIT_ENV}={spec}: expected METHOD:AGENTS:CODE, e.g. dtag:all:2"
+        );
+        return Some(ExitCode::from(2));
+    };
+    let chosen = who == "all" || who.split(',').any(|w| w.trim() == agent);
+    if !m.eq_ignore_ascii_case(&method) || !chosen {
+        return None;
+    }
+    eprintln!(
+        "agent {agent} ({method}): exiting with status {code} as {TEST_AGENT_EXIT_ENV} asks (a test hook)"
+    );
+    Some(ExitCode::from(code))
 }
 
 fn prefixed(name: &str, args: Vec<OsString>) -> Vec<OsString> {
@@ -291,17 +331,38 @@ fn presets_command(write: Option<Vec<String>>) -> ExitCode {
 }
 
 fn report_command(dir: &Path) -> ExitCode {
+    use crate::results::ResultsError;
     match crate::report::build_report(dir) {
         Ok(report) => {
             print!("{}", crate::report::table3_text(&report.summary));
+            for t in report.summary.trials_without_results() {
+                let why = t.failure.as_ref().map_or_else(String::new, |f| f.line());
+                println!("{}: trial {}: {why}", t.status.name(), t.dir);
+            }
             println!("report: {}", report.index.display());
             ExitCode::SUCCESS
         }
         Err(e) => {
             eprintln!("patrolbench report: {e}");
-            ExitCode::FAILURE
+            // A folder or file that is not a run's is bad input; a failed write is not.
+            let bad_input = matches!(
+                e,
+                ResultsError::MissingFolder(_) | ResultsError::Csv { .. } | ResultsError::Json { .. }
+            ) || matches!(&e, ResultsError::Io { message, .. } if message == "file not found");
+            ExitCode::from(if bad_input { exit_code::BAD_INPUT } else { exit_code::HARNESS_ERROR })
         }
     }
+}
+
+/// Exit codes of `patrolbench run` (and `run --sweep`): every trial ended ok or has no results
+/// by design (0), bad input (2), a trial failed (3), Ctrl-C or SIGTERM (130, before 3), and the
+/// harness itself could not go on, e.g. could not write the run folder (1).
+pub mod exit_code {
+    pub const OK: u8 = 0;
+    pub const HARNESS_ERROR: u8 = 1;
+    pub const BAD_INPUT: u8 = 2;
+    pub const TRIAL_FAILED: u8 = 3;
+    pub const INTERRUPTED: u8 = 130;
 }
 
 fn run_command(cfg: &RunConfig) -> ExitCode {
@@ -315,43 +376,64 @@ fn run_command(cfg: &RunConfig) -> ExitCode {
     match run::run(cfg) {
         Ok(result) => {
             print!("{}", crate::report::table3_text(&result.summary));
-            for o in &result.outcomes {
-                for d in &o.deaths {
-                    let tag = if d.injected { "injected" } else { "DIED" };
-                    println!("{tag}: trial {}: {}", o.spec.dir.display(), d.description);
-                }
-                if !o.leftovers.is_empty() {
-                    println!(
-                        "WARNING: trial {}: shared memory left after cleanup: {}",
-                        o.spec.dir.display(),
-                        o.leftovers.join(", ")
-                    );
-                }
-            }
+            print_outcomes(&result.outcomes);
             println!("results: {}", cfg.out.display());
             println!("report:  {}", cfg.out.join("index.html").display());
-            // A world killed on purpose (`--kill world@T`) is the experiment, not a failure.
-            let world_killed =
-                |o: &crate::trial::TrialOutcome| o.deaths.iter().any(|d| d.injected && d.process == "world");
-            for o in result.outcomes.iter().filter(|o| !o.world_ok && !o.interrupted) {
-                let why = if world_killed(o) {
-                    "the world was killed (injected)"
-                } else {
-                    "the world did not finish"
-                };
-                println!("trial {}: no results: {why}", o.spec.dir.display());
-            }
-            let failed = result.outcomes.iter().any(|o| !o.world_ok && !world_killed(o));
-            if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS }
-        }
-        Err(e @ RunError::Interrupted { .. }) => {
-            eprintln!("patrolbench run: {e}; results: {}", cfg.out.display());
-            ExitCode::from(130)
+            ExitCode::from(run_exit_code(&result, cfg))
         }
         Err(e) => {
             eprintln!("patrolbench run: {e}");
-            ExitCode::FAILURE
+            ExitCode::from(exit_code::HARNESS_ERROR)
         }
+    }
+}
+
+/// Every death, shared-memory leftover and trial without results, one line each.
+fn print_outcomes(outcomes: &[crate::trial::TrialOutcome]) {
+    use crate::status::TrialStatus;
+    for o in outcomes {
+        for d in &o.deaths {
+            let tag = if d.injected {
+                "injected"
+            } else if d.stopped_by_harness {
+                "stopped"
+            } else {
+                "DIED"
+            };
+            println!("{tag}: trial {}: {}", o.spec.dir.display(), d.description);
+        }
+        if !o.leftovers.is_empty() {
+            println!(
+                "WARNING: trial {}: shared memory left after cleanup: {}",
+                o.spec.dir.display(),
+                o.leftovers.join(", ")
+            );
+        }
+        let why = o.failure.as_ref().map_or_else(String::new, |f| f.line());
+        match o.status {
+            TrialStatus::Ok => {}
+            TrialStatus::Failed => println!("FAILED: trial {}: {why}", o.spec.dir.display()),
+            TrialStatus::NoResults => println!("trial {}: no results: {why}", o.spec.dir.display()),
+        }
+    }
+}
+
+/// 130 after an interrupt, else 3 when a trial failed, else 0.
+fn run_exit_code(result: &run::RunResult, cfg: &RunConfig) -> u8 {
+    if result.interrupted {
+        eprintln!(
+            "patrolbench run: interrupted: {} of {} trials finished; their results were written to {}",
+            result.outcomes.len(),
+            result.planned,
+            cfg.out.display()
+        );
+        exit_code::INTERRUPTED
+    } else if result.any_failed() {
+        let n = result.outcomes.iter().filter(|o| o.status == crate::status::TrialStatus::Failed).count();
+        eprintln!("patrolbench run: {n} trial(s) failed (see FAILED above); their methods show \"failed\"");
+        exit_code::TRIAL_FAILED
+    } else {
+        exit_code::OK
     }
 }
 
@@ -611,12 +693,16 @@ fn sweep_command(args: &RunArgs) -> ExitCode {
         eprintln!("patrolbench: sweep {}={level} -> {}", sweep.fault, cfg.out.display());
         match run::run(cfg) {
             Ok(result) => {
-                failed |= result.outcomes.iter().any(|o| !o.world_ok);
+                print_outcomes(&result.outcomes);
+                if result.interrupted {
+                    return ExitCode::from(run_exit_code(&result, cfg));
+                }
+                failed |= result.any_failed();
                 points.push(crate::sweep::point(*level, sweep.folder(*level), &result.summary));
             }
             Err(e) => {
                 eprintln!("patrolbench run: {e}");
-                return ExitCode::FAILURE;
+                return ExitCode::from(exit_code::HARNESS_ERROR);
             }
         }
     }
@@ -629,10 +715,10 @@ fn sweep_command(args: &RunArgs) -> ExitCode {
         .and_then(|svg| std::fs::write(base.join("sweep.svg"), svg).map_err(|e| e.to_string()));
     if let Err(e) = written {
         eprintln!("patrolbench run: {}: {e}", base.display());
-        return ExitCode::FAILURE;
+        return ExitCode::from(exit_code::HARNESS_ERROR);
     }
     println!("sweep: {} and {}", base.join("sweep.json").display(), base.join("sweep.svg").display());
-    if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS }
+    ExitCode::from(if failed { exit_code::TRIAL_FAILED } else { exit_code::OK })
 }
 
 /// The fault options beyond `--loss`, `--ack-loss` and `--latency` (or their `[experiment]`

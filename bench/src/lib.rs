@@ -15,6 +15,7 @@ pub mod report;
 pub mod results;
 pub mod run;
 pub mod stats;
+pub mod status;
 pub mod supervise;
 pub mod sweep;
 pub mod trial;

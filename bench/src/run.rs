@@ -1,9 +1,10 @@
 //! `patrolbench run`: an experiment of many trials, run one or two at a time, with a progress
 //! bar, then the run folder's results files and report.
 //!
-//! Results are never lost: a trial that fails (a child died, the world timed out) is recorded as
-//! such, and Ctrl-C stops the current trials cleanly and still writes the results of every trial
-//! that finished.
+//! Results are never lost and never wrong: a trial that fails (see [`crate::status`]) is
+//! recorded as such, told on the terminal at once and kept out of every statistic; Ctrl-C or
+//! SIGTERM stops the current trials cleanly (within 2 s) and still writes the results of every
+//! trial that finished, marked `"interrupted": true`.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -21,7 +22,7 @@ use crate::results::model::{
 };
 use crate::results::{self, RunInfo, TrialRecord};
 use crate::supervise;
-use crate::trial::{self, ClockMode, KillSpec, TrialOutcome, TrialSetup};
+use crate::trial::{self, ClockMode, KillSpec, TrialEvent, TrialOutcome, TrialSetup};
 
 /// Everything `patrolbench run` was asked to do, validated.
 #[derive(Clone, Debug)]
@@ -54,11 +55,6 @@ pub struct RunConfig {
 pub enum RunError {
     Io(PathBuf, std::io::Error),
     Results(results::ResultsError),
-    /// Ctrl-C: results of the finished trials were written.
-    Interrupted {
-        finished: usize,
-        planned: usize,
-    },
 }
 
 impl std::fmt::Display for RunError {
@@ -66,9 +62,6 @@ impl std::fmt::Display for RunError {
         match self {
             RunError::Io(p, e) => write!(f, "{}: {e}", p.display()),
             RunError::Results(e) => write!(f, "{e}"),
-            RunError::Interrupted { finished, planned } => {
-                write!(f, "interrupted: {finished} of {planned} trials finished; their results were written")
-            }
         }
     }
 }
@@ -78,7 +71,18 @@ impl std::error::Error for RunError {}
 /// The outcome of a whole run.
 pub struct RunResult {
     pub summary: Summary,
+    /// The trials that finished (ok, failed or no-results), in plan order.
     pub outcomes: Vec<TrialOutcome>,
+    /// Ctrl-C or SIGTERM stopped the run: `outcomes` are the trials that had finished.
+    pub interrupted: bool,
+    pub planned: usize,
+}
+
+impl RunResult {
+    /// Whether any finished trial failed (the run exits 3).
+    pub fn any_failed(&self) -> bool {
+        self.outcomes.iter().any(|o| o.status == crate::status::TrialStatus::Failed)
+    }
 }
 
 fn faults_file(cfg: &RunConfig) -> Result<Option<PathBuf>, RunError> {
@@ -100,6 +104,7 @@ fn faults_file(cfg: &RunConfig) -> Result<Option<PathBuf>, RunError> {
 pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
     std::fs::create_dir_all(&cfg.out).map_err(|e| RunError::Io(cfg.out.clone(), e))?;
     supervise::install_stop_handler();
+    supervise::clean_stale_runs("patrolbench run");
     let started = Instant::now();
     let trials = plan::plan(&cfg.out, &cfg.methods, &cfg.team_sizes, cfg.trials, cfg.seed);
     let setup = TrialSetup {
@@ -116,15 +121,34 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
         hosts: cfg.hosts.clone(),
     };
 
-    let total_us = cfg.duration.micros() * trials.len() as u64;
-    let bar = if cfg.progress { ProgressBar::new(total_us) } else { ProgressBar::hidden() };
-    if cfg.progress {
-        bar.set_draw_target(ProgressDrawTarget::stderr_with_hz(4));
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
+    let outcomes = run_all(cfg, &trials, &setup, started)?;
+    write_results(cfg, &trials, outcomes, started)
+}
+
+/// The progress bar on stderr (hidden with `--quiet`).
+fn progress_bar(cfg: &RunConfig, total_us: u64) -> ProgressBar {
+    if !cfg.progress {
+        return ProgressBar::hidden();
     }
+    let bar = ProgressBar::new(total_us);
+    bar.set_draw_target(ProgressDrawTarget::stderr_with_hz(4));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Run the trials, `cfg.jobs` at a time, until all are done or the harness is asked to stop;
+/// a failure is told on stderr as soon as it is known.
+fn run_all(
+    cfg: &RunConfig,
+    trials: &[TrialSpec],
+    setup: &TrialSetup,
+    started: Instant,
+) -> Result<Vec<TrialOutcome>, RunError> {
+    let total_us = cfg.duration.micros() * trials.len() as u64;
+    let bar = progress_bar(cfg, total_us);
     let done_us = AtomicU64::new(0);
     let in_flight: Vec<AtomicU64> = (0..cfg.jobs.max(1)).map(|_| AtomicU64::new(0)).collect();
     let finished = AtomicUsize::new(0);
@@ -147,28 +171,37 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
             trials.len()
         ));
     };
+    let tell = |spec: &TrialSpec, f: &crate::status::TrialFailure, now: scenario::time::SimTime| {
+        bar.suspend(|| {
+            eprintln!(
+                "FAILED: trial {} at sim t = {:.1} s: {}",
+                spec.dir.display(),
+                now.as_secs_f64(),
+                f.line()
+            )
+        })
+    };
 
     std::thread::scope(|scope| {
         for slot in 0..cfg.jobs.max(1) {
-            let (trials, setup, update) = (&trials, &setup, &update);
+            let (update, tell) = (&update, &tell);
             let (next, outcomes, errors, finished, done_us, in_flight) =
                 (&next, &outcomes, &errors, &finished, &done_us, &in_flight);
             scope.spawn(move || {
-                loop {
-                    if supervise::stop_requested() {
-                        return;
-                    }
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(spec) = trials.get(i) else { return };
+                while !supervise::stop_requested() {
+                    let Some(spec) = trials.get(next.fetch_add(1, Ordering::SeqCst)) else { return };
                     let label = TrialSpec::folder_name(spec.method, spec.agents, spec.trial);
-                    match trial::run_trial(setup, spec, |now| update(slot, now.micros(), &label)) {
+                    let on_event = |event: TrialEvent<'_>| match event {
+                        TrialEvent::Progress(now) => update(slot, now.micros(), &label),
+                        TrialEvent::Failed(f, now) => tell(spec, f, now),
+                    };
+                    match trial::run_trial(setup, spec, on_event) {
                         Ok(outcome) => {
-                            let interrupted = outcome.interrupted;
-                            outcomes.lock().expect("outcomes lock").push(outcome);
-                            if !interrupted {
+                            if !outcome.interrupted {
                                 finished.fetch_add(1, Ordering::SeqCst);
                                 done_us.fetch_add(setup.duration.micros(), Ordering::Relaxed);
                             }
+                            outcomes.lock().expect("outcomes lock").push(outcome);
                         }
                         Err(e) => errors.lock().expect("errors lock").push(RunError::Io(spec.dir.clone(), e)),
                     }
@@ -182,11 +215,25 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
     if let Some(e) = errors.into_inner().expect("errors lock").into_iter().next() {
         return Err(e);
     }
-    let mut outcomes = outcomes.into_inner().expect("outcomes lock");
+    Ok(outcomes.into_inner().expect("outcomes lock"))
+}
+
+/// Write `summary.json`, the run's CSVs and the report for the trials that finished.
+fn write_results(
+    cfg: &RunConfig,
+    trials: &[TrialSpec],
+    mut outcomes: Vec<TrialOutcome>,
+    started: Instant,
+) -> Result<RunResult, RunError> {
+    outcomes.retain(|o| !o.interrupted);
     outcomes.sort_by_key(|o| (o.spec.agents, o.spec.trial, o.spec.method));
-    let complete: Vec<&TrialOutcome> =
-        outcomes.iter().filter(|o| !o.interrupted && o.spec.dir.join("world.json").is_file()).collect();
-    let records: Vec<TrialRecord> = complete.iter().map(|o| trial_record(cfg, o)).collect();
+    let interrupted = supervise::stop_requested();
+    let unfinished: Vec<String> = trials
+        .iter()
+        .filter(|t| !outcomes.iter().any(|o| o.spec.dir == t.dir))
+        .map(|t| results::trial_dir(t.method.name(), t.agents as u32, t.trial))
+        .collect();
+    let records: Vec<TrialRecord> = outcomes.iter().map(|o| trial_record(cfg, o)).collect();
     let info = RunInfo {
         scenario: results::model::ScenarioInfo {
             name: cfg.scenario.name.clone(),
@@ -197,13 +244,12 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
         created_by: cfg.created_by.clone(),
         graph: Some(&cfg.scenario.graph),
         wall_clock: results::model::RunWallClock { wall_seconds: started.elapsed().as_secs_f64() },
+        interrupted,
+        unfinished_trials: if interrupted { unfinished } else { Vec::new() },
     };
     let summary = results::write_run(&cfg.out, &info, &records).map_err(RunError::Results)?;
     crate::report::build(&cfg.out, &summary).map_err(RunError::Results)?;
-    if supervise::stop_requested() {
-        return Err(RunError::Interrupted { finished: records.len(), planned: trials.len() });
-    }
-    Ok(RunResult { summary, outcomes })
+    Ok(RunResult { summary, outcomes, interrupted, planned: trials.len() })
 }
 
 /// A generous wall-clock limit per trial, so a hung child never hangs the harness.
@@ -384,5 +430,8 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
         sim_latency,
         wall_seconds: o.wall_seconds,
         wall_latency,
+        status: o.status,
+        failure: o.failure.clone(),
+        sim_seconds_seen: o.sim_seconds,
     }
 }

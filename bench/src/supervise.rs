@@ -4,7 +4,10 @@
 //! so the harness learns of a death as it happens without polling. A child that exits with a
 //! non-zero status or dies of a signal is recorded, never ignored. Ctrl-C (SIGINT) and SIGTERM
 //! reaching the harness are turned into a flag the trial loop reads, so it can stop every child
-//! cleanly (SIGTERM, then SIGKILL after a grace period) and clean up shared memory.
+//! cleanly (SIGTERM, then SIGKILL after a grace period) and clean up shared memory; a second one
+//! ends the harness at once. A child dies with the harness ([`die_with_parent`]), so a harness
+//! killed outright (SIGKILL) leaves no process behind, and [`clean_stale_runs`] removes the
+//! shared memory such a run left at the next start.
 
 use std::collections::BTreeMap;
 use std::io;
@@ -118,6 +121,7 @@ impl Supervisor {
         if self.children.get(name).is_some_and(|c| c.exit.is_none()) {
             return Err(io::Error::new(io::ErrorKind::AlreadyExists, format!("{name} is already running")));
         }
+        die_with_parent(command);
         let child: Child = command.spawn().map_err(|e| {
             io::Error::new(e.kind(), format!("cannot start {name} ({:?}): {e}", command.get_program()))
         })?;
@@ -254,24 +258,84 @@ fn wait_with_usage(child: Child) -> (Exit, Usage) {
     (exit, usage)
 }
 
+/// Make `command`'s process receive SIGKILL when the harness thread that spawns it ends (the
+/// whole harness dying, SIGKILL included), so no world or agent outlives a killed harness.
+///
+/// The kernel ties PR_SET_PDEATHSIG to the spawning thread: every child is spawned from a thread
+/// that outlives it (a trial's thread reaps its children before it moves on). A harness that
+/// died between the fork and the prctl would never send the signal: the child then has another
+/// parent already and exits at once instead of running orphaned.
+pub fn die_with_parent(command: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: the closure runs in the forked child before exec and only calls prctl(2) and
+    // getppid(2), both async-signal-safe; it allocates nothing.
+    unsafe {
+        command.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                return Err(io::Error::other("the harness died while starting this process"));
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Clean what dead runs left in shared memory (a harness killed outright, its children with it)
+/// and say what was removed on stderr, prefixed with `tool` (e.g. "patrolbench run"). Live runs,
+/// this machine's other harnesses' included, are left alone.
+pub fn clean_stale_runs(tool: &str) {
+    match bus::cleanup::cleanup_stale_runs() {
+        Ok(report) => {
+            for r in &report.removed_runs {
+                let host = if r.host == bus::hosts::MAIN_HOST {
+                    String::new()
+                } else {
+                    format!(" (host {})", r.host)
+                };
+                eprintln!(
+                    "{tool}: removed the shared memory of dead run {}{host}: {} dead node(s), {} of its {} entries in /dev/shm",
+                    r.run_id,
+                    r.dead_nodes,
+                    r.entries_before - r.entries_after.min(r.entries_before),
+                    r.entries_before
+                );
+                if r.entries_after > 0 {
+                    eprintln!(
+                        "{tool}: dead run {}: {} entries could not be removed",
+                        r.run_id, r.entries_after
+                    );
+                }
+            }
+            for f in &report.failures {
+                eprintln!("{tool}: cleaning a dead run's shared memory: {f}");
+            }
+        }
+        Err(e) => eprintln!("{tool}: cleaning dead runs' shared memory: {e}"),
+    }
+}
+
 static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
 static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
 
 extern "C" fn on_stop_signal(sig: libc::c_int) {
-    // Only async-signal-safe work here: set flags.
+    // Only async-signal-safe work here: set flags, or end the process.
+    if STOP_REQUESTED.swap(true, Ordering::SeqCst) {
+        // A second Ctrl-C: the user does not want to wait for the orderly stop. The children die
+        // with the harness (`die_with_parent`); the next run cleans their shared memory.
+        // SAFETY: _exit is async-signal-safe.
+        unsafe { libc::_exit(130) };
+    }
     STOP_SIGNAL.store(sig, Ordering::SeqCst);
-    STOP_REQUESTED.store(true, Ordering::SeqCst);
 }
 
 /// Route SIGINT and SIGTERM to a flag instead of killing the harness, so it can shut its
-/// children down and clean shared memory first.
+/// children down and clean shared memory first. iceoryx2 would otherwise replace the handler at
+/// the first node the harness opens (see [`bus::waiter::take_termination_signals`]).
 pub fn install_stop_handler() {
-    // SAFETY: installing a handler that only stores to atomics (async-signal-safe).
-    unsafe {
-        let handler = on_stop_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-        libc::signal(libc::SIGINT, handler);
-        libc::signal(libc::SIGTERM, handler);
-    }
+    bus::waiter::take_termination_signals(on_stop_signal);
 }
 
 /// True once Ctrl-C or SIGTERM reached the harness.

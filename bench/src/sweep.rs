@@ -58,6 +58,8 @@ pub struct SweepPoint {
     pub level: f64,
     pub dir: String,
     pub trials: usize,
+    /// Trials that failed or have no results: the level then has no figures.
+    pub failed_trials: usize,
     /// Mean over trials of each trial's mean waiting time (s).
     pub waiting_mean_s: f64,
     /// Largest waiting time of any trial (s).
@@ -82,14 +84,31 @@ fn max_of(it: impl Iterator<Item = f64>) -> f64 {
     it.filter(|x| x.is_finite()).fold(f64::NAN, f64::max)
 }
 
-/// Summarise one level's run.
+/// Summarise one level's run. A level with a trial that did not end ok has no figures (NaN,
+/// `null` in sweep.json), as its method has none in the level's own report.
 pub fn point(level: f64, dir: String, s: &Summary) -> SweepPoint {
     let n = s.trials.len();
+    if s.trials_without_results().next().is_some() {
+        return SweepPoint {
+            level,
+            dir,
+            trials: n,
+            failed_trials: s.trials_without_results().count(),
+            waiting_mean_s: f64::NAN,
+            waiting_max_s: f64::NAN,
+            longest_wait_s: f64::NAN,
+            duplicate_allocations: 0,
+            duplicate_longest_s: f64::NAN,
+            retransmissions: 0,
+            targets_never_visited: 0,
+        };
+    }
     let means: Vec<f64> = s.trials.iter().map(|t| t.waiting.mean).filter(|x| x.is_finite()).collect();
     SweepPoint {
         level,
         dir,
         trials: n,
+        failed_trials: 0,
         waiting_mean_s: if means.is_empty() {
             f64::NAN
         } else {
@@ -118,6 +137,13 @@ pub fn table(sweep: &SweepSummary) -> String {
         "retrans."
     );
     for p in &sweep.points {
+        if p.failed_trials > 0 {
+            out.push_str(&format!(
+                "{:>8} failed: {} of {} trials without results\n",
+                p.level, p.failed_trials, p.trials
+            ));
+            continue;
+        }
         out.push_str(&format!(
             "{:>8} {:>10.1} {:>10.1} {:>12.1} {:>11} {:>13.1} {:>9}\n",
             p.level,
@@ -138,6 +164,8 @@ pub fn figure(sweep: &SweepSummary) -> Result<String, String> {
     let fe = |e: &dyn std::fmt::Display| e.to_string();
     let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
     let x_max = sweep.points.iter().map(|p| p.level).fold(0.0, f64::max).max(0.01) * 1.05;
+    // A level without figures is left out of the lines (the table says "failed").
+    let with_figures = || sweep.points.iter().filter(|p| p.failed_trials == 0);
     let y_max = sweep.points.iter().map(|p| finite(p.waiting_max_s)).fold(1.0, f64::max) * 1.1;
     let d_max = sweep.points.iter().map(|p| p.duplicate_allocations as f64).fold(1.0, f64::max) * 1.1;
     let mut svg = String::new();
@@ -164,12 +192,12 @@ pub fn figure(sweep: &SweepSummary) -> Result<String, String> {
             (
                 "waiting mean",
                 RGBColor(70, 130, 180),
-                sweep.points.iter().map(|p| (p.level, finite(p.waiting_mean_s))).collect::<Vec<_>>(),
+                with_figures().map(|p| (p.level, finite(p.waiting_mean_s))).collect::<Vec<_>>(),
             ),
             (
                 "waiting max",
                 RGBColor(178, 34, 34),
-                sweep.points.iter().map(|p| (p.level, finite(p.waiting_max_s))).collect(),
+                with_figures().map(|p| (p.level, finite(p.waiting_max_s))).collect(),
             ),
         ];
         for (name, colour, pts) in series {
@@ -183,7 +211,7 @@ pub fn figure(sweep: &SweepSummary) -> Result<String, String> {
                 .map_err(|e| fe(&e))?;
         }
         let dup: Vec<(f64, f64)> =
-            sweep.points.iter().map(|p| (p.level, p.duplicate_allocations as f64)).collect();
+            with_figures().map(|p| (p.level, p.duplicate_allocations as f64)).collect();
         let green = RGBColor(44, 160, 44);
         chart
             .draw_secondary_series(LineSeries::new(dup.clone(), green.stroke_width(2)))
@@ -207,6 +235,7 @@ pub fn figure(sweep: &SweepSummary) -> Result<String, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::results::TrialStatus;
 
     #[test]
     fn sweeps_parse_and_reject_bad_levels() {
@@ -225,6 +254,7 @@ mod tests {
             level,
             dir: String::new(),
             trials: 1,
+            failed_trials: 0,
             waiting_mean_s: 100.0 + level * 50.0,
             waiting_max_s: 400.0,
             longest_wait_s: 500.0,
@@ -237,5 +267,31 @@ mod tests {
         let svg = figure(&s).unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("duplicate allocations"), "{}", &svg[..200]);
         assert!(table(&s).lines().count() == 5, "{}", table(&s));
+    }
+
+    #[test]
+    fn a_level_with_a_failed_trial_has_no_figures() {
+        let ok = |level: f64| point(level, String::new(), &summary_with(TrialStatus::Ok));
+        let failed = point(0.5, String::new(), &summary_with(TrialStatus::Failed));
+        assert_eq!(failed.failed_trials, 1);
+        assert!(failed.waiting_mean_s.is_nan() && failed.longest_wait_s.is_nan(), "{failed:?}");
+        assert_eq!(ok(0.0).failed_trials, 0);
+        assert_eq!(ok(0.0).waiting_mean_s, 120.0);
+        let s = SweepSummary { fault: "loss".into(), points: vec![ok(0.0), failed, ok(0.9)] };
+        assert!(table(&s).contains("     0.5 failed: 1 of 1 trials without results"), "{}", table(&s));
+        // mean and max of the two levels with figures only
+        assert_eq!(figure(&s).unwrap().matches("<circle").count(), 4);
+    }
+
+    fn summary_with(status: TrialStatus) -> Summary {
+        let text = r#"{"schema_version":1,"patrolbench_version":"0","scenario":{"name":"s","file":"f","duration_seconds":60,"clock":"lockstep"},
+            "created_by":"t","trials":[{"method":"saude","agents":2,"trial":1,"seed":1,"dir":"trials/saude-2r-t1","sim_seconds":60,
+            "wall_seconds":1,"targets":4,"targets_never_visited":[],"waiting":{"mean":120,"std":1,"max":300,"count":9},"per_target":[],
+            "worst_idleness":1,"average_idleness":1,"complete_cycles":1,"total_visits":9,"interferences":0,"interference_rate_per_min":0,
+            "robots_inside_walls":0,"robot_speeds":[0.4,0.4],"faults":{"sent":0,"dropped":0,"delayed":0,"duplicated":0},
+            "processes":{"started":3,"exited_ok":3,"died":0}}]}"#;
+        let mut s: Summary = serde_json::from_str(text).unwrap();
+        s.trials[0].status = status;
+        s
     }
 }

@@ -1,10 +1,13 @@
 //! Running one trial: the world process and one process per agent, supervised until the world
-//! finishes, with scheduled crashes (`--kill`), Ctrl-C handling and shared-memory cleanup.
+//! finishes, with scheduled crashes (`--kill`), Ctrl-C handling and shared-memory cleanup. A
+//! death no fault injected is told at once; when every agent is gone before the end the world is
+//! stopped (it would simulate an empty floor); the trial's status follows [`crate::status`].
 //!
 //! The harness re-executes its own binary in the `world` and `agent` roles (hidden subcommands
 //! that call the same library entry points as the stand-alone `world` and `agent` binaries), so a
 //! single `cargo run -p patrolbench` builds everything a run needs and never starts a stale binary.
 
+use std::collections::BTreeMap;
 use std::ffi::OsString;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -16,6 +19,7 @@ use scenario::time::{SimDuration, SimTime};
 use bus::hosts::{HostPlan, MAIN_HOST};
 
 use crate::plan::TrialSpec;
+use crate::status::{Ending, TrialFailure, TrialStatus, WorldEnd, classify};
 use crate::supervise::{self, Exit, ProcessCounts, Supervisor};
 
 pub use scenario::time::ClockMode;
@@ -134,13 +138,26 @@ fn host_is_remote(setup: &TrialSetup, host: &str) -> bool {
 }
 
 /// One process death or abnormal exit, as recorded in the trial's results.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Death {
     pub process: String,
+    /// e.g. "agent-1 (pid 30017) exited with status 2".
     pub description: String,
+    /// How it ended, without name and pid: "exited with status 2".
+    #[serde(default)]
+    pub exit: String,
     /// True when the harness killed it on purpose (`--kill`).
     pub injected: bool,
+    /// True when the harness stopped it because the trial could not go on (every agent gone).
+    #[serde(default)]
+    pub stopped_by_harness: bool,
     pub wall_seconds: f64,
+    /// The last non-empty line of its error log.
+    #[serde(default)]
+    pub last_error_line: Option<String>,
+    /// Its error log, in the trial folder.
+    #[serde(default)]
+    pub log: Option<String>,
 }
 
 /// What the harness itself observed of a trial (the world and agents write their own files).
@@ -153,10 +170,24 @@ pub struct TrialOutcome {
     pub deaths: Vec<Death>,
     /// The world finished its run (exit 0).
     pub world_ok: bool,
-    /// Ctrl-C / SIGTERM stopped the trial.
+    /// Ctrl-C / SIGTERM stopped the trial (then `status` means nothing).
     pub interrupted: bool,
+    pub status: TrialStatus,
+    /// Why it failed or has no results.
+    pub failure: Option<TrialFailure>,
+    /// Sim time the harness saw the world reach.
+    pub sim_seconds: f64,
     /// Shared-memory entries of the run still present after cleanup (should be empty).
     pub leftovers: Vec<String>,
+}
+
+/// What a running trial tells its caller.
+#[derive(Debug)]
+pub enum TrialEvent<'a> {
+    /// Sim time reached, about five times a second.
+    Progress(SimTime),
+    /// The trial failed (told once, as soon as the harness knows), at this sim time.
+    Failed(&'a TrialFailure, SimTime),
 }
 
 /// A run id unique on this machine: pid, time and a counter, so two runs never share services.
@@ -240,138 +271,265 @@ pub struct ClockWatch {
     _bus: bus::BusNode,
     clock: bus::Subscriber<bus::wire::ClockTick>,
     last: SimTime,
+    final_seen: bool,
 }
 
 impl ClockWatch {
+    /// The harness handles its own signals: its node leaves iceoryx2's signal latch alone.
     pub fn open(run_id: u64) -> Result<Self, bus::BusError> {
-        let node = bus::BusNode::open(run_id, bus::wire::HARNESS)?;
+        let node = bus::BusNode::open_with_own_signals(run_id, bus::wire::HARNESS)?;
         let clock = node.subscriber::<bus::wire::ClockTick>()?;
-        Ok(ClockWatch { _bus: node, clock, last: SimTime::ZERO })
+        Ok(ClockWatch { _bus: node, clock, last: SimTime::ZERO, final_seen: false })
     }
 
     pub fn now(&mut self) -> SimTime {
         if let Ok(Some(tick)) = self.clock.latest() {
-            self.last = SimTime(tick.payload().payload.sim_time_us);
+            let t = tick.payload().payload;
+            self.last = SimTime(t.sim_time_us);
+            self.final_seen |= t.is_final;
         }
         self.last
     }
+
+    /// Whether the world has published its final tick (agents exit after it).
+    pub fn final_seen(&mut self) -> bool {
+        self.now();
+        self.final_seen
+    }
 }
 
-/// Run one trial to its end. `on_progress(sim_now)` is called about five times a second.
+/// How long children get to exit after SIGTERM when the harness itself was asked to stop: the
+/// whole stop must take under 2 s of wall time.
+const INTERRUPT_GRACE: Duration = Duration::from_millis(700);
+
+/// Run one trial to its end. `on_event` hears its progress about five times a second and its
+/// failure as soon as the harness knows of it.
 pub fn run_trial(
     setup: &TrialSetup,
     spec: &TrialSpec,
-    mut on_progress: impl FnMut(SimTime),
+    mut on_event: impl FnMut(TrialEvent<'_>),
 ) -> std::io::Result<TrialOutcome> {
     fs::create_dir_all(&spec.dir)?;
-    let run_id = fresh_run_id();
-    let started = Instant::now();
-    let _ = bus::cleanup::cleanup_dead_nodes(run_id);
-
-    let mut sup = Supervisor::new();
-    let mut deaths = Vec::new();
-    let plan = match &setup.hosts {
-        Some(h) => Some(
-            HostPlan::parse(&h.spec, spec.agents)
-                .map_err(|e| std::io::Error::other(format!("--hosts {e}")))?,
-        ),
-        None => None,
-    };
-    if let (Some(hosts), Some(plan)) = (&setup.hosts, &plan) {
-        for host in plan.hosts().filter(|h| *h != MAIN_HOST) {
-            let _ = bus::cleanup::cleanup_dead_nodes_in(run_id, host);
-        }
-        if let Err(why) = start_bridges(&mut sup, hosts, plan, spec, run_id, setup.clock) {
-            for event in sup.shutdown(Duration::from_secs(2)) {
-                let _ = event;
-            }
-            for host in plan.hosts() {
-                let _ = bus::cleanup::remove_run_in(run_id, host);
-            }
-            return Err(std::io::Error::other(why));
+    let mut t = Trial::new(setup, spec)?;
+    match t.start() {
+        Ok(()) => t.supervise(&mut on_event)?,
+        Err(Started::Interrupted) => t.interrupted = true,
+        Err(Started::Failed(why)) => {
+            t.sup.shutdown(Duration::from_secs(2));
+            t.clean_shared_memory();
+            return Err(why);
         }
     }
-    let mut world = world_command(setup, spec, run_id);
-    world
-        .stdin(Stdio::null())
-        .stdout(log_file(&spec.dir, "world")?)
-        .stderr(log_file(&spec.dir, "world.err")?);
-    sup.spawn("world", &mut world)?;
-    // Agents of another machine's host are started there (`patrolbench join`).
-    let is_remote =
-        |agent: usize| plan.as_ref().is_some_and(|p| host_is_remote(setup, p.host_of(agent as u32)));
-    for agent in (0..spec.agents).filter(|&a| !is_remote(a)) {
-        let mut c = agent_command(setup, spec, run_id, agent, false, plan.as_ref());
+    t.wind_down();
+    t.finish(&mut on_event)
+}
+
+/// Why [`Trial::start`] did not start every process.
+enum Started {
+    /// Ctrl-C while waiting for the bridges.
+    Interrupted,
+    Failed(std::io::Error),
+}
+
+impl From<std::io::Error> for Started {
+    fn from(e: std::io::Error) -> Self {
+        Started::Failed(e)
+    }
+}
+
+/// One trial while it runs: its processes, what is still to be done to them, what happened.
+struct Trial<'a> {
+    setup: &'a TrialSetup,
+    spec: &'a TrialSpec,
+    run_id: u64,
+    started: Instant,
+    sup: Supervisor,
+    plan: Option<HostPlan>,
+    watch: Option<ClockWatch>,
+    deaths: Vec<Death>,
+    /// Each process's current error log (a restarted agent writes a new one).
+    logs: BTreeMap<String, String>,
+    /// World, bridge and other non-agent kills still to carry out (agents kill themselves).
+    pending_kills: Vec<KillSpec>,
+    pending_restarts: Vec<(usize, SimDuration)>,
+    /// Agents whose first life ends in their own injected SIGKILL.
+    self_killers: Vec<String>,
+    world_running: bool,
+    world_ok: bool,
+    /// The harness stopped the world: every agent was gone (the last one's exit).
+    agents_gone: Option<Death>,
+    interrupted: bool,
+    /// The failure already told to the caller.
+    told: bool,
+}
+
+impl<'a> Trial<'a> {
+    fn new(setup: &'a TrialSetup, spec: &'a TrialSpec) -> std::io::Result<Self> {
+        let run_id = fresh_run_id();
+        let _ = bus::cleanup::cleanup_dead_nodes(run_id);
+        let plan = match &setup.hosts {
+            Some(h) => Some(
+                HostPlan::parse(&h.spec, spec.agents)
+                    .map_err(|e| std::io::Error::other(format!("--hosts {e}")))?,
+            ),
+            None => None,
+        };
+        Ok(Trial {
+            setup,
+            spec,
+            run_id,
+            started: Instant::now(),
+            sup: Supervisor::new(),
+            plan,
+            watch: None,
+            deaths: Vec::new(),
+            logs: BTreeMap::new(),
+            // Only the world and bridges are killed by the harness; agents kill themselves
+            // (`agent --sigkill-at`) and the harness restarts them.
+            pending_kills: setup
+                .kills
+                .iter()
+                .filter(|k| !matches!(k.target, KillTarget::Agent(_)))
+                .cloned()
+                .collect(),
+            pending_restarts: setup
+                .kills
+                .iter()
+                .filter_map(|k| match (&k.target, k.restart_at) {
+                    (KillTarget::Agent(a), Some(r)) => Some((*a, r)),
+                    _ => None,
+                })
+                .collect(),
+            self_killers: setup
+                .kills
+                .iter()
+                .filter(|k| matches!(k.target, KillTarget::Agent(_)))
+                .map(KillSpec::process)
+                .collect(),
+            world_running: false,
+            world_ok: false,
+            agents_gone: None,
+            interrupted: false,
+            told: false,
+        })
+    }
+
+    /// Start the bridges (if any), the world and every local agent.
+    fn start(&mut self) -> Result<(), Started> {
+        let (setup, spec, run_id) = (self.setup, self.spec, self.run_id);
+        if let (Some(hosts), Some(plan)) = (&setup.hosts, &self.plan) {
+            for host in plan.hosts().filter(|h| *h != MAIN_HOST) {
+                let _ = bus::cleanup::cleanup_dead_nodes_in(run_id, host);
+            }
+            match start_bridges(&mut self.sup, hosts, plan, spec, run_id, setup.clock) {
+                Ok(()) => {}
+                Err(_) if supervise::stop_requested() => return Err(Started::Interrupted),
+                Err(why) => return Err(Started::Failed(std::io::Error::other(why))),
+            }
+            for host in plan.hosts().filter(|h| !hosts.is_remote(h)) {
+                self.logs.insert(format!("bridge-{host}"), format!("bridge-{host}.err.log"));
+            }
+        }
+        // Subscribed before the world publishes: a short trial's final tick is not missed.
+        self.watch = ClockWatch::open(run_id).ok();
+        let mut world = world_command(setup, spec, run_id);
+        world
+            .stdin(Stdio::null())
+            .stdout(log_file(&spec.dir, "world")?)
+            .stderr(log_file(&spec.dir, "world.err")?);
+        self.sup.spawn("world", &mut world)?;
+        self.logs.insert("world".into(), "world.err.log".into());
+        self.world_running = true;
+        let local: Vec<usize> = (0..spec.agents).filter(|&a| !self.is_remote(a)).collect();
+        for agent in local {
+            self.spawn_agent(agent, false)?;
+        }
+        Ok(())
+    }
+
+    /// Agents of another machine's host are started there (`patrolbench join`).
+    fn is_remote(&self, agent: usize) -> bool {
+        self.plan.as_ref().is_some_and(|p| host_is_remote(self.setup, p.host_of(agent as u32)))
+    }
+
+    fn spawn_agent(&mut self, agent: usize, restarted: bool) -> std::io::Result<()> {
+        let name = format!("agent-{agent}");
+        let mut c = agent_command(self.setup, self.spec, self.run_id, agent, restarted, self.plan.as_ref());
         // An agent's crash is carried out by the agent itself on the tick boundary (see
         // `agent --sigkill-at`), so lockstep runs with crashes repeat exactly.
-        if let Some(k) = setup.kills.iter().find(|k| k.target == KillTarget::Agent(agent)) {
+        if !restarted && let Some(k) = self.setup.kills.iter().find(|k| k.target == KillTarget::Agent(agent))
+        {
             c.arg("--sigkill-at").arg(format!("{}s", k.at.as_secs_f64()));
         }
-        let name = format!("agent-{agent}");
+        let log = if restarted { format!("{name}-restart") } else { name.clone() };
         c.stdin(Stdio::null())
-            .stdout(log_file(&spec.dir, &name)?)
-            .stderr(log_file(&spec.dir, &format!("{name}.err"))?);
-        sup.spawn(&name, &mut c)?;
+            .stdout(log_file(&self.spec.dir, &log)?)
+            .stderr(log_file(&self.spec.dir, &format!("{log}.err"))?);
+        self.sup.spawn(&name, &mut c)?;
+        self.logs.insert(name, format!("{log}.err.log"));
+        Ok(())
     }
 
-    let mut watch = ClockWatch::open(run_id).ok();
-    // Only the world is killed by the harness; agents kill themselves (above) and the harness
-    // restarts them.
-    let mut pending_kills: Vec<KillSpec> =
-        setup.kills.iter().filter(|k| !matches!(k.target, KillTarget::Agent(_))).cloned().collect();
-    let mut pending_restarts: Vec<(usize, SimDuration)> = setup
-        .kills
-        .iter()
-        .filter_map(|k| match (&k.target, k.restart_at) {
-            (KillTarget::Agent(a), Some(r)) => Some((*a, r)),
-            _ => None,
-        })
-        .collect();
-    // Agents whose first life ends in their own injected SIGKILL.
-    let mut self_killers: Vec<String> = setup
-        .kills
-        .iter()
-        .filter(|k| matches!(k.target, KillTarget::Agent(_)))
-        .map(KillSpec::process)
-        .collect();
-    let mut world_ok = false;
-    let mut interrupted = false;
-    let deadline = started + setup.wall_timeout;
-    loop {
-        if supervise::stop_requested() {
-            interrupted = true;
-            break;
-        }
-        if Instant::now() >= deadline {
-            deaths.push(Death {
-                process: "harness".into(),
-                description: format!(
-                    "trial exceeded its wall-clock limit of {:?}; stopped",
-                    setup.wall_timeout
-                ),
-                injected: false,
-                wall_seconds: started.elapsed().as_secs_f64(),
-            });
-            break;
-        }
-        let now = watch.as_mut().map_or(SimTime::ZERO, |w| w.now());
-        on_progress(now);
-        // scheduled crashes and restarts (sim time)
-        let elapsed = SimDuration(now.0);
-        pending_kills.retain(|k| {
-            if elapsed >= k.at {
-                sup.signal(&k.process(), libc::SIGKILL, true);
-                if let (Some(r), KillTarget::Agent(agent)) = (k.restart_at, &k.target) {
-                    let agent = *agent;
-                    pending_restarts.push((agent, r));
-                }
-                false
-            } else {
-                true
+    fn now(&mut self) -> SimTime {
+        self.watch.as_mut().map_or(SimTime::ZERO, |w| w.now())
+    }
+
+    /// Supervise until the world ends (or is stopped, or the harness is asked to stop).
+    fn supervise(&mut self, on_event: &mut impl FnMut(TrialEvent<'_>)) -> std::io::Result<()> {
+        let deadline = self.started + self.setup.wall_timeout;
+        while self.world_running {
+            if supervise::stop_requested() {
+                break;
             }
+            if Instant::now() >= deadline {
+                let exit = format!(
+                    "stopped the trial: it exceeded its wall-clock limit of {:.0} s",
+                    self.setup.wall_timeout.as_secs_f64()
+                );
+                let death = Death {
+                    process: "harness".into(),
+                    description: format!("harness {exit}"),
+                    exit,
+                    wall_seconds: self.started.elapsed().as_secs_f64(),
+                    ..Death::default()
+                };
+                self.record(death, on_event);
+                break;
+            }
+            let now = self.now();
+            on_event(TrialEvent::Progress(now));
+            self.carry_out_kills_and_restarts(SimDuration(now.0))?;
+            // A lockstep world runs many sim seconds per wall second: poll often while a kill
+            // or restart is due so it lands close to its sim time (still only as exact as this).
+            let poll = if self.pending_kills.is_empty() && self.pending_restarts.is_empty() {
+                Duration::from_millis(200)
+            } else {
+                Duration::from_millis(2)
+            };
+            if let Some(event) = self.sup.next_exit(poll) {
+                self.on_exit(event, on_event);
+            }
+        }
+        // Ctrl-C reaches the whole process group: the world may have ended of it first.
+        self.interrupted |= supervise::stop_requested();
+        Ok(())
+    }
+
+    /// Scheduled crashes and restarts (sim time).
+    fn carry_out_kills_and_restarts(&mut self, elapsed: SimDuration) -> std::io::Result<()> {
+        let (sup, restarts) = (&mut self.sup, &mut self.pending_restarts);
+        self.pending_kills.retain(|k| {
+            if elapsed < k.at {
+                return true;
+            }
+            sup.signal(&k.process(), libc::SIGKILL, true);
+            if let (Some(r), KillTarget::Agent(agent)) = (k.restart_at, &k.target) {
+                restarts.push((*agent, r));
+            }
+            false
         });
         let mut restart_now = Vec::new();
-        pending_restarts.retain(|&(agent, at)| {
+        self.pending_restarts.retain(|&(agent, at)| {
             if elapsed >= at && !sup.is_running(&format!("agent-{agent}")) {
                 restart_now.push(agent);
                 false
@@ -380,117 +538,218 @@ pub fn run_trial(
             }
         });
         for agent in restart_now {
-            let name = format!("agent-{agent}");
-            let mut c = agent_command(setup, spec, run_id, agent, true, plan.as_ref());
-            c.stdin(Stdio::null())
-                .stdout(log_file(&spec.dir, &format!("{name}-restart"))?)
-                .stderr(log_file(&spec.dir, &format!("{name}-restart.err"))?);
-            sup.spawn(&name, &mut c)?;
+            self.spawn_agent(agent, true)?;
         }
+        Ok(())
+    }
 
-        // A lockstep world runs many sim seconds per wall second: poll often while a kill or
-        // restart is due so it lands close to its sim time (it is still only as exact as this).
-        let poll = if pending_kills.is_empty() && pending_restarts.is_empty() {
-            Duration::from_millis(200)
-        } else {
-            Duration::from_millis(2)
-        };
-        let Some(event) = sup.next_exit(poll) else { continue };
+    /// One child exited: record it; stop the world if no agent is left to patrol.
+    fn on_exit(&mut self, event: supervise::ExitEvent, on_event: &mut impl FnMut(TrialEvent<'_>)) {
         let self_killed = event.exit == Exit::Signalled(libc::SIGKILL)
-            && self_killers.iter().position(|n| *n == event.name).map(|i| self_killers.remove(i)).is_some();
+            && self
+                .self_killers
+                .iter()
+                .position(|n| *n == event.name)
+                .map(|i| self.self_killers.remove(i))
+                .is_some();
         let injected = self_killed
-            || sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
+            || self.sup.records().any(|r| r.name == event.name && r.pid == event.pid && r.killed_by_harness);
+        let is_world = event.name == "world";
+        let stopped = is_world && self.agents_gone.is_some();
+        let death = self.death_of(&event, injected, stopped);
         if !event.exit.is_ok() || event.name.starts_with("bridge-") {
-            deaths.push(Death {
-                process: event.name.clone(),
-                description: describe_exit(&event, plan.as_ref()),
-                injected,
-                wall_seconds: event.after.as_secs_f64(),
-            });
-            // Remove the dead process's node and ports now, so no live publisher keeps trying to
-            // deliver to its queues for the rest of the run.
-            cleanup_dead_everywhere(run_id, plan.as_ref());
+            self.record(death.clone(), on_event);
+            // Remove the dead process's node and ports now, so no live publisher keeps trying
+            // to deliver to its queues for the rest of the run.
+            cleanup_dead_everywhere(self.run_id, self.plan.as_ref());
         }
-        if event.name == "world" {
-            world_ok = event.exit == Exit::Ok;
-            break;
+        if is_world {
+            self.world_running = false;
+            self.world_ok = event.exit == Exit::Ok;
+            return;
+        }
+        if event.name.starts_with("agent-") && self.agents_gone.is_none() && self.every_agent_gone_early() {
+            // Nothing moves any more: the world would simulate an empty floor to the end.
+            self.agents_gone = Some(death);
+            self.sup.signal("world", libc::SIGTERM, false);
         }
     }
 
-    // The world is done (or gone): agents finish on the final tick or notice the world left.
-    // Agents notice a vanished world after 2 s without a clock tick; allow for a loaded machine.
-    let grace = Duration::from_secs(10);
-    let wait_until = Instant::now() + grace;
-    let is_bridge = |name: &str| name.starts_with("bridge-");
-    while sup.running().any(|r| !is_bridge(&r.name))
-        && Instant::now() < wait_until
-        && !supervise::stop_requested()
-    {
-        if let Some(event) = sup.next_exit(Duration::from_millis(100))
-            && !event.exit.is_ok()
-        {
-            deaths.push(Death {
-                process: event.name.clone(),
-                description: describe_exit(&event, plan.as_ref()),
-                injected: false,
-                wall_seconds: event.after.as_secs_f64(),
-            });
+    /// A death record of `event`, with the last line of the process's error log.
+    fn death_of(&self, event: &supervise::ExitEvent, injected: bool, stopped: bool) -> Death {
+        let log = self.logs.get(&event.name).cloned();
+        Death {
+            process: event.name.clone(),
+            description: describe_exit(event, self.plan.as_ref()),
+            exit: event.exit.describe(),
+            injected,
+            stopped_by_harness: stopped,
+            wall_seconds: event.after.as_secs_f64(),
+            last_error_line: log
+                .as_ref()
+                .and_then(|l| crate::status::last_error_line(&self.spec.dir.join(l))),
+            log,
         }
     }
-    // Every world and agent process is done: stop the bridges (they exit cleanly on SIGTERM).
-    deaths.extend(stop_bridges(&mut sup, plan.as_ref()));
-    for event in sup.shutdown(Duration::from_secs(2)) {
-        deaths.push(Death {
-            process: event.name.clone(),
-            description: format!(
+
+    /// Record a death; the first one that fails the trial is told at once.
+    fn record(&mut self, death: Death, on_event: &mut impl FnMut(TrialEvent<'_>)) {
+        let fails = crate::status::first_failure(std::slice::from_ref(&death)).is_some();
+        if fails && !self.told && !supervise::stop_requested() {
+            self.told = true;
+            let now = self.now();
+            on_event(TrialEvent::Failed(&crate::status::failure_of(&death), now));
+        }
+        self.deaths.push(death);
+    }
+
+    /// True when the world still runs but no agent does, none is due back and the world has not
+    /// reached its end: agents exit after its final tick, which the clock shows, and so do their
+    /// reports ("final tick"). Agents on another machine cannot be seen from here, and without a
+    /// clock the end cannot be told: then never.
+    fn every_agent_gone_early(&mut self) -> bool {
+        let remote = (0..self.spec.agents).any(|a| self.is_remote(a));
+        let agent_running = self.sup.running().any(|r| r.name.starts_with("agent-"));
+        if !self.world_running || remote || agent_running || !self.pending_restarts.is_empty() {
+            return false;
+        }
+        let ended = self.watch.as_mut().is_none_or(|w| w.final_seen());
+        !ended && !(0..self.spec.agents).all(|a| saw_final_tick(&self.spec.dir, a))
+    }
+
+    /// The world is done (or gone): agents finish on the final tick or notice the world left;
+    /// then the bridges are stopped and anything still running is stopped.
+    fn wind_down(&mut self) {
+        if self.interrupted || supervise::stop_requested() {
+            self.interrupted = true;
+            self.sup.shutdown(INTERRUPT_GRACE);
+            return;
+        }
+        // Agents notice a vanished world after 2 s without a clock tick; allow for a loaded
+        // machine.
+        let wait_until = Instant::now() + Duration::from_secs(10);
+        let is_bridge = |name: &str| name.starts_with("bridge-");
+        while self.sup.running().any(|r| !is_bridge(&r.name))
+            && Instant::now() < wait_until
+            && !supervise::stop_requested()
+        {
+            if let Some(event) = self.sup.next_exit(Duration::from_millis(100))
+                && !event.exit.is_ok()
+            {
+                let death = self.death_of(&event, false, false);
+                self.deaths.push(death);
+            }
+        }
+        // Every world and agent process is done: stop the bridges (they exit cleanly on SIGTERM);
+        // after Ctrl-C the shutdown below does, without waiting for each.
+        if !supervise::stop_requested() {
+            self.deaths.extend(stop_bridges(&mut self.sup, self.plan.as_ref()));
+        }
+        let grace = if supervise::stop_requested() { INTERRUPT_GRACE } else { Duration::from_secs(2) };
+        for event in self.sup.shutdown(grace) {
+            let mut death = self.death_of(&event, false, false);
+            death.description = format!(
                 "{} (pid {}) did not exit by itself and was stopped: {}",
                 event.name,
                 event.pid,
                 event.exit.describe()
-            ),
-            injected: false,
-            wall_seconds: event.after.as_secs_f64(),
-        });
+            );
+            death.exit = format!("did not exit by itself and was stopped ({})", event.exit.describe());
+            self.deaths.push(death);
+        }
+        self.interrupted |= supervise::stop_requested();
     }
-    drop(watch);
-    // Every host's domain on this machine (another machine's `join` cleans its own).
-    let hosts: Vec<String> = match &plan {
-        Some(p) => p.hosts().filter(|h| !host_is_remote(setup, h)).map(str::to_string).collect(),
-        None => vec![MAIN_HOST.to_string()],
-    };
-    let mut leftovers = Vec::new();
-    for host in &hosts {
-        let _ = bus::cleanup::cleanup_dead_nodes_in(run_id, host);
-        let _ = bus::cleanup::remove_run_in(run_id, host);
-        leftovers.extend(bus::cleanup::leftovers_in(run_id, host).unwrap_or_default());
+
+    /// Every host's domain on this machine (another machine's `join` cleans its own).
+    fn clean_shared_memory(&self) -> Vec<String> {
+        let hosts: Vec<String> = match &self.plan {
+            Some(p) => p.hosts().filter(|h| !host_is_remote(self.setup, h)).map(str::to_string).collect(),
+            None => vec![MAIN_HOST.to_string()],
+        };
+        let mut leftovers = Vec::new();
+        for host in &hosts {
+            let _ = bus::cleanup::cleanup_dead_nodes_in(self.run_id, host);
+            let _ = bus::cleanup::remove_run_in(self.run_id, host);
+            leftovers.extend(bus::cleanup::leftovers_in(self.run_id, host).unwrap_or_default());
+        }
+        leftovers
     }
-    let usage: Vec<serde_json::Value> = sup
-        .records()
-        .map(|r| {
-            let u = r.usage.unwrap_or_default();
-            serde_json::json!({ "name": r.name, "pid": r.pid, "max_rss_kib": u.max_rss_kib, "cpu_seconds": u.cpu_seconds })
+
+    /// Clean up, decide the trial's status, write `harness.json`.
+    fn finish(mut self, on_event: &mut impl FnMut(TrialEvent<'_>)) -> std::io::Result<TrialOutcome> {
+        let sim_seconds = self.now().as_secs_f64();
+        drop(self.watch.take());
+        let leftovers = self.clean_shared_memory();
+        let (status, failure) = self.status();
+        if let Some(f) =
+            failure.as_ref().filter(|_| status == TrialStatus::Failed && !self.told && !self.interrupted)
+        {
+            on_event(TrialEvent::Failed(f, SimTime::from_secs_f64(sim_seconds)));
+        }
+        let usage: Vec<serde_json::Value> = self
+            .sup
+            .records()
+            .map(|r| {
+                let u = r.usage.unwrap_or_default();
+                serde_json::json!({ "name": r.name, "pid": r.pid, "max_rss_kib": u.max_rss_kib, "cpu_seconds": u.cpu_seconds })
+            })
+            .collect();
+        HarnessRecord {
+            run_id: self.run_id,
+            world_ok: self.world_ok,
+            interrupted: self.interrupted,
+            status,
+            failure: failure.as_ref(),
+            deaths: &self.deaths,
+            leftovers: &leftovers,
+            usage: &usage,
+            plan: self.plan.as_ref(),
+        }
+        .write(&self.spec.dir)?;
+        Ok(TrialOutcome {
+            spec: self.spec.clone(),
+            run_id: self.run_id,
+            wall_seconds: self.started.elapsed().as_secs_f64(),
+            processes: self.sup.counts(),
+            deaths: self.deaths,
+            world_ok: self.world_ok,
+            interrupted: self.interrupted,
+            status,
+            failure,
+            sim_seconds,
+            leftovers,
         })
-        .collect();
-    HarnessRecord {
-        run_id,
-        world_ok,
-        interrupted,
-        deaths: &deaths,
-        leftovers: &leftovers,
-        usage: &usage,
-        plan: plan.as_ref(),
     }
-    .write(&spec.dir)?;
-    Ok(TrialOutcome {
-        spec: spec.clone(),
-        run_id,
-        wall_seconds: started.elapsed().as_secs_f64(),
-        processes: sup.counts(),
-        deaths,
-        world_ok,
-        interrupted,
-        leftovers,
-    })
+
+    /// The trial's status from what the harness saw and what the world wrote.
+    fn status(&self) -> (TrialStatus, Option<TrialFailure>) {
+        let world = if !self.world_ok {
+            WorldEnd::Died
+        } else {
+            match crate::results::read_world_json(&self.spec.dir.join("world.json")) {
+                Ok(w) => WorldEnd::Finished { sim_seconds: w.sim_seconds },
+                Err(_) => WorldEnd::NoSummary,
+            }
+        };
+        classify(&Ending {
+            deaths: &self.deaths,
+            world_killed: self.deaths.iter().any(|d| d.injected && d.process == "world"),
+            agents_gone: self.agents_gone.as_ref(),
+            world,
+            duration: self.setup.duration,
+        })
+    }
+}
+
+/// Whether agent `agent`'s last report (its restarted life's, if any) says it stopped on the
+/// world's final tick.
+fn saw_final_tick(dir: &Path, agent: usize) -> bool {
+    let report = [format!("agent-{agent}-restarted.json"), format!("agent-{agent}.json")]
+        .iter()
+        .find_map(|name| fs::read_to_string(dir.join(name)).ok());
+    report
+        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+        .is_some_and(|v| v["exit_reason"] == "final tick")
 }
 
 /// SIGTERM every running bridge and wait (5 s at most) for them to exit; the ones that failed.
@@ -509,8 +768,9 @@ pub(crate) fn stop_bridges(sup: &mut Supervisor, plan: Option<&HostPlan>) -> Vec
             deaths.push(Death {
                 process: event.name.clone(),
                 description: describe_exit(&event, plan),
-                injected: false,
+                exit: event.exit.describe(),
                 wall_seconds: event.after.as_secs_f64(),
+                ..Death::default()
             });
         }
     }
@@ -596,6 +856,9 @@ pub(crate) fn start_bridges(
         if Instant::now() >= deadline {
             return Err(format!("the bridges of {} did not connect within {wait:?}", missing.join(", ")));
         }
+        if supervise::stop_requested() {
+            return Err("interrupted while the bridges were connecting".into());
+        }
     }
 }
 
@@ -668,6 +931,8 @@ struct HarnessRecord<'a> {
     run_id: u64,
     world_ok: bool,
     interrupted: bool,
+    status: TrialStatus,
+    failure: Option<&'a TrialFailure>,
     deaths: &'a [Death],
     leftovers: &'a [String],
     usage: &'a [serde_json::Value],
@@ -689,6 +954,8 @@ impl HarnessRecord<'_> {
             "bridges": bridges,
             "world_ok": self.world_ok,
             "interrupted": self.interrupted,
+            "status": self.status,
+            "failure": self.failure,
             "deaths": self.deaths,
             "shared_memory_leftovers": self.leftovers,
             // peak resident memory and CPU time of every child, from wait4 (wall-clock dependent)

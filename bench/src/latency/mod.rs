@@ -288,7 +288,9 @@ pub(crate) fn spawn_role(
     host: &str,
 ) -> Result<Child, LatencyError> {
     let stderr = std::fs::File::create(log).map_err(|e| err(format!("{}: {e}", log.display())))?;
-    Command::new(program)
+    let mut command = Command::new(program);
+    crate::supervise::die_with_parent(&mut command);
+    command
         .env(bus::hosts::HOST_ENV, host)
         .arg("latency-agent")
         .args(args)
@@ -446,7 +448,7 @@ fn bridged_negotiations(
 /// Run every measurement of `cfg`.
 pub fn measure(cfg: &LatencyConfig) -> Result<LatencyMeasurement, LatencyError> {
     std::fs::create_dir_all(cfg.out.join("logs")).map_err(|e| err(format!("{}: {e}", cfg.out.display())))?;
-    let _ = bus::cleanup::cleanup_stale_runs();
+    crate::supervise::clean_stale_runs("patrolbench latency");
     let mut k = 0;
     let mut next_id = || {
         k += 1;

@@ -10,9 +10,14 @@
 //!   time of the intervals completed in each 180 s window, the paper's "global waiting time of all
 //!   targets recorded every 3 min"), all trials of a method pooled into one group; windows with no
 //!   completed interval carry no sample and are skipped. Tukey uses alpha = 0.05.
+//! - A method of a team with a failed trial shows "failed" (one with a trial that has no
+//!   results by design, "no results") instead of figures, and is left out of the ANOVA, the
+//!   Tukey tables and the ranks, even if its other trials ended ok: its figures would pool fewer
+//!   trials than the other methods', breaking the design where trial k of every method meets
+//!   the same world.
 
 use crate::bound::CyclicBound;
-use crate::results::{RunData, Summary, WaitingStats, method_order};
+use crate::results::{RunData, Summary, TrialStatus, WaitingStats, method_order};
 use crate::stats::{Group, TukeyHsd, tukey_hsd};
 
 /// Significance level of the Tukey test.
@@ -46,11 +51,68 @@ pub fn pool(stats: &[&WaitingStats]) -> Pooled {
     Pooled { count: n, mean, std: var.max(0.0).sqrt(), max }
 }
 
+/// Whether a method of a team has figures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MethodStatus {
+    Ok,
+    /// `failed` of its `trials` failed.
+    Failed {
+        failed: usize,
+        trials: usize,
+    },
+    /// A trial had no results by design (the world was killed on purpose).
+    NoResults,
+}
+
+impl MethodStatus {
+    pub fn is_ok(self) -> bool {
+        self == MethodStatus::Ok
+    }
+
+    /// What the tables and figures show instead of figures ("" when ok).
+    pub fn label(self) -> &'static str {
+        match self {
+            MethodStatus::Ok => "",
+            MethodStatus::Failed { .. } => "failed",
+            MethodStatus::NoResults => "no results",
+        }
+    }
+
+    /// e.g. "failed: 1 of 3 trials".
+    pub fn describe(self) -> String {
+        match self {
+            MethodStatus::Ok => "ok".into(),
+            MethodStatus::Failed { failed, trials } => format!("failed: {failed} of {trials} trials"),
+            MethodStatus::NoResults => "no results: the world was killed on purpose".into(),
+        }
+    }
+}
+
+/// Whether `method` of a team of `agents` has figures (see the module doc).
+pub fn method_status(summary: &Summary, agents: u32, method: &str) -> MethodStatus {
+    let statuses: Vec<TrialStatus> = summary
+        .trials
+        .iter()
+        .filter(|t| t.agents == agents && t.method == method)
+        .map(|t| t.status)
+        .collect();
+    let failed = statuses.iter().filter(|s| **s == TrialStatus::Failed).count();
+    if failed > 0 {
+        MethodStatus::Failed { failed, trials: statuses.len() }
+    } else if statuses.contains(&TrialStatus::NoResults) {
+        MethodStatus::NoResults
+    } else {
+        MethodStatus::Ok
+    }
+}
+
 /// One method within one team size.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MethodResult {
     pub method: String,
     pub trials: usize,
+    /// Not ok: the table is empty (NaN) and there are no samples.
+    pub status: MethodStatus,
     pub table: Pooled,
     /// Every interval (waiting time), s, with its target id and visit time, all trials.
     pub samples: Vec<Sample>,
@@ -77,6 +139,8 @@ pub struct TeamResult {
     pub bound: Option<CyclicBound>,
     /// The ANOVA + Tukey summary, or why it could not be computed.
     pub tukey: Result<TukeyHsd, String>,
+    /// Methods left out of the ANOVA, Tukey and ranks, and why ("DTAG: failed: 1 of 1 trials").
+    pub left_out: Vec<String>,
     /// The paper's Table 3 column values for this team, when the run is the Cumberland
     /// virtual experiment with 2, 4 or 6 robots.
     pub paper: Option<&'static PaperTeam>,
@@ -148,61 +212,68 @@ pub fn methods_of(summary: &Summary, agents: u32) -> Vec<String> {
     m
 }
 
-/// The Table-3 statistics of one method and team, pooled over its trials.
+/// The Table-3 statistics of one method and team, pooled over its trials (empty, NaN, unless
+/// the method is ok: see [`method_status`]).
 pub fn table_entry(summary: &Summary, agents: u32, method: &str) -> (usize, Pooled) {
-    let stats: Vec<&WaitingStats> = summary
-        .trials
-        .iter()
-        .filter(|t| t.agents == agents && t.method == method)
-        .map(|t| &t.waiting)
-        .collect();
+    let trials: Vec<&crate::results::TrialSummary> =
+        summary.trials.iter().filter(|t| t.agents == agents && t.method == method).collect();
+    if !method_status(summary, agents, method).is_ok() {
+        return (trials.len(), pool(&[]));
+    }
+    let stats: Vec<&WaitingStats> = trials.iter().map(|t| &t.waiting).collect();
     (stats.len(), pool(&stats))
 }
 
 /// Analyses every team size of a run.
 pub fn analyse(run: &RunData) -> Vec<TeamResult> {
     let summary = &run.summary;
-    summary
-        .team_sizes()
-        .into_iter()
-        .map(|agents| {
-            let methods: Vec<MethodResult> = methods_of(summary, agents)
-                .into_iter()
-                .map(|method| {
-                    let (trials, table) = table_entry(summary, agents, &method);
-                    let samples = run
-                        .visits
-                        .iter()
-                        .filter(|(k, _)| k.agents == agents && k.method == method)
-                        .filter_map(|(_, v)| {
-                            v.interval_s.map(|w| Sample { target: v.target, time_s: v.time_s, waiting_s: w })
-                        })
-                        .collect();
-                    let window_means = run
-                        .windows
-                        .iter()
-                        .filter(|(k, _)| k.agents == agents && k.method == method)
-                        .filter_map(|(_, w)| w.window_mean_s)
-                        .collect();
-                    MethodResult { method, trials, table, samples, window_means }
-                })
-                .collect();
-            let groups: Vec<Group> = methods
-                .iter()
-                .filter(|m| !m.window_means.is_empty())
-                .map(|m| Group { name: m.method.clone(), values: m.window_means.clone() })
-                .collect();
-            let tukey = tukey_hsd(&groups, ALPHA).map_err(|e| e.to_string());
-            TeamResult {
-                agents,
-                targets: summary.trials.iter().find(|t| t.agents == agents).map_or(0, |t| t.targets),
-                methods,
-                bound: summary.bound_for(agents).cloned(),
-                tukey,
-                paper: paper_team(summary, agents),
-            }
+    summary.team_sizes().into_iter().map(|agents| analyse_team(run, agents)).collect()
+}
+
+fn analyse_team(run: &RunData, agents: u32) -> TeamResult {
+    let summary = &run.summary;
+    let methods: Vec<MethodResult> =
+        methods_of(summary, agents).into_iter().map(|method| method_result(run, agents, method)).collect();
+    let groups: Vec<Group> = methods
+        .iter()
+        .filter(|m| m.status.is_ok() && !m.window_means.is_empty())
+        .map(|m| Group { name: m.method.clone(), values: m.window_means.clone() })
+        .collect();
+    let left_out = methods
+        .iter()
+        .filter(|m| !m.status.is_ok())
+        .map(|m| format!("{}: {}", display_name(&m.method), m.status.describe()))
+        .collect();
+    let tukey = tukey_hsd(&groups, ALPHA).map_err(|e| e.to_string());
+    TeamResult {
+        agents,
+        targets: summary.trials.iter().find(|t| t.agents == agents).map_or(0, |t| t.targets),
+        methods,
+        bound: summary.bound_for(agents).cloned(),
+        tukey,
+        left_out,
+        paper: paper_team(summary, agents),
+    }
+}
+
+/// One method's table, samples and ANOVA observations; none unless it is ok (the run's CSVs
+/// hold no row of a failed trial anyway).
+fn method_result(run: &RunData, agents: u32, method: String) -> MethodResult {
+    let summary = &run.summary;
+    let status = method_status(summary, agents, &method);
+    let (trials, table) = table_entry(summary, agents, &method);
+    let mine = |k: &crate::results::TrialKey| status.is_ok() && k.agents == agents && k.method == method;
+    let samples = run
+        .visits
+        .iter()
+        .filter(|(k, _)| mine(k))
+        .filter_map(|(_, v)| {
+            v.interval_s.map(|w| Sample { target: v.target, time_s: v.time_s, waiting_s: w })
         })
-        .collect()
+        .collect();
+    let window_means =
+        run.windows.iter().filter(|(k, _)| mine(k)).filter_map(|(_, w)| w.window_mean_s).collect();
+    MethodResult { method, trials, status, table, samples, window_means }
 }
 
 /// Display name of a method: upper case, as in the paper.

@@ -9,6 +9,10 @@
 //!   not hide each other. Above 5000 points per method a fixed stride keeps every k-th sample;
 //! - critical-difference diagram: methods placed by LS-mean % on x, lines joining the members of
 //!   each Tukey group.
+//!
+//! A method without figures (a failed trial, see `super::analysis::MethodStatus`) keeps its
+//! place and colour: "failed" where its bars would be, "DTAG: failed" in the legends, and a line
+//! under the critical-difference diagram saying it was left out.
 
 use super::analysis::{MethodResult, TeamResult, display_name};
 use crate::results::method_order;
@@ -55,6 +59,15 @@ pub fn method_colour(method: &str) -> RGBColor {
     let (i, name) = method_order(method);
     let extra = name.bytes().fold(0usize, |a, b| a.wrapping_mul(31).wrapping_add(b as usize));
     if i < 4 { PALETTE[i] } else { PALETTE[4 + extra % 4] }
+}
+
+/// A method's name in a legend or on an axis: "DTAG", or "DTAG: failed" without figures.
+fn legend_name(m: &MethodResult) -> String {
+    if m.status.is_ok() {
+        display_name(&m.method)
+    } else {
+        format!("{}: {}", display_name(&m.method), m.status.label())
+    }
 }
 
 const METRIC_COLOURS: [RGBColor; 3] = [RGBColor(70, 130, 180), RGBColor(244, 164, 96), RGBColor(178, 34, 34)];
@@ -108,7 +121,7 @@ pub fn bar_chart(team: &TeamResult) -> Result<String, FigureError> {
     if let Some(b) = &team.bound {
         top = top.max(b.worst_idleness_s);
     }
-    let names: Vec<String> = team.methods.iter().map(|m| display_name(&m.method)).collect();
+    let names: Vec<String> = team.methods.iter().map(legend_name).collect();
     render((WIDTH, HEIGHT), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title(team, "Waiting time metrics"), ("sans-serif", 22))
@@ -148,6 +161,17 @@ pub fn bar_chart(team: &TeamResult) -> Result<String, FigureError> {
                 .label(*name)
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
         }
+        // Where a method without figures would have its bars.
+        let top = axis_top(top) * 1.2;
+        chart
+            .draw_series(team.methods.iter().enumerate().filter(|(_, m)| !m.status.is_ok()).map(|(i, m)| {
+                Text::new(
+                    m.status.label().to_string(),
+                    (i as f64, top * 0.05),
+                    ("sans-serif", 18).into_font().color(&RED).pos(Pos::new(HPos::Center, VPos::Bottom)),
+                )
+            }))
+            .map_err(fe)?;
         if let Some(b) = &team.bound {
             let y = b.worst_idleness_s;
             chart
@@ -221,7 +245,7 @@ pub fn histogram(team: &TeamResult) -> Result<String, FigureError> {
                     Rectangle::new([(x0, 0.0), (x0 + width / m as f64, *n as f64)], colour.filled())
                 }))
                 .map_err(fe)?
-                .label(display_name(&meth.method))
+                .label(legend_name(meth))
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
         }
         if let Some(b) = &team.bound {
@@ -291,7 +315,7 @@ pub fn scatter(team: &TeamResult) -> Result<String, FigureError> {
                     }),
                 )
                 .map_err(fe)?
-                .label(display_name(&meth.method))
+                .label(legend_name(meth))
                 .legend(move |(x, y)| Circle::new((x + 6, y), 4, colour.filled()));
         }
         if let Some(b) = &team.bound {
@@ -343,98 +367,113 @@ pub fn scatter(team: &TeamResult) -> Result<String, FigureError> {
 
 /// The ANOVA-Tukey critical-difference diagram (or a panel saying why there is none).
 pub fn cd_diagram(team: &TeamResult) -> Result<String, FigureError> {
-    render((WIDTH, 360), |root| {
-        let t = match &team.tukey {
-            Ok(t) => t,
-            Err(why) => {
-                root.draw(&Text::new(
+    let note = if team.left_out.is_empty() { 0 } else { 28 };
+    render((WIDTH, 360 + note), |whole| {
+        let (area, below) = whole.split_vertically(360);
+        let root = &area;
+        if note > 0 {
+            below
+                .draw(&Text::new(
+                    format!("left out (no figures): {}", team.left_out.join("; ")),
+                    (20, 4),
+                    ("sans-serif", 15).into_font().color(&RED),
+                ))
+                .map_err(fe)?;
+        }
+        match &team.tukey {
+            Ok(t) => cd_chart(root, team, t),
+            Err(why) => root
+                .draw(&Text::new(
                     format!("ANOVA with Tukey, {} robots: not computed ({why})", team.agents),
                     (20, 40),
                     ("sans-serif", 18).into_font(),
                 ))
-                .map_err(fe)?;
-                return Ok(());
-            }
-        };
-        let pcts: Vec<f64> = t.ranked.iter().map(|r| r.ls_mean_percent).filter(|v| v.is_finite()).collect();
-        let lo = pcts.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = pcts.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 100.0) };
-        let pad = ((hi - lo) * 0.15).max(1.0);
-        let n_groups = t.groups.len() as f64;
-        let caption = format!(
-            "ANOVA with Tukey, {} robots: F({}, {}) = {:.2}, p = {}",
-            team.agents,
-            t.anova.df_between,
-            t.anova.df_within,
-            t.anova.f,
-            super::html::p_value(t.anova.p)
-        );
-        let mut chart = ChartBuilder::on(root)
-            .caption(caption, ("sans-serif", 20))
-            .margin(20)
-            .x_label_area_size(45)
-            .y_label_area_size(10)
-            .build_cartesian_2d((lo - pad)..(hi + pad), (-n_groups - 1.0)..3.0)
-            .map_err(fe)?;
-        chart
-            .configure_mesh()
-            .disable_y_mesh()
-            .disable_x_mesh()
-            .y_labels(0)
-            .x_desc(
-                "LS mean of the 3-minute global waiting time, % of the total of LS means (lower is better)",
-            )
-            .draw()
-            .map_err(fe)?;
-        // The axis the methods sit on.
-        chart
-            .draw_series(LineSeries::new([(lo - pad, 0.0), (hi + pad, 0.0)], BLACK.stroke_width(1)))
-            .map_err(fe)?;
-        for (i, r) in t.ranked.iter().enumerate() {
-            if !r.ls_mean_percent.is_finite() {
-                continue;
-            }
-            let colour = method_colour(&r.name);
-            let x = r.ls_mean_percent;
-            let label_y = if i % 2 == 0 { 1.2 } else { 2.2 };
-            chart
-                .draw_series(LineSeries::new([(x, 0.0), (x, label_y - 0.2)], colour.stroke_width(2)))
-                .map_err(fe)?;
-            chart.draw_series([Circle::new((x, 0.0), 5, colour.filled())]).map_err(fe)?;
-            // Labels right of centre end at their method so they stay inside the figure.
-            let h = if x > 0.5 * (lo + hi) { HPos::Right } else { HPos::Left };
-            chart
-                .draw_series([Text::new(
-                    format!("{} #{} {} ({:.1}%)", display_name(&r.name), r.rank, r.letters, x),
-                    (x, label_y),
-                    ("sans-serif", 15).into_font().color(&colour).pos(Pos::new(h, VPos::Bottom)),
-                )])
-                .map_err(fe)?;
+                .map_err(fe),
         }
-        // One line per group of methods with no significant difference between them.
-        for (g, members) in t.groups.iter().enumerate() {
-            let xs: Vec<f64> = members
-                .iter()
-                .filter_map(|m| t.ranked.iter().find(|r| &r.name == m).map(|r| r.ls_mean_percent))
-                .filter(|v| v.is_finite())
-                .collect();
-            let (a, b) =
-                xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-            if !a.is_finite() {
-                continue;
-            }
-            let y = -(g as f64) - 1.0;
-            let (a, b) = if members.len() == 1 { (a - pad * 0.05, b + pad * 0.05) } else { (a, b) };
-            chart.draw_series(LineSeries::new([(a, y), (b, y)], BLACK.stroke_width(4))).map_err(fe)?;
-            chart
-                .draw_series([Text::new(
-                    format!("group {}", super::super::stats::tukey::letter_of(g)),
-                    (b + pad * 0.08, y + 0.15),
-                    ("sans-serif", 13).into_font(),
-                )])
-                .map_err(fe)?;
-        }
-        Ok(())
     })
+}
+
+/// The diagram itself: methods on the LS-mean axis, one bar per Tukey group.
+fn cd_chart(
+    root: &DrawingArea<SVGBackend, Shift>,
+    team: &TeamResult,
+    t: &crate::stats::TukeyHsd,
+) -> Result<(), FigureError> {
+    let pcts: Vec<f64> = t.ranked.iter().map(|r| r.ls_mean_percent).filter(|v| v.is_finite()).collect();
+    let lo = pcts.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = pcts.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 100.0) };
+    let pad = ((hi - lo) * 0.15).max(1.0);
+    let n_groups = t.groups.len() as f64;
+    let caption = format!(
+        "ANOVA with Tukey, {} robots: F({}, {}) = {:.2}, p = {}",
+        team.agents,
+        t.anova.df_between,
+        t.anova.df_within,
+        t.anova.f,
+        super::html::p_value(t.anova.p)
+    );
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(20)
+        .x_label_area_size(45)
+        .y_label_area_size(10)
+        .build_cartesian_2d((lo - pad)..(hi + pad), (-n_groups - 1.0)..3.0)
+        .map_err(fe)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .disable_x_mesh()
+        .y_labels(0)
+        .x_desc("LS mean of the 3-minute global waiting time, % of the total of LS means (lower is better)")
+        .draw()
+        .map_err(fe)?;
+    // The axis the methods sit on.
+    chart
+        .draw_series(LineSeries::new([(lo - pad, 0.0), (hi + pad, 0.0)], BLACK.stroke_width(1)))
+        .map_err(fe)?;
+    for (i, r) in t.ranked.iter().enumerate() {
+        if !r.ls_mean_percent.is_finite() {
+            continue;
+        }
+        let colour = method_colour(&r.name);
+        let x = r.ls_mean_percent;
+        let label_y = if i % 2 == 0 { 1.2 } else { 2.2 };
+        chart
+            .draw_series(LineSeries::new([(x, 0.0), (x, label_y - 0.2)], colour.stroke_width(2)))
+            .map_err(fe)?;
+        chart.draw_series([Circle::new((x, 0.0), 5, colour.filled())]).map_err(fe)?;
+        // Labels right of centre end at their method so they stay inside the figure.
+        let h = if x > 0.5 * (lo + hi) { HPos::Right } else { HPos::Left };
+        chart
+            .draw_series([Text::new(
+                format!("{} #{} {} ({:.1}%)", display_name(&r.name), r.rank, r.letters, x),
+                (x, label_y),
+                ("sans-serif", 15).into_font().color(&colour).pos(Pos::new(h, VPos::Bottom)),
+            )])
+            .map_err(fe)?;
+    }
+    // One line per group of methods with no significant difference between them.
+    for (g, members) in t.groups.iter().enumerate() {
+        let xs: Vec<f64> = members
+            .iter()
+            .filter_map(|m| t.ranked.iter().find(|r| &r.name == m).map(|r| r.ls_mean_percent))
+            .filter(|v| v.is_finite())
+            .collect();
+        let (a, b) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        if !a.is_finite() {
+            continue;
+        }
+        let y = -(g as f64) - 1.0;
+        let (a, b) = if members.len() == 1 { (a - pad * 0.05, b + pad * 0.05) } else { (a, b) };
+        chart.draw_series(LineSeries::new([(a, y), (b, y)], BLACK.stroke_width(4))).map_err(fe)?;
+        chart
+            .draw_series([Text::new(
+                format!("group {}", super::super::stats::tukey::letter_of(g)),
+                (b + pad * 0.08, y + 0.15),
+                ("sans-serif", 13).into_font(),
+            )])
+            .map_err(fe)?;
+    }
+    Ok(())
 }

@@ -1,7 +1,8 @@
 //! The self-contained `index.html` of a run: the Table-3 tables with the cyclic bound (and the
 //! paper's values for the Cumberland experiment), the ANOVA/Tukey tables, every figure (relative
-//! links to `figures/*.svg`), the reference tour, and the fault and process counters per trial.
-//! No scripts, no external resources.
+//! links to `figures/*.svg`), the reference tour, and the status, fault and process counters per
+//! trial. A method with a failed trial shows "failed" instead of figures and is left out of the
+//! ANOVA and Tukey tables, which say so. No scripts, no external resources.
 
 use super::analysis::{TeamResult, display_name};
 use super::table::{secs, team_label, trials_note};
@@ -84,8 +85,12 @@ fn table3(out: &mut String, team: &TeamResult) {
     for (i, label) in ["Mean", "std dev", "Max"].iter().enumerate() {
         let _ = write!(out, "<tr><td class=\"l\">{label}</td>");
         for m in &team.methods {
-            let v = [m.table.mean, m.table.std, m.table.max][i];
-            let _ = write!(out, "<td>{}</td>", secs(v));
+            if m.status.is_ok() {
+                let v = [m.table.mean, m.table.std, m.table.max][i];
+                let _ = write!(out, "<td>{}</td>", secs(v));
+            } else {
+                let _ = write!(out, "<td class=\"bad\">{}</td>", m.status.label());
+            }
         }
         if let Some(b) = &team.bound {
             let v = if i == 1 { 0.0 } else { b.worst_idleness_s };
@@ -132,6 +137,13 @@ fn table3(out: &mut String, team: &TeamResult) {
 }
 
 fn tukey_tables(out: &mut String, team: &TeamResult) {
+    if !team.left_out.is_empty() {
+        let _ = writeln!(
+            out,
+            "<p class=\"bad\">Left out of the ANOVA, the Tukey tables and the ranks (no figures; see the trials below): {}.</p>",
+            esc(&team.left_out.join("; "))
+        );
+    }
     let t = match &team.tukey {
         Ok(t) => t,
         Err(why) => {
@@ -202,7 +214,7 @@ fn tukey_tables(out: &mut String, team: &TeamResult) {
 }
 
 fn trials_table(out: &mut String, summary: &Summary) {
-    out.push_str("<table><tr><th class=\"l\">method</th><th>robots</th><th>trial</th><th>seed</th><th>sim s</th><th>wall s</th>\
+    out.push_str("<table><tr><th class=\"l\">method</th><th>robots</th><th>trial</th><th class=\"l\">status</th><th>seed</th><th>sim s</th><th>wall s</th>\
 <th>mean</th><th>std</th><th>max</th><th>intervals</th><th class=\"l\">never visited</th>\
 <th>sent</th><th>dropped</th><th>delayed</th><th>duplicated</th>\
 <th>started</th><th>exited ok</th><th>died</th><th class=\"l\">deaths</th>\
@@ -219,9 +231,13 @@ fn trials_table(out: &mut String, summary: &Summary) {
             })
             .collect();
         let died_class = if t.processes.died > 0 { " class=\"bad\"" } else { "" };
+        let status = match &t.failure {
+            Some(f) => format!("<td class=\"l bad\">{}: {}</td>", t.status.name(), esc(&f.line())),
+            None => format!("<td class=\"l\">{}</td>", t.status.name()),
+        };
         let _ = writeln!(
             out,
-            "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
+            "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td>{status}<td>{}</td><td>{}</td><td>{}</td>\
 <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td>\
 <td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
 <td>{}</td><td>{}</td><td{}>{}</td><td class=\"l\">{}</td>\
@@ -287,6 +303,32 @@ fn latency_table(out: &mut String, summary: &Summary) {
     out.push_str("</table>\n");
 }
 
+/// Whether the run was interrupted and which trials have no results, at the top of the page.
+fn status_banner(out: &mut String, summary: &Summary) {
+    if summary.interrupted {
+        let _ = writeln!(
+            out,
+            "<p class=\"bad\">Interrupted (Ctrl-C or SIGTERM): {} trial(s) had finished and are shown; not finished: {}.</p>",
+            summary.trials.len(),
+            esc(&summary.unfinished_trials.join(", "))
+        );
+    }
+    let without: Vec<String> = summary
+        .trials_without_results()
+        .map(|t| {
+            let why = t.failure.as_ref().map_or_else(String::new, |f| f.line());
+            format!("<li><code>{}</code> {}: {}</li>", esc(&t.dir), t.status.name(), esc(&why))
+        })
+        .collect();
+    if !without.is_empty() {
+        let _ = writeln!(
+            out,
+            "<p class=\"bad\">Trials without results (a failed trial is never a result: its method shows \"failed\" and is left out of every statistic):</p><ul>{}</ul>",
+            without.concat()
+        );
+    }
+}
+
 /// The whole page.
 pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
     let mut out = String::new();
@@ -308,6 +350,7 @@ pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
         esc(&summary.patrolbench_version),
         summary.schema_version
     );
+    status_banner(&mut out, summary);
     if let Some(r) = &summary.reference {
         let order: Vec<String> = r.tour.order.iter().map(|v| v.to_string()).collect();
         let _ = writeln!(

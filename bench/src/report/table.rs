@@ -1,9 +1,15 @@
 //! The Table-3-shaped table (rows Mean / std dev / Max, one column per method, plus the cyclic
-//! reference bound, plus the paper's values for the Cumberland experiment), as terminal text.
+//! reference bound, plus the paper's values for the Cumberland experiment), as terminal text. A
+//! method without figures (a failed trial) shows "failed" in its column, and why below.
 
-use super::analysis::{Pooled, display_name, methods_of, paper_order_lines, paper_team, table_entry};
+use super::analysis::{
+    MethodStatus, Pooled, display_name, method_status, methods_of, paper_order_lines, paper_team, table_entry,
+};
 use crate::results::Summary;
 use std::fmt::Write;
+
+/// Width of a method's column ("no results" and a space).
+const COLUMN: usize = 12;
 
 /// A row of the table: its label and how to read it from pooled statistics.
 type Row = (&'static str, fn(&Pooled) -> f64);
@@ -33,14 +39,14 @@ pub fn table3_text(summary: &Summary) -> String {
     let mut out = String::new();
     for agents in summary.team_sizes() {
         let methods = methods_of(summary, agents);
-        let entries: Vec<(String, usize, Pooled)> = methods
+        let entries: Vec<(String, usize, Pooled, MethodStatus)> = methods
             .iter()
             .map(|m| {
                 let (n, p) = table_entry(summary, agents, m);
-                (m.clone(), n, p)
+                (m.clone(), n, p, method_status(summary, agents, m))
             })
             .collect();
-        let counts: Vec<(String, usize)> = entries.iter().map(|(m, n, _)| (m.clone(), *n)).collect();
+        let counts: Vec<(String, usize)> = entries.iter().map(|(m, n, ..)| (m.clone(), *n)).collect();
         let _ = writeln!(
             out,
             "{} ({}; waiting time in seconds of simulated time)",
@@ -49,8 +55,8 @@ pub fn table3_text(summary: &Summary) -> String {
         );
         let bound = summary.bound_for(agents);
         let _ = write!(out, "{:<10}", "");
-        for (m, _, _) in &entries {
-            let _ = write!(out, "{:>10}", display_name(m));
+        for (m, ..) in &entries {
+            let _ = write!(out, "{:>COLUMN$}", display_name(m));
         }
         if bound.is_some() {
             let _ = write!(out, "{:>14}", "cyclic bound");
@@ -59,8 +65,9 @@ pub fn table3_text(summary: &Summary) -> String {
         let rows: [Row; 3] = [("Mean", |p| p.mean), ("std dev", |p| p.std), ("Max", |p| p.max)];
         for (i, (label, get)) in rows.iter().enumerate() {
             let _ = write!(out, "{label:<10}");
-            for (_, _, p) in &entries {
-                let _ = write!(out, "{:>10}", secs(get(p)));
+            for (_, _, p, status) in &entries {
+                let cell = if status.is_ok() { secs(get(p)) } else { status.label().to_string() };
+                let _ = write!(out, "{cell:>COLUMN$}");
             }
             if let Some(b) = bound {
                 let v = if i == 1 { 0.0 } else { b.worst_idleness_s };
@@ -76,21 +83,29 @@ pub fn table3_text(summary: &Summary) -> String {
                 b.speeds.iter().sum::<f64>()
             );
         }
+        for (m, _, _, status) in entries.iter().filter(|e| !e.3.is_ok()) {
+            let _ = writeln!(out, "{}: {} (left out of every statistic)", display_name(m), status.describe());
+            for t in summary.trials.iter().filter(|t| t.agents == agents && &t.method == m) {
+                if let Some(f) = &t.failure {
+                    let _ = writeln!(out, "  trial {} ({}): {}", t.trial, t.status.name(), f.line());
+                }
+            }
+        }
         if let Some(paper) = paper_team(summary, agents) {
             let _ = writeln!(out, "paper, Table 3 ({} virtual robots, Cumberland):", agents);
             let _ = write!(out, "{:<10}", "");
             for (m, ..) in &paper.columns {
-                let _ = write!(out, "{:>10}", display_name(m));
+                let _ = write!(out, "{:>COLUMN$}", display_name(m));
             }
             out.push('\n');
             for (i, label) in ["Mean", "std dev", "Max"].iter().enumerate() {
                 let _ = write!(out, "{label:<10}");
                 for (_, mean, std, max) in &paper.columns {
-                    let _ = write!(out, "{:>10}", secs([*mean, *std, *max][i]));
+                    let _ = write!(out, "{:>COLUMN$}", secs([*mean, *std, *max][i]));
                 }
                 out.push('\n');
             }
-            let ours: Vec<(String, Pooled)> = entries.iter().map(|(m, _, p)| (m.clone(), *p)).collect();
+            let ours: Vec<(String, Pooled)> = entries.iter().map(|(m, _, p, _)| (m.clone(), *p)).collect();
             for line in paper_order_lines(&ours, paper) {
                 let _ = writeln!(out, "  {line}");
             }

@@ -90,6 +90,10 @@ pub struct RunInfo<'a> {
     /// The patrol graph, for the reference bound (None: no bound).
     pub graph: Option<&'a PatrolGraph>,
     pub wall_clock: RunWallClock,
+    /// Ctrl-C or SIGTERM stopped the run; the records are the trials that had finished.
+    pub interrupted: bool,
+    /// Trial folders (relative to the run folder) the interrupt stopped or kept from starting.
+    pub unfinished_trials: Vec<String>,
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ResultsError> {
@@ -142,6 +146,11 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
         if !dir.is_dir() {
             return Err(ResultsError::MissingFolder(dir));
         }
+        if r.status != TrialStatus::Ok {
+            // A failed trial is never a result: none of its rows reach the run's CSVs.
+            trials.push(without_results(r, rel, &dir, info));
+            continue;
+        }
         let world = read_world_json(&dir.join("world.json"))?;
         let visits = csv::read_trial_visits(&dir.join("visits.csv"))?;
         let series = csv::read_trial_timeseries(&dir.join("timeseries.csv"))?;
@@ -162,6 +171,8 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
             trial: r.trial,
             seed: r.seed,
             dir: rel,
+            status: TrialStatus::Ok,
+            failure: None,
             sim_seconds: world.sim_seconds,
             wall_seconds: r.wall_seconds,
             targets: world.targets,
@@ -180,15 +191,7 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
             processes: r.processes.clone(),
             protocol: r.protocol.clone(),
             latency: r.sim_latency.clone(),
-            wall_clock: TrialWallClock {
-                wall_seconds: r.wall_seconds,
-                realtime_factor: if r.wall_seconds > 0.0 {
-                    world.sim_seconds / r.wall_seconds
-                } else {
-                    f64::NAN
-                },
-                latency: r.wall_latency.clone(),
-            },
+            wall_clock: trial_wall_clock(r, world.sim_seconds),
         });
     }
 
@@ -203,12 +206,68 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
         created_by: info.created_by.clone(),
         reference,
         trials,
+        interrupted: info.interrupted,
+        unfinished_trials: info.unfinished_trials.clone(),
         wall_clock: info.wall_clock.clone(),
     };
     write_file(&run_dir.join("visits.csv"), &visits_out)?;
     write_file(&run_dir.join("timeseries.csv"), &series_out)?;
     write_file(&run_dir.join("summary.json"), &summary.full_json())?;
     Ok(summary)
+}
+
+fn trial_wall_clock(r: &TrialRecord, sim_seconds: f64) -> TrialWallClock {
+    TrialWallClock {
+        wall_seconds: r.wall_seconds,
+        realtime_factor: if r.wall_seconds > 0.0 { sim_seconds / r.wall_seconds } else { f64::NAN },
+        latency: r.wall_latency.clone(),
+    }
+}
+
+/// The summary of a trial that failed or has no results: what happened to its processes and
+/// why, and no statistics (empty, NaN), whatever its files hold. Its sim time is the world's
+/// own if it wrote one, else what the harness saw.
+fn without_results(r: &TrialRecord, rel: String, dir: &Path, info: &RunInfo) -> TrialSummary {
+    let world = read_world_json(&dir.join("world.json")).ok();
+    let sim_seconds = world.as_ref().map_or(r.sim_seconds_seen, |w| w.sim_seconds);
+    let targets =
+        world.as_ref().map(|w| w.targets).or(info.graph.map(|g| g.vertices.len() as u32)).unwrap_or(0);
+    let empty = WaitingStats {
+        mean: f64::NAN,
+        std: f64::NAN,
+        max: f64::NAN,
+        min: f64::NAN,
+        count: 0,
+        median: f64::NAN,
+    };
+    TrialSummary {
+        method: r.method.clone(),
+        agents: r.agents,
+        trial: r.trial,
+        seed: r.seed,
+        dir: rel,
+        status: r.status,
+        failure: r.failure.clone(),
+        sim_seconds,
+        wall_seconds: r.wall_seconds,
+        targets,
+        targets_never_visited: Vec::new(),
+        waiting: empty,
+        per_target: Vec::new(),
+        worst_idleness: f64::NAN,
+        average_idleness: f64::NAN,
+        complete_cycles: 0,
+        total_visits: 0,
+        interferences: 0,
+        interference_rate_per_min: f64::NAN,
+        robots_inside_walls: 0,
+        robot_speeds: r.robot_speeds.clone(),
+        faults: r.faults.clone(),
+        processes: r.processes.clone(),
+        protocol: ProtocolCounters::default(),
+        latency: Vec::new(),
+        wall_clock: trial_wall_clock(r, sim_seconds),
+    }
 }
 
 /// `file` relative to `dir` when it lies inside it, else unchanged.

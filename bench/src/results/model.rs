@@ -36,6 +36,63 @@ pub struct FaultCounters {
     pub crashes: Option<u64>,
 }
 
+/// How a trial ended (`summary.json` `status`): only an `ok` trial is a result.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrialStatus {
+    /// Every process ran to the end of the trial (or died of an injected fault).
+    #[default]
+    Ok,
+    /// A process died or exited non-zero that no fault injected, every agent was gone early, or
+    /// the world stopped early: see its `failure`.
+    Failed,
+    /// The world was killed on purpose (`--kill world@TIME`): nothing to measure.
+    NoResults,
+}
+
+impl TrialStatus {
+    /// As in `summary.json` and the tables: `ok`, `failed`, `no-results`.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrialStatus::Ok => "ok",
+            TrialStatus::Failed => "failed",
+            TrialStatus::NoResults => "no-results",
+        }
+    }
+}
+
+/// Why a trial failed or has no results (`summary.json` `failure`). No process id and no
+/// wall-clock time: it is part of the deterministic summary.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrialFailure {
+    /// The process that made it fail, e.g. "agent-3", "world", "bridge-b", "harness".
+    pub process: String,
+    /// How that process ended, e.g. "exited with status 2", "was killed by signal 11 (SIGSEGV)".
+    pub exit: String,
+    /// One line: what happened, e.g. "agent-3 exited with status 2".
+    pub reason: String,
+    /// The last non-empty line of the process's error log.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_error_line: Option<String>,
+    /// That log, in the trial folder, e.g. "agent-3.err.log".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log: Option<String>,
+}
+
+impl TrialFailure {
+    /// The reason with the last error line and the log, for terminals and reports.
+    pub fn line(&self) -> String {
+        let mut s = self.reason.clone();
+        if let Some(l) = &self.last_error_line {
+            s.push_str(&format!(": \"{l}\""));
+        }
+        if let Some(log) = &self.log {
+            s.push_str(&format!(" (see {log})"));
+        }
+        s
+    }
+}
+
 /// One child process that ended abnormally.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ProcessDeath {
@@ -138,6 +195,12 @@ pub struct TrialRecord {
     pub wall_seconds: f64,
     /// Latencies measured in wall-clock time.
     pub wall_latency: Vec<LatencyPercentiles>,
+    /// How the trial ended; only an ok trial's files are read and merged.
+    pub status: TrialStatus,
+    /// Why it failed or has no results.
+    pub failure: Option<TrialFailure>,
+    /// Sim time the harness saw the trial reach, for a trial whose world wrote no world.json.
+    pub sim_seconds_seen: f64,
 }
 
 /// Waiting-time (visit interval) statistics, seconds of sim time; NaN (JSON null) when empty.
@@ -216,6 +279,12 @@ pub struct TrialSummary {
     pub seed: u64,
     /// Trial folder relative to the run folder, e.g. `trials/saude-4r-t1`.
     pub dir: String,
+    /// `ok`, `failed` or `no-results`; the statistics below are empty unless `ok`.
+    #[serde(default)]
+    pub status: TrialStatus,
+    /// Why the trial failed or has no results.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<TrialFailure>,
     pub sim_seconds: f64,
     /// Required by the contract at this level; also in `wall_clock`.
     pub wall_seconds: f64,
@@ -283,6 +352,12 @@ pub struct Summary {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<Reference>,
     pub trials: Vec<TrialSummary>,
+    /// Ctrl-C or SIGTERM stopped the run: `trials` holds the trials that had finished.
+    #[serde(default)]
+    pub interrupted: bool,
+    /// Trial folders of the trials the interrupt stopped or kept from starting.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unfinished_trials: Vec<String>,
     #[serde(default)]
     pub wall_clock: RunWallClock,
 }
@@ -313,6 +388,11 @@ impl Summary {
         let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
         s.push('\n');
         s
+    }
+
+    /// The trials that did not end ok.
+    pub fn trials_without_results(&self) -> impl Iterator<Item = &TrialSummary> {
+        self.trials.iter().filter(|t| t.status != TrialStatus::Ok)
     }
 
     /// Team sizes present, ascending.

@@ -212,7 +212,7 @@ pub fn run_info<'a>(graph: &'a PatrolGraph, name: &str) -> RunInfo<'a> {
         },
         created_by: "patrolbench run --test".into(),
         graph: Some(graph),
-        wall_clock: Default::default(),
+        ..Default::default()
     }
 }
 
