@@ -340,3 +340,47 @@ fn robots_patrol_dead_end_corridors_without_getting_stuck() {
         }
     }
 }
+
+/// `--set` reaches every agent and summary.json records each trial's effective parameters and
+/// its robots' bodies: with the interference rule switched off nobody interferes, and the
+/// robots of a lockstep run on the small grid drive.
+#[test]
+fn method_parameters_from_the_command_line_reach_the_agents_and_the_summary() {
+    let out = scratch("e2e-set");
+    let run = out.join("run");
+    let o = run_patrolbench(&[
+        "run",
+        "--preset",
+        "grid-test",
+        "--methods",
+        "saude,dtag",
+        "--agents",
+        "3",
+        "--duration",
+        "3m",
+        "--set",
+        "saude.window=2s",
+        "--set",
+        "interference.enabled=false",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", describe(&o));
+    let summary = read_json(&run.join("summary.json"));
+    for t in summary["trials"].as_array().unwrap() {
+        let p = &t["parameters"];
+        assert_eq!(p["interference.enabled"], "false", "{t}");
+        assert_eq!(t["interferences"], 0, "{t}");
+        let robots = t["robots"].as_array().unwrap();
+        assert_eq!(robots.len(), 3);
+        assert!(robots.iter().all(|r| r["distance_m"].as_f64().unwrap() > 1.0), "{robots:?}");
+        match t["method"].as_str().unwrap() {
+            "saude" => {
+                assert_eq!(p["saude.window"], "2s");
+                assert!(p.get("dtag.theta_nav").is_none());
+            }
+            _ => assert_eq!(p["dtag.theta_nav"], "-0.75"),
+        }
+    }
+}

@@ -541,6 +541,26 @@ fn cases() -> Vec<Case> {
             expect: vec!["robots[0].start_vertex", "moving wall 'door'"],
         },
         Case {
+            name: "run: --set with an unknown parameter lists the valid keys",
+            input: run(vec!["--set", "saude.windw=2s"]),
+            expect: vec!["--set", "saude.windw", "unknown parameter 'windw'", "valid: alpha_ppm"],
+        },
+        Case {
+            name: "run: --set with a bad value says what is expected",
+            input: run(vec!["--set", "dtag.theta_nav=steep"]),
+            expect: vec!["dtag.theta_nav", "'steep' is not a finite number"],
+        },
+        Case {
+            name: "run: --set without a value",
+            input: run(vec!["--set", "saude.window"]),
+            expect: vec!["--set", "expected SECTION.KEY=VALUE"],
+        },
+        Case {
+            name: "run: a [methods] table with an unknown section names its line",
+            input: run_with(scenario_text(|s| s, "\n[methods.saud]\nwindow = \"2s\"\n")),
+            expect: vec!["scenario.toml:", "methods.saud.window", "use SECTION.KEY with SECTION one of saude"],
+        },
+        Case {
             name: "run: a patrol graph that is not strongly connected",
             input: Input::Raw {
                 files: vec![

@@ -53,6 +53,16 @@ pub struct AgentArgs {
     /// Busy-poll instead of blocking on events (latency measurements only).
     #[arg(long)]
     pub spin: bool,
+    /// Set a method parameter over the scenario's [methods.*] tables: SECTION.KEY=VALUE, e.g.
+    /// saude.window=2s (repeatable; sections saude, dtap, dtas, dtag, interference).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE", value_parser = parse_setting)]
+    pub set: Vec<(String, String)>,
+}
+
+/// `SECTION.KEY=VALUE` of `--set`.
+pub fn parse_setting(s: &str) -> Result<(String, String), String> {
+    let (name, value) = s.split_once('=').ok_or_else(|| format!("'{s}': expected SECTION.KEY=VALUE"))?;
+    Ok((name.trim().to_string(), value.trim().to_string()))
 }
 
 fn parse_method(s: &str) -> Result<allocation::Method, String> {
@@ -90,6 +100,7 @@ where
         restarted: args.restarted,
         sigkill_at: args.sigkill_at,
         spin: args.spin,
+        method_overrides: args.set,
     };
     match crate::process::run(&opts) {
         Ok(report) => match report.gave_up {

@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 
 use allocation::capability::{CapabilityModel, TaskDescription, score};
 use allocation::graph::CsrGraph;
+use allocation::method_params::MethodParams;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
@@ -65,6 +66,9 @@ pub struct AgentOptions {
     pub sigkill_at: Option<SimDuration>,
     /// Busy-poll instead of blocking (latency measurements only).
     pub spin: bool,
+    /// Method parameters set on the command line (`section.key`, value), over the scenario's
+    /// `[methods.*]` tables.
+    pub method_overrides: Vec<(String, String)>,
 }
 
 /// Why an agent could not run.
@@ -120,6 +124,7 @@ pub fn build_brain(
     scenario: &Scenario,
     opts: &AgentOptions,
     task: &TaskDescription,
+    params: &MethodParams,
     start: [f64; 2],
 ) -> Result<Brain, AgentError> {
     let robot = scenario.robot_for(opts.agent as usize);
@@ -138,7 +143,7 @@ pub fn build_brain(
         start: start_vertex,
         velocity: robot.capabilities.max_velocity,
         score: score(task, &model),
-        params: Default::default(),
+        params: params.clone(),
     };
     let strategy = allocation::build(opts.method, setup).map_err(|e| fail!("{e}"))?;
     let limits = Limits {
@@ -175,8 +180,9 @@ pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let fault_model: FaultModel = fault_config.validate().map_err(|e| fail!("{e}"))?;
     // Read before joining the bus, so a bad file fails at once.
     let task = load_task(opts.task.as_deref())?;
+    let params = MethodParams::from_scenario(&scenario, &opts.method_overrides).map_err(|e| fail!("{e}"))?;
     let mut ep = Endpoints::open(opts)?;
-    let mut shell = Shell::new(opts, &scenario, task, &fault_model);
+    let mut shell = Shell::new(opts, &scenario, task, params, &fault_model);
     let exit_reason = shell.run_loop(&mut ep)?;
     let report = shell.report(&mut ep, exit_reason, wall_start);
     let suffix = if opts.restarted { "-restarted" } else { "" };
@@ -313,6 +319,7 @@ struct Shell<'a> {
     opts: &'a AgentOptions,
     scenario: &'a Scenario,
     task: TaskDescription,
+    params: MethodParams,
     injector: FaultInjector,
     control_period: SimDuration,
     core: Option<AgentCore>,
@@ -333,12 +340,14 @@ impl<'a> Shell<'a> {
         opts: &'a AgentOptions,
         scenario: &'a Scenario,
         task: TaskDescription,
+        params: MethodParams,
         faults: &FaultModel,
     ) -> Self {
         Shell {
             opts,
             scenario,
             task,
+            params,
             injector: FaultInjector::new(faults, opts.seed, opts.agent),
             control_period: scenario.rates.control_period(),
             core: None,
@@ -450,8 +459,12 @@ impl<'a> Shell<'a> {
     /// outputs.
     fn control_tick(&mut self, ep: &mut Endpoints, pose_w: RobotPose) -> Result<(), AgentError> {
         if self.core.is_none() {
-            let brain = build_brain(self.scenario, self.opts, &self.task, [pose_w.x, pose_w.y])?;
-            let cfg = CoreConfig::new(self.opts.agent, self.control_period.as_secs_f64());
+            let brain =
+                build_brain(self.scenario, self.opts, &self.task, &self.params, [pose_w.x, pose_w.y])?;
+            let cfg = CoreConfig {
+                interference: self.params.interference,
+                ..CoreConfig::new(self.opts.agent, self.control_period.as_secs_f64())
+            };
             self.core = Some(AgentCore::new(brain, cfg));
         }
         let core = self.core.as_mut().expect("built above");

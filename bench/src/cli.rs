@@ -135,10 +135,16 @@ struct RunArgs {
     #[arg(long, requires = "hosts")]
     listen: Option<String>,
     /// Run one experiment per fault level: FAULT=L1,L2,... with FAULT one of ack-loss, loss,
-    /// duplicate, reorder, burst-loss (mean burst 5), e.g. ack-loss=0,0.1,0.3,0.5,0.9. Each
+    /// duplicate, reorder, burst-loss (mean burst 5), e.g. ack-loss=0,0.1,0.3,0.5,0.9, or a
+    /// numeric method parameter SECTION.KEY (e.g. saude.utility_cost_weight=0.5,1,2). Each
     /// level goes into OUT/FAULT-LEVEL/; OUT gets sweep.json and sweep.svg.
     #[arg(long)]
     sweep: Option<String>,
+    /// Set a method parameter over the scenario's [methods.*] tables: SECTION.KEY=VALUE, e.g.
+    /// saude.capability_weight_m=0 (repeatable; sections saude, dtap, dtas, dtag, interference;
+    /// a wrong key lists the valid ones; docs/fidelity.md has them all).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE", value_parser = agents::cli::parse_setting)]
+    set: Vec<(String, String)>,
     /// Output folder (default: a new folder under runs/).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -660,6 +666,8 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
     let program =
         std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
     let seed = a.seed.unwrap_or(scenario.seed);
+    let params = allocation::method_params::MethodParams::from_scenario(&scenario, &a.set)
+        .map_err(|e| usage(e.to_string()))?;
     Ok(RunConfig {
         scenario_file,
         scenario,
@@ -680,6 +688,8 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
             .collect::<Vec<_>>()
             .join(" "),
         program,
+        method_overrides: a.set.clone(),
+        params,
     })
 }
 
@@ -700,6 +710,7 @@ fn sweep_command(args: &RunArgs) -> ExitCode {
         a.sweep = None;
         a.out = Some(base.join(sweep.folder(level)));
         match sweep.fault.as_str() {
+            name if sweep.is_method_parameter() => a.set.push((name.to_string(), format!("{level}"))),
             "ack-loss" => a.ack_loss = Some(level),
             "loss" => a.loss = Some(level),
             "duplicate" => a.duplicate = Some(level),

@@ -54,6 +54,9 @@ pub struct JoinArgs {
     /// Folder for this host's agent files and logs (created; must be new or empty).
     #[arg(long)]
     pub out: PathBuf,
+    /// The run's `--set` method parameters (the harness prints them in the join command).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE", value_parser = agents::cli::parse_setting)]
+    pub set: Vec<(String, String)>,
 }
 
 /// Check the options; every message names its option.
@@ -103,6 +106,7 @@ fn setup(a: &JoinArgs) -> Result<(HostPlan, TrialSetup, TrialSpec), String> {
         wall_timeout: Duration::MAX,
         spin: false,
         hosts: None,
+        method_overrides: a.set.clone(),
     };
     let spec = TrialSpec { method, agents: a.agents, trial: 1, seed: a.seed, dir: a.out.clone() };
     Ok((plan, setup, spec))

@@ -6,6 +6,7 @@
 //! SIGTERM stops the current trials cleanly (within 2 s) and still writes the results of every
 //! trial that finished, marked `"interrupted": true`.
 
+use allocation::method_params::MethodParams;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -20,7 +21,7 @@ use crate::plan::{self, Method, TrialSpec};
 use crate::results::model::{
     FaultCounters, LatencyPercentiles, ProcessCounters, ProcessDeath, ProtocolCounters, Summary,
 };
-use crate::results::{self, RunInfo, TrialRecord};
+use crate::results::{self, RobotBody, RunInfo, TrialRecord};
 use crate::supervise;
 use crate::trial::{self, ClockMode, KillSpec, TrialEvent, TrialOutcome, TrialSetup};
 
@@ -48,6 +49,10 @@ pub struct RunConfig {
     pub created_by: String,
     /// The program run in the world and agent roles (normally this executable).
     pub program: PathBuf,
+    /// `--set` method parameters (`section.key`, value), passed on to every agent.
+    pub method_overrides: Vec<(String, String)>,
+    /// The effective method parameters (scenario tables, then `--set`), for summary.json.
+    pub params: MethodParams,
 }
 
 /// Why a run could not complete.
@@ -119,6 +124,7 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
         wall_timeout: wall_timeout(cfg),
         spin: false,
         hosts: cfg.hosts.clone(),
+        method_overrides: cfg.method_overrides.clone(),
     };
 
     let outcomes = run_all(cfg, &trials, &setup, started)?;
@@ -358,6 +364,23 @@ fn longest_wait(dir: &Path, end_s: f64) -> Option<f64> {
     ))
 }
 
+/// Each robot's body over the trial, from its agents' reports (a restarted agent's lives added).
+fn robot_bodies(reports: &[agents::metrics::AgentReport], team: usize) -> Vec<RobotBody> {
+    let mut bodies: Vec<RobotBody> =
+        (0..team as u32).map(|agent| RobotBody { agent, ..Default::default() }).collect();
+    for r in reports {
+        if let Some(b) = bodies.get_mut(r.agent as usize) {
+            b.distance_m += r.distance_m;
+            b.idle_s += r.idle_s;
+            b.stuck_s += r.stuck_s;
+            if r.gave_up.is_some() {
+                b.gave_up.clone_from(&r.gave_up);
+            }
+        }
+    }
+    bodies
+}
+
 fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
     let reports = agent_reports(&o.spec.dir);
     let duplicates = crate::health::duplicate_allocations(&crate::health::holdings(&reports));
@@ -433,5 +456,7 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
         status: o.status,
         failure: o.failure.clone(),
         sim_seconds_seen: o.sim_seconds,
+        parameters: cfg.params.entries_for(o.spec.method).into_iter().collect(),
+        robots: robot_bodies(&reports, o.spec.agents),
     }
 }

@@ -1,6 +1,8 @@
 //! `patrolbench run --sweep FAULT=L1,L2,...`: one experiment per fault level, each in its own
 //! sub-folder (`<out>/<fault>-<level>/`), then `sweep.json`, a terminal table and
 //! `sweep.svg` (waiting time mean / max and duplicate allocations against the fault level).
+//! A method parameter sweeps the same way (`--sweep saude.utility_cost_weight=0.5,1,2`): each
+//! level is a `--set` of that parameter.
 
 use plotters::prelude::*;
 use serde::Serialize;
@@ -24,9 +26,23 @@ impl Sweep {
             .split_once('=')
             .ok_or_else(|| format!("--sweep {text}: expected FAULT=L1,L2,..., e.g. ack-loss=0,0.5"))?;
         let fault = fault.trim();
+        if is_method_parameter(fault) {
+            let levels = levels
+                .split(',')
+                .map(|l| {
+                    l.trim()
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| format!("--sweep {text}: level '{l}' is not a number"))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            return Ok(Sweep { fault: fault.to_string(), levels });
+        }
         if !SWEEPABLE.contains(&fault) {
             return Err(format!(
-                "--sweep {text}: '{fault}' cannot be swept (one of {})",
+                "--sweep {text}: '{fault}' cannot be swept (one of {}, or a method parameter \
+                 SECTION.KEY)",
                 SWEEPABLE.join(", ")
             ));
         }
@@ -46,10 +62,20 @@ impl Sweep {
         Ok(Sweep { fault: fault.to_string(), levels })
     }
 
+    /// Whether the sweep varies a method parameter (applied as `--set NAME=LEVEL`).
+    pub fn is_method_parameter(&self) -> bool {
+        is_method_parameter(&self.fault)
+    }
+
     /// The sub-folder name of one level.
     pub fn folder(&self, level: f64) -> String {
         format!("{}-{level}", self.fault)
     }
+}
+
+/// `SECTION.KEY`: a method parameter rather than a fault (the sections of `MethodParams`).
+fn is_method_parameter(name: &str) -> bool {
+    name.split_once('.').is_some_and(|(s, _)| allocation::method_params::SECTIONS.contains(&s))
 }
 
 /// One level's outcome, over every trial of its run.
@@ -246,6 +272,13 @@ mod tests {
         assert!(Sweep::parse("loss=0,3").unwrap_err().contains("3"));
         assert!(Sweep::parse("burst-loss=1").is_err());
         assert!(Sweep::parse("loss").unwrap_err().contains("FAULT="));
+        // a method parameter: any finite number, each level a --set
+        let s = Sweep::parse("saude.utility_cost_weight=0.5,2,5").unwrap();
+        assert!(s.is_method_parameter());
+        assert_eq!(s.levels, vec![0.5, 2.0, 5.0]);
+        assert_eq!(s.folder(2.0), "saude.utility_cost_weight-2");
+        assert!(Sweep::parse("sauda.window=1").unwrap_err().contains("method parameter"));
+        assert!(Sweep::parse("saude.window=soon").unwrap_err().contains("not a number"));
     }
 
     #[test]

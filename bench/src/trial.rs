@@ -110,6 +110,8 @@ pub struct TrialSetup {
     /// Agents placed on other hosts (`--hosts`), each host its own iceoryx2 domain bridged over
     /// Zenoh on loopback; `None`: one host.
     pub hosts: Option<Hosts>,
+    /// `--set` method parameters for every agent.
+    pub method_overrides: Vec<(String, String)>,
 }
 
 /// `--hosts`: where agents run, and the bridge program that connects the hosts.
@@ -252,6 +254,9 @@ pub(crate) fn agent_command(
         .arg(&spec.dir);
     if let Some(f) = &setup.faults_file {
         c.arg("--faults").arg(f);
+    }
+    for (name, value) in &setup.method_overrides {
+        c.arg("--set").arg(format!("{name}={value}"));
     }
     if restarted {
         c.arg("--restarted");
@@ -421,7 +426,7 @@ impl<'a> Trial<'a> {
             for host in plan.hosts().filter(|h| *h != MAIN_HOST) {
                 let _ = bus::cleanup::cleanup_dead_nodes_in(run_id, host);
             }
-            match start_bridges(&mut self.sup, hosts, plan, spec, run_id, setup.clock) {
+            match start_bridges(&mut self.sup, hosts, plan, spec, run_id, setup.clock, &setup.method_overrides) {
                 Ok(()) => {}
                 Err(_) if supervise::stop_requested() => return Err(Started::Interrupted),
                 Err(why) => return Err(Started::Failed(std::io::Error::other(why))),
@@ -791,6 +796,7 @@ pub(crate) fn start_bridges(
     spec: &TrialSpec,
     run_id: u64,
     clock: ClockMode,
+    overrides: &[(String, String)],
 ) -> Result<(), String> {
     let endpoint = match &hosts.listen {
         Some(e) => e.clone(),
@@ -827,7 +833,7 @@ pub(crate) fn start_bridges(
     // Another machine needs a person to start it: wait long for it, and say what to run there.
     let wait = if hosts.remote.is_empty() { Duration::from_secs(30) } else { Duration::from_secs(30 * 60) };
     for host in &hosts.remote {
-        eprintln!("{}", join_instructions(host, plan, spec, run_id, &endpoint, clock));
+        eprintln!("{}", join_instructions(host, plan, spec, run_id, &endpoint, clock, overrides));
     }
     let deadline = Instant::now() + wait;
     loop {
@@ -870,13 +876,15 @@ fn join_instructions(
     run_id: u64,
     endpoint: &str,
     clock: ClockMode,
+    overrides: &[(String, String)],
 ) -> String {
     let reach = endpoint.replace("0.0.0.0", "<this machine's address>");
+    let sets: String = overrides.iter().map(|(k, v)| format!(" --set '{k}={v}'")).collect();
     format!(
         "host {host} (agents {agents}) is another machine: copy the run's scenario files there and run\n  \
          patrolbench join --connect {reach} --run-id {run_id} --host {host} --hosts '{hosts}' \
          --agents {n} --method {method} --seed {seed} --clock {clock} --scenario SCENARIO.toml \
-         [--faults FAULTS.toml] --out DIR\n\
+         [--faults FAULTS.toml]{sets} --out DIR\n\
          waiting for host {host} (30 min at most)...",
         agents = plan.participants_on(host).iter().map(u32::to_string).collect::<Vec<_>>().join(","),
         hosts = plan.to_spec(),

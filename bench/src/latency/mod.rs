@@ -428,7 +428,7 @@ fn bridged_negotiations(
     };
     let mut sup = crate::supervise::Supervisor::new();
     let started =
-        crate::trial::start_bridges(&mut sup, &hosts, &plan, &spec, run_id, ClockMode::Realtime(1.0));
+        crate::trial::start_bridges(&mut sup, &hosts, &plan, &spec, run_id, ClockMode::Realtime(1.0), &[]);
     let result = started.map_err(err).and_then(|()| drive::negotiations(cfg, run_id, n, Some(&plan)));
     let failed = crate::trial::stop_bridges(&mut sup, Some(&plan));
     sup.shutdown(Duration::from_secs(2));

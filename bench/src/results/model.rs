@@ -7,8 +7,11 @@
 //! [`Summary::deterministic_json`] can drop exactly those and two runs of the same scenario and
 //! seed can be compared byte for byte.
 
-use crate::bound::{CyclicBound, Tour};
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::bound::{CyclicBound, Tour};
 
 /// Version of the `summary.json` layout; bumped on incompatible changes.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -201,6 +204,25 @@ pub struct TrialRecord {
     pub failure: Option<TrialFailure>,
     /// Sim time the harness saw the trial reach, for a trial whose world wrote no world.json.
     pub sim_seconds_seen: f64,
+    /// The method parameters the trial ran with (`section.key` -> value), scenario and `--set`.
+    pub parameters: BTreeMap<String, String>,
+    /// Each robot's body: distance, idle and stuck time (from its agent's report).
+    pub robots: Vec<RobotBody>,
+}
+
+/// One robot's body over a trial (its agent's `agent-<id>.json`; a restarted agent's lives
+/// are added up).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotBody {
+    pub agent: u32,
+    pub distance_m: f64,
+    /// Sim seconds without a goal.
+    pub idle_s: f64,
+    /// Sim seconds with a goal and free space around but no progress (warned past 60 s).
+    pub stuck_s: f64,
+    /// Why the agent gave up, if its robot was stuck past the limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gave_up: Option<String>,
 }
 
 /// Waiting-time (visit interval) statistics, seconds of sim time; NaN (JSON null) when empty.
@@ -285,6 +307,12 @@ pub struct TrialSummary {
     /// Why the trial failed or has no results.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<TrialFailure>,
+    /// The method parameters the trial ran with (`section.key` -> value).
+    #[serde(default)]
+    pub parameters: BTreeMap<String, String>,
+    /// Each robot's distance driven, idle and stuck time.
+    #[serde(default)]
+    pub robots: Vec<RobotBody>,
     pub sim_seconds: f64,
     /// Required by the contract at this level; also in `wall_clock`.
     pub wall_seconds: f64,
