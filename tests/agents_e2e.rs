@@ -342,8 +342,8 @@ fn robots_patrol_dead_end_corridors_without_getting_stuck() {
 }
 
 /// `--set` reaches every agent and summary.json records each trial's effective parameters and
-/// its robots' bodies: with the interference rule switched off nobody interferes, and the
-/// robots of a lockstep run on the small grid drive.
+/// its robots' bodies: SAUDE agents told to send every message once retransmit nothing (by
+/// default they repeat unanswered announces), and the robots drive.
 #[test]
 fn method_parameters_from_the_command_line_reach_the_agents_and_the_summary() {
     let out = scratch("e2e-set");
@@ -361,6 +361,10 @@ fn method_parameters_from_the_command_line_reach_the_agents_and_the_summary() {
         "--set",
         "saude.window=2s",
         "--set",
+        "saude.repeats=1",
+        "--set",
+        "saude.notice_repeats=1",
+        "--set",
         "interference.enabled=false",
         "--quiet",
         "--out",
@@ -372,6 +376,9 @@ fn method_parameters_from_the_command_line_reach_the_agents_and_the_summary() {
         let p = &t["parameters"];
         assert_eq!(p["interference.enabled"], "false", "{t}");
         assert_eq!(t["interferences"], 0, "{t}");
+        if t["method"] == "saude" {
+            assert_eq!(t["protocol"]["retransmissions"], 0, "{}", t["protocol"]);
+        }
         let robots = t["robots"].as_array().unwrap();
         assert_eq!(robots.len(), 3);
         assert!(robots.iter().all(|r| r["distance_m"].as_f64().unwrap() > 1.0), "{robots:?}");

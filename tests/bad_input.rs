@@ -558,7 +558,11 @@ fn cases() -> Vec<Case> {
         Case {
             name: "run: a [methods] table with an unknown section names its line",
             input: run_with(scenario_text(|s| s, "\n[methods.saud]\nwindow = \"2s\"\n")),
-            expect: vec!["scenario.toml:", "methods.saud.window", "use SECTION.KEY with SECTION one of saude"],
+            expect: vec![
+                "scenario.toml:",
+                "methods.saud.window",
+                "use SECTION.KEY with SECTION one of saude",
+            ],
         },
         Case {
             name: "run: a patrol graph that is not strongly connected",

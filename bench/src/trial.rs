@@ -426,7 +426,15 @@ impl<'a> Trial<'a> {
             for host in plan.hosts().filter(|h| *h != MAIN_HOST) {
                 let _ = bus::cleanup::cleanup_dead_nodes_in(run_id, host);
             }
-            match start_bridges(&mut self.sup, hosts, plan, spec, run_id, setup.clock, &setup.method_overrides) {
+            match start_bridges(
+                &mut self.sup,
+                hosts,
+                plan,
+                spec,
+                run_id,
+                setup.clock,
+                &setup.method_overrides,
+            ) {
                 Ok(()) => {}
                 Err(_) if supervise::stop_requested() => return Err(Started::Interrupted),
                 Err(why) => return Err(Started::Failed(std::io::Error::other(why))),
