@@ -43,3 +43,21 @@ fn a_bad_setting_names_the_file_line_and_field() {
         .to_string();
     assert!(e.contains("'x' is not a finite number"), "{e}");
 }
+
+/// docs/fidelity.md lists every parameter a user can set (`cargo run -p allocation --example
+/// params_table` prints the table).
+#[test]
+fn every_parameter_is_documented_in_fidelity_md() {
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/fidelity.md"))
+        .expect("docs/fidelity.md");
+    let p = MethodParams::default();
+    let mut missing = Vec::new();
+    for m in allocation::Method::ALL {
+        for (key, _) in p.entries_for(m) {
+            if !doc.contains(&format!("`{key}`")) {
+                missing.push(key);
+            }
+        }
+    }
+    assert!(missing.is_empty(), "not in docs/fidelity.md: {missing:?}");
+}
