@@ -20,7 +20,7 @@
 //!    (the path-update latency);
 //! 4. each agent says "done" with tick `2r+1`.
 //!
-//! Choices (see the README): sim time is CLOCK_MONOTONIC in microseconds for every process
+//! Choices (see docs/latency.md): sim time is CLOCK_MONOTONIC in microseconds for every process
 //! (injected latency is real time); the announcer skips its idle collection window once every
 //! answer is in (the window is a sim-time protocol parameter, the bench measures message
 //! handling and transport), with a wall-clock fallback when answers were lost; the bench tags
@@ -96,7 +96,7 @@ pub enum Announcers {
     One,
     /// Round r's announcer is agent r mod N: each agent's broadcast publisher, and each lane
     /// to a given announcer, is used once every N rounds and is cold in shared memory when it
-    /// is (the raw fan-out's root is never cold; see the README).
+    /// is (the raw fan-out's root is never cold; see docs/latency.md).
     Rotate,
 }
 
@@ -577,7 +577,7 @@ fn prepare(
         // Every target but the round's task was just served: SAUDE's utility picks the task.
         // One message, its task changed per vertex: a task complete is 1.3 KiB, and building one
         // per vertex doubled the announcer's set-up (10.4 against 5.5 us), which alone changed the
-        // measured round trip's scheduling pattern (see the README).
+        // measured round trip's scheduling pattern (see docs/latency.md).
         let tc =
             TaskComplete { task: 0, visited_at: now, waiting_s: 0.0, arc_count: 0, arcs: Default::default() };
         let mut msg = Message { sender: SETUP_SENDER, to: Recipient::All, body: Body::TaskComplete(tc) };

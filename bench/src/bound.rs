@@ -3,7 +3,7 @@
 //! metric closure. k robots evenly spaced on a cycle of length L, all moving at speed v, visit
 //! every vertex every L / (k v) seconds, which is then both the mean and the worst waiting time.
 //!
-//! Choices (documented for the README):
+//! Choices (see docs/fidelity.md, "Reference bound"):
 //! - Distances are shortest-path lengths in metres over the graph's arcs (arc cost in pixels times
 //!   the map resolution), i.e. the metric closure; the tour is over that closure.
 //! - The tour is nearest neighbour from vertex 0 (ties to the lower id) improved by 2-opt to a

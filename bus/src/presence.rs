@@ -4,7 +4,7 @@
 //! Why: a wake-up is a datagram on the receiver's iceoryx2 listener socket; the sender pays the
 //! write and the receiver pays draining it, both on the measured path of a negotiation, even
 //! when the receiver was running anyway (in the 2-agent round trip the announcer usually is:
-//! the woken responder preempts it). See the README, "Why: the raw ping-pong has two speeds".
+//! the woken responder preempts it). See docs/latency.md, "Presence table".
 //!
 //! Protocol, per participant (one cache line each): `awake` (1 = awake and watching, 0 = asleep
 //! or not taking part), `pending` (the lanes senders posted to since the owner last looked,

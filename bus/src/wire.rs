@@ -183,7 +183,7 @@ impl<P: Payload> Envelope<P> {
 
     /// Make `dst` this envelope by copying only its used bytes: `dst` keeps its own tail, which
     /// the [`Payload`] contract makes meaningless (a 1.3 KiB envelope copied whole for an offer
-    /// of ~60 bytes; measured small, see the README's "The announcer's set-up").
+    /// of ~60 bytes; measured small, see docs/latency.md).
     pub fn copy_to(&self, dst: &mut Envelope<P>) {
         // SAFETY: both are valid envelopes and distinct (a shared and an exclusive borrow);
         // `used_len` is at most the size; by the `Payload` contract the used bytes of `self`

@@ -11,7 +11,7 @@
 //! 3. each sending process makes one [`FaultInjector`] from the model, the run seed and its own
 //!    id, and asks [`FaultInjector::plan`] for the fate of each message to each receiver.
 //!
-//! Choices (documented for the README):
+//! Choices (see docs/scenario-format.md, "Faults"):
 //! - Rules combine: every rule that matches a message applies in order; any rule's loss drops
 //!   it, latencies add up, a duplicate or reorder from any rule counts.
 //! - Gilbert-Elliott state advances once per message on that (rule, receiver) link, not with

@@ -4,7 +4,7 @@
 //! ([`CapabilityModel`]); the task description (from the OWL file, see `ontology`) says which
 //! capabilities are positive and which negative for the task and gives each a reference range.
 //!
-//! Interpretations (see the README):
+//! Interpretations (see docs/fidelity.md):
 //! - Percent scale: a value x with reference range [min, max] scores 100 (x - min) / (max - min),
 //!   clamped to [0, 100]; ranges are declared in the task description so robots with different
 //!   units of measure compare on one scale.

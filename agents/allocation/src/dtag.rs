@@ -1,4 +1,4 @@
-//! DTAG, the greedy baseline (shared/docs/baselines.md; Farinelli et al. 2017), and the goal
+//! DTAG, the greedy baseline (docs/baselines.md; Farinelli et al. 2017), and the goal
 //! resend count both baselines share.
 //!
 //! Units follow the reference: path costs are sums of the `.graph` file's edge costs in the

@@ -5,7 +5,7 @@
 //! never disagree on a tie. Every undirected edge of the `.graph` file becomes two directed arcs
 //! (the file may give the two directions different costs); `edge_arcs` maps an edge id to both.
 //! The graph also remembers the length of one `.graph` cost unit, because the baselines weigh
-//! path costs in the file's own units (shared/docs/baselines.md, "Units").
+//! path costs in the file's own units (docs/baselines.md, "Units").
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -7,7 +7,7 @@
 //! (announce, wait a window of sim time, decide) instead of a blocking loop; E
 //! `Communication_Received` = `on_message`.
 //!
-//! Choices (see the README):
+//! Choices (see docs/fidelity.md):
 //! - Costs: arcs hold metres (see `uncertain`, which also says how Eq. 3 is read: as written,
 //!   L(d_{t-1}, d_t), unless `eq3_sorted`); every psi^-1 entering Eq. 4 and Eq. 10 is turned
 //!   into seconds of travel at the agent's own nominal velocity, so Eq. 10 subtracts seconds from

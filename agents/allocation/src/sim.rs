@@ -544,7 +544,7 @@ pub const TABLE2_VIRTUAL: [(f64, f64); 6] =
     [(0.4, 0.10), (0.15, 0.01), (0.4, 0.01), (0.1, 0.20), (0.4, 0.10), (0.15, 0.01)];
 
 /// Start poses (m) of the patrolling simulator on Cumberland for 2, 4 and 6 robots
-/// (shared/maps/initial_poses.txt).
+/// (scenario/maps/initial_poses.txt).
 pub fn cumberland_start_poses(n: usize) -> Option<&'static [[f64; 2]]> {
     const P2: [[f64; 2]; 2] = [[22.8, 21.975], [2.325, 21.675]];
     const P4: [[f64; 2]; 4] = [[49.875, 11.325], [2.325, 21.675], [22.8, 21.975], [26.25, 18.525]];

@@ -1,7 +1,7 @@
-//! The sequential single-item auction core shared by DTAS and DTAP (shared/docs/baselines.md),
+//! The sequential single-item auction core shared by DTAS and DTAP (docs/baselines.md),
 //! with the two bid rules.
 //!
-//! Choices and deviations (see the README):
+//! Choices and deviations (see docs/baselines.md):
 //! - The blocking `choose` loop of the reference becomes a state (`Choosing`) advanced by
 //!   `on_tick`; if the robot reaches its next target before `next_next` is chosen, it waits
 //!   there until the choice is made.

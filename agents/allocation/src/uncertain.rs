@@ -5,7 +5,7 @@
 //! Phi^-1(alpha) = (1 - alpha) a + alpha b (Eq. 3), enters the shortest-path search, and the path
 //! cost psi^-1(alpha) is the Dijkstra distance over the arcs' Phi^-1(alpha) (Eq. 9 with f = sum).
 //!
-//! Interpretations (see the README):
+//! Interpretations (see docs/fidelity.md):
 //! - Unit: metres of path (fixed-point micrometres). An observed distance does not depend on the
 //!   robot that drove it, so every agent can use every other agent's observations; conversion to
 //!   travel time happens per agent (see `saude`).

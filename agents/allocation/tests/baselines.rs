@@ -1,4 +1,4 @@
-//! DTAG, DTAP and DTAS against hand-computed values of shared/docs/baselines.md: whole rounds
+//! DTAG, DTAP and DTAS against hand-computed values of docs/baselines.md: whole rounds
 //! of each method on a line (the single rules are in tests/conformance/baselines.rs).
 
 use allocation::dtag::{Dtag, DtagConfig};

@@ -44,7 +44,7 @@ pub struct LatencyArgs {
     /// each, every block with fresh processes, and pool the blocks: a ratio then compares
     /// figures taken in the same stretches of time (and process placements), not minutes apart.
     /// Ten by default: a block's raw ping-pong is short enough to fall in one of its two speeds
-    /// (see the README), so a run needs several blocks for a stable baseline.
+    /// (see docs/latency.md), so a run needs several blocks for a stable baseline.
     #[arg(long, default_value_t = 10)]
     pub blocks: u32,
     /// Loss probability of every coordination message.
@@ -60,7 +60,7 @@ pub struct LatencyArgs {
     #[arg(long)]
     pub spin: bool,
     /// Notify every receiving agent, awake or not. By default agents post to the run's presence
-    /// table instead of notifying an agent that is awake (see the README).
+    /// table instead of notifying an agent that is awake (see docs/latency.md).
     #[arg(long)]
     pub notify_always: bool,
     /// Every agent replies: the announcer's own offer is made the worst.
@@ -229,7 +229,7 @@ pub struct TeamMeasurement {
 
 /// One block's p50 ratios: round trip / raw ping-pong, all offers / raw fan-out, with the p50s
 /// they divide (microseconds; 0 when empty): a ratio that moves shows which side moved (the raw
-/// ping-pong's round trips come in a fast and a slow mode, see the README).
+/// ping-pong's round trips come in a fast and a slow mode, see docs/latency.md).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct BlockRatios {
     pub round_trip: Option<f64>,

@@ -2,7 +2,7 @@
 //! each method, the waiting-time samples for the histogram and scatter, and the ANOVA + Tukey
 //! summary over the 3-minute global waiting-time samples.
 //!
-//! Choices (for the README):
+//! Choices (see docs/fidelity.md, "Statistics"):
 //! - Table 3 pools every interval of every trial of a method (the paper shows its "most
 //!   significant trial", which it does not define); pooled mean and population std are combined
 //!   exactly from the per-trial statistics of `summary.json`, max is the largest.
