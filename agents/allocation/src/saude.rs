@@ -41,7 +41,13 @@
 //!   (off by default, as the paper). The winner takes the ack as its award (a lost ack is
 //!   recovered by `ack_timeout`, Sect. 4.1), not the broadcast. Repeated copies of one award
 //!   (same announcer and round) are recorded once. A task others heard we hold (an award naming
-//!   us, or our own broadcast one) is promised: never replaced by a won task.
+//!   us, or our own broadcast one) is promised: never replaced by a won task. A defence, like a
+//!   reply, is settled once, by its ack or the ack's timeout (taken as won, Sect. 4.1), never by
+//!   a copy of the broadcast (a late one would promise the task taken again since). If the task
+//!   left the plan meanwhile (done, dropped), everyone records our claim all the same: we hold
+//!   it too, until a completion voids it, and taking the task again promises it. So a planned
+//!   task becomes promised only when its defence is settled, and the next task a waiting reply
+//!   would replace is never defended: every ack we get can be taken.
 //! - Retransmission (Sect. 4.3, "repeat ... when they do not receive an answer"): a message that
 //!   expects an answer is sent up to `repeats` times, `repeat_interval` apart, while it has
 //!   none. An announce is answered by an offer for it, and stops at the latest when its window
@@ -562,29 +568,19 @@ impl Saude {
         }
         self.assigned += 1;
         self.excluded.fill(false);
+        // Others record our claim on it (an award for it reached us after it left the plan).
+        let promised = won.promised() || self.claims[task as usize].is_some_and(|c| c.agent == self.id);
         self.claims[task as usize] = None;
         out.event(ProtocolEvent::Allocated { task });
         if self.current.is_none() {
             let d = self.dist_here(task);
-            let c = Commit {
-                task,
-                since: now,
-                expected_s: self.seconds(d),
-                offer_s: offer,
-                promised: won.promised(),
-            };
+            let c = Commit { task, since: now, expected_s: self.seconds(d), offer_s: offer, promised };
             self.current = Some(c);
             self.set_goal(out);
         } else {
             let from = self.current.map_or(self.at, |c| c.task);
             let d = self.dist(from, task);
-            let c = Commit {
-                task,
-                since: now,
-                expected_s: self.seconds(d),
-                offer_s: offer,
-                promised: won.promised(),
-            };
+            let c = Commit { task, since: now, expected_s: self.seconds(d), offer_s: offer, promised };
             self.next = Some(c);
         }
         self.select(now, out);
@@ -809,11 +805,21 @@ impl Saude {
         if let Some(i) = i {
             let p = self.pending.swap_remove(i);
             if p.in_plan {
-                self.promise(task);
+                self.claimed(task, now, p.offer);
             } else {
                 debug_assert!(self.can_allocate(task, Won::Reply), "agent {} cannot take {task}", self.id);
                 self.allocate(task, now, Won::Reply, p.offer, out);
             }
+        }
+    }
+
+    /// Others record `task` as ours (the award of a negotiation we answered): promise it if it is
+    /// in the plan, else hold their claim too, so that taking it again promises it.
+    fn claimed(&mut self, task: u32, now: SimTime, offer: f64) {
+        if self.in_plan(task) {
+            self.promise(task);
+        } else {
+            self.claims[task as usize] = Some(Claim { agent: self.id, since: now, expected_s: offer });
         }
     }
 
@@ -864,9 +870,9 @@ impl Saude {
         (winner, offer): (AgentId, f64),
         out: &mut Outbox,
     ) {
-        // The winner's award is the ack (or its timeout); a repeated copy changes nothing.
+        // Our award is its ack (or the ack's timeout), which settles our offer once: a later
+        // copy of the broadcast could promise a task taken again since.
         if winner == self.id {
-            self.promise(task);
             return;
         }
         if self.award_seen[task as usize] == Some((from, round)) {
@@ -938,7 +944,10 @@ impl Strategy for Saude {
         while i < self.pending.len() {
             if self.pending[i].deadline <= now {
                 let p = self.pending.swap_remove(i);
-                if !p.in_plan {
+                if p.in_plan {
+                    // A defence with no answer: its award may name us (a lost ack, Sect. 4.1).
+                    self.claimed(p.task, now, p.offer);
+                } else {
                     // Found ourselves better, heard nothing: the ack was lost (Sect. 4.1). While
                     // this reply waited we took nothing else, so the task still fits.
                     debug_assert!(

@@ -639,3 +639,114 @@ fn sect41_crossing_awards_compare_the_offer_the_announcer_kept() {
         assert_eq!(b.goal(), Some(4), "{case}: B's kept 30 s beats D's 35 s");
     }
 }
+
+/// Four agents; B (1) at 2, target 3 never visited, 0, 1 and 4 held by D (3), so B's only
+/// choices are 3 and 2: B takes 3 (own, 2 -> 3 = 20 s) and then 2 (from 3, 1.5 - 20 s). At 4 s A
+/// (0) announces 3 at 1000 s and B defends it (20 s). Returns B and the messages of A's award of
+/// 3 to B (its ack, a copy of its broadcast).
+fn defending_3() -> (Saude, Message, Message) {
+    let mut b = agent(1, 4, 2, no_capability());
+    serve_all_but(&mut b, &[3]);
+    let mut out = Outbox::new();
+    for (round, task) in [(1, 0), (2, 1), (3, 4)] {
+        let award = Body::NotYou { round, task, winner: 3, winner_offer: 10.0 };
+        b.on_message(t(0.0), &Message { sender: 2, to: Recipient::All, body: award }, &mut out);
+    }
+    b.start(t(0.0), &mut out);
+    b.on_tick(t(1.5), &mut out);
+    b.on_tick(t(3.0), &mut out);
+    assert_eq!((b.goal(), b.next_task()), (Some(3), Some(2)));
+    out.clear();
+    let by_a = Body::TaskRequest { round: 7, task: 3, offer: 1000.0 };
+    b.on_message(t(4.0), &Message { sender: 0, to: Recipient::All, body: by_a }, &mut out);
+    let (msgs, _) = take(&mut out);
+    let defence = find(&msgs, |b| matches!(b, Body::Offer { task: 3, .. })).expect("B defends 3");
+    assert_eq!(defence.body, Body::Offer { round: 7, task: 3, offer: 20.0 });
+    let ack = Message { sender: 0, to: Recipient::One(1), body: Body::Ack { round: 7, task: 3 } };
+    let award = Body::NotYou { round: 7, task: 3, winner: 1, winner_offer: 20.0 };
+    (b, ack, Message { sender: 0, to: Recipient::All, body: award })
+}
+
+/// B completes 3 at `at`, goes on to 2 and, from there, announces 3 again (its only choice,
+/// 0 - 20 s); nobody answers, and it takes 3 as its next task at `at` + 1.5 s
+/// ([`take_3_again`]).
+fn complete_3(b: &mut Saude, at: f64) {
+    let mut out = Outbox::new();
+    b.on_position(Position::at(3));
+    b.on_arrived(t(at), 3, &mut out);
+    assert_eq!(started(&take(&mut out).1), vec![3], "B's only choice from 2");
+    assert_eq!((b.goal(), b.next_task()), (Some(2), None));
+}
+
+fn take_3_again(b: &mut Saude, at: f64) {
+    b.on_tick(t(at + 1.5), &mut Outbox::new());
+    assert_eq!((b.goal(), b.next_task()), (Some(2), Some(3)));
+}
+
+/// C (2) announces 4 at 1000 s: B, planning 2 then 3, could do 4 in 2 (20 s) + 2 -> 4 (40 s) =
+/// 60 s, replacing 3.
+fn announce_4() -> Message {
+    Message { sender: 2, to: Recipient::All, body: Body::TaskRequest { round: 5, task: 4, offer: 1000.0 } }
+}
+
+fn offers_for_4(out: &mut Outbox) -> usize {
+    count(&take(out).0, |b| matches!(b, Body::Offer { task: 4, .. }))
+}
+
+/// Step D and Sect. 4.1: the award of a defence that comes after the task left the plan
+/// ([`defending_3`]; B completes 3 at 5 s and takes it again at 6.5 s). Everyone records B on 3
+/// until B completes it again, so B's new commitment to 3 is promised, however B learnt of the
+/// award: the ack and a copy of the broadcast at 5.5 s; or nothing, the ack assumed lost at
+/// 4 + 3 = 7 s (a copy delayed to 7.2 s). To C's announce of 4 (6.6 s, again at 7.1 s) B stays
+/// silent: taking 4 would replace the promised 3, so its ack could not be taken (a claim on B
+/// that nobody serves).
+#[test]
+fn sect41_an_award_heard_after_the_task_was_done_promises_it_when_taken_again() {
+    for ack_heard in [true, false] {
+        let case = format!("ack heard {ack_heard}");
+        let (mut b, ack, award) = defending_3();
+        let mut out = Outbox::new();
+        complete_3(&mut b, 5.0);
+        if ack_heard {
+            b.on_message(t(5.5), &ack, &mut out);
+            b.on_message(t(5.5), &award, &mut out);
+        }
+        take_3_again(&mut b, 5.0);
+        out.clear();
+        for at in [6.6, 7.1] {
+            if at == 7.1 {
+                b.on_tick(t(7.0), &mut out);
+            }
+            b.on_message(t(at), &announce_4(), &mut out);
+            // copies of A's award: the last one, or the delayed only one
+            if ack_heard || at == 7.1 {
+                b.on_message(t(at + 0.1), &award, &mut out);
+            }
+            assert_eq!(offers_for_4(&mut out), 0, "{case}: at {at} s B offered to replace the 3 it holds");
+        }
+        let c_ack = Message { sender: 2, to: Recipient::One(1), body: Body::Ack { round: 5, task: 4 } };
+        b.on_message(t(8.1), &c_ack, &mut out);
+        assert_eq!((b.goal(), b.next_task()), (Some(2), Some(3)), "{case}");
+    }
+}
+
+/// Sect. 4.1: a defence is settled once. B ([`defending_3`]) hears A's ack at 5.5 s while 3 is
+/// its current task (promised), completes 3 at 5.6 s (voiding every claim on it made before)
+/// and takes it again at 7.1 s as its own choice. It then answers C's announce of 4 (7.2 s): 4
+/// would replace the 3 nobody else relies on. A late copy of A's award (7.3 s) changes nothing,
+/// and C's ack (8.7 s) is taken: B plans 2, then 4.
+#[test]
+fn sect41_a_late_copy_of_a_settled_award_leaves_a_waiting_reply_its_ack() {
+    let (mut b, ack, award) = defending_3();
+    let mut out = Outbox::new();
+    b.on_message(t(5.5), &ack, &mut out);
+    complete_3(&mut b, 5.6);
+    take_3_again(&mut b, 5.6);
+    out.clear();
+    b.on_message(t(7.2), &announce_4(), &mut out);
+    assert_eq!(offers_for_4(&mut out), 1, "B's next task 3 is its own choice");
+    b.on_message(t(7.3), &award, &mut out);
+    let c_ack = Message { sender: 2, to: Recipient::One(1), body: Body::Ack { round: 5, task: 4 } };
+    b.on_message(t(8.7), &c_ack, &mut out);
+    assert_eq!((b.goal(), b.next_task()), (Some(2), Some(4)));
+}
