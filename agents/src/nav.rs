@@ -14,7 +14,10 @@
 //! [`NavEvent::Replan`]); if the next window passes without progress too, while its sensor sees
 //! an obstacle in its path closer than `blocked_range`, it reports the arc as blocked. The agent
 //! turns that into an observation with a high cost, so the planner routes around it and the
-//! information spreads with the next task-complete message.
+//! information spreads with the next task-complete message. Giving way to a robot with right of
+//! way is not "no progress"; a robot ahead that has to give way itself is an obstacle like any
+//! other; standing still for the interference rule's pause ([`Navigator::hold`]) pauses the
+//! window without restarting it.
 
 use glam::DVec2;
 
@@ -219,8 +222,10 @@ impl Navigator {
     /// Traffic rules (robots meeting in a corridor would otherwise face each other forever):
     /// every robot keeps to the right of an oncoming one; the one without right of way (the
     /// higher id) stops when close and backs off when very close; a robot that has given way
-    /// for `MAX_YIELD_S` goes on regardless for a while. Waiting for a robot is never reported
-    /// as a blocked arc.
+    /// for `MAX_YIELD_S` goes on regardless for a while. Waiting for a robot with right of way
+    /// is never reported as a blocked arc; a robot that has right of way waits for nobody, so
+    /// one that cannot clear its way (held by the interference rule, pinned against a wall)
+    /// blocks the arc like any obstacle.
     pub fn step_in_traffic(
         &mut self,
         pose: Pose,
@@ -256,8 +261,8 @@ impl Navigator {
         }
         self.progress_age += dt;
         let mut event = NavEvent::None;
-        let robot_in_the_way = traffic.is_some_and(|t| t.distance < TRAFFIC_RANGE_M);
-        if self.progress_ref - distance >= self.params.min_progress || robot_in_the_way {
+        let giving_way = traffic.is_some_and(|t| t.has_priority && t.distance < TRAFFIC_RANGE_M);
+        if self.progress_ref - distance >= self.params.min_progress || giving_way {
             self.progress_ref = distance;
             self.progress_age = 0.0;
             // backing up and driving back to where it was stuck is no progress
@@ -444,9 +449,10 @@ impl Navigator {
     }
 
     /// Stand still for one step of `dt` seconds (braking within the acceleration limit) while
-    /// keeping the route; the standstill does not count against progress.
+    /// keeping the route; the standstill does not count against progress, and does not reset
+    /// it either: the no-progress window goes on after it (a robot held every few seconds, e.g.
+    /// by the interference rule's pauses, still finds its arc blocked).
     pub fn hold(&mut self, dt: f64) -> Command {
-        self.reset_progress();
         self.brake(dt)
     }
 

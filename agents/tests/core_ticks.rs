@@ -195,3 +195,44 @@ fn the_output_names_the_goal_the_robot_drives_to() {
     assert!(goals.iter().filter(|(n, _)| *n == 1).all(|(_, g)| *g == Some(0)), "{goals:?}");
     assert_eq!(goals.last().unwrap().1, None);
 }
+
+/// A corridor one robot wide (0.7 m) that two robots drive one behind the other, to 1: robot 1
+/// from 2, robot 0 (the lower id, right of way) from 0, 2 m behind it; a wall the agents' map
+/// does not have closes it between 2 and 1 (spurs 3 and 4 make the line no dead end). Robot 1
+/// reaches the wall first and robot 0 closes up behind it: robot 0 is in nobody's way but the
+/// wall's, and robot 1 stands still for robot 0 (the interference rule's 3 s pause, every
+/// 10 s), so neither waits for the other. Both find the arc blocked: robot 1's window of no
+/// progress counts across the pauses, robot 0's in spite of the robot standing in its way.
+#[test]
+fn robots_pinned_at_a_wall_one_behind_the_other_both_find_the_arc_blocked() {
+    let map = open_map(12.0, 0.8);
+    let mut world = map.clone();
+    wall(&mut world, 6.4, 0.0, 6.6, 0.8);
+    let y = 0.4;
+    let g = graph(&[[1.0, y], [11.0, y], [3.0, y], [0.4, y], [11.6, y]], &[(0, 2), (2, 1), (3, 0), (1, 4)]);
+    let mut robots: Vec<_> = [(0u32, 0u32), (1, 2)]
+        .into_iter()
+        .map(|(id, start)| {
+            let (strategy, _) = Scripted::new(&g, start, &[1]);
+            let at = g.position(start);
+            (id, new_core(id, &map, g.clone(), Box::new(strategy)), Body::new(world.clone(), at, 0.0))
+        })
+        .collect();
+    let mut out = TickOutput::default();
+    let mut blocked = [None, None];
+    for k in 1..1200 {
+        for i in 0..2 {
+            let other = [(robots[1 - i].0, robots[1 - i].2.pose.position)];
+            let (id, core, body) = &mut robots[i];
+            body.tick(core, at_tick(k), &other, &mut out);
+            for n in &out.notes {
+                if let Note::ArcBlocked { from, to, .. } = *n {
+                    assert_eq!((from, to), (2, 1), "robot {id}");
+                    blocked[*id as usize].get_or_insert(k);
+                }
+            }
+        }
+    }
+    let p: Vec<_> = robots.iter().map(|r| r.2.pose.position).collect();
+    assert!(blocked.iter().all(Option::is_some), "blocked at ticks {blocked:?}; robots at {p:?}");
+}
