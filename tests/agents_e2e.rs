@@ -391,3 +391,54 @@ fn method_parameters_from_the_command_line_reach_the_agents_and_the_summary() {
         }
     }
 }
+
+/// The patrolling simulator's map semantics: a `.graph` whose pixel coordinates are negative,
+/// with a header offset that puts every vertex back on the map (position = px * res + offset),
+/// loads and runs with every method. The grid preset's graph is shifted 172 px west and its
+/// offset 12.9 m east, so every vertex keeps its position and half have negative pixels.
+#[test]
+fn a_graph_with_negative_pixel_coordinates_runs_with_every_method() {
+    let out = scratch("e2e-negative-px");
+    let files = out.join("files");
+    let o = run_patrolbench(&["presets", "--write", "grid-test", files.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", describe(&o));
+    let graph = files.join("maps/grid/grid.graph");
+    let text = std::fs::read_to_string(&graph).unwrap();
+    let t: Vec<&str> = text.split_whitespace().collect();
+    let (n, res): (usize, f64) = (t[0].parse().unwrap(), t[3].parse().unwrap());
+    let shift = 172i64;
+    let mut shifted: Vec<String> = t[..6].iter().map(|s| s.to_string()).collect();
+    shifted[4] = format!("{}", t[4].parse::<f64>().unwrap() + shift as f64 * res);
+    let mut i = 6;
+    for _ in 0..n {
+        let k: usize = t[i + 3].parse().unwrap();
+        shifted.push(t[i].to_string());
+        shifted.push((t[i + 1].parse::<i64>().unwrap() - shift).to_string());
+        shifted.extend(t[i + 2..i + 4 + 3 * k].iter().map(|s| s.to_string()));
+        i += 4 + 3 * k;
+    }
+    assert!(shifted.iter().any(|s| s.starts_with('-')), "some pixel coordinates are negative");
+    std::fs::write(&graph, shifted.join("\n") + "\n").unwrap();
+    let scenario = files.join("scenarios/grid-test.toml");
+    let run = out.join("run");
+    let o = run_patrolbench(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--agents",
+        "3",
+        "--duration",
+        "3m",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", describe(&o));
+    let summary = read_json(&run.join("summary.json"));
+    let trials = summary["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 4);
+    for t in trials {
+        assert_eq!(t["status"], "ok", "{t}");
+        assert!(t["total_visits"].as_u64().unwrap() >= 6, "{t}");
+    }
+}
