@@ -50,7 +50,8 @@ fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
 }
 
 fn signal(child: &Child, sig: i32) {
-    // SAFETY: kill(2) on a child of this test that has not been reaped yet.
+    // SAFETY: kill(2) touches no memory of ours; the pid is a child of this test not reaped yet
+    // (the `Child` is borrowed), so it cannot name another process.
     assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, sig) }, 0);
 }
 

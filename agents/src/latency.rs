@@ -56,7 +56,8 @@ use crate::wire_map;
 /// CLOCK_MONOTONIC in nanoseconds: the one clock every process of a latency run shares.
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec into the valid pointer we pass.
+    // SAFETY: clock_gettime writes one timespec through a valid, exclusive pointer, and
+    // CLOCK_MONOTONIC is always available on Linux.
     unsafe {
         libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
     }

@@ -408,7 +408,7 @@ impl<'a> Shell<'a> {
         if self.opts.sigkill_at.is_some_and(|at| self.now.micros() >= at.micros()) {
             // The injected crash: no report, no goodbye, exactly like an outside SIGKILL, but on
             // a tick boundary so that lockstep runs repeat it exactly.
-            // SAFETY: kill(2) on our own pid has no memory-safety preconditions.
+            // SAFETY: kill(2) and getpid(2) touch no memory of ours; the signal ends this process.
             unsafe {
                 libc::kill(libc::getpid(), libc::SIGKILL);
             }

@@ -218,7 +218,8 @@ fn find_bridge_program() -> Result<PathBuf, UsageError> {
 /// Entry point of the `patrolbench` binary.
 pub fn main() -> ExitCode {
     // Die quietly on a closed pipe (`patrolbench run | head`) instead of panicking in print!.
-    // SAFETY: setting a signal's disposition to the default before any thread starts.
+    // SAFETY: signal(2) with SIG_DFL installs no handler of ours, so nothing can run in a signal
+    // context; it is called before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }

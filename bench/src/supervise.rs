@@ -232,7 +232,8 @@ fn wait_with_usage(child: Child) -> (Exit, Usage) {
     // SAFETY: an all-zero rusage is a valid value to be overwritten by the kernel.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
     loop {
-        // SAFETY: wait4 on a child pid of ours with valid out-pointers.
+        // SAFETY: wait4 writes one c_int and one rusage through valid, exclusive pointers; the pid
+        // is our child and this thread its only reaper.
         let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
         if r == pid {
             break;
@@ -268,15 +269,18 @@ fn wait_with_usage(child: Child) -> (Exit, Usage) {
 pub fn die_with_parent(command: &mut Command) {
     use std::os::unix::process::CommandExt;
     let parent = std::process::id() as libc::pid_t;
-    // SAFETY: the closure runs in the forked child before exec and only calls prctl(2) and
-    // getppid(2), both async-signal-safe; it allocates nothing.
+    // SAFETY: `pre_exec` requires the closure to be safe in a forked child of a possibly
+    // multi-threaded parent: it only calls prctl(2) and getppid(2), both async-signal-safe,
+    // and allocates nothing (its error is a plain errno).
     unsafe {
         command.pre_exec(move || {
             if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
                 return Err(io::Error::last_os_error());
             }
             if libc::getppid() != parent {
-                return Err(io::Error::other("the harness died while starting this process"));
+                // The harness died while starting this process, so no one reads the error: a
+                // plain errno, since building a message would allocate in the forked child.
+                return Err(io::Error::from_raw_os_error(libc::ESRCH));
             }
             Ok(())
         });
@@ -325,7 +329,8 @@ extern "C" fn on_stop_signal(sig: libc::c_int) {
     if STOP_REQUESTED.swap(true, Ordering::SeqCst) {
         // A second Ctrl-C: the user does not want to wait for the orderly stop. The children die
         // with the harness (`die_with_parent`); the next run cleans their shared memory.
-        // SAFETY: _exit is async-signal-safe.
+        // SAFETY: _exit(2) is async-signal-safe and runs no destructors or atexit handlers that
+        // could observe state this signal interrupted.
         unsafe { libc::_exit(130) };
     }
     STOP_SIGNAL.store(sig, Ordering::SeqCst);

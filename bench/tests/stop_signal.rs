@@ -14,7 +14,8 @@ fn the_stop_handler_survives_iceoryx2_and_chains_to_it() {
     let node = bus::BusNode::open(run_id, bus::wire::HARNESS).expect("open a node");
     assert!(!supervise::stop_requested() && !node.shutdown_requested());
 
-    // SAFETY: raising a signal this process handles.
+    // SAFETY: raise(3) touches no memory of ours, and SIGINT has a handler here (installed
+    // above), so the process is not ended.
     assert_eq!(unsafe { libc::raise(libc::SIGINT) }, 0);
     assert!(supervise::stop_requested(), "the harness's handler was replaced");
     assert_eq!(supervise::stop_signal(), libc::SIGINT);

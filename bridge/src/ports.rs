@@ -54,8 +54,10 @@ impl<P: Channel> Outlet for TypedOutlet<P> {
     fn drain(&mut self, f: &mut dyn FnMut(&[u8])) -> Result<(), BusError> {
         while let Some(sample) = self.port.receive().map_err(|e| BusError::new("bridge receive", e))? {
             let envelope: &Envelope<P> = sample.payload();
-            // SAFETY: an envelope is `#[repr(C)]` plain data in shared memory (`Payload`'s
-            // contract); its bytes, padding included, are initialised memory of the segment.
+            // SAFETY: `used_len` is at most the envelope's size, so the slice lies inside the
+            // sample, which `sample` keeps alive while `bytes` is used. An envelope is
+            // `#[repr(C)]` plain data in shared memory (`Payload`'s contract); its bytes, padding
+            // included, are initialised memory of the segment.
             // Only its used bytes go out: the rest may be an earlier sample's (see `used_len`).
             let bytes = unsafe {
                 core::slice::from_raw_parts(
@@ -95,9 +97,11 @@ impl<P: Channel> Inlet for TypedInlet<P> {
             ));
         }
         let mut sample = self.port.loan_uninit().map_err(|e| BusError::new("bridge loan", e))?;
+        // SAFETY: `bytes` is at most an envelope long (checked above), so both writes stay inside
+        // the loaned sample. `Payload` guarantees that any bytes written by the same build's
+        // sender, with zeros after them, are a valid envelope (plain `#[repr(C)]` data, all-zero
+        // valid), so `assume_init` is sound.
         let sample = unsafe {
-            // SAFETY: `Payload` guarantees that any bytes written by the same build's sender, with
-            // zeros after them, are a valid envelope (plain `#[repr(C)]` data, all-zero valid).
             let dst = sample.payload_mut().as_mut_ptr().cast::<u8>();
             core::ptr::copy_nonoverlapping(bytes.as_ptr(), dst, bytes.len());
             dst.add(bytes.len()).write_bytes(0, size - bytes.len());

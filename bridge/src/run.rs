@@ -417,7 +417,8 @@ fn is_final_tick(bytes: &[u8]) -> bool {
 }
 
 fn header_sender(bytes: &[u8]) -> ParticipantId {
-    // SAFETY: every envelope starts with a whole `Header` of plain integers.
+    // SAFETY: callers pass a decoded frame, at least a whole `Header` long; the header is plain
+    // integers, so any bytes are a valid value, and `read_unaligned` needs no alignment.
     unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<bus::wire::Header>()) }.sender
 }
 

@@ -487,12 +487,13 @@ impl<P: Payload> Publisher<P> {
         };
         // Header and the payload's used bytes straight into shared memory: no envelope built on
         // the stack first, and an offer writes ~60 bytes, not the 1.3 KiB of a full envelope.
+        // SAFETY: `dst` points to one loaned, writable envelope, and the copy's length is at most
+        // `size_of::<P>()`. Its bytes past the ones written are what the segment held: zeros (a
+        // fresh segment) or an earlier envelope of this type; by the `Payload` contract the
+        // written bytes followed by either are a valid envelope that means what `header` and
+        // `payload` say, so `assume_init` is sound.
         let sample = unsafe {
             let dst = sample.payload_mut().as_mut_ptr();
-            // SAFETY: `dst` points to one loaned, writable envelope. Its bytes past the ones
-            // written are what the segment held: zeros (a fresh segment) or an earlier envelope
-            // of this type; by the `Payload` contract the written bytes followed by either are a
-            // valid envelope that means what `header` and `payload` say.
             core::ptr::addr_of_mut!((*dst).header).write(header);
             core::ptr::copy_nonoverlapping(
                 (payload as *const P).cast::<u8>(),
@@ -548,8 +549,9 @@ impl<P: Payload> Publisher<P> {
         self.lane.seq += 1;
         header.lane_seq = self.lane.seq;
         let mut sample = self.lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?;
+        // SAFETY: the loaned sample is one writable envelope; zeroing all of it makes it a valid
+        // value (`Payload` guarantees the all-zero bit pattern is one), so `assume_init` is sound.
         let sample = unsafe {
-            // SAFETY: `Payload` guarantees the all-zero bit pattern is a valid value.
             sample.payload_mut().as_mut_ptr().write_bytes(0, 1);
             let mut sample = sample.assume_init();
             sample.payload_mut().header = header;

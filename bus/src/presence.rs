@@ -61,8 +61,11 @@ pub struct Presence {
     entries: *const Entry,
 }
 
-// SAFETY: the mapping is shared memory accessed only through atomics.
+// SAFETY: the pointer is to a MAP_SHARED mapping that lives until `drop` and belongs to no
+// thread, so moving the owner to another thread is sound.
 unsafe impl Send for Presence {}
+// SAFETY: every access through `&Presence` is to an `Entry` made only of atomics, and other
+// processes write the same memory concurrently anyway: threads sharing it add no new race.
 unsafe impl Sync for Presence {}
 
 impl Presence {
@@ -71,7 +74,9 @@ impl Presence {
         let name = presence_name(run_id, crate::hosts::local_host());
         let what = || format!("presence table /dev/shm/{name}");
         let c_name = CString::new(format!("/{name}")).map_err(|e| BusError::new(what(), e))?;
-        // SAFETY: plain syscalls; the descriptor is closed before returning (the mapping stays).
+        // SAFETY: plain syscalls on a NUL-terminated name and a descriptor we opened and close
+        // here (the mapping stays); the mapping is used only if mmap succeeded, and `fstat`
+        // writes one `stat` into a zeroed one (all-zero is a valid `stat`).
         unsafe {
             let fd = libc::shm_open(c_name.as_ptr(), libc::O_CREAT | libc::O_RDWR | libc::O_CLOEXEC, 0o600);
             if fd < 0 {
@@ -103,7 +108,9 @@ impl Presence {
 
     fn entry(&self, who: ParticipantId) -> &Entry {
         assert!((who as usize) < MAX_PARTICIPANTS, "participant {who} out of range");
-        // SAFETY: in range of the mapping, which lives as long as `self`.
+        // SAFETY: `who` is below MAX_PARTICIPANTS (asserted), so the entry is inside the SIZE
+        // bytes mapped by `open`, aligned (mmap is page-aligned, entries are 64 bytes), and the
+        // mapping lives as long as `self`; an all-zero or any other bit pattern is valid atomics.
         unsafe { &*self.entries.add(who as usize) }
     }
 
@@ -183,7 +190,8 @@ impl Presence {
 
 impl Drop for Presence {
     fn drop(&mut self) {
-        // SAFETY: the mapping made in `open`, unmapped once.
+        // SAFETY: `entries` is the SIZE-byte mapping made in `open`, unmapped once here, and no
+        // `&Entry` outlives `self` (`entry` borrows it).
         unsafe { libc::munmap(self.entries as *mut libc::c_void, SIZE) };
     }
 }
@@ -193,7 +201,7 @@ pub(crate) fn remove(run_id: u64, host: &str) -> Result<(), BusError> {
     let name = presence_name(run_id, host);
     let c_name =
         CString::new(format!("/{name}")).map_err(|e| BusError::new(format!("presence {name}"), e))?;
-    // SAFETY: plain syscall on a name we built.
+    // SAFETY: shm_unlink only reads the NUL-terminated name, which lives across the call.
     if unsafe { libc::shm_unlink(c_name.as_ptr()) } != 0 {
         let e = std::io::Error::last_os_error();
         if e.kind() != std::io::ErrorKind::NotFound {

@@ -99,7 +99,7 @@ pub const EXPIRED_CONNECTIONS: usize = 8;
 
 /// The iceoryx2 root of every run (see the module doc): on tmpfs, one per user.
 pub fn iceoryx_root() -> String {
-    // SAFETY: getuid cannot fail.
+    // SAFETY: getuid(2) has no preconditions, touches no memory of ours and cannot fail.
     format!("/dev/shm/patrolbench-iox2-{}/", unsafe { libc::getuid() })
 }
 

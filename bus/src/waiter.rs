@@ -139,7 +139,9 @@ impl Waiter {
     /// module doc). A wake-up or a signal ends it as promptly as [`Waiter::wait`].
     pub fn wait_coarse(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
         if self.coarse.is_none() && !self.spin {
-            // SAFETY: the descriptor belongs to `self.listener`, which outlives the epoll set.
+            // SAFETY: `native_handle` asks that the descriptor is not closed by us and not used
+            // after its listener: it is only registered in the epoll set, which never closes it,
+            // and a descriptor closed with the listener leaves an epoll set by itself.
             let fd = unsafe { self.listener.file_descriptor().native_handle() };
             self.coarse = Some(Coarse::new(fd, COARSE_PERIOD)?);
         }
@@ -244,14 +246,16 @@ impl Waiter {
 
     /// Sleep until the listener's socket is readable, `left` passes or a signal arrives.
     fn sleep_until_readable(&self, left: Duration) -> Result<(), BusError> {
-        // SAFETY: the descriptor belongs to `self.listener`, which outlives this call.
+        // SAFETY: `native_handle` asks that the descriptor is not closed by us and not kept: it
+        // is used for this one ppoll, while `self.listener` (borrowed) keeps it open.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
         let mut poll = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
         let spec = libc::timespec {
             tv_sec: left.as_secs().min(i32::MAX as u64) as libc::time_t,
             tv_nsec: left.subsec_nanos() as libc::c_long,
         };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        // SAFETY: ppoll reads one pollfd from a valid pointer (nfds = 1) and writes its revents,
+        // reads a valid timespec, and a null sigmask leaves the signal mask alone.
         let rc = unsafe { libc::ppoll(&mut poll, 1, &spec, core::ptr::null()) };
         if rc < 0 {
             let e = std::io::Error::last_os_error();
@@ -285,7 +289,9 @@ const TICKER: u64 = 1;
 impl Coarse {
     fn new(listener_fd: i32, period: Duration) -> Result<Coarse, BusError> {
         let ticker = periodic_timer(period)?;
-        // SAFETY: plain syscalls on descriptors we own or borrow for the waiter's lifetime.
+        // SAFETY: epoll_create1 has no preconditions and its descriptor is owned at once by an
+        // OwnedFd (closed once); epoll_ctl reads one valid epoll_event and only registers the
+        // descriptors, which stay open while the set is used (see `wait_coarse`).
         unsafe {
             let epoll = libc::epoll_create1(libc::EPOLL_CLOEXEC);
             if epoll < 0 {
@@ -305,7 +311,8 @@ impl Coarse {
     /// Sleep until the listener is readable, the ticker ticks or a signal arrives.
     fn sleep(&self) -> Result<(), BusError> {
         let mut events = [libc::epoll_event { events: 0, u64: 0 }; 2];
-        // SAFETY: a valid epoll descriptor and room for two events.
+        // SAFETY: epoll_wait writes at most maxevents = 2 events into an array of two, on an
+        // epoll descriptor owned by `self`.
         let n = unsafe { libc::epoll_wait(self.epoll.as_raw_fd(), events.as_mut_ptr(), 2, -1) };
         if n < 0 {
             let e = std::io::Error::last_os_error();
@@ -316,7 +323,8 @@ impl Coarse {
         if events[..n.max(0) as usize].iter().any(|e| e.u64 == TICKER) {
             // A tick: take its expiration count so the timer is not readable until the next.
             let mut expirations = 0u64;
-            // SAFETY: reads 8 bytes into a u64 from the non-blocking timerfd we own.
+            // SAFETY: read writes at most 8 bytes into an 8-byte u64, from the non-blocking
+            // timerfd owned by `self` (it never blocks).
             let _ = unsafe { libc::read(self.ticker.as_raw_fd(), (&mut expirations as *mut u64).cast(), 8) };
         }
         Ok(())
@@ -325,7 +333,9 @@ impl Coarse {
 
 /// A non-blocking timerfd on CLOCK_MONOTONIC that ticks every `period`.
 fn periodic_timer(period: Duration) -> Result<OwnedFd, BusError> {
-    // SAFETY: plain syscalls; the descriptor is owned by the returned OwnedFd.
+    // SAFETY: timerfd_create has no preconditions and its descriptor is owned at once by an
+    // OwnedFd (closed once); timerfd_settime reads a valid itimerspec and may take a null
+    // old-value pointer.
     unsafe {
         let fd = libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_NONBLOCK | libc::TFD_CLOEXEC);
         if fd < 0 {
@@ -368,8 +378,9 @@ pub fn take_termination_signals(handler: extern "C" fn(libc::c_int)) {
     let _ = SignalHandler::last_signal();
     OWN_HANDLER.store(handler as usize, AtomicOrdering::SeqCst);
     for (signal, chained) in [(libc::SIGINT, &CHAINED_INT), (libc::SIGTERM, &CHAINED_TERM)] {
-        // SAFETY: sigaction with zero-initialised, fully set-up structs; the trampoline only
-        // loads atomics and calls async-signal-safe handlers.
+        // SAFETY: all-zero is a valid sigaction; sigaction reads a fully set-up one and writes
+        // the previous one into valid memory. The installed trampoline is async-signal-safe: it
+        // only loads atomics and calls handlers that are async-signal-safe themselves.
         unsafe {
             let mut action: libc::sigaction = std::mem::zeroed();
             action.sa_sigaction = termination_trampoline as extern "C" fn(libc::c_int) as libc::sighandler_t;
@@ -399,7 +410,9 @@ extern "C" fn termination_trampoline(signal: libc::c_int) {
     };
     for f in [own, chained] {
         if f != 0 {
-            // SAFETY: both were stored from `extern "C" fn(c_int)` handlers (see above).
+            // SAFETY: a non-zero value here was stored from an `extern "C" fn(c_int)` (our own
+            // handler, or a plain non-SA_SIGINFO previous handler: see
+            // `take_termination_signals`), so it converts back to that same function pointer.
             let f: extern "C" fn(libc::c_int) = unsafe { std::mem::transmute(f) };
             f(signal);
         }

@@ -324,7 +324,8 @@ fn sigterm_makes_a_child_exit_cleanly_without_leaving_a_dead_node() {
     let mut world = World::new(run);
     world.step(&[5], false);
     let pid = agent.child.id() as libc::pid_t;
-    // SAFETY: plain kill(2) on our own child.
+    // SAFETY: kill(2) touches no memory of ours; the pid is our child, not reaped yet, so it
+    // cannot name another process.
     assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
     let stats = agent.finish();
     assert_eq!(stats.end, "shutdown");
