@@ -4,6 +4,8 @@
 //! fault model, and the checks a run must pass before it starts ([`check`], [`starts`]). It
 //! exists so that `agents` and `world` can share these without depending on each other.
 
+#![forbid(unsafe_code)]
+
 pub mod check;
 pub mod embedded;
 pub mod faults;

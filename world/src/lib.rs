@@ -2,6 +2,8 @@
 //! walking people, the patrol monitor and the simulation clock. The `world` binary drives a
 //! [`World`] from its process loop; tests and benchmarks drive it in-process.
 
+#![forbid(unsafe_code)]
+
 pub mod cli;
 pub mod clock;
 pub mod monitor;

@@ -3,6 +3,8 @@
 //! allocation strategies SAUDE, DTAG, DTAP and DTAS behind one message-driven [`Strategy`]
 //! interface, plus an in-process multi-agent simulation for tests and fast experiments.
 
+#![forbid(unsafe_code)]
+
 pub mod capability;
 pub mod dtag;
 pub mod experiment;
