@@ -34,10 +34,10 @@ pub struct AgentArgs {
     /// lockstep, realtime or realtime:FACTOR (must match the world's).
     #[arg(long, default_value = "lockstep", value_parser = ClockMode::parse)]
     pub clock: ClockMode,
-    /// Folder for agent-<id>.json.
+    /// Folder for `agent-<id>.json`.
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
-    /// TOML file with a [faults] table replacing the scenario's fault model.
+    /// TOML file with a `[faults]` table replacing the scenario's fault model.
     #[arg(long)]
     pub faults: Option<PathBuf>,
     /// OWL task description (RDF/XML) replacing the shipped patrolling description.

@@ -509,7 +509,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 /// How far the robot's disc of `radius` can move from its pose in `direction` (robot frame, rad)
 /// before it runs into something the scan sees (m; infinity when nothing is in its way). Only
-/// what lies head-on counts (within [`HEAD_ON_FRACTION`] of the radius of its line): a
+/// what lies head-on counts (within `HEAD_ON_FRACTION` of the radius of its line): a
 /// corridor's side walls beside the robot are not in its way, even in a corridor one robot wide.
 pub fn swept_clearance(scan: ScanView<'_>, direction: f64, radius: f64) -> f64 {
     let hits = scan.ranges.iter().enumerate().filter(|(_, r)| r.is_finite() && **r < scan.range_max).map(

@@ -42,7 +42,7 @@ pub struct JoinArgs {
     /// The trial's seed (printed by the main host).
     #[arg(long)]
     pub seed: u64,
-    /// lockstep or realtime[:FACTOR], as the main host.
+    /// lockstep or `realtime[:FACTOR]`, as the main host.
     #[arg(long, default_value = "lockstep")]
     pub clock: String,
     /// This machine's copy of the run's scenario file.

@@ -165,7 +165,7 @@ fn run_of_entry(name: &str) -> Option<(u64, String)> {
 ///
 /// A run's state goes only when none of its nodes is alive and it had a dead node (its
 /// processes died: what a SIGKILLed harness and its children leave), or when nothing of it is
-/// younger than [`ORPHAN_AGE`]: a run of another harness that is just starting has entries
+/// younger than `ORPHAN_AGE`: a run of another harness that is just starting has entries
 /// before its first node is alive, and no dead one.
 pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
     let mut total = CleanupReport::default();

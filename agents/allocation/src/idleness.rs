@@ -1,4 +1,4 @@
-//! The baselines' global instantaneous idleness estimate GII[v] (seconds since v was last
+//! The baselines' global instantaneous idleness estimate `GII[v]` (seconds since v was last
 //! visited, as far as this robot knows), advanced with sim time and merged with broadcasts.
 
 use scenario::time::SimTime;
@@ -35,7 +35,7 @@ impl Gii {
         &self.values
     }
 
-    /// GII[v] = min(GII[v] + dt, remote[v]) (advance first).
+    /// `GII[v] = min(GII[v] + dt, remote[v])` (advance first).
     pub fn merge(&mut self, now: SimTime, remote: &Idleness) {
         self.advance(now);
         for (v, &ms) in self.values.iter_mut().zip(remote.values()) {
@@ -44,7 +44,7 @@ impl Gii {
     }
 
     /// The broadcast form. `next` is the sender's next vertex (None: no next yet, sent as
-    /// `graph::NONE`); with `zero_next`, GII[next] goes out as 0 (DTAG's de-conflicting; the SSI
+    /// `graph::NONE`); with `zero_next`, `GII[next]` goes out as 0 (DTAG's de-conflicting; the SSI
     /// agents send their table as it stands).
     pub fn to_message(&self, next: Option<u32>, zero_next: bool) -> Idleness {
         let next = next.unwrap_or(crate::graph::NONE);

@@ -2,7 +2,7 @@
 //! `patrolbench run --set <method>.KEY=VALUE` set them through [`Params`], and `summary.json`
 //! records every trial's effective values through [`Params::entries`].
 //!
-//! A config struct lists its parameters once, in [`params!`]; each field's type says how its
+//! A config struct lists its parameters once, in [`params!`](crate::params!); each field's type says how its
 //! text form is read and written ([`ParamValue`]).
 
 use std::fmt;

@@ -136,7 +136,7 @@ impl Ssi {
         self.graph.vertex_count()
     }
 
-    /// U(c, v) = theta_idl * GII[v] + theta_hop * hops(c, v) * N.
+    /// `U(c, v) = theta_idl * GII[v] + theta_hop * hops(c, v) * N`.
     pub fn utility(&self, c: u32, v: u32) -> f64 {
         let hops = self.pairs.hops(c, v);
         if hops == u32::MAX {

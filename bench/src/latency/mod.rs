@@ -53,7 +53,7 @@ pub struct LatencyArgs {
     /// Loss probability of acknowledgements only.
     #[arg(long)]
     pub ack_loss: Option<f64>,
-    /// Latency of coordination messages: DUR[:JITTER], e.g. 2ms:1ms (real time here).
+    /// Latency of coordination messages: `DUR[:JITTER]`, e.g. 2ms:1ms (real time here).
     #[arg(long)]
     pub latency: Option<String>,
     /// Busy-poll instead of blocking on events (burns a core per process).
