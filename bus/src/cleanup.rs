@@ -288,8 +288,8 @@ fn all_entries() -> Vec<PathBuf> {
     crate::services::quiet_logs();
     let mut out = Vec::new();
     // The iceoryx2 root is a directory of /dev/shm (its node and service files three levels
-    // down); iceoryx2's default root, where builds before 2026-12-13 kept those files, is
-    // listed too, so that their leftovers are still reported.
+    // down); iceoryx2's default root is listed too, so that files a build using that root left
+    // behind are still reported.
     let legacy = Config::global_config().global.root_path().to_string();
     for dir in ["/dev/shm".to_string(), legacy] {
         walk(Path::new(&dir), 4, &mut out);
