@@ -163,58 +163,6 @@ fn usage(msg: impl Into<String>) -> UsageError {
     UsageError(msg.into())
 }
 
-/// The bridge program for `--hosts`: `PATROLBENCH_BRIDGE`, or `patrolbench-bridge` beside this
-/// executable (cargo builds both into the same folder).
-pub(crate) fn bridge_program() -> Result<PathBuf, UsageError> {
-    let program = find_bridge_program()?;
-    same_wire_layout(&program)?;
-    Ok(program)
-}
-
-/// A bridge program from another build would misread or refuse this build's samples: ask it
-/// for its wire layout's fingerprint first.
-fn same_wire_layout(program: &std::path::Path) -> Result<(), UsageError> {
-    let ours = format!("{:016x}", bus::wire::layout_fingerprint());
-    let out = std::process::Command::new(program)
-        .arg("--wire-fingerprint")
-        .stdin(std::process::Stdio::null())
-        .output()
-        .map_err(|e| usage(format!("{}: cannot run the bridge program: {e}", program.display())))?;
-    let theirs = String::from_utf8_lossy(&out.stdout).trim().to_string();
-    if !out.status.success() || theirs != ours {
-        return Err(usage(format!(
-            "{}: built from other sources than this patrolbench (wire layout {}, this one {ours}): \
-             build both together, e.g. `cargo build --release -p patrolbench -p bridge`",
-            program.display(),
-            if theirs.is_empty() { "unknown" } else { &theirs }
-        )));
-    }
-    Ok(())
-}
-
-fn find_bridge_program() -> Result<PathBuf, UsageError> {
-    if let Some(p) = std::env::var_os("PATROLBENCH_BRIDGE") {
-        let p = PathBuf::from(p);
-        return if p.is_file() {
-            Ok(p)
-        } else {
-            Err(usage(format!("PATROLBENCH_BRIDGE={}: no such file", p.display())))
-        };
-    }
-    let exe =
-        std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
-    let beside = exe.with_file_name("patrolbench-bridge");
-    if beside.is_file() {
-        Ok(beside)
-    } else {
-        Err(usage(format!(
-            "--hosts needs the bridge program, not found at {}: build it with `cargo build --release -p bridge` \
-             (or set PATROLBENCH_BRIDGE)",
-            beside.display()
-        )))
-    }
-}
-
 /// Entry point of the `patrolbench` binary.
 pub fn main() -> ExitCode {
     // Die quietly on a closed pipe (`patrolbench run | head`) instead of panicking in print!.
@@ -606,7 +554,7 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
             }
             Some(trial::Hosts {
                 spec: spec.to_string(),
-                bridge_program: bridge_program()?,
+                bridge_program: crate::bridge::bridge_program().map_err(usage)?,
                 remote,
                 listen: a.listen.clone(),
             })

@@ -133,7 +133,7 @@ pub fn command(a: &JoinArgs) -> ExitCode {
 
 fn join(a: &JoinArgs, plan: &HostPlan, setup: &TrialSetup, spec: &TrialSpec) -> Result<bool, String> {
     supervise::install_stop_handler();
-    let bridge_program = crate::cli::bridge_program().map_err(|e| e.0)?;
+    let bridge_program = crate::bridge::bridge_program()?;
     let _ = bus::cleanup::cleanup_dead_nodes_in(a.run_id, &a.host);
     let mut sup = Supervisor::new();
     let mut c = std::process::Command::new(&bridge_program);

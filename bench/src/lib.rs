@@ -2,9 +2,11 @@
 //! trial runner that starts and supervises the world and agent processes ([`trial`],
 //! [`supervise`]), whole runs ([`run`]), results files ([`results`]), statistics ([`stats`]),
 //! the reference bound ([`bound`]), reports ([`report`]), the other machine's half of a
-//! multi-host run ([`join`]) and the command line ([`cli`]).
+//! multi-host run ([`join`]), the bridge program's lookup ([`bridge`]) and the command line
+//! ([`cli`]).
 
 pub mod bound;
+pub mod bridge;
 pub mod cli;
 pub mod health;
 pub mod join;

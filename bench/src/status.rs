@@ -1,5 +1,6 @@
 //! How a trial ended: `ok`, `failed` or `no-results` ([`TrialStatus`]), and why
-//! ([`TrialFailure`]), decided from what the harness saw of its processes ([`classify`]).
+//! ([`TrialFailure`]), decided from what the harness saw of its processes ([`Death`],
+//! [`classify`]).
 //!
 //! A failed trial is never a result: its statistics are left out of the run's files, tables,
 //! figures and tests (see `crate::results` and `crate::report`). The rules, first match wins:
@@ -17,7 +18,29 @@ use scenario::time::SimDuration;
 
 pub use crate::results::model::{TrialFailure, TrialStatus};
 use crate::supervise::Exit;
-use crate::trial::Death;
+
+/// One process death or abnormal exit, as recorded in the trial's results.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Death {
+    pub process: String,
+    /// e.g. "agent-1 (pid 30017) exited with status 2".
+    pub description: String,
+    /// How it ended, without name and pid: "exited with status 2".
+    #[serde(default)]
+    pub exit: String,
+    /// True when the harness killed it on purpose (`--kill`).
+    pub injected: bool,
+    /// True when the harness stopped it because the trial could not go on (every agent gone).
+    #[serde(default)]
+    pub stopped_by_harness: bool,
+    pub wall_seconds: f64,
+    /// The last non-empty line of its error log.
+    #[serde(default)]
+    pub last_error_line: Option<String>,
+    /// Its error log, in the trial folder.
+    #[serde(default)]
+    pub log: Option<String>,
+}
 
 /// What the world left, as far as the status cares.
 #[derive(Clone, Copy, Debug, PartialEq)]

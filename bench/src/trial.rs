@@ -19,6 +19,7 @@ use scenario::time::{SimDuration, SimTime};
 use bus::hosts::{HostPlan, MAIN_HOST};
 
 use crate::plan::TrialSpec;
+pub use crate::status::Death;
 use crate::status::{Ending, TrialFailure, TrialStatus, WorldEnd, classify};
 use crate::supervise::{self, Exit, ProcessCounts, Supervisor};
 
@@ -137,29 +138,6 @@ impl Hosts {
 /// Whether `host` of a trial is another machine's.
 fn host_is_remote(setup: &TrialSetup, host: &str) -> bool {
     setup.hosts.as_ref().is_some_and(|h| h.is_remote(host))
-}
-
-/// One process death or abnormal exit, as recorded in the trial's results.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Death {
-    pub process: String,
-    /// e.g. "agent-1 (pid 30017) exited with status 2".
-    pub description: String,
-    /// How it ended, without name and pid: "exited with status 2".
-    #[serde(default)]
-    pub exit: String,
-    /// True when the harness killed it on purpose (`--kill`).
-    pub injected: bool,
-    /// True when the harness stopped it because the trial could not go on (every agent gone).
-    #[serde(default)]
-    pub stopped_by_harness: bool,
-    pub wall_seconds: f64,
-    /// The last non-empty line of its error log.
-    #[serde(default)]
-    pub last_error_line: Option<String>,
-    /// Its error log, in the trial folder.
-    #[serde(default)]
-    pub log: Option<String>,
 }
 
 /// What the harness itself observed of a trial (the world and agents write their own files).

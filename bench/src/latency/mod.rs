@@ -171,7 +171,7 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
     let cpus = placement::CpuPolicy::parse(&a.cpus)?;
     let allowed_cpus =
         placement::allowed_cpus().map_err(|e| format!("--cpus: cannot read this process's CPUs: {e}"))?;
-    let bridge_program = if a.bridged { Some(crate::cli::bridge_program().map_err(|e| e.0)?) } else { None };
+    let bridge_program = if a.bridged { Some(crate::bridge::bridge_program()?) } else { None };
     let out = a.out.clone().unwrap_or_else(default_out);
     if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(format!(

@@ -3,7 +3,7 @@
 //! behind `method,agents,trial,seed`). Plain comma-separated values without quoting: every field
 //! is a number or a bare identifier. Every error names the file and the 1-based line.
 
-use super::ResultsError;
+use super::error::ResultsError;
 use std::path::Path;
 use std::str::FromStr;
 
