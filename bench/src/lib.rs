@@ -16,6 +16,7 @@ pub mod presets;
 pub mod report;
 pub mod results;
 pub mod run;
+mod run_args;
 pub mod stats;
 pub mod status;
 pub mod supervise;

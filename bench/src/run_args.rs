@@ -1,0 +1,377 @@
+//! `patrolbench run`'s options as parsed (`RunArgs`) and their resolution into a run's
+//! configuration.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use scenario::faults::FaultConfig;
+use scenario::time::{SimDuration, parse_duration};
+
+use crate::plan::{self, Method};
+use crate::presets::{self, Experiment};
+use crate::run::RunConfig;
+use crate::trial::{self, ClockMode, KillSpec, KillTarget};
+
+#[derive(Args, Debug, Clone)]
+pub(crate) struct RunArgs {
+    /// A preset (see `patrolbench presets`); default: the embedded default.
+    #[arg(long, conflicts_with = "scenario")]
+    pub(crate) preset: Option<String>,
+    /// A scenario file (TOML); its [experiment] table gives the defaults of the options below.
+    #[arg(long)]
+    pub(crate) scenario: Option<PathBuf>,
+    /// Methods, comma-separated: saude,dtap,dtas,dtag.
+    #[arg(long)]
+    pub(crate) methods: Option<String>,
+    /// Team size(s), comma-separated, e.g. 2,4,6.
+    #[arg(long)]
+    pub(crate) agents: Option<String>,
+    /// Trials per method and team size.
+    #[arg(long)]
+    pub(crate) trials: Option<u32>,
+    /// Simulated duration of each trial (s, m, h suffixes).
+    #[arg(long)]
+    pub(crate) duration: Option<String>,
+    /// Run seed (trial seeds derive from it).
+    #[arg(long)]
+    pub(crate) seed: Option<u64>,
+    /// lockstep (default), realtime or realtime:FACTOR.
+    #[arg(long)]
+    pub(crate) clock: Option<String>,
+    /// Loss probability of every coordination message.
+    #[arg(long)]
+    pub(crate) loss: Option<f64>,
+    /// Loss probability of acknowledgements only.
+    #[arg(long)]
+    pub(crate) ack_loss: Option<f64>,
+    /// Latency of coordination messages: DUR[:JITTER] (sim time), e.g. 200ms:100ms.
+    #[arg(long)]
+    pub(crate) latency: Option<String>,
+    /// Bursty loss of every coordination message (Gilbert-Elliott): P:MEAN_BURST, e.g. 0.3:5
+    /// (long-run loss rate P, bursts of MEAN_BURST messages on average).
+    #[arg(long)]
+    pub(crate) burst_loss: Option<String>,
+    /// Probability that a coordination message is delivered twice.
+    #[arg(long)]
+    pub(crate) duplicate: Option<f64>,
+    /// Probability that a coordination message is held back behind later ones.
+    #[arg(long)]
+    pub(crate) reorder: Option<f64>,
+    /// Cut agents off from the rest of the team for a while: AGENTS@FROM-UNTIL, e.g. 0,1@5m-10m
+    /// (repeatable).
+    #[arg(long)]
+    pub(crate) partition: Vec<String>,
+    /// SIGKILL an agent at a sim time, optionally restarting it: AGENT@TIME[:RESTART_AT]; or
+    /// the world: world@TIME (repeatable).
+    #[arg(long)]
+    pub(crate) kill: Vec<String>,
+    /// Run agents on other hosts: HOST:AGENTS[;HOST:AGENTS...], e.g. b:2,3. On this machine each
+    /// host is its own iceoryx2 domain with its own bridge (patrolbench-bridge), the bridges
+    /// connected by Zenoh over loopback TCP; the world and unlisted agents stay on `main`.
+    #[arg(long)]
+    pub(crate) hosts: Option<String>,
+    /// Hosts of --hosts that are other machines (comma-separated): the harness prints the
+    /// `patrolbench join` command to run on each and waits for them (one trial only).
+    #[arg(long, requires = "hosts")]
+    pub(crate) remote: Option<String>,
+    /// Zenoh endpoint the main host's bridge listens on, e.g. tcp/0.0.0.0:7447 (default: a free
+    /// loopback port; give one other machines can reach with --remote).
+    #[arg(long, requires = "hosts")]
+    pub(crate) listen: Option<String>,
+    /// Run one experiment per fault level: FAULT=L1,L2,... with FAULT one of ack-loss, loss,
+    /// duplicate, reorder, burst-loss (mean burst 5), e.g. ack-loss=0,0.1,0.3,0.5,0.9, or a
+    /// numeric method parameter SECTION.KEY (e.g. saude.utility_cost_weight=0.5,1,2). Each
+    /// level goes into OUT/FAULT-LEVEL/; OUT gets sweep.json and sweep.svg.
+    #[arg(long)]
+    pub(crate) sweep: Option<String>,
+    /// Set a method parameter over the scenario's [methods.*] tables: SECTION.KEY=VALUE, e.g.
+    /// saude.capability_weight_m=0 (repeatable; sections saude, dtap, dtas, dtag, interference;
+    /// a wrong key lists the valid ones; docs/fidelity.md has them all).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE", value_parser = agents::cli::parse_setting)]
+    pub(crate) set: Vec<(String, String)>,
+    /// Output folder (default: a new folder under runs/).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Trials run at the same time (default: 2 on machines with 2 or more cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub(crate) quiet: bool,
+}
+
+/// A command-line problem: one message naming the option, exit code 2.
+pub(crate) struct UsageError(pub(crate) String);
+
+fn usage(msg: impl Into<String>) -> UsageError {
+    UsageError(msg.into())
+}
+
+/// Resolve `run`'s options; on an error, remove the output folder if this call created it, so a
+/// mistyped option leaves nothing behind.
+pub(crate) fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
+    let out = a.out.clone().unwrap_or_else(default_out);
+    let existed = out.exists();
+    resolve_run_into(a, out.clone()).inspect_err(|_| {
+        if !existed {
+            let _ = std::fs::remove_dir_all(&out);
+        }
+    })
+}
+
+fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> {
+    if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        return Err(usage(format!(
+            "--out {}: the folder exists and is not empty (choose a new one)",
+            out.display()
+        )));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+
+    // The scenario: a user file, or an embedded preset written into the run folder.
+    let (scenario_file, toml_text) = match (&a.scenario, &a.preset) {
+        (Some(file), _) => {
+            let text = std::fs::read_to_string(file)
+                .map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
+            (file.clone(), text)
+        }
+        (None, preset) => {
+            let name = preset.as_deref().unwrap_or("default");
+            let p = presets::find(name).ok_or_else(|| {
+                usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)"))
+            })?;
+            let path = presets::write_preset(p, &out.join("scenario"))
+                .map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+            let text =
+                std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+            (path, text)
+        }
+    };
+    let scenario = scenario::spec::load(&scenario_file).map_err(|e| usage(e.to_string()))?;
+    let exp: Experiment =
+        presets::experiment_of(&toml_text, &scenario_file.display().to_string()).map_err(usage)?;
+
+    let methods = match (&a.methods, &exp.methods) {
+        (Some(m), _) => plan::parse_methods(m).map_err(|e| usage(format!("--methods: {e}")))?,
+        (None, Some(list)) => plan::parse_methods(&list.join(","))
+            .map_err(|e| usage(format!("{}: [experiment] methods: {e}", scenario_file.display())))?,
+        (None, None) => Method::ALL.to_vec(),
+    };
+    // Teams larger than the scenario's robot list repeat it (see `Scenario::robot_for`).
+    let max_team = bus::wire::MAX_AGENTS;
+    let team_sizes = match (&a.agents, &exp.agents) {
+        (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
+            usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))
+        })?,
+        (None, Some(list)) => {
+            let text = list.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(",");
+            plan::parse_team_sizes(&text, max_team)
+                .map_err(|e| usage(format!("{}: [experiment] agents: {e}", scenario_file.display())))?
+        }
+        (None, None) => vec![scenario.robots.len().min(4)],
+    };
+    let trials = a.trials.or(exp.trials).unwrap_or(1);
+    if trials == 0 || trials > 1000 {
+        return Err(usage(format!("--trials {trials}: must be between 1 and 1000")));
+    }
+    let duration = match (&a.duration, &exp.duration) {
+        (Some(d), _) => parse_duration(d).map_err(|e| usage(format!("--duration: {e}")))?,
+        (None, Some(d)) => parse_duration(d)
+            .map_err(|e| usage(format!("{}: [experiment] duration: {e}", scenario_file.display())))?,
+        (None, None) => scenario.duration,
+    };
+    if duration < SimDuration::from_secs(1) {
+        return Err(usage("--duration: a trial must last at least 1 s of sim time"));
+    }
+    let clock_text = a.clock.clone().or(exp.clock.clone()).unwrap_or_else(|| "lockstep".into());
+    let clock = ClockMode::parse(&clock_text).map_err(|e| usage(format!("--clock: {e}")))?;
+    let options = FaultConfig::from_options(
+        a.loss.or(exp.loss),
+        a.ack_loss.or(exp.ack_loss),
+        a.latency.as_deref().or(exp.latency.as_deref()),
+    )
+    .map_err(|e| usage(e.to_string()))?;
+    let options = with_more_fault_options(a, &exp, options).map_err(usage)?;
+    let faults = presets::merge_faults(scenario.faults.as_ref(), options);
+    faults.validate().map_err(|e| usage(e.to_string()))?;
+    let kill_texts: Vec<String> =
+        if a.kill.is_empty() { exp.kill.clone().unwrap_or_default() } else { a.kill.clone() };
+    let mut kills = Vec::new();
+    for k in &kill_texts {
+        let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
+        let smallest = team_sizes.iter().copied().min().unwrap_or(0);
+        if let KillTarget::Agent(agent) = spec.target
+            && agent >= smallest
+        {
+            return Err(usage(format!("--kill {k}: agent {agent} does not exist in a team of {smallest}")));
+        }
+        if spec.at >= duration {
+            return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));
+        }
+        kills.push(spec);
+    }
+    let hosts = match a.hosts.as_deref().or(exp.hosts.as_deref()) {
+        None => None,
+        Some(spec) => {
+            for &n in &team_sizes {
+                bus::hosts::HostPlan::parse(spec, n)
+                    .map_err(|e| usage(format!("--hosts {e} (team of {n})")))?;
+            }
+            let remote: Vec<String> = a
+                .remote
+                .as_deref()
+                .map(|r| r.split(',').map(|h| h.trim().to_string()).filter(|h| !h.is_empty()).collect())
+                .unwrap_or_default();
+            for h in &remote {
+                let plan = bus::hosts::HostPlan::parse(spec, team_sizes[0]).map_err(usage)?;
+                if h == bus::hosts::MAIN_HOST || !plan.has_host(h) {
+                    return Err(usage(format!("--remote {h}: not one of the other hosts of --hosts {spec}")));
+                }
+            }
+            if !remote.is_empty() && (team_sizes.len() * methods.len() > 1 || trials > 1) {
+                return Err(usage(
+                    "--remote: a run with another machine has one trial (one method, one team size, --trials 1)",
+                ));
+            }
+            if let Some(e) = &a.listen
+                && !e.starts_with("tcp/")
+            {
+                return Err(usage(format!("--listen {e}: expected tcp/HOST:PORT, e.g. tcp/0.0.0.0:7447")));
+            }
+            let plan = bus::hosts::HostPlan::parse(spec, team_sizes[0]).map_err(usage)?;
+            for k in &kills {
+                if let KillTarget::Agent(agent) = k.target
+                    && remote.iter().any(|r| r == plan.host_of(agent as u32))
+                {
+                    return Err(usage(format!(
+                        "--kill {}: agent {agent} runs on the remote host {}; the harness cannot kill it",
+                        k.process(),
+                        plan.host_of(agent as u32)
+                    )));
+                }
+            }
+            Some(trial::Hosts {
+                spec: spec.to_string(),
+                bridge_program: crate::bridge::bridge_program().map_err(usage)?,
+                remote,
+                listen: a.listen.clone(),
+            })
+        }
+    };
+    for k in &kills {
+        if let KillTarget::Bridge(h) = &k.target {
+            let known = hosts.as_ref().is_some_and(|hs| {
+                team_sizes
+                    .iter()
+                    .all(|&n| bus::hosts::HostPlan::parse(&hs.spec, n).is_ok_and(|p| p.has_host(h)))
+            });
+            if !known {
+                return Err(usage(format!("--kill bridge-{h}@...: no host '{h}' in --hosts")));
+            }
+        }
+    }
+    let smallest = team_sizes.iter().copied().min().unwrap_or(0);
+    for rule in &faults.rules {
+        for part in &rule.partitions {
+            if let Some(a) = part.agents.iter().find(|&&a| a as usize >= smallest) {
+                return Err(usage(format!(
+                    "--partition (or a [faults] partition): agent {a} does not exist in a team of {smallest}"
+                )));
+            }
+        }
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = a.jobs.unwrap_or(if cores >= 2 { 2 } else { 1 });
+    if jobs == 0 || jobs > 16 {
+        return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
+    }
+    // Everything the run needs of its scenario, before any process starts (scenario::check).
+    let plan = scenario::check::RunPlan {
+        teams: &team_sizes,
+        teams_from: if a.agents.is_some() {
+            "--agents"
+        } else if exp.agents.is_some() {
+            "experiment.agents"
+        } else {
+            "robots"
+        },
+        max_team,
+        duration,
+        duration_from: if a.duration.is_some() {
+            "--duration"
+        } else if exp.duration.is_some() {
+            "experiment.duration"
+        } else {
+            "duration"
+        },
+    };
+    let checked = scenario::check::check(&scenario, &plan).map_err(|e| usage(e.to_string()))?;
+    for w in &checked.warnings {
+        eprintln!("patrolbench run: warning: {w}");
+    }
+    let program =
+        std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
+    let seed = a.seed.unwrap_or(scenario.seed);
+    let params = allocation::method_params::MethodParams::from_scenario(&scenario, &a.set)
+        .map_err(|e| usage(e.to_string()))?;
+    Ok(RunConfig {
+        scenario_file,
+        scenario,
+        methods,
+        team_sizes,
+        trials,
+        seed,
+        duration,
+        clock,
+        faults,
+        kills,
+        hosts,
+        out,
+        jobs,
+        progress: !a.quiet,
+        created_by: std::iter::once("patrolbench".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
+        program,
+        method_overrides: a.set.clone(),
+        params,
+    })
+}
+
+/// The fault options beyond `--loss`, `--ack-loss` and `--latency` (or their `[experiment]`
+/// fields), appended as further rules.
+fn with_more_fault_options(
+    a: &RunArgs,
+    exp: &Experiment,
+    mut faults: FaultConfig,
+) -> Result<FaultConfig, String> {
+    if let Some(text) = a.burst_loss.as_deref().or(exp.burst_loss.as_deref()) {
+        faults.rules.push(presets::burst_loss_rule(text)?);
+    }
+    if let Some(p) = a.duplicate.or(exp.duplicate) {
+        faults.rules.push(presets::probability_rule("duplicate", p)?);
+    }
+    if let Some(p) = a.reorder.or(exp.reorder) {
+        faults.rules.push(presets::probability_rule("reorder", p)?);
+    }
+    let partitions =
+        if a.partition.is_empty() { exp.partition.clone().unwrap_or_default() } else { a.partition.clone() };
+    for text in &partitions {
+        faults.rules.push(presets::partition_rule(text)?);
+    }
+    Ok(faults)
+}
+
+/// A fresh folder under `runs/`, named by local time and a counter.
+pub(crate) fn default_out() -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let base = PathBuf::from("runs");
+    for i in 0.. {
+        let p = base.join(format!("run-{secs}-{i}"));
+        if !p.exists() {
+            return p;
+        }
+    }
+    unreachable!("an unbounded counter always finds a free folder name")
+}
