@@ -292,19 +292,25 @@ pub const PRESETS: &[Preset] = &[
     },
 ];
 
-/// Write a preset's scenario files into `dir` with its `[experiment]` table appended to the
-/// scenario file; returns the scenario file's path.
-pub fn write_preset(p: &Preset, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
-    let embedded = scenario::embedded::find(p.scenario).ok_or_else(|| {
-        std::io::Error::new(
-            std::io::ErrorKind::NotFound,
-            format!("preset {}: no embedded scenario {}", p.name, p.scenario),
-        )
-    })?;
-    let path = embedded.write_to(dir)?;
-    let mut text = std::fs::read_to_string(&path)?;
+/// A preset's embedded scenario and the text of its scenario file: the embedded file with the
+/// preset's `[experiment]` table appended.
+pub fn preset_text(p: &Preset) -> Result<(&'static scenario::embedded::EmbeddedScenario, String), String> {
+    let embedded = scenario::embedded::find(p.scenario)
+        .ok_or_else(|| format!("preset {}: no embedded scenario {}", p.name, p.scenario))?;
+    let toml = embedded.files.iter().find(|f| f.path == embedded.toml).map(|f| f.bytes).unwrap_or_default();
+    let mut text = String::from_utf8(toml.to_vec())
+        .map_err(|_| format!("preset {}: {} is not UTF-8 text", p.name, embedded.toml))?;
     text.push_str(&format!("\n# preset '{}': {}\n", p.name, p.summary));
     text.push_str(p.experiment);
+    Ok((embedded, text))
+}
+
+/// Write a preset's scenario files into `dir` with its `[experiment]` table appended to the
+/// scenario file ([`preset_text`]); returns the scenario file's path.
+pub fn write_preset(p: &Preset, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
+    let (embedded, text) =
+        preset_text(p).map_err(|e| std::io::Error::new(std::io::ErrorKind::NotFound, e))?;
+    let path = embedded.write_to(dir)?;
     std::fs::write(&path, text)?;
     Ok(path)
 }

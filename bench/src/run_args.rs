@@ -1,7 +1,7 @@
 //! `patrolbench run`'s options as parsed (`RunArgs`) and their resolution into a run's
 //! configuration.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use scenario::faults::FaultConfig;
@@ -101,220 +101,187 @@ pub(crate) struct RunArgs {
 }
 
 /// A command-line problem: one message naming the option, exit code 2.
+#[derive(Debug, PartialEq)]
 pub(crate) struct UsageError(pub(crate) String);
 
 fn usage(msg: impl Into<String>) -> UsageError {
     UsageError(msg.into())
 }
 
-/// Resolve `run`'s options; on an error, remove the output folder if this call created it, so a
-/// mistyped option leaves nothing behind.
-pub(crate) fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
-    let out = a.out.clone().unwrap_or_else(default_out);
-    let existed = out.exists();
-    resolve_run_into(a, out.clone()).inspect_err(|_| {
-        if !existed {
-            let _ = std::fs::remove_dir_all(&out);
-        }
-    })
+/// What resolution needs from outside the arguments, gathered before it so that [`resolve`]
+/// itself does no I/O and a test can give it any environment.
+pub(crate) struct RunEnv<'a> {
+    /// The program run in the world and agent roles (this executable).
+    pub(crate) program: Result<PathBuf, String>,
+    /// CPUs available to this process (the default of `--jobs`).
+    pub(crate) cores: usize,
+    /// The command line, recorded in summary.json.
+    pub(crate) created_by: String,
+    /// Finds (and checks) the bridge program; called only when the run has `--hosts`.
+    pub(crate) bridge_program: &'a dyn Fn() -> Result<PathBuf, String>,
 }
 
-fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> {
-    if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+impl RunEnv<'static> {
+    /// This process's environment.
+    pub(crate) fn current() -> Self {
+        RunEnv {
+            program: std::env::current_exe()
+                .map_err(|e| format!("cannot find the patrolbench executable: {e}")),
+            cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            created_by: std::iter::once("patrolbench".to_string())
+                .chain(std::env::args().skip(1))
+                .collect::<Vec<_>>()
+                .join(" "),
+            bridge_program: &crate::bridge::bridge_program,
+        }
+    }
+}
+
+/// The scenario a run names, read before resolution: a user's file from disk, or an embedded
+/// preset parsed from memory as it will be written into the run folder.
+pub(crate) struct ScenarioInput {
+    /// Where the world and agents will load the scenario from.
+    pub(crate) file: PathBuf,
+    /// The scenario file's text, for its `[experiment]` table.
+    pub(crate) text: String,
+    pub(crate) scenario: scenario::spec::Scenario,
+    /// The preset to write into the run folder (at `file`) before the run starts.
+    pub(crate) preset: Option<&'static presets::Preset>,
+}
+
+/// A resolved `run`: its configuration, the preset files to write and the scenario check's
+/// warnings to show.
+pub(crate) struct ResolvedRun {
+    pub(crate) config: RunConfig,
+    pub(crate) preset: Option<&'static presets::Preset>,
+    pub(crate) warnings: Vec<String>,
+}
+
+/// Resolve `run`'s options, show the warnings and create the run folder: the whole of `run`'s
+/// start-up before any process starts. A mistyped option leaves nothing behind.
+pub(crate) fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
+    let out = a.out.clone().unwrap_or_else(default_out);
+    check_out_is_new(&out)?;
+    let input = read_scenario(a, &out)?;
+    let run = resolve(a, input, out, &RunEnv::current())?;
+    for w in &run.warnings {
+        eprintln!("patrolbench run: warning: {w}");
+    }
+    create_run_folder(&run)?;
+    Ok(run.config)
+}
+
+/// `--out` must be a new or empty folder.
+fn check_out_is_new(out: &Path) -> Result<(), UsageError> {
+    if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(usage(format!(
             "--out {}: the folder exists and is not empty (choose a new one)",
             out.display()
         )));
     }
-    std::fs::create_dir_all(&out).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+    Ok(())
+}
 
-    // The scenario: a user file, or an embedded preset written into the run folder.
-    let (scenario_file, toml_text) = match (&a.scenario, &a.preset) {
-        (Some(file), _) => {
-            let text = std::fs::read_to_string(file)
-                .map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
-            (file.clone(), text)
-        }
-        (None, preset) => {
-            let name = preset.as_deref().unwrap_or("default");
-            let p = presets::find(name).ok_or_else(|| {
-                usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)"))
-            })?;
-            let path = presets::write_preset(p, &out.join("scenario"))
-                .map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
-            let text =
-                std::fs::read_to_string(&path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
-            (path, text)
-        }
-    };
-    let scenario = scenario::spec::load(&scenario_file).map_err(|e| usage(e.to_string()))?;
-    let exp: Experiment =
-        presets::experiment_of(&toml_text, &scenario_file.display().to_string()).map_err(usage)?;
+/// Read the scenario `--scenario` names, or parse `--preset`'s (default: `default`) from the
+/// embedded files as if it were already written under `out/scenario`.
+pub(crate) fn read_scenario(a: &RunArgs, out: &Path) -> Result<ScenarioInput, UsageError> {
+    if let Some(file) = &a.scenario {
+        let text = std::fs::read_to_string(file)
+            .map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
+        let scenario = scenario::spec::load(file).map_err(|e| usage(e.to_string()))?;
+        return Ok(ScenarioInput { file: file.clone(), text, scenario, preset: None });
+    }
+    let name = a.preset.as_deref().unwrap_or("default");
+    let p = presets::find(name)
+        .ok_or_else(|| usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)")))?;
+    let (embedded, text) =
+        presets::preset_text(p).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
+    let root = out.join("scenario");
+    let file = root.join(embedded.toml);
+    let source =
+        PresetSource { root: scenario::source::normalise(&root), toml: &file, text: &text, embedded };
+    let scenario = scenario::spec::parse(&source, &text, &file).map_err(|e| usage(e.to_string()))?;
+    Ok(ScenarioInput { file, text, scenario, preset: Some(p) })
+}
 
-    let methods = match (&a.methods, &exp.methods) {
-        (Some(m), _) => plan::parse_methods(m).map_err(|e| usage(format!("--methods: {e}")))?,
-        (None, Some(list)) => plan::parse_methods(&list.join(","))
-            .map_err(|e| usage(format!("{}: [experiment] methods: {e}", scenario_file.display())))?,
-        (None, None) => Method::ALL.to_vec(),
-    };
-    // Teams larger than the scenario's robot list repeat it (see `Scenario::robot_for`).
-    let max_team = bus::wire::MAX_AGENTS;
-    let team_sizes = match (&a.agents, &exp.agents) {
-        (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
-            usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))
-        })?,
-        (None, Some(list)) => {
-            let text = list.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(",");
-            plan::parse_team_sizes(&text, max_team)
-                .map_err(|e| usage(format!("{}: [experiment] agents: {e}", scenario_file.display())))?
+/// A preset's files where [`presets::write_preset`] will put them: its scenario file with the
+/// `[experiment]` table appended, the rest the embedded bytes.
+struct PresetSource<'a> {
+    root: PathBuf,
+    toml: &'a Path,
+    text: &'a str,
+    embedded: &'static scenario::embedded::EmbeddedScenario,
+}
+
+impl scenario::source::FileSource for PresetSource<'_> {
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        let path = scenario::source::normalise(path);
+        if path == scenario::source::normalise(self.toml) {
+            return Ok(self.text.as_bytes().to_vec());
         }
-        (None, None) => vec![scenario.robots.len().min(4)],
-    };
+        match path.strip_prefix(&self.root) {
+            Ok(inside) => self.embedded.read(inside),
+            Err(_) => Err(std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                format!("{} is not among the preset's files", path.display()),
+            )),
+        }
+    }
+}
+
+/// Create the run folder and write the preset's scenario files into it. On an error, remove
+/// the folder if this call created it.
+pub(crate) fn create_run_folder(run: &ResolvedRun) -> Result<(), UsageError> {
+    let out = &run.config.out;
+    let existed = out.exists();
+    let written = std::fs::create_dir_all(out).map_err(|e| usage(format!("--out {}: {e}", out.display())));
+    let written = written.and_then(|()| match run.preset {
+        None => Ok(()),
+        Some(p) => presets::write_preset(p, &out.join("scenario"))
+            .map(|path| debug_assert_eq!(path, run.config.scenario_file))
+            .map_err(|e| usage(format!("--out {}: {e}", out.display()))),
+    });
+    if written.is_err() && !existed {
+        let _ = std::fs::remove_dir_all(out);
+    }
+    written
+}
+
+/// Resolve `run`'s options against the scenario and its `[experiment]` table (options win):
+/// pure, every bad value named by its option or the file and field it came from.
+pub(crate) fn resolve(
+    a: &RunArgs,
+    input: ScenarioInput,
+    out: PathBuf,
+    env: &RunEnv,
+) -> Result<ResolvedRun, UsageError> {
+    let ScenarioInput { file: scenario_file, text, scenario, preset } = input;
+    let file = scenario_file.display().to_string();
+    let exp: Experiment = presets::experiment_of(&text, &file).map_err(usage)?;
+    let methods = methods(a, &exp, &file)?;
+    let team_sizes = team_sizes(a, &exp, &scenario, &file)?;
     let trials = a.trials.or(exp.trials).unwrap_or(1);
     if trials == 0 || trials > 1000 {
         return Err(usage(format!("--trials {trials}: must be between 1 and 1000")));
     }
-    let duration = match (&a.duration, &exp.duration) {
-        (Some(d), _) => parse_duration(d).map_err(|e| usage(format!("--duration: {e}")))?,
-        (None, Some(d)) => parse_duration(d)
-            .map_err(|e| usage(format!("{}: [experiment] duration: {e}", scenario_file.display())))?,
-        (None, None) => scenario.duration,
-    };
-    if duration < SimDuration::from_secs(1) {
-        return Err(usage("--duration: a trial must last at least 1 s of sim time"));
-    }
+    let duration = duration(a, &exp, &scenario, &file)?;
     let clock_text = a.clock.clone().or(exp.clock.clone()).unwrap_or_else(|| "lockstep".into());
     let clock = ClockMode::parse(&clock_text).map_err(|e| usage(format!("--clock: {e}")))?;
-    let options = FaultConfig::from_options(
-        a.loss.or(exp.loss),
-        a.ack_loss.or(exp.ack_loss),
-        a.latency.as_deref().or(exp.latency.as_deref()),
-    )
-    .map_err(|e| usage(e.to_string()))?;
-    let options = with_more_fault_options(a, &exp, options).map_err(usage)?;
-    let faults = presets::merge_faults(scenario.faults.as_ref(), options);
-    faults.validate().map_err(|e| usage(e.to_string()))?;
-    let kill_texts: Vec<String> =
-        if a.kill.is_empty() { exp.kill.clone().unwrap_or_default() } else { a.kill.clone() };
-    let mut kills = Vec::new();
-    for k in &kill_texts {
-        let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
-        let smallest = team_sizes.iter().copied().min().unwrap_or(0);
-        if let KillTarget::Agent(agent) = spec.target
-            && agent >= smallest
-        {
-            return Err(usage(format!("--kill {k}: agent {agent} does not exist in a team of {smallest}")));
-        }
-        if spec.at >= duration {
-            return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));
-        }
-        kills.push(spec);
-    }
-    let hosts = match a.hosts.as_deref().or(exp.hosts.as_deref()) {
-        None => None,
-        Some(spec) => {
-            for &n in &team_sizes {
-                bus::hosts::HostPlan::parse(spec, n)
-                    .map_err(|e| usage(format!("--hosts {e} (team of {n})")))?;
-            }
-            let remote: Vec<String> = a
-                .remote
-                .as_deref()
-                .map(|r| r.split(',').map(|h| h.trim().to_string()).filter(|h| !h.is_empty()).collect())
-                .unwrap_or_default();
-            for h in &remote {
-                let plan = bus::hosts::HostPlan::parse(spec, team_sizes[0]).map_err(usage)?;
-                if h == bus::hosts::MAIN_HOST || !plan.has_host(h) {
-                    return Err(usage(format!("--remote {h}: not one of the other hosts of --hosts {spec}")));
-                }
-            }
-            if !remote.is_empty() && (team_sizes.len() * methods.len() > 1 || trials > 1) {
-                return Err(usage(
-                    "--remote: a run with another machine has one trial (one method, one team size, --trials 1)",
-                ));
-            }
-            if let Some(e) = &a.listen
-                && !e.starts_with("tcp/")
-            {
-                return Err(usage(format!("--listen {e}: expected tcp/HOST:PORT, e.g. tcp/0.0.0.0:7447")));
-            }
-            let plan = bus::hosts::HostPlan::parse(spec, team_sizes[0]).map_err(usage)?;
-            for k in &kills {
-                if let KillTarget::Agent(agent) = k.target
-                    && remote.iter().any(|r| r == plan.host_of(agent as u32))
-                {
-                    return Err(usage(format!(
-                        "--kill {}: agent {agent} runs on the remote host {}; the harness cannot kill it",
-                        k.process(),
-                        plan.host_of(agent as u32)
-                    )));
-                }
-            }
-            Some(trial::Hosts {
-                spec: spec.to_string(),
-                bridge_program: crate::bridge::bridge_program().map_err(usage)?,
-                remote,
-                listen: a.listen.clone(),
-            })
-        }
-    };
-    for k in &kills {
-        if let KillTarget::Bridge(h) = &k.target {
-            let known = hosts.as_ref().is_some_and(|hs| {
-                team_sizes
-                    .iter()
-                    .all(|&n| bus::hosts::HostPlan::parse(&hs.spec, n).is_ok_and(|p| p.has_host(h)))
-            });
-            if !known {
-                return Err(usage(format!("--kill bridge-{h}@...: no host '{h}' in --hosts")));
-            }
-        }
-    }
-    let smallest = team_sizes.iter().copied().min().unwrap_or(0);
-    for rule in &faults.rules {
-        for part in &rule.partitions {
-            if let Some(a) = part.agents.iter().find(|&&a| a as usize >= smallest) {
-                return Err(usage(format!(
-                    "--partition (or a [faults] partition): agent {a} does not exist in a team of {smallest}"
-                )));
-            }
-        }
-    }
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let jobs = a.jobs.unwrap_or(if cores >= 2 { 2 } else { 1 });
+    let faults = faults(a, &exp, &scenario)?;
+    let kills = kills(a, &exp, &team_sizes, duration)?;
+    let hosts = hosts(a, &exp, &team_sizes, methods.len() * team_sizes.len() > 1 || trials > 1, &kills, env)?;
+    check_bridge_kills(&kills, hosts.as_ref(), &team_sizes)?;
+    check_partitions(&faults, &team_sizes)?;
+    let jobs = a.jobs.unwrap_or(if env.cores >= 2 { 2 } else { 1 });
     if jobs == 0 || jobs > 16 {
         return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
     }
-    // Everything the run needs of its scenario, before any process starts (scenario::check).
-    let plan = scenario::check::RunPlan {
-        teams: &team_sizes,
-        teams_from: if a.agents.is_some() {
-            "--agents"
-        } else if exp.agents.is_some() {
-            "experiment.agents"
-        } else {
-            "robots"
-        },
-        max_team,
-        duration,
-        duration_from: if a.duration.is_some() {
-            "--duration"
-        } else if exp.duration.is_some() {
-            "experiment.duration"
-        } else {
-            "duration"
-        },
-    };
-    let checked = scenario::check::check(&scenario, &plan).map_err(|e| usage(e.to_string()))?;
-    for w in &checked.warnings {
-        eprintln!("patrolbench run: warning: {w}");
-    }
-    let program =
-        std::env::current_exe().map_err(|e| usage(format!("cannot find the patrolbench executable: {e}")))?;
+    let warnings = check_scenario(a, &exp, &scenario, &team_sizes, duration)?;
+    let program = env.program.clone().map_err(usage)?;
     let seed = a.seed.unwrap_or(scenario.seed);
     let params = allocation::method_params::MethodParams::from_scenario(&scenario, &a.set)
         .map_err(|e| usage(e.to_string()))?;
-    Ok(RunConfig {
+    let config = RunConfig {
         scenario_file,
         scenario,
         methods,
@@ -329,14 +296,83 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
         out,
         jobs,
         progress: !a.quiet,
-        created_by: std::iter::once("patrolbench".to_string())
-            .chain(std::env::args().skip(1))
-            .collect::<Vec<_>>()
-            .join(" "),
+        created_by: env.created_by.clone(),
         program,
         method_overrides: a.set.clone(),
         params,
-    })
+    };
+    Ok(ResolvedRun { config, preset, warnings })
+}
+
+/// `--methods`, else `[experiment] methods`, else all four.
+fn methods(a: &RunArgs, exp: &Experiment, file: &str) -> Result<Vec<Method>, UsageError> {
+    match (&a.methods, &exp.methods) {
+        (Some(m), _) => plan::parse_methods(m).map_err(|e| usage(format!("--methods: {e}"))),
+        (None, Some(list)) => plan::parse_methods(&list.join(","))
+            .map_err(|e| usage(format!("{file}: [experiment] methods: {e}"))),
+        (None, None) => Ok(Method::ALL.to_vec()),
+    }
+}
+
+/// `--agents`, else `[experiment] agents`, else the scenario's robots (at most 4). Teams larger
+/// than the scenario's robot list repeat it (see `Scenario::robot_for`).
+fn team_sizes(
+    a: &RunArgs,
+    exp: &Experiment,
+    scenario: &scenario::spec::Scenario,
+    file: &str,
+) -> Result<Vec<usize>, UsageError> {
+    let max_team = bus::wire::MAX_AGENTS;
+    match (&a.agents, &exp.agents) {
+        (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
+            usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))
+        }),
+        (None, Some(list)) => {
+            let text = list.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(",");
+            plan::parse_team_sizes(&text, max_team)
+                .map_err(|e| usage(format!("{file}: [experiment] agents: {e}")))
+        }
+        (None, None) => Ok(vec![scenario.robots.len().min(4)]),
+    }
+}
+
+/// `--duration`, else `[experiment] duration`, else the scenario's; at least 1 s.
+fn duration(
+    a: &RunArgs,
+    exp: &Experiment,
+    scenario: &scenario::spec::Scenario,
+    file: &str,
+) -> Result<SimDuration, UsageError> {
+    let duration = match (&a.duration, &exp.duration) {
+        (Some(d), _) => parse_duration(d).map_err(|e| usage(format!("--duration: {e}")))?,
+        (None, Some(d)) => {
+            parse_duration(d).map_err(|e| usage(format!("{file}: [experiment] duration: {e}")))?
+        }
+        (None, None) => scenario.duration,
+    };
+    if duration < SimDuration::from_secs(1) {
+        return Err(usage("--duration: a trial must last at least 1 s of sim time"));
+    }
+    Ok(duration)
+}
+
+/// The fault options (each over its `[experiment]` field) merged over the scenario's
+/// `[faults]`, validated.
+fn faults(
+    a: &RunArgs,
+    exp: &Experiment,
+    scenario: &scenario::spec::Scenario,
+) -> Result<FaultConfig, UsageError> {
+    let options = FaultConfig::from_options(
+        a.loss.or(exp.loss),
+        a.ack_loss.or(exp.ack_loss),
+        a.latency.as_deref().or(exp.latency.as_deref()),
+    )
+    .map_err(|e| usage(e.to_string()))?;
+    let options = with_more_fault_options(a, exp, options).map_err(usage)?;
+    let faults = presets::merge_faults(scenario.faults.as_ref(), options);
+    faults.validate().map_err(|e| usage(e.to_string()))?;
+    Ok(faults)
 }
 
 /// The fault options beyond `--loss`, `--ack-loss` and `--latency` (or their `[experiment]`
@@ -363,6 +399,155 @@ fn with_more_fault_options(
     Ok(faults)
 }
 
+/// `--kill` (else `[experiment] kill`): each agent in the smallest team, each before the end.
+fn kills(
+    a: &RunArgs,
+    exp: &Experiment,
+    team_sizes: &[usize],
+    duration: SimDuration,
+) -> Result<Vec<KillSpec>, UsageError> {
+    let kill_texts: Vec<String> =
+        if a.kill.is_empty() { exp.kill.clone().unwrap_or_default() } else { a.kill.clone() };
+    let smallest = team_sizes.iter().copied().min().unwrap_or(0);
+    let mut kills = Vec::new();
+    for k in &kill_texts {
+        let spec = KillSpec::parse(k).map_err(|e| usage(format!("--kill {e}")))?;
+        if let KillTarget::Agent(agent) = spec.target
+            && agent >= smallest
+        {
+            return Err(usage(format!("--kill {k}: agent {agent} does not exist in a team of {smallest}")));
+        }
+        if spec.at >= duration {
+            return Err(usage(format!("--kill {k}: the kill time is after the end of the trial")));
+        }
+        kills.push(spec);
+    }
+    Ok(kills)
+}
+
+/// `--hosts` (else `[experiment] hosts`) with `--remote` and `--listen`: a plan valid for every
+/// team size, remote hosts among its hosts, one trial with a remote host, no kill of a remote
+/// agent, and the bridge program (looked up only then).
+fn hosts(
+    a: &RunArgs,
+    exp: &Experiment,
+    team_sizes: &[usize],
+    several_trials: bool,
+    kills: &[KillSpec],
+    env: &RunEnv,
+) -> Result<Option<trial::Hosts>, UsageError> {
+    let Some(spec) = a.hosts.as_deref().or(exp.hosts.as_deref()) else { return Ok(None) };
+    for &n in team_sizes {
+        bus::hosts::HostPlan::parse(spec, n).map_err(|e| usage(format!("--hosts {e} (team of {n})")))?;
+    }
+    let remote: Vec<String> = a
+        .remote
+        .as_deref()
+        .map(|r| r.split(',').map(|h| h.trim().to_string()).filter(|h| !h.is_empty()).collect())
+        .unwrap_or_default();
+    let plan = bus::hosts::HostPlan::parse(spec, team_sizes[0]).map_err(usage)?;
+    for h in &remote {
+        if h == bus::hosts::MAIN_HOST || !plan.has_host(h) {
+            return Err(usage(format!("--remote {h}: not one of the other hosts of --hosts {spec}")));
+        }
+    }
+    if !remote.is_empty() && several_trials {
+        return Err(usage(
+            "--remote: a run with another machine has one trial (one method, one team size, --trials 1)",
+        ));
+    }
+    if let Some(e) = &a.listen
+        && !e.starts_with("tcp/")
+    {
+        return Err(usage(format!("--listen {e}: expected tcp/HOST:PORT, e.g. tcp/0.0.0.0:7447")));
+    }
+    for k in kills {
+        if let KillTarget::Agent(agent) = k.target
+            && remote.iter().any(|r| r == plan.host_of(agent as u32))
+        {
+            return Err(usage(format!(
+                "--kill {}: agent {agent} runs on the remote host {}; the harness cannot kill it",
+                k.process(),
+                plan.host_of(agent as u32)
+            )));
+        }
+    }
+    Ok(Some(trial::Hosts {
+        spec: spec.to_string(),
+        bridge_program: (env.bridge_program)().map_err(usage)?,
+        remote,
+        listen: a.listen.clone(),
+    }))
+}
+
+/// `--kill bridge-HOST@...` names a host of `--hosts` in every team size.
+fn check_bridge_kills(
+    kills: &[KillSpec],
+    hosts: Option<&trial::Hosts>,
+    team_sizes: &[usize],
+) -> Result<(), UsageError> {
+    for k in kills {
+        if let KillTarget::Bridge(h) = &k.target {
+            let known = hosts.is_some_and(|hs| {
+                team_sizes
+                    .iter()
+                    .all(|&n| bus::hosts::HostPlan::parse(&hs.spec, n).is_ok_and(|p| p.has_host(h)))
+            });
+            if !known {
+                return Err(usage(format!("--kill bridge-{h}@...: no host '{h}' in --hosts")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every partitioned agent exists in the smallest team.
+fn check_partitions(faults: &FaultConfig, team_sizes: &[usize]) -> Result<(), UsageError> {
+    let smallest = team_sizes.iter().copied().min().unwrap_or(0);
+    for rule in &faults.rules {
+        for part in &rule.partitions {
+            if let Some(a) = part.agents.iter().find(|&&a| a as usize >= smallest) {
+                return Err(usage(format!(
+                    "--partition (or a [faults] partition): agent {a} does not exist in a team of {smallest}"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Everything the run needs of its scenario, before any process starts (`scenario::check`),
+/// each problem named by where its value came from; the warnings it has.
+fn check_scenario(
+    a: &RunArgs,
+    exp: &Experiment,
+    scenario: &scenario::spec::Scenario,
+    team_sizes: &[usize],
+    duration: SimDuration,
+) -> Result<Vec<String>, UsageError> {
+    let plan = scenario::check::RunPlan {
+        teams: team_sizes,
+        teams_from: if a.agents.is_some() {
+            "--agents"
+        } else if exp.agents.is_some() {
+            "experiment.agents"
+        } else {
+            "robots"
+        },
+        max_team: bus::wire::MAX_AGENTS,
+        duration,
+        duration_from: if a.duration.is_some() {
+            "--duration"
+        } else if exp.duration.is_some() {
+            "experiment.duration"
+        } else {
+            "duration"
+        },
+    };
+    let checked = scenario::check::check(scenario, &plan).map_err(|e| usage(e.to_string()))?;
+    Ok(checked.warnings)
+}
+
 /// A fresh folder under `runs/`, named by local time and a counter.
 pub(crate) fn default_out() -> PathBuf {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
@@ -375,3 +560,6 @@ pub(crate) fn default_out() -> PathBuf {
     }
     unreachable!("an unbounded counter always finds a free folder name")
 }
+
+#[cfg(test)]
+mod tests;
