@@ -15,7 +15,8 @@ use bus::wire::{ClockTick, HARNESS, TickDone};
 use bus::{BusNode, WaitOutcome};
 use scenario::time::SimTime;
 
-use super::{LatencyConfig, LatencyError, err, reap, spawn_role};
+use super::config::{LatencyConfig, LatencyError, err};
+use super::procs::{reap, spawn_role};
 
 /// How long agents get to start and answer the first prepare tick.
 const STARTUP: Duration = Duration::from_secs(20);

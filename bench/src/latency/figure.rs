@@ -4,7 +4,7 @@
 
 use plotters::prelude::*;
 
-use super::output::Row;
+use super::rows::Row;
 use crate::report::figures::FigureError;
 
 const SERIES: [(&str, RGBColor); 6] = [

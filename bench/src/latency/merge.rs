@@ -5,7 +5,7 @@ use agents::latency::AgentLatencyRecords;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use super::histogram;
+use super::hist::{add, histogram, quantile_us};
 
 /// One team's merged figures and counters.
 pub struct Merged {
@@ -30,7 +30,7 @@ impl Merged {
             (&mut self.wake, &other.wake),
             (&mut self.reply, &other.reply),
         ] {
-            super::add(mine, theirs);
+            add(mine, theirs);
         }
         let (c, o) = (&mut self.counters, &other.counters);
         c.negotiations += o.negotiations;
@@ -46,8 +46,8 @@ impl Merged {
     }
 
     fn update_medians(&mut self) {
-        self.counters.reply_p50_us = super::quantile_us(&self.reply, 0.5);
-        self.counters.announce_wake_p50_us = super::quantile_us(&self.wake, 0.5);
+        self.counters.reply_p50_us = quantile_us(&self.reply, 0.5);
+        self.counters.announce_wake_p50_us = quantile_us(&self.wake, 0.5);
     }
 }
 

@@ -1,78 +1,21 @@
-//! What a latency run writes: the rows (one per metric and team size, each beside its raw
-//! transport figure), the terminal table, `latency.json`, one `.hgrm` percentile file per
-//! metric and team size, and `latency.svg`.
+//! What a latency run writes from its rows ([`super::rows`]): the terminal table,
+//! `latency.json`, one `.hgrm` percentile file per metric and team size, and `latency.svg`.
 
 use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use super::{LatencyConfig, LatencyError, LatencyMeasurement, err, figure, quantile_us, ratio_p50};
+use super::config::{LatencyConfig, LatencyError, err};
+use super::measure::{BlockRatios, LatencyMeasurement};
+use super::rows::Row;
+use super::{figure, merge};
 
 /// The targets on a 2-core machine: (metric, team, raw metric, ratio bound on p50). The
 /// negotiation round trip is announce -> offer back: a request and its reply, the same two
 /// one-way hops as the raw ping-pong (announce -> ack adds the award, a third hop).
 pub const TARGETS: [(&str, u32, &str, f64); 2] =
     [("announce_to_first_offer", 2, "raw_pingpong", 1.3), ("announce_to_all_offers", 24, "raw_fanout", 1.5)];
-
-/// One row of `latency.json` (and of the table). Times in microseconds.
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct Row {
-    pub agents: u32,
-    pub metric: String,
-    /// The CPUs the measurement ran on (`--cpus`), e.g. "0" or "0,1".
-    pub cpus: String,
-    pub count: u64,
-    pub p50_us: f64,
-    pub p90_us: f64,
-    pub p99_us: f64,
-    pub p999_us: f64,
-    pub max_us: f64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub raw_metric: Option<String>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub raw_p50_us: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub raw_p99_us: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub ratio_p50: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub ratio_p99: Option<f64>,
-}
-
-fn row(
-    agents: u32,
-    metric: &str,
-    cpus: &[usize],
-    h: &Histogram<u64>,
-    raw: Option<(&str, &Histogram<u64>)>,
-) -> Row {
-    let mut r = Row {
-        agents,
-        metric: metric.to_string(),
-        cpus: super::placement::list(cpus),
-        count: h.len(),
-        p50_us: quantile_us(h, 0.5),
-        p90_us: quantile_us(h, 0.9),
-        p99_us: quantile_us(h, 0.99),
-        p999_us: quantile_us(h, 0.999),
-        max_us: if h.is_empty() { 0.0 } else { h.max() as f64 / 1000.0 },
-        raw_metric: None,
-        raw_p50_us: None,
-        raw_p99_us: None,
-        ratio_p50: None,
-        ratio_p99: None,
-    };
-    if let Some((name, raw)) = raw.filter(|(_, raw)| !raw.is_empty() && !h.is_empty()) {
-        let (p50, p99) = (quantile_us(raw, 0.5), quantile_us(raw, 0.99));
-        r.raw_metric = Some(name.to_string());
-        r.raw_p50_us = Some(p50);
-        r.raw_p99_us = Some(p99);
-        r.ratio_p50 = ratio_p50(h, raw);
-        r.ratio_p99 = Some(r.p99_us / p99);
-    }
-    r
-}
 
 /// The histogram behind each row, in row order.
 fn histograms(m: &LatencyMeasurement) -> Vec<(u32, &'static str, &Histogram<u64>)> {
@@ -86,31 +29,6 @@ fn histograms(m: &LatencyMeasurement) -> Vec<(u32, &'static str, &Histogram<u64>
         out.push((t.agents, "path_update", &t.merged.path_update));
     }
     out
-}
-
-/// Rows per team: the raw ping-pong and fan-out measured beside it, then the four negotiation
-/// metrics.
-/// Round trips (first offer, ack) compare with the ping-pong; all offers with the fan-out.
-pub fn rows(m: &LatencyMeasurement) -> Vec<Row> {
-    let mut rows = Vec::new();
-    for t in &m.teams {
-        let (n, team) = (t.agents, t.team_cpus.as_slice());
-        let pp = Some(("raw_pingpong", &t.pingpong));
-        let fan = Some(("raw_fanout", &t.fanout));
-        rows.push(row(n, "raw_pingpong", &t.pingpong_cpus, &t.pingpong, None));
-        rows.push(row(n, "raw_fanout", team, &t.fanout, None));
-        rows.push(row(n, "announce_to_first_offer", team, &t.merged.first_offer, pp));
-        rows.push(row(n, "announce_to_all_offers", team, &t.merged.all_offers, fan));
-        rows.push(row(n, "announce_to_ack", team, &t.merged.ack, pp));
-        rows.push(row(n, "path_update", team, &t.merged.path_update, None));
-        if let Some(b) = &t.bridged {
-            let cpus = t.bridged_cpus.as_slice();
-            rows.push(row(n, "bridged_announce_to_first_offer", cpus, &b.first_offer, pp));
-            rows.push(row(n, "bridged_announce_to_all_offers", cpus, &b.all_offers, fan));
-            rows.push(row(n, "bridged_announce_to_ack", cpus, &b.ack, pp));
-        }
-    }
-    rows
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -175,7 +93,7 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
             c.reply_p50_us
         );
         if t.block_ratios.len() > 1 {
-            let list = |f: fn(&super::BlockRatios) -> Option<f64>| {
+            let list = |f: fn(&BlockRatios) -> Option<f64>| {
                 t.block_ratios
                     .iter()
                     .map(|b| f(b).map_or("-".to_string(), |x| format!("{x:.2}")))
@@ -189,7 +107,7 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
                 list(|b| b.round_trip),
                 list(|b| b.all_offers)
             );
-            let pairs = |ours: fn(&super::BlockRatios) -> f64, raw: fn(&super::BlockRatios) -> f64| {
+            let pairs = |ours: fn(&BlockRatios) -> f64, raw: fn(&BlockRatios) -> f64| {
                 t.block_ratios
                     .iter()
                     .map(|b| format!("{:.2}/{:.2}", ours(b), raw(b)))
@@ -298,9 +216,9 @@ struct Options<'a> {
 struct TeamCounters<'a> {
     agents: u32,
     #[serde(flatten)]
-    counters: &'a super::merge::Counters,
+    counters: &'a merge::Counters,
     /// Per block: p50 round trip / raw ping-pong and all offers / raw fan-out.
-    block_ratios: &'a [super::BlockRatios],
+    block_ratios: &'a [BlockRatios],
 }
 
 #[derive(Serialize)]

@@ -1,0 +1,187 @@
+//! `patrolbench latency`'s options ([`LatencyArgs`]), their resolution ([`resolve`]) into a
+//! [`LatencyConfig`], and the run's error type.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::Duration;
+
+pub use agents::latency::Announcers;
+use clap::Args;
+
+use super::placement;
+
+/// The command line of `patrolbench latency`.
+#[derive(Args, Debug, Clone)]
+pub struct LatencyArgs {
+    /// Team sizes, comma-separated (2..=64 each), e.g. 2,8,24,48.
+    #[arg(long, default_value = "2,8,24")]
+    pub agents: String,
+    /// Measured negotiations per team size (also the raw round trips measured).
+    #[arg(long, default_value_t = 1000)]
+    pub rounds: u32,
+    /// Rounds run before measuring (in every block).
+    #[arg(long, default_value_t = 20)]
+    pub warmup: u32,
+    /// Alternate the raw baselines and the negotiations in this many blocks of rounds/blocks
+    /// each, every block with fresh processes, and pool the blocks: a ratio then compares
+    /// figures taken in the same stretches of time (and process placements), not minutes apart.
+    /// Ten by default: a block's raw ping-pong is short enough to fall in one of its two speeds
+    /// (see docs/latency.md), so a run needs several blocks for a stable baseline.
+    #[arg(long, default_value_t = 10)]
+    pub blocks: u32,
+    /// Loss probability of every coordination message.
+    #[arg(long)]
+    pub loss: Option<f64>,
+    /// Loss probability of acknowledgements only.
+    #[arg(long)]
+    pub ack_loss: Option<f64>,
+    /// Latency of coordination messages: DUR[:JITTER], e.g. 2ms:1ms (real time here).
+    #[arg(long)]
+    pub latency: Option<String>,
+    /// Busy-poll instead of blocking on events (burns a core per process).
+    #[arg(long)]
+    pub spin: bool,
+    /// Notify every receiving agent, awake or not. By default agents post to the run's presence
+    /// table instead of notifying an agent that is awake (see docs/latency.md).
+    #[arg(long)]
+    pub notify_always: bool,
+    /// Every agent replies: the announcer's own offer is made the worst.
+    #[arg(long)]
+    pub all_reply: bool,
+    /// Who announces: one (agent 0 every round, the raw fan-out's shape) or rotate (agent r mod
+    /// N in round r; each announcer's publishers and lanes are then cold when used).
+    #[arg(long, value_enum, default_value_t = Announcers::One)]
+    pub announcers: Announcers,
+    /// Also measure each team split across two hosts: the upper half of the agents on host `b`,
+    /// its own iceoryx2 domain, behind the Zenoh bridge on loopback (needs patrolbench-bridge).
+    #[arg(long)]
+    pub bridged: bool,
+    /// CPUs of each measurement, the same for a raw baseline and the negotiations compared with
+    /// it: auto (pairs that take turns, i.e. the ping-pong and a team of 2, on one CPU; larger
+    /// teams on all), all (no pinning), or a list such as 0 or 0-1.
+    #[arg(long, default_value = "auto")]
+    pub cpus: String,
+    /// Seed of the round plan and of the fault injection.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder (default: a new folder under runs/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// A validated latency run.
+#[derive(Clone, Debug)]
+pub struct LatencyConfig {
+    pub teams: Vec<u32>,
+    pub rounds: u32,
+    pub warmup: u32,
+    /// Blocks the measured rounds are split into (see [`LatencyArgs::blocks`]).
+    pub blocks: u32,
+    pub loss: Option<f64>,
+    pub ack_loss: Option<f64>,
+    pub latency: Option<String>,
+    /// Largest injected delay (fixed + jitter), for the answer fallback.
+    pub max_delay: Duration,
+    pub spin: bool,
+    pub notify_always: bool,
+    pub all_reply: bool,
+    pub announcers: Announcers,
+    pub cpus: placement::CpuPolicy,
+    /// The CPUs the harness was allowed at start (`--cpus auto` and `all` choose from these).
+    pub allowed_cpus: Vec<usize>,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub program: PathBuf,
+    /// `--bridged`: the bridge program.
+    pub bridge_program: Option<PathBuf>,
+}
+
+/// Why a latency run failed.
+#[derive(Debug)]
+pub struct LatencyError(pub String);
+
+impl fmt::Display for LatencyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for LatencyError {}
+
+pub(crate) fn err(msg: impl Into<String>) -> LatencyError {
+    LatencyError(msg.into())
+}
+
+/// Check the options; every message names its option.
+pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result<LatencyConfig, String> {
+    let mut teams = Vec::new();
+    for part in a.agents.split(',') {
+        let n: u32 = part
+            .trim()
+            .parse()
+            .map_err(|_| format!("--agents: '{}' is not a team size (e.g. 2,8,24)", part.trim()))?;
+        if !(2..=bus::wire::MAX_AGENTS as u32).contains(&n) {
+            return Err(format!("--agents: {n}: a latency team has 2 to {} agents", bus::wire::MAX_AGENTS));
+        }
+        if !teams.contains(&n) {
+            teams.push(n);
+        }
+    }
+    if a.rounds == 0 || a.rounds > 1_000_000 {
+        return Err(format!("--rounds {}: must be between 1 and 1000000", a.rounds));
+    }
+    if a.warmup > 100_000 {
+        return Err(format!("--warmup {}: at most 100000", a.warmup));
+    }
+    if a.blocks == 0 || a.blocks > a.rounds.min(100) {
+        return Err(format!(
+            "--blocks {}: must be between 1 and the smaller of --rounds ({}) and 100",
+            a.blocks, a.rounds
+        ));
+    }
+    let faults = scenario::faults::FaultConfig::from_options(a.loss, a.ack_loss, a.latency.as_deref())
+        .map_err(|e| e.to_string())?;
+    faults.validate().map_err(|e| e.to_string())?;
+    let max_delay = match &a.latency {
+        None => Duration::ZERO,
+        Some(text) => text
+            .split(':')
+            .map(|p| scenario::time::parse_duration(p).map(|d| Duration::from_micros(d.micros())))
+            .sum::<Result<Duration, _>>()
+            .map_err(|e| format!("--latency: {e}"))?,
+    };
+    let cpus = placement::CpuPolicy::parse(&a.cpus)?;
+    let allowed_cpus =
+        placement::allowed_cpus().map_err(|e| format!("--cpus: cannot read this process's CPUs: {e}"))?;
+    let bridge_program = if a.bridged { Some(crate::bridge::bridge_program()?) } else { None };
+    let out = a.out.clone().unwrap_or_else(default_out);
+    if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        return Err(format!(
+            "--out {}: the folder exists and is not empty (choose a new one)",
+            out.display()
+        ));
+    }
+    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
+    let program =
+        std::env::current_exe().map_err(|e| format!("cannot find the patrolbench executable: {e}"))?;
+    Ok(LatencyConfig {
+        teams,
+        rounds: a.rounds,
+        warmup: a.warmup,
+        blocks: a.blocks,
+        loss: a.loss,
+        ack_loss: a.ack_loss,
+        latency: a.latency.clone(),
+        max_delay,
+        spin: a.spin,
+        notify_always: a.notify_always,
+        all_reply: a.all_reply,
+        announcers: a.announcers,
+        cpus,
+        allowed_cpus,
+        seed: a.seed,
+        out,
+        program,
+        bridge_program,
+    })
+}
