@@ -24,9 +24,8 @@ pub struct LatencyArgs {
     pub warmup: u32,
     /// Alternate the raw baselines and the negotiations in this many blocks of rounds/blocks
     /// each, every block with fresh processes, and pool the blocks: a ratio then compares
-    /// figures taken in the same stretches of time (and process placements), not minutes apart.
-    /// Ten by default: a block's raw ping-pong is short enough to fall in one of its two speeds
-    /// (see docs/latency.md), so a run needs several blocks for a stable baseline.
+    /// figures taken in the same stretches of time (and process placements), not minutes apart
+    /// (see docs/latency.md).
     #[arg(long, default_value_t = 10)]
     pub blocks: u32,
     /// Loss probability of every coordination message.
@@ -112,7 +111,8 @@ pub(crate) fn err(msg: impl Into<String>) -> LatencyError {
     LatencyError(msg.into())
 }
 
-/// Check the options; every message names its option.
+/// Check the options; every message names its option. Nothing is written: [`create_out`]
+/// creates the folder afterwards.
 pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result<LatencyConfig, String> {
     let mut teams = Vec::new();
     for part in a.agents.split(',') {
@@ -161,7 +161,6 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
             out.display()
         ));
     }
-    std::fs::create_dir_all(&out).map_err(|e| format!("--out {}: {e}", out.display()))?;
     let program =
         std::env::current_exe().map_err(|e| format!("cannot find the patrolbench executable: {e}"))?;
     Ok(LatencyConfig {
@@ -184,4 +183,9 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
         program,
         bridge_program,
     })
+}
+
+/// Create the run folder of a resolved latency run (a bad `--out` is the user's: exit 2).
+pub fn create_out(cfg: &LatencyConfig) -> Result<(), String> {
+    std::fs::create_dir_all(&cfg.out).map_err(|e| format!("--out {}: {e}", cfg.out.display()))
 }

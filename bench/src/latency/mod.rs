@@ -23,7 +23,7 @@ pub mod placement;
 pub mod procs;
 pub mod rows;
 
-pub use config::{Announcers, LatencyArgs, LatencyConfig, LatencyError, resolve};
+pub use config::{Announcers, LatencyArgs, LatencyConfig, LatencyError, create_out, resolve};
 pub use measure::{LatencyMeasurement, measure};
 
 /// `patrolbench latency` after parsing: measure, print, write. Exit code 1 on failure.

@@ -7,7 +7,7 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use super::config::{LatencyConfig, LatencyError, err};
-use super::measure::{BlockRatios, LatencyMeasurement};
+use super::measure::{BlockRatios, LatencyMeasurement, TeamMeasurement};
 use super::rows::Row;
 use super::{figure, merge};
 
@@ -75,54 +75,65 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
         );
     }
     for t in &m.teams {
-        let c = &t.merged.counters;
+        team_lines(&mut s, t);
+    }
+    target_lines(&mut s, rows);
+    s
+}
+
+/// The counters of one team and, with several blocks, each block's ratios and p50s.
+fn team_lines(s: &mut String, t: &TeamMeasurement) {
+    let c = &t.merged.counters;
+    let _ = writeln!(
+        s,
+        "N={}: {} negotiations, {} all answered, {} with a winner, {} acks received, {} incomplete rounds, {} suppressed follow-on messages, {} stale, {} overflowed; announce published and {} receivers woken in {:.1} us, a responder's answer took {:.1} us (p50)",
+        t.agents,
+        c.negotiations,
+        c.all_answered,
+        c.with_winner,
+        c.acks_received,
+        c.incomplete,
+        c.suppressed,
+        c.stale,
+        c.overflowed,
+        t.agents - 1,
+        c.announce_wake_p50_us,
+        c.reply_p50_us
+    );
+    if t.block_ratios.len() > 1 {
+        let list = |f: fn(&BlockRatios) -> Option<f64>| {
+            t.block_ratios
+                .iter()
+                .map(|b| f(b).map_or("-".to_string(), |x| format!("{x:.2}")))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
         let _ = writeln!(
             s,
-            "N={}: {} negotiations, {} all answered, {} with a winner, {} acks received, {} incomplete rounds, {} suppressed follow-on messages, {} stale, {} overflowed; announce published and {} receivers woken in {:.1} us, a responder's answer took {:.1} us (p50)",
+            "N={}: per block (p50 ratios): round trip / ping-pong {}; all offers / fan-out {}",
             t.agents,
-            c.negotiations,
-            c.all_answered,
-            c.with_winner,
-            c.acks_received,
-            c.incomplete,
-            c.suppressed,
-            c.stale,
-            c.overflowed,
-            t.agents - 1,
-            c.announce_wake_p50_us,
-            c.reply_p50_us
+            list(|b| b.round_trip),
+            list(|b| b.all_offers)
         );
-        if t.block_ratios.len() > 1 {
-            let list = |f: fn(&BlockRatios) -> Option<f64>| {
-                t.block_ratios
-                    .iter()
-                    .map(|b| f(b).map_or("-".to_string(), |x| format!("{x:.2}")))
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            let _ = writeln!(
-                s,
-                "N={}: per block (p50 ratios): round trip / ping-pong {}; all offers / fan-out {}",
-                t.agents,
-                list(|b| b.round_trip),
-                list(|b| b.all_offers)
-            );
-            let pairs = |ours: fn(&BlockRatios) -> f64, raw: fn(&BlockRatios) -> f64| {
-                t.block_ratios
-                    .iter()
-                    .map(|b| format!("{:.2}/{:.2}", ours(b), raw(b)))
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            let _ = writeln!(
-                s,
-                "N={}: per block (p50 us, ours/raw): round trip {}; all offers {}",
-                t.agents,
-                pairs(|b| b.round_trip_p50_us, |b| b.raw_pingpong_p50_us),
-                pairs(|b| b.all_offers_p50_us, |b| b.raw_fanout_p50_us)
-            );
-        }
+        let pairs = |ours: fn(&BlockRatios) -> f64, raw: fn(&BlockRatios) -> f64| {
+            t.block_ratios
+                .iter()
+                .map(|b| format!("{:.2}/{:.2}", ours(b), raw(b)))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let _ = writeln!(
+            s,
+            "N={}: per block (p50 us, ours/raw): round trip {}; all offers {}",
+            t.agents,
+            pairs(|b| b.round_trip_p50_us, |b| b.raw_pingpong_p50_us),
+            pairs(|b| b.all_offers_p50_us, |b| b.raw_fanout_p50_us)
+        );
     }
+}
+
+/// Each target's verdict, and the three-hop round trip beside the ping-pong.
+fn target_lines(s: &mut String, rows: &[Row]) {
     for (metric, n, raw, bound) in TARGETS {
         if let Some(r) = rows.iter().find(|r| r.metric == metric && r.agents == n)
             && let Some(x) = r.ratio_p50
@@ -136,7 +147,6 @@ pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
     {
         let _ = writeln!(s, "announce_to_ack N=2 (three one-way hops) is {x:.2}x raw_pingpong at p50");
     }
-    s
 }
 
 /// HdrHistogram's percentile-distribution text (`.hgrm`), values in microseconds.
