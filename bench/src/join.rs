@@ -59,7 +59,8 @@ pub struct JoinArgs {
     pub set: Vec<(String, String)>,
 }
 
-/// Check the options; every message names its option.
+/// Check the options; every message names its option. Reads the files they name, writes
+/// nothing ([`command`] creates `--out` after it).
 fn setup(a: &JoinArgs) -> Result<(HostPlan, TrialSetup, TrialSpec), String> {
     let plan = HostPlan::parse(&a.hosts, a.agents).map_err(|e| format!("--hosts {e}"))?;
     if a.host == MAIN_HOST || !plan.has_host(&a.host) {
@@ -90,7 +91,6 @@ fn setup(a: &JoinArgs) -> Result<(HostPlan, TrialSetup, TrialSpec), String> {
             a.out.display()
         ));
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("--out {}: {e}", a.out.display()))?;
     let program =
         std::env::current_exe().map_err(|e| format!("cannot find the patrolbench executable: {e}"))?;
     let setup = TrialSetup {
@@ -114,7 +114,10 @@ fn setup(a: &JoinArgs) -> Result<(HostPlan, TrialSetup, TrialSpec), String> {
 
 /// Run `patrolbench join`; exit 0 when every agent of this host finished cleanly.
 pub fn command(a: &JoinArgs) -> ExitCode {
-    let (plan, setup, spec) = match setup(a) {
+    let prepared = setup(a).and_then(|s| {
+        std::fs::create_dir_all(&a.out).map(|()| s).map_err(|e| format!("--out {}: {e}", a.out.display()))
+    });
+    let (plan, setup, spec) = match prepared {
         Ok(s) => s,
         Err(e) => {
             eprintln!("patrolbench join: {e}");
