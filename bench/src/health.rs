@@ -2,11 +2,11 @@
 //! duplicate allocations (two or more robots holding one target at the same time, found by
 //! overlapping the agents' goal logs) and the longest time any target waited for a visit.
 //!
-//! Interpretation (README): a robot "holds" a target from the sim time its goal became that
-//! target until its goal changed (reached, re-allocated, interrupted) or its process stopped.
-//! Intervals that merely touch (one robot leaves a target as another takes it in the same tick)
-//! are not a duplicate. A SIGKILLed agent writes no report, so its goals before the kill are not
-//! seen; its restarted successor's are.
+//! Interpretation (docs/results-format.md): a robot "holds" a target from the sim time its goal
+//! became that target until its goal changed (reached, re-allocated, interrupted) or its process
+//! stopped. Intervals that merely touch (one robot leaves a target as another takes it in the
+//! same tick) are not a duplicate. A SIGKILLed agent writes no report, so its goals before the
+//! kill are not seen; its restarted successor's are.
 
 use agents::metrics::AgentReport;
 use serde::{Deserialize, Serialize};
