@@ -189,3 +189,71 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
 pub fn create_out(cfg: &LatencyConfig) -> Result<(), String> {
     std::fs::create_dir_all(&cfg.out).map_err(|e| format!("--out {}: {e}", cfg.out.display()))
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        args: LatencyArgs,
+    }
+
+    const OUT: &str = "/nonexistent/benchcli-latency/out";
+
+    fn resolved(list: &[&str]) -> Result<LatencyConfig, String> {
+        let cmd = Cmd::try_parse_from(["latency"].iter().chain(list)).map_err(|e| e.to_string())?;
+        resolve(&cmd.args, || PathBuf::from(OUT))
+    }
+
+    #[test]
+    fn the_defaults_resolve_and_nothing_is_written() {
+        let c = resolved(&[]).expect("the defaults are valid");
+        assert_eq!(c.teams, vec![2, 8, 24]);
+        assert_eq!((c.rounds, c.warmup, c.blocks, c.seed), (1000, 20, 10, 1));
+        assert_eq!(c.max_delay, Duration::ZERO);
+        assert!(c.bridge_program.is_none());
+        assert_eq!(c.out, PathBuf::from(OUT));
+        assert!(!c.out.exists(), "resolve creates no folder");
+    }
+
+    #[test]
+    fn options_resolve() {
+        let c = resolved(&["--agents", "4,2,4", "--rounds", "30", "--blocks", "3", "--latency", "2ms:1ms"])
+            .expect("valid");
+        assert_eq!(c.teams, vec![4, 2], "repeats are dropped, order kept");
+        assert_eq!((c.rounds, c.blocks), (30, 3));
+        assert_eq!(c.max_delay, Duration::from_millis(3), "fixed plus jitter");
+    }
+
+    #[test]
+    fn every_bad_value_is_named_by_its_option() {
+        let cases: &[(&[&str], &str)] = &[
+            (&["--agents", "1"], "--agents: 1: a latency team has 2 to"),
+            (&["--agents", "2,x"], "--agents: 'x' is not a team size"),
+            (&["--rounds", "0"], "--rounds 0: must be between 1 and 1000000"),
+            (&["--warmup", "100001"], "--warmup 100001: at most 100000"),
+            (&["--blocks", "0"], "--blocks 0: must be between 1 and"),
+            (
+                &["--rounds", "3", "--blocks", "4"],
+                "--blocks 4: must be between 1 and the smaller of --rounds (3)",
+            ),
+            (&["--loss", "1.5"], "--loss"),
+            (&["--ack-loss=-0.1"], "--ack-loss"),
+            (&["--latency", "soon"], "--latency"),
+            (&["--cpus", "fast"], "--cpus"),
+        ];
+        let mut wrong = Vec::new();
+        for (list, expected) in cases {
+            match resolved(list) {
+                Ok(_) => wrong.push(format!("{list:?}: resolved, expected '{expected}'")),
+                Err(e) if !e.contains(expected) => wrong.push(format!("{list:?}: '{e}' lacks '{expected}'")),
+                Err(_) => {}
+            }
+        }
+        assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    }
+}
