@@ -7,8 +7,9 @@
 //! Run: `cargo bench -p allocation --bench core -- --warm-up-time 1 --measurement-time 3`.
 
 use std::hint::black_box;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+mod support;
 
 use allocation::capability::CapabilityScore;
 use allocation::graph::{CsrGraph, grid_graph};
@@ -16,42 +17,13 @@ use allocation::paths::ShortestPaths;
 use allocation::saude::{Saude, SaudeConfig};
 use allocation::{Body, Message, Outbox, Recipient, Strategy};
 use criterion::{BenchmarkId, Criterion};
-use petgraph::graph::{DiGraph, NodeIndex};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use scenario::time::SimTime;
 
-fn cumberland() -> CsrGraph {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let p = [root.join("../../scenario/maps"), root.join("../../../shared/maps")]
-        .into_iter()
-        .map(|b| b.join("cumberland/cumberland.graph"))
-        .find(|p| p.exists())
-        .expect("cumberland.graph under scenario/maps or ../shared/maps");
-    CsrGraph::from_patrol_graph(&scenario::graph::load(&p).expect("cumberland parses"))
-}
-
-fn graphs() -> Vec<(&'static str, CsrGraph)> {
-    vec![
-        ("cumberland", cumberland()),
-        ("grid_1k", grid_graph(32, 32, 1.0, 1)),
-        ("grid_10k", grid_graph(100, 100, 1.0, 2)),
-        ("grid_100k", grid_graph(316, 316, 1.0, 3)),
-    ]
-}
-
-fn to_petgraph(g: &CsrGraph) -> (DiGraph<(), u64>, Vec<NodeIndex>) {
-    let mut pg = DiGraph::<(), u64>::with_capacity(g.vertex_count(), g.arc_count());
-    let nodes: Vec<NodeIndex> = (0..g.vertex_count()).map(|_| pg.add_node(())).collect();
-    for a in 0..g.arc_count() as u32 {
-        pg.add_edge(nodes[g.arc_from(a) as usize], nodes[g.arc_to(a) as usize], g.cost(a));
-    }
-    (pg, nodes)
-}
-
 fn dijkstra(c: &mut Criterion) {
     let mut group = c.benchmark_group("dijkstra");
-    for (name, g) in graphs() {
+    for (name, g) in support::graphs() {
         let source = g.vertex_count() as u32 / 2;
         let mut sp = ShortestPaths::new(g.vertex_count());
         group.bench_function(BenchmarkId::new("ours", name), |b| {
@@ -60,7 +32,7 @@ fn dijkstra(c: &mut Criterion) {
                 black_box(sp.dist(0))
             })
         });
-        let (pg, nodes) = to_petgraph(&g);
+        let (pg, nodes) = support::to_petgraph(&g);
         group.bench_function(BenchmarkId::new("petgraph", name), |b| {
             b.iter(|| {
                 black_box(petgraph::algo::dijkstra(&pg, nodes[source as usize], None, |e| *e.weight()).len())
@@ -105,7 +77,7 @@ impl Incremental {
 
 fn incremental(c: &mut Criterion) {
     let mut group = c.benchmark_group("incremental");
-    for (name, g) in graphs() {
+    for (name, g) in support::graphs() {
         for (kind, factor) in [("increase", 2.0), ("decrease", 0.5)] {
             let mut inc = Incremental::new(g.clone(), 7);
             group.bench_function(BenchmarkId::new(kind, name), |b| {
@@ -117,7 +89,7 @@ fn incremental(c: &mut Criterion) {
 }
 
 fn negotiation(c: &mut Criterion) {
-    let g = cumberland();
+    let g = support::cumberland();
     let score = CapabilityScore { sigma_p: 40.0, sigma_n: 2.0 };
     let mut b_agent = Saude::new(1, 4, g, 17, 0.4, score, SaudeConfig::default());
     let mut out = Outbox::new();
@@ -185,9 +157,37 @@ fn percentiles() {
     }
 }
 
+/// Whether the command line asks for the incremental percentiles: always, unless it lists the
+/// benchmarks or names filters none of which is about the incremental update (so a
+/// `-- dijkstra` run does not wait for them).
+fn wants_percentiles() -> bool {
+    // Criterion's options that take a value: their values are not filters.
+    const VALUED: &[&str] = &[
+        "--warm-up-time", "--measurement-time", "--sample-size", "--profile-time", "--save-baseline",
+        "--baseline", "--load-baseline", "--noise-threshold", "--confidence-level",
+        "--significance-level", "--nresamples", "--output-format", "--color", "--format",
+        "--plotting-backend", "--logfile",
+    ];
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--list") {
+        return false;
+    }
+    let mut filters = Vec::new();
+    let mut i = 0;
+    while i < args.len() {
+        if VALUED.contains(&args[i].as_str()) {
+            i += 1;
+        } else if !args[i].starts_with('-') {
+            filters.push(args[i].as_str());
+        }
+        i += 1;
+    }
+    filters.is_empty() || filters.iter().any(|f| f.contains("incremental"))
+}
+
 fn main() {
     let mut c = Criterion::default().configure_from_args();
-    if !std::env::args().any(|a| a == "--list") {
+    if wants_percentiles() {
         percentiles();
     }
     dijkstra(&mut c);
