@@ -163,10 +163,22 @@ fn percentiles() {
 fn wants_percentiles() -> bool {
     // Criterion's options that take a value: their values are not filters.
     const VALUED: &[&str] = &[
-        "--warm-up-time", "--measurement-time", "--sample-size", "--profile-time", "--save-baseline",
-        "--baseline", "--load-baseline", "--noise-threshold", "--confidence-level",
-        "--significance-level", "--nresamples", "--output-format", "--color", "--format",
-        "--plotting-backend", "--logfile",
+        "--warm-up-time",
+        "--measurement-time",
+        "--sample-size",
+        "--profile-time",
+        "--save-baseline",
+        "--baseline",
+        "--load-baseline",
+        "--noise-threshold",
+        "--confidence-level",
+        "--significance-level",
+        "--nresamples",
+        "--output-format",
+        "--color",
+        "--format",
+        "--plotting-backend",
+        "--logfile",
     ];
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.iter().any(|a| a == "--list") {

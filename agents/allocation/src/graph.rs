@@ -46,6 +46,10 @@ pub struct CsrGraph {
     positions: Vec<[f64; 2]>,
     /// Micrometres per `.graph` cost unit (1e6: the unit is the metre).
     unit_micros: f64,
+    /// Bounds on every arc cost: exact when built, widened (never narrowed) by `set_cost`, so
+    /// they stay true bounds at O(1) per change. Dijkstra picks its queue from them.
+    min_cost: Cost,
+    max_cost: Cost,
 }
 
 /// One undirected edge given to [`CsrGraph::from_edges`]: `a -> b` costs `cost_ab`, `b -> a` costs `cost_ba`.
@@ -137,6 +141,7 @@ impl CsrGraph {
             in_arcs[fill[t as usize] as usize] = id as ArcId;
             fill[t as usize] += 1;
         }
+        let (min_cost, max_cost) = cost_bounds(&cost);
         Ok(CsrGraph {
             out_start,
             arc_to,
@@ -147,6 +152,8 @@ impl CsrGraph {
             edge_arcs,
             positions,
             unit_micros: 1e6,
+            min_cost,
+            max_cost,
         })
     }
 
@@ -220,6 +227,8 @@ impl CsrGraph {
             edge_arcs,
             positions: self.positions.clone(),
             unit_micros: self.unit_micros,
+            min_cost: self.min_cost,
+            max_cost: self.max_cost,
         };
         (g, map)
     }
@@ -257,6 +266,13 @@ impl CsrGraph {
     pub fn out_arcs(&self, v: u32) -> std::ops::Range<u32> {
         self.out_start[v as usize]..self.out_start[v as usize + 1]
     }
+    /// Heads and costs of `v`'s out-arcs, in arc order: two slices of the same length, so a
+    /// loop over them zipped needs no bounds checks.
+    #[inline]
+    pub fn out_heads_costs(&self, v: u32) -> (&[u32], &[Cost]) {
+        let r = self.out_start[v as usize] as usize..self.out_start[v as usize + 1] as usize;
+        (&self.arc_to[r.clone()], &self.cost[r])
+    }
     /// In-arc ids of `v`.
     #[inline]
     pub fn in_arcs(&self, v: u32) -> &[ArcId] {
@@ -277,7 +293,16 @@ impl CsrGraph {
     /// Change one arc's cost in O(1); returns the old cost. Costs are kept positive (>= 1).
     #[inline]
     pub fn set_cost(&mut self, a: ArcId, c: Cost) -> Cost {
-        std::mem::replace(&mut self.cost[a as usize], c.max(1))
+        let c = c.max(1);
+        self.min_cost = self.min_cost.min(c);
+        self.max_cost = self.max_cost.max(c);
+        std::mem::replace(&mut self.cost[a as usize], c)
+    }
+    /// A lower and an upper bound on every arc cost (`(1, 1)` without arcs). Exact for a new
+    /// graph; after `set_cost` they may be looser than the costs now held, never wrong.
+    #[inline]
+    pub fn cost_bounds(&self) -> (Cost, Cost) {
+        (self.min_cost, self.max_cost)
     }
     /// The two arcs of undirected edge `e`: `[a -> b, b -> a]` with `a < b` as given.
     pub fn edge_arcs(&self, e: usize) -> [ArcId; 2] {
@@ -312,6 +337,13 @@ impl CsrGraph {
     /// All arc costs (for cloning a cost state or comparing).
     pub fn costs(&self) -> &[Cost] {
         &self.cost
+    }
+}
+
+fn cost_bounds(cost: &[Cost]) -> (Cost, Cost) {
+    match (cost.iter().min(), cost.iter().max()) {
+        (Some(&lo), Some(&hi)) => (lo, hi),
+        _ => (1, 1),
     }
 }
 

@@ -6,9 +6,38 @@
 //! depend on processing order, a full recompute and any sequence of incremental updates give
 //! identical `dist` and `parent` arrays (checked by a property test), and every agent holding
 //! the same costs extracts the same path (ties toward the lowest vertex index).
+//!
+//! Two queues give the same result (the tree does not depend on the settling order). When the
+//! arc costs lie within a ratio of about 30 of each other (patrol graphs: 8 on Cumberland;
+//! the benchmark grids: 2), a full compute settles vertices bucket by bucket (Dinitz's rule: with
+//! buckets no wider than the cheapest arc, every vertex in the lowest non-empty bucket already
+//! has its final distance, so a bucket is settled in any order and needs no heap). Otherwise,
+//! and for the incremental repairs, a 4-ary heap orders them. docs/performance.md
+//! ("Shortest paths") has the measurements behind this.
 
 use crate::graph::{ArcId, Cost, CsrGraph, INF, NONE};
-use crate::heap::QuadHeap;
+use crate::heap::{BucketRing, LazyHeap, MAX_BUCKETS};
+
+/// Which queue a full compute uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Queue {
+    /// Buckets when the graph's cost bounds allow them, else the heap.
+    #[default]
+    Auto,
+    /// Always the heap (the reference for the buckets in tests and benchmarks).
+    Heap,
+}
+
+/// The bucket width `2^shift` and the ring size for costs in `lo..=hi`, if a ring of at most
+/// [`MAX_BUCKETS`] covers them. The width is the largest power of two not above the cheapest
+/// arc (so a shift, not a division, finds a bucket); a relaxation from bucket `k` lands in
+/// `k + 1 ..= k + 1 + (hi >> shift)`, so that many buckets plus the current one must fit.
+fn bucket_plan(lo: Cost, hi: Cost) -> Option<(u32, usize)> {
+    let shift = Cost::BITS - 1 - lo.max(1).leading_zeros();
+    let span = (hi >> shift).checked_add(2)?;
+    let buckets = usize::try_from(span).ok()?.checked_next_power_of_two()?;
+    (buckets <= MAX_BUCKETS).then_some((shift, buckets))
+}
 
 /// Distances and the shortest-path tree from one source, plus the scratch space to compute and
 /// repair them without allocating.
@@ -17,7 +46,8 @@ pub struct ShortestPaths {
     source: u32,
     dist: Vec<Cost>,
     parent: Vec<u32>,
-    heap: QuadHeap,
+    heap: LazyHeap,
+    ring: BucketRing,
     /// Affected-subtree scratch for increases: membership stamps and the member list.
     stamp: Vec<u32>,
     epoch: u32,
@@ -31,7 +61,8 @@ impl ShortestPaths {
             source: NONE,
             dist: vec![INF; n],
             parent: vec![NONE; n],
-            heap: QuadHeap::new(n),
+            heap: LazyHeap::new(),
+            ring: BucketRing::default(),
             stamp: vec![0; n],
             epoch: 0,
             subtree: Vec::with_capacity(n),
@@ -58,35 +89,98 @@ impl ShortestPaths {
 
     /// Full Dijkstra from `source`.
     pub fn compute(&mut self, g: &CsrGraph, source: u32) {
-        debug_assert_eq!(g.vertex_count(), self.dist.len());
-        self.dist.fill(INF);
-        self.parent.fill(NONE);
-        self.heap.clear();
-        self.source = source;
-        self.dist[source as usize] = 0;
-        self.heap.push_or_decrease(source, 0);
-        self.run(g, false);
+        self.compute_using(g, source, Queue::Auto);
     }
 
-    /// Settle the heap. With `restricted`, relax only into the current affected subtree.
-    #[inline]
-    fn run(&mut self, g: &CsrGraph, restricted: bool) {
-        while let Some((d, x)) = self.heap.pop() {
-            for a in g.out_arcs(x) {
-                let y = g.arc_to(a);
-                if restricted && self.stamp[y as usize] != self.epoch {
+    /// Full Dijkstra from `source` with the queue `queue` (the result is the same).
+    pub fn compute_using(&mut self, g: &CsrGraph, source: u32, queue: Queue) {
+        debug_assert_eq!(g.vertex_count(), self.dist.len());
+        // Clearing is a memset of 12 bytes a vertex, under 1% of a query at every size measured.
+        self.dist.fill(INF);
+        self.parent.fill(NONE);
+        self.source = source;
+        self.dist[source as usize] = 0;
+        let (lo, hi) = g.cost_bounds();
+        match bucket_plan(lo, hi).filter(|_| queue == Queue::Auto) {
+            Some((shift, buckets)) => {
+                self.ring.prepare(buckets, g.vertex_count());
+                self.ring.push(0, source);
+                self.run_buckets(g, shift);
+            }
+            None => {
+                self.heap.clear();
+                self.heap.reserve_total(g.vertex_count() + g.arc_count());
+                self.heap.push(source, 0);
+                self.run::<false>(g);
+            }
+        }
+    }
+
+    /// Settle the ring bucket by bucket. Bucket `k` (absolute; ring index `k % buckets`) holds
+    /// the vertices whose distance is in `[k << shift, (k + 1) << shift)` at the time they were
+    /// put there; one whose distance dropped into a lower bucket since is skipped. A vertex
+    /// goes into a bucket once at most: not again when a drop keeps it in the same bucket.
+    fn run_buckets(&mut self, g: &CsrGraph, shift: u32) {
+        let mask = self.ring.buckets() - 1;
+        let (dist, parent, ring) = (&mut self.dist[..], &mut self.parent[..], &mut self.ring);
+        let (mut k, mut b): (Cost, usize) = (0, 0);
+        loop {
+            // Relaxations from bucket k land in k + 1 or above, so this bucket does not grow
+            // while it is walked.
+            for i in 0..ring.len(b) {
+                let x = ring.get(b, i);
+                let d = dist[x as usize];
+                if d >> shift != k {
                     continue;
                 }
-                let c = d + g.cost(a);
-                let dy = self.dist[y as usize];
+                let (heads, costs) = g.out_heads_costs(x);
+                for (&y, &w) in heads.iter().zip(costs) {
+                    let c = d + w;
+                    let dy = dist[y as usize];
+                    if c < dy {
+                        dist[y as usize] = c;
+                        parent[y as usize] = x;
+                        let kc = c >> shift;
+                        if dy == INF || dy >> shift != kc {
+                            ring.push(kc as usize & mask, y);
+                        }
+                    } else if c == dy && x < parent[y as usize] {
+                        parent[y as usize] = x;
+                    }
+                }
+            }
+            ring.empty_bucket(b);
+            let Some(step) = ring.next_after(b) else { break };
+            k += step as Cost;
+            b = (b + step) & mask;
+        }
+    }
+
+    /// Settle the heap. With `RESTRICTED`, relax only into the current affected subtree.
+    /// A vertex whose distance dropped after it was pushed has a stale entry left in the heap
+    /// (no decrease-key); it comes out with a key above the vertex's distance and is skipped.
+    #[inline]
+    fn run<const RESTRICTED: bool>(&mut self, g: &CsrGraph) {
+        let (dist, parent) = (&mut self.dist[..], &mut self.parent[..]);
+        while let Some((d, x)) = self.heap.pop() {
+            if d != dist[x as usize] {
+                continue;
+            }
+            let (heads, costs) = g.out_heads_costs(x);
+            for (&y, &w) in heads.iter().zip(costs) {
+                if RESTRICTED && self.stamp[y as usize] != self.epoch {
+                    continue;
+                }
+                let c = d + w;
+                let dy = dist[y as usize];
                 if c < dy {
-                    self.dist[y as usize] = c;
-                    self.parent[y as usize] = x;
-                    self.heap.push_or_decrease(y, c);
-                } else if c == dy && x < self.parent[y as usize] {
+                    dist[y as usize] = c;
+                    parent[y as usize] = x;
+                    self.heap.push(y, c);
+                } else if c == dy && x < parent[y as usize] {
                     // Every tight predecessor is settled before y (costs are positive), so the
                     // lowest index wins regardless of order.
-                    self.parent[y as usize] = x;
+                    parent[y as usize] = x;
                 }
             }
         }
@@ -100,14 +194,16 @@ impl ShortestPaths {
         if new == old || du == INF || self.source == NONE {
             return;
         }
+        // A clone does not carry the heap's capacity.
+        self.heap.reserve_total(g.vertex_count() + g.arc_count());
         if new < old {
             let c = du + new;
             let dv = self.dist[v as usize];
             if c < dv {
                 self.dist[v as usize] = c;
                 self.parent[v as usize] = u;
-                self.heap.push_or_decrease(v, c);
-                self.run(g, false);
+                self.heap.push(v, c);
+                self.run::<false>(g);
             } else if c == dv && u < self.parent[v as usize] {
                 self.parent[v as usize] = u;
             }
@@ -149,10 +245,10 @@ impl ShortestPaths {
             if best.0 != INF {
                 self.dist[s as usize] = best.0;
                 self.parent[s as usize] = best.1;
-                self.heap.push_or_decrease(s, best.0);
+                self.heap.push(s, best.0);
             }
         }
-        self.run(g, true);
+        self.run::<true>(g);
     }
 
     /// Mark `root` and all its tree descendants with a fresh epoch and list them in `subtree`.
