@@ -100,6 +100,10 @@ impl ShortestPaths {
         self.parent.fill(NONE);
         self.source = source;
         self.dist[source as usize] = 0;
+        // Room for the incremental repairs too, so that once one query has run on this graph
+        // nothing allocates again.
+        self.heap.clear();
+        self.heap.reserve_total(g.vertex_count() + g.arc_count());
         let (lo, hi) = g.cost_bounds();
         match bucket_plan(lo, hi).filter(|_| queue == Queue::Auto) {
             Some((shift, buckets)) => {
@@ -108,8 +112,6 @@ impl ShortestPaths {
                 self.run_buckets(g, shift);
             }
             None => {
-                self.heap.clear();
-                self.heap.reserve_total(g.vertex_count() + g.arc_count());
                 self.heap.push(source, 0);
                 self.run::<false>(g);
             }

@@ -1,10 +1,12 @@
-//! Shortest paths against petgraph's Dijkstra (the oracle), and incremental repair against a
-//! full recompute after thousands of random arc cost changes.
+//! Shortest paths against petgraph's Dijkstra (the oracle) and against a plain reference
+//! Dijkstra with the tree rule written out (distances and parents, both queues, ties
+//! included), and incremental repair against a full recompute after thousands of random arc
+//! cost changes.
 
 mod common;
 
 use allocation::graph::{CsrGraph, EdgeSpec, INF, grid_graph};
-use allocation::paths::ShortestPaths;
+use allocation::paths::{Queue, ShortestPaths};
 use petgraph::graph::{DiGraph, NodeIndex};
 use proptest::prelude::*;
 
@@ -16,6 +18,42 @@ fn oracle(g: &CsrGraph, source: u32) -> Vec<u64> {
     }
     let d = petgraph::algo::dijkstra(&pg, nodes[source as usize], None, |e| *e.weight());
     (0..g.vertex_count()).map(|v| d.get(&nodes[v]).copied().unwrap_or(INF)).collect()
+}
+
+/// The specification, in the plainest form: O(n^2) Dijkstra for the distances, then each
+/// vertex's parent is the lowest-index `u` with an arc `u -> v` and `dist[u] + cost == dist[v]`.
+fn reference(g: &CsrGraph, source: u32) -> (Vec<u64>, Vec<u32>) {
+    let n = g.vertex_count();
+    let mut dist = vec![INF; n];
+    let mut done = vec![false; n];
+    dist[source as usize] = 0;
+    while let Some(u) = (0..n).filter(|&v| !done[v] && dist[v] != INF).min_by_key(|&v| dist[v]) {
+        done[u] = true;
+        for a in g.out_arcs(u as u32) {
+            let v = g.arc_to(a) as usize;
+            dist[v] = dist[v].min(dist[u] + g.cost(a));
+        }
+    }
+    let mut parent = vec![u32::MAX; n];
+    for a in 0..g.arc_count() as u32 {
+        let (u, v) = (g.arc_from(a), g.arc_to(a));
+        let du = dist[u as usize];
+        if v != source && du != INF && du + g.cost(a) == dist[v as usize] {
+            parent[v as usize] = parent[v as usize].min(u);
+        }
+    }
+    (dist, parent)
+}
+
+/// Random edges over `n` vertices with no spanning path (so some vertices may be unreachable).
+fn sparse_graph(n: u32, edges: &[(u32, u32, u64, u64)]) -> CsrGraph {
+    let edges: Vec<EdgeSpec> = edges
+        .iter()
+        .map(|&(a, b, c1, c2)| (a % n, b % n, c1, c2))
+        .filter(|&(a, b, ..)| a != b)
+        .map(|(a, b, cost_ab, cost_ba)| EdgeSpec { a, b, cost_ab, cost_ba })
+        .collect();
+    CsrGraph::from_edges(vec![[0.0; 2]; n as usize], &edges).unwrap()
 }
 
 fn random_graph(n: u32, extra: &[(u32, u32, u64, u64)]) -> CsrGraph {
@@ -104,8 +142,43 @@ fn incremental_equals_full_on_a_10k_grid_after_2000_changes() {
     assert_eq!(full.distances(), oracle(&g, 5050).as_slice());
 }
 
+/// Cost ranges: 1..4 (ties everywhere, the bucket ring), 10..40 and 1e6..2e6 (the ring, with
+/// buckets narrower than the cheapest arc, as on the bench grids) and 1..10^7 (a ratio no ring
+/// covers: the heap).
+fn cost_range() -> impl Strategy<Value = (u64, u64)> {
+    prop_oneof![Just((1u64, 4u64)), Just((10, 40)), Just((1_000_000, 2_000_000)), Just((1, 10_000_000))]
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Both queues give the reference's distances and parents, also after cost changes that
+    /// loosen the graph's cost bounds.
+    #[test]
+    fn both_queues_equal_the_reference_with_ties(
+        n in 2u32..50,
+        (lo, hi) in cost_range(),
+        edges in prop::collection::vec((0u32..50, 0u32..50, any::<u64>(), any::<u64>()), 0..120),
+        changes in prop::collection::vec((any::<u32>(), any::<u64>()), 0..8),
+        source in 0u32..50,
+    ) {
+        let span = hi - lo + 1;
+        let edges: Vec<_> = edges.iter().map(|&(a, b, x, y)| (a, b, lo + x % span, lo + y % span)).collect();
+        let mut g = sparse_graph(n, &edges);
+        let source = source % n;
+        let mut sp = ShortestPaths::new(n as usize);
+        for round in 0..=changes.len() {
+            let (dist, parent) = reference(&g, source);
+            for queue in [Queue::Auto, Queue::Heap] {
+                sp.compute_using(&g, source, queue);
+                prop_assert_eq!(sp.distances(), dist.as_slice(), "{:?}, round {}", queue, round);
+                prop_assert_eq!(sp.parents(), parent.as_slice(), "{:?}, round {}", queue, round);
+            }
+            if let (Some(&(arc, cost)), true) = (changes.get(round), g.arc_count() > 0) {
+                g.set_cost(arc % g.arc_count() as u32, lo + cost % (4 * span));
+            }
+        }
+    }
 
     #[test]
     fn random_graphs_agree_with_petgraph(
