@@ -2,8 +2,7 @@
 //! decrease-key, and a ring of buckets for when the arc costs lie within a small ratio of each
 //! other (paths.rs says which runs when).
 //!
-//! The heap:
-//! Dijkstra pushes a vertex again when its distance drops and skips the stale entry when it
+//! The heap: Dijkstra pushes a vertex again when its distance drops and skips the stale entry when it
 //! comes out (paths.rs), so the heap needs no position table. The order is on the cost alone:
 //! entries of equal cost come out in an order fixed by the pushes, and the shortest-path tree
 //! does not depend on that order (paths.rs, "canonical"). A pop walks the hole left at the root
