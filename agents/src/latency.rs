@@ -570,16 +570,15 @@ fn prepare(
         score: CapabilityScore { sigma_p: 50.0, sigma_n: 5.0 },
         params: Default::default(),
     };
-    let mut strategy = allocation::build(Method::Saude, setup).map_err(|e| e.to_string())?;
+    let mut strategy = allocation::build(Method::Saude, setup);
     let now = monotonic_sim();
     out.clear();
     if announcer {
         // Every target but the round's task was just served: SAUDE's utility picks the task.
-        // One message, its task changed per vertex: a task complete is 1.3 KiB, and building one
-        // per vertex doubled the announcer's set-up (10.4 against 5.5 us), which alone changed the
-        // measured round trip's scheduling pattern (see docs/latency.md).
-        let tc =
-            TaskComplete { task: 0, visited_at: now, waiting_s: 0.0, arc_count: 0, arcs: Default::default() };
+        // One message, its task changed per vertex: building one per vertex doubled the
+        // announcer's set-up (10.4 against 5.5 us), which alone changed the measured round
+        // trip's scheduling pattern (see docs/latency.md).
+        let tc = TaskComplete { task: 0, visited_at: now, waiting_s: 0.0, arcs: Default::default() };
         let mut msg = Message { sender: SETUP_SENDER, to: Recipient::All, body: Body::TaskComplete(tc) };
         for v in (0..graph.vertex_count() as u32).filter(|&v| v != plan.task) {
             if let Body::TaskComplete(tc) = &mut msg.body {
@@ -876,7 +875,7 @@ fn decide(
     let now = monotonic_sim() + r.clock_offset;
     out.clear();
     r.strategy.on_tick(now, out);
-    let winner = out.messages.iter().find_map(|m| match (m.body, m.to) {
+    let winner = out.messages.iter().find_map(|m| match (&m.body, m.to) {
         (Body::Ack { .. }, Recipient::One(w)) => Some(w),
         _ => None,
     });

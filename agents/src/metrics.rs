@@ -195,6 +195,13 @@ pub struct AgentReport {
     /// Messages addressed to this agent that were not yet due when it stopped.
     #[serde(default)]
     pub messages_in_flight_at_exit: KindCounts,
+    /// Messages addressed to this agent that arrived without all their fragments (one was lost
+    /// to a full queue) and were discarded whole.
+    #[serde(default)]
+    pub messages_discarded_incomplete: u64,
+    /// Samples this agent's inboxes lost because their shared-memory queues were full.
+    #[serde(default)]
+    pub samples_overflowed: u64,
     /// Faults injected on this agent's sends: sent, dropped, delayed, duplicated (per kind too).
     pub faults: serde_json::Value,
     pub negotiation_wall: Percentiles,

@@ -145,7 +145,7 @@ pub fn build_brain(
         score: score(task, &model),
         params: params.clone(),
     };
-    let strategy = allocation::build(opts.method, setup).map_err(|e| fail!("{e}"))?;
+    let strategy = allocation::build(opts.method, setup);
     let limits = Limits {
         max_velocity: robot.capabilities.max_velocity,
         max_acceleration: robot.capabilities.max_acceleration,
@@ -208,6 +208,9 @@ struct Endpoints {
     idle_in: Inbox<IdlenessBroadcast>,
     waiter: Waiter,
     wakers: Wakers,
+    /// Core messages into samples (fragments when too big for one) and back.
+    encoder: wire_map::Encoder,
+    decoder: wire_map::Decoder,
     team_mask: u64,
     others_mask: u64,
     realtime: bool,
@@ -234,6 +237,8 @@ impl Endpoints {
             idle_in: bus.inbox(team_mask)?,
             waiter: bus.waiter(opts.spin)?,
             wakers: bus.wakers(),
+            encoder: wire_map::Encoder::new(),
+            decoder: wire_map::Decoder::new(),
             team_mask,
             others_mask,
             realtime: matches!(opts.clock, ClockMode::Realtime(_)),
@@ -261,12 +266,9 @@ impl Endpoints {
     /// The coordination messages due by `now`, in delivery order, into `buf`.
     fn drain(&mut self, now: SimTime, buf: &mut Vec<Message>) -> Result<(), AgentError> {
         buf.clear();
-        self.coord_in.drain_ready(now, |env| {
-            if let Some(msg) = wire_map::from_wire(env) {
-                buf.push(msg);
-            }
-        })?;
-        self.idle_in.drain_ready(now, |env| buf.push(wire_map::idleness_from_wire(env)))?;
+        let decoder = &mut self.decoder;
+        self.coord_in.drain_ready(now, |env| buf.extend(decoder.coordination(env)))?;
+        self.idle_in.drain_ready(now, |env| buf.extend(decoder.idleness(env)))?;
         Ok(())
     }
 
@@ -283,12 +285,13 @@ impl Endpoints {
                 allocation::Recipient::All => self.others_mask,
                 allocation::Recipient::One(j) => wire::agent_bit(j) & self.team_mask,
             };
-            let report = match wire_map::to_wire(msg) {
-                wire_map::Wire::Coordination(c) => {
-                    self.coord_out.send_with_faults(injector, &c, receivers, now, deliver_at)
+            // One fault plan per message, however many samples it takes.
+            let report = match self.encoder.encode(msg).map_err(|e| fail!("{e}"))? {
+                wire_map::Wire::Coordination(parts) => {
+                    self.coord_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)
                 }
-                wire_map::Wire::Idleness(i) => {
-                    self.idle_out.send_with_faults(injector, &i, receivers, now, deliver_at)
+                wire_map::Wire::Idleness(parts) => {
+                    self.idle_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)
                 }
             }?;
             if self.realtime {
@@ -510,12 +513,18 @@ impl<'a> Shell<'a> {
         // message.
         let mut in_flight = KindTally::default();
         let end_of_time = SimTime(u64::MAX);
+        let decoder = &mut ep.decoder;
         let _ = ep.coord_in.drain_ready(end_of_time, |env| {
-            if let Some(msg) = wire_map::from_wire(env) {
+            if let Some(msg) = decoder.coordination(env) {
                 in_flight.add(msg.body.kind());
             }
         });
-        let _ = ep.idle_in.drain_ready(end_of_time, |_| in_flight.add(bus::faults::MessageKind::Idleness));
+        let _ = ep.idle_in.drain_ready(end_of_time, |env| {
+            if decoder.idleness(env).is_some() {
+                in_flight.add(bus::faults::MessageKind::Idleness);
+            }
+        });
+        decoder.finish();
         let mut sent = crate::metrics::KindCounts::new();
         for kind in bus::faults::MessageKind::ALL {
             let n = ep.coord_out.counters().sent(kind) + ep.idle_out.counters().sent(kind);
@@ -550,6 +559,8 @@ impl<'a> Shell<'a> {
             messages_sent: sent,
             messages_received: received,
             messages_in_flight_at_exit: in_flight.counts(),
+            messages_discarded_incomplete: ep.decoder.discarded(),
+            samples_overflowed: ep.coord_in.overflowed() + ep.idle_in.overflowed(),
             arcs_driven,
             arcs_blocked,
             arcs_raised,

@@ -54,7 +54,7 @@ fn driving_an_arc_allocates_nothing_per_tick() {
             score: score(&task, &model),
             params: Default::default(),
         };
-        let strategy = allocation::build(method, setup).expect("strategy");
+        let strategy = allocation::build(method, setup);
         let mut core = new_core(0, &map, g, strategy);
         let mut body = Body::new(map, [1.0, 2.0], 0.0);
         let mut out = TickOutput::default();

@@ -571,7 +571,27 @@ impl<P: Payload> Publisher<P> {
         now: SimTime,
         earliest: SimTime,
     ) -> Result<SendReport, BusError> {
-        let kind = payload.kind();
+        self.send_parts_with_faults(injector, core::slice::from_ref(payload), receivers, now, earliest)
+    }
+
+    /// [`Publisher::send_with_faults`] for one message in consecutive fragments (see
+    /// [`crate::fragment`]): the fates are planned ONCE, from the first part's kind, and every
+    /// plan entry publishes all parts in order, so a receiver gets the whole message or none of
+    /// it, every part at the same delivery time and copy number. One part is exactly
+    /// `send_with_faults` (the same samples, the same draws from the injector). `parts` must
+    /// not be empty.
+    pub fn send_parts_with_faults(
+        &mut self,
+        injector: &mut FaultInjector,
+        parts: &[P],
+        receivers: u64,
+        now: SimTime,
+        earliest: SimTime,
+    ) -> Result<SendReport, BusError> {
+        let Some(first) = parts.first() else {
+            return Err(BusError::new("send", "a message of no parts"));
+        };
+        let kind = first.kind();
         self.plan.clear();
         let mut delivered_to = 0u64;
         let mut mask = receivers;
@@ -591,16 +611,18 @@ impl<P: Payload> Publisher<P> {
         }
         self.plan.sort_unstable();
         self.counters.sent[kind.index()] += 1;
-        let samples = self.plan.len();
-        for i in 0..samples {
+        let entries = self.plan.len();
+        for i in 0..entries {
             let (at, copy, receivers) = self.plan[i];
-            let header = self.header(kind, receivers, now, at, copy);
-            self.publish(header, payload)?;
+            for part in parts {
+                let header = self.header(kind, receivers, now, at, copy);
+                self.publish(header, part)?;
+            }
         }
-        let hint = self.plan[..samples]
+        let hint = self.plan[..entries]
             .iter()
             .fold(WakeHint::NONE, |h, &(_, _, receivers)| h.union(self.hint_for(receivers)));
-        Ok(SendReport { samples, delivered_to, hint })
+        Ok(SendReport { samples: entries * parts.len(), delivered_to, hint })
     }
 
     pub fn counters(&self) -> &BusCounters {

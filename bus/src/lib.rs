@@ -8,6 +8,9 @@
 //!   injected by `send_with_faults`, single-receiver coordination samples on the receiver's
 //!   direct lane), [`Subscriber`]s and [`Inbox`]es (hold messages until their delivery time,
 //!   release them in a deterministic order); [`Wakers`] with a [`WakeHint`] naming the lanes.
+//! - [`fragment`]: a task completion or idleness table too big for one sample travels as
+//!   consecutive fragments (`Publisher::send_parts_with_faults`, one fault plan for all of
+//!   them) and is joined again per sender by the receiver's [`fragment::Joiner`].
 //! - [`waiter`]: block on wake-ups with a timeout; SIGINT/SIGTERM become a clean `Shutdown`.
 //! - [`hosts`]: which participants run on which host; each host is its own iceoryx2 domain.
 //! - [`cleanup`]: remove what dead processes left behind; list a run's leftovers.
@@ -84,6 +87,7 @@
 
 pub mod cleanup;
 pub mod endpoint;
+pub mod fragment;
 pub mod hosts;
 pub mod presence;
 pub mod raw;

@@ -26,6 +26,12 @@
 //! copied ([`Payload::used_len`]: an offer is about 60 bytes of its envelope), into shared
 //! memory and out of it.
 //!
+//! A task completion with more than [`MAX_ARC_OBSERVATIONS`] arcs, or an idleness table of more
+//! than [`MAX_IDLENESS_VERTICES`] vertices, travels as consecutive fragments of these same
+//! fixed-size payloads ([`Coordination::CompleteMore`], [`IdlenessBroadcast::part`]); see
+//! [`crate::fragment`]. A message that fits one sample is one sample, exactly as without
+//! fragments.
+//!
 //! Invariant of every payload: the all-zero bit pattern is a valid value ([`Payload`] is an
 //! `unsafe trait` for that reason), so a loaned sample can be zeroed in place and filled.
 
@@ -63,10 +69,17 @@ pub const fn agent_bit(agent: ParticipantId) -> u64 {
 pub const MAX_ROBOTS: usize = MAX_AGENTS;
 /// Most rays in one [`LaserScan`].
 pub const MAX_SCAN_RANGES: usize = 1024;
-/// Most arc observations in one task-complete message (the allocation core's `MAX_ARCS`).
+/// Most arc observations in one task-complete sample (a completion with more is fragmented).
 pub const MAX_ARC_OBSERVATIONS: usize = 32;
-/// Most vertices in one idleness broadcast.
+/// Most vertices in one idleness sample (a bigger table is fragmented).
 pub const MAX_IDLENESS_VERTICES: usize = 512;
+/// Most samples one idleness table is split into ([`IdlenessBroadcast::part`] is a `u8`).
+pub const MAX_IDLENESS_PARTS: usize = 256;
+/// Most vertices of one idleness table: 131,072.
+pub const MAX_IDLENESS_TABLE: usize = MAX_IDLENESS_PARTS * MAX_IDLENESS_VERTICES;
+/// Version of the fragment rules ([`crate::fragment`]), part of [`layout_fingerprint`]: a build
+/// that would misread another's fragments must not share its samples.
+const FRAGMENT_FORMAT: usize = 1;
 
 /// Metadata in front of every payload.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
@@ -139,6 +152,8 @@ pub fn layout_fingerprint() -> u64 {
         MAX_AGENTS,
         MAX_PARTICIPANTS,
         MAX_ARC_OBSERVATIONS,
+        MAX_IDLENESS_VERTICES,
+        FRAGMENT_FORMAT,
     ];
     // FNV-1a: stable across builds and platforms of the same layout.
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
@@ -346,7 +361,9 @@ pub enum Coordination {
     /// "Not you": tells the others who won, with the winning offer.
     NotYou { task: u32, winner: ParticipantId, round: u32, winner_offer: f64 },
     /// Task complete: when the target was visited, its waiting time (s), and the updated arc
-    /// cost distributions (`count` of `arcs` are valid).
+    /// cost distributions. `count` is the message's arc count: the first
+    /// `min(count, MAX_ARC_OBSERVATIONS)` of `arcs` are valid, and a bigger `count` means the
+    /// rest follow in [`Coordination::CompleteMore`] samples, parts 1, 2, ... in order.
     Complete {
         task: u32,
         count: u32,
@@ -362,16 +379,22 @@ pub enum Coordination {
     TargetReached { vertex: u32 },
     /// The sender interferes with `other` near `vertex`.
     Interference { other: ParticipantId, vertex: u32 },
+    /// Fragment `part` (1, 2, ...) of the task completion of `task` whose first sample was a
+    /// [`Coordination::Complete`]: its arcs `part * MAX_ARC_OBSERVATIONS ..`, `count` of `arcs`
+    /// valid (at most [`MAX_ARC_OBSERVATIONS`]).
+    CompleteMore { task: u32, part: u32, count: u32, arcs: [WireArc; MAX_ARC_OBSERVATIONS] },
 }
 
 impl Coordination {
-    /// A task-complete message from a slice of observations (at most
-    /// [`MAX_ARC_OBSERVATIONS`]; extra ones are left out, and `count` says how many are kept).
+    /// The first sample of a task completion carrying `observations`: the whole message when
+    /// they fit one sample, else its first [`MAX_ARC_OBSERVATIONS`] arcs with `count` naming
+    /// them all (the rest: [`crate::fragment::split_complete`]).
     pub fn complete(task: u32, visited_at_us: u64, waiting_time: f64, observations: &[WireArc]) -> Self {
         let mut arcs = [WireArc::default(); MAX_ARC_OBSERVATIONS];
         let n = observations.len().min(MAX_ARC_OBSERVATIONS);
         arcs[..n].copy_from_slice(&observations[..n]);
-        Coordination::Complete { task, count: n as u32, visited_at_us, waiting_time, arcs }
+        let count = u32::try_from(observations.len()).unwrap_or(u32::MAX);
+        Coordination::Complete { task, count, visited_at_us, waiting_time, arcs }
     }
 }
 
@@ -406,6 +429,13 @@ impl PartialEq for Coordination {
             (Interference { other, vertex }, Interference { other: o, vertex: v }) => {
                 (other, vertex) == (o, v)
             }
+            (
+                CompleteMore { task, part, count, arcs },
+                CompleteMore { task: t, part: p, count: c, arcs: a },
+            ) => {
+                let n = (*count as usize).min(MAX_ARC_OBSERVATIONS);
+                (task, part, count) == (t, p, c) && arcs[..n] == a[..n]
+            }
             _ => false,
         }
     }
@@ -421,7 +451,7 @@ unsafe impl Payload for Coordination {
             Coordination::Announce { offer, .. } | Coordination::Offer { offer, .. } => end_of(offer),
             Coordination::Ack { round, .. } => end_of(round),
             Coordination::NotYou { winner_offer, .. } => end_of(winner_offer),
-            Coordination::Complete { count, arcs, .. } => {
+            Coordination::Complete { count, arcs, .. } | Coordination::CompleteMore { count, arcs, .. } => {
                 arcs.as_ptr() as usize + (*count as usize).min(MAX_ARC_OBSERVATIONS) * size_of::<WireArc>()
             }
             Coordination::BidRequest { bid, .. } => end_of(bid),
@@ -440,7 +470,7 @@ unsafe impl Payload for Coordination {
             Coordination::Offer { .. } => MessageKind::Offer,
             Coordination::Ack { .. } => MessageKind::Ack,
             Coordination::NotYou { .. } => MessageKind::NotYou,
-            Coordination::Complete { .. } => MessageKind::TaskComplete,
+            Coordination::Complete { .. } | Coordination::CompleteMore { .. } => MessageKind::TaskComplete,
             Coordination::BidRequest { .. } => MessageKind::TaskRequest,
             Coordination::Bid { .. } => MessageKind::Bid,
             Coordination::TargetReached { .. } => MessageKind::TargetReached,
@@ -450,18 +480,29 @@ unsafe impl Payload for Coordination {
 }
 
 /// The baselines' idleness broadcast: the sender's next vertex and its view of every vertex's
-/// idleness, in integer milliseconds of sim time (lossless for the allocation core).
+/// idleness, in integer milliseconds of sim time (lossless for the allocation core). A table of
+/// more than [`MAX_IDLENESS_VERTICES`] vertices is sent as `more + 1` consecutive samples, part
+/// `part` holding vertices `part * MAX_IDLENESS_VERTICES ..`.
+///
+/// Choice: `count`, `part` and `more` share the 4 bytes a `u32` count took, so a table that fits
+/// one sample (`part` = `more` = 0) is the very same bytes it was before fragments existed, and
+/// the sample does not grow; the price is [`MAX_IDLENESS_PARTS`] parts, 131,072 vertices.
 #[derive(Clone, Copy, Debug, ZeroCopySend)]
 #[repr(C)]
 pub struct IdlenessBroadcast {
     pub next: u32,
-    pub count: u32,
+    /// Valid entries of `idleness_ms` in this sample.
+    pub count: u16,
+    /// This sample's index among the table's fragments (0 for the first or only one).
+    pub part: u8,
+    /// Fragments after this one (0 for the last or only one).
+    pub more: u8,
     pub idleness_ms: [u32; MAX_IDLENESS_VERTICES],
 }
 
 impl Default for IdlenessBroadcast {
     fn default() -> Self {
-        IdlenessBroadcast { next: 0, count: 0, idleness_ms: [0; MAX_IDLENESS_VERTICES] }
+        IdlenessBroadcast { next: 0, count: 0, part: 0, more: 0, idleness_ms: [0; MAX_IDLENESS_VERTICES] }
     }
 }
 
@@ -544,6 +585,12 @@ mod tests {
             Coordination::Bid { task: 1, value: 2.5 },
             Coordination::TargetReached { vertex: 9 },
             Coordination::Interference { other: 3, vertex: 9 },
+            Coordination::CompleteMore {
+                task: 5,
+                part: 1,
+                count: n as u32,
+                arcs: core::array::from_fn(|i| arcs.get(i).copied().unwrap_or_default()),
+            },
         ]
     }
 
@@ -597,7 +644,13 @@ mod tests {
         let sent = Envelope { header: Header::default(), payload: table };
         let mut buffer = Envelope {
             header: Header::default(),
-            payload: IdlenessBroadcast { next: 0, count: 512, idleness_ms: [9; MAX_IDLENESS_VERTICES] },
+            payload: IdlenessBroadcast {
+                next: 0,
+                count: 512,
+                part: 0,
+                more: 0,
+                idleness_ms: [9; MAX_IDLENESS_VERTICES],
+            },
         };
         sent.copy_to(&mut buffer);
         assert_eq!((buffer.payload.next, buffer.payload.idleness_ms()), (3, table.idleness_ms()));
@@ -605,12 +658,30 @@ mod tests {
     }
 
     #[test]
-    fn complete_keeps_at_most_max_observations() {
-        let obs = vec![WireArc { arc: 1, a: 1, b: 2, last: 2, phi: 2 }; 40];
+    fn a_completion_names_every_arc_and_its_first_sample_carries_what_fits() {
+        let obs: Vec<WireArc> = (0..40).map(|i| WireArc { arc: i, a: 1, b: 2, last: 2, phi: 2 }).collect();
         let Coordination::Complete { count, arcs, .. } = Coordination::complete(5, 9, 3.0, &obs) else {
             panic!()
         };
-        assert_eq!(count as usize, MAX_ARC_OBSERVATIONS);
-        assert_eq!(arcs[MAX_ARC_OBSERVATIONS - 1].arc, 1);
+        assert_eq!(count, 40, "the message's arc count: the rest follow as fragments");
+        assert_eq!(arcs[..], obs[..MAX_ARC_OBSERVATIONS]);
+        let first = Envelope { header: Header::default(), payload: Coordination::complete(5, 9, 3.0, &obs) };
+        assert_eq!(first.used_len(), size_of::<Envelope<Coordination>>(), "a full first sample");
+    }
+
+    #[test]
+    fn an_idleness_sample_that_fits_is_the_bytes_of_a_u32_count() {
+        // `count`, `part` and `more` took the place of a u32 count: a single sample reads the same.
+        let table = IdlenessBroadcast { next: 7, count: 300, ..Default::default() };
+        // SAFETY: a repr(C) value of plain numbers, read as its bytes.
+        let bytes = unsafe {
+            core::slice::from_raw_parts(
+                (&table as *const IdlenessBroadcast).cast::<u8>(),
+                size_of::<IdlenessBroadcast>(),
+            )
+        };
+        assert_eq!(bytes[4..8], 300u32.to_le_bytes());
+        assert_eq!(offset_of!(IdlenessBroadcast, idleness_ms), 8);
+        assert_eq!(size_of::<IdlenessBroadcast>(), 8 + 4 * MAX_IDLENESS_VERTICES);
     }
 }

@@ -9,7 +9,7 @@ use scenario::time::SimTime;
 
 use crate::graph::{CsrGraph, INF};
 use crate::idleness::Gii;
-use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Position, Recipient};
+use crate::message::{AgentId, ArcObservation, Body, Message, Outbox, Position, Recipient};
 use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
@@ -42,24 +42,6 @@ crate::params!(DtagConfig {
     initial_idleness_s: "s", "idleness every vertex starts with";
     goal_resends: "", "times an aborted or interfered goal is sent again before a new vertex is chosen";
 });
-
-/// The graph has more vertices than an idleness broadcast carries.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct TooManyVertices {
-    pub vertices: usize,
-}
-
-impl std::fmt::Display for TooManyVertices {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "the baselines support graphs of up to {MAX_VERTICES} vertices; this one has {}",
-            self.vertices
-        )
-    }
-}
-
-impl std::error::Error for TooManyVertices {}
 
 /// The reference agent's resend count: an aborted goal, and a goal resumed after an
 /// interference (the reference resends it too), is sent again up to `limit` times during one
@@ -105,12 +87,9 @@ pub struct Dtag {
 }
 
 impl Dtag {
-    pub fn new(id: AgentId, graph: CsrGraph, start: u32, cfg: DtagConfig) -> Result<Self, TooManyVertices> {
+    pub fn new(id: AgentId, graph: CsrGraph, start: u32, cfg: DtagConfig) -> Self {
         let n = graph.vertex_count();
-        if n > MAX_VERTICES {
-            return Err(TooManyVertices { vertices: n });
-        }
-        Ok(Dtag {
+        Dtag {
             id,
             cfg,
             pairs: PairTable::full(&graph),
@@ -121,7 +100,7 @@ impl Dtag {
             goal: None,
             at: start,
             resends: Resends::default(),
-        })
+        }
     }
 
     /// U(v) from the current vertex: path cost in file units, origin distance in metres.

@@ -3,7 +3,7 @@
 
 use scenario::time::SimTime;
 
-use crate::message::{Idleness, MAX_VERTICES};
+use crate::message::Idleness;
 
 #[derive(Clone, Debug)]
 pub struct Gii {
@@ -45,22 +45,23 @@ impl Gii {
 
     /// The broadcast form. `next` is the sender's next vertex (None: no next yet, sent as
     /// `graph::NONE`); with `zero_next`, GII[next] goes out as 0 (DTAG's de-conflicting; the SSI
-    /// agents send their table as it stands).
+    /// agents send their table as it stands). Every vertex's entry, in one allocation (a
+    /// broadcast is an event: a visit or a goal, never a tick).
     pub fn to_message(&self, next: Option<u32>, zero_next: bool) -> Idleness {
         let next = next.unwrap_or(crate::graph::NONE);
-        let mut m = Idleness {
-            next,
-            vertex_count: self.values.len().min(MAX_VERTICES) as u16,
-            idleness_ms: [0; MAX_VERTICES],
-        };
-        for (i, v) in self.values.iter().take(MAX_VERTICES).enumerate() {
-            m.idleness_ms[i] = if zero_next && i as u32 == next {
-                0
-            } else {
-                (v * 1e3).round().clamp(0.0, u32::MAX as f64) as u32
-            };
-        }
-        m
+        let idleness_ms = self
+            .values
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                if zero_next && i as u32 == next {
+                    0
+                } else {
+                    (v * 1e3).round().clamp(0.0, u32::MAX as f64) as u32
+                }
+            })
+            .collect();
+        Idleness { next, idleness_ms }
     }
 
     /// Population mean and standard deviation.
@@ -82,7 +83,8 @@ mod tests {
         g.advance(SimTime::from_secs_f64(2.0));
         assert_eq!(g.values(), &[102.0, 102.0, 102.0]);
         let mut remote = Gii::new(3, 50.0, SimTime::ZERO).to_message(Some(1), true);
-        remote.idleness_ms[2] = 500_000;
+        assert_eq!(remote.values(), &[50_000, 0, 50_000]);
+        remote.idleness_ms = [50_000, 0, 500_000].into();
         g.merge(SimTime::from_secs_f64(3.0), &remote);
         assert_eq!(g.values(), &[50.0, 0.0, 103.0]);
         assert_eq!(g.mean_std().0, 51.0);

@@ -1,9 +1,15 @@
 //! The allocation core's own messages, decisions and protocol events.
 //!
-//! [`Message`] is a plain fixed-size `Copy` value (no heap): the agent process maps it to and
-//! from the bus's wire types, the in-process simulation passes it as is. Units: times are
+//! [`Message`] is a small `Clone` value: the two bodies whose size grows with the graph (a task
+//! completion's arcs, an idleness table) hold their data in a shared immutable buffer sized by
+//! what they carry, so a copy for every receiver or repeat is a reference count, and a message
+//! is allocated once when it is made (an event, never a tick). The agent process maps it to and
+//! from the bus's wire types (splitting a body too big for one sample into fragments), the
+//! in-process simulation passes it as is. Units: times are
 //! [`SimTime`] (microseconds), costs and offers are `f64` seconds unless a field says otherwise,
 //! arc lengths are micrometres.
+
+use std::sync::Arc;
 
 use scenario::faults::MessageKind;
 use scenario::time::SimTime;
@@ -14,13 +20,6 @@ use crate::uncertain::ArcBelief;
 /// Agent id (0-based, dense).
 pub type AgentId = u32;
 
-/// Most arc beliefs one task-complete message carries (the arcs of the path just driven; a
-/// longer path sends its last `MAX_ARCS` arcs).
-pub const MAX_ARCS: usize = 32;
-/// Most vertices an idleness broadcast carries (graphs above this size are rejected by the
-/// baselines' constructors).
-pub const MAX_VERTICES: usize = 128;
-
 /// Who a message is for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Recipient {
@@ -29,7 +28,7 @@ pub enum Recipient {
 }
 
 /// One message between agents.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Message {
     pub sender: AgentId,
     pub to: Recipient,
@@ -54,41 +53,41 @@ impl ArcUpdate {
 }
 
 /// SAUDE task completion (Fig. 6 B): the target, when it was served, the interval it had waited,
-/// and the updated distributions of the arcs observed on the way (empty after an interruption).
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// and the updated distributions of every arc observed on the way since the task started (empty
+/// after an interruption).
+#[derive(Clone, Debug, PartialEq)]
 pub struct TaskComplete {
     pub task: u32,
     pub visited_at: SimTime,
     /// Waiting time of the target when served, seconds (as far as the sender knew).
     pub waiting_s: f64,
-    pub arc_count: u8,
-    pub arcs: [ArcUpdate; MAX_ARCS],
+    /// Shared by every copy of the message (receivers, repeats).
+    pub arcs: Arc<[ArcUpdate]>,
 }
 
 impl TaskComplete {
     pub fn arcs(&self) -> &[ArcUpdate] {
-        &self.arcs[..self.arc_count as usize]
+        &self.arcs
     }
 }
 
 /// Baselines' idleness broadcast (type 40): the sender's idleness estimate of every vertex, in
-/// milliseconds, and the vertex it heads for next.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// milliseconds (one entry per vertex of the graph), and the vertex it heads for next.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Idleness {
     pub next: u32,
-    pub vertex_count: u16,
-    pub idleness_ms: [u32; MAX_VERTICES],
+    /// Shared by every copy of the message (receivers, repeats).
+    pub idleness_ms: Arc<[u32]>,
 }
 
 impl Idleness {
     pub fn values(&self) -> &[u32] {
-        &self.idleness_ms[..self.vertex_count as usize]
+        &self.idleness_ms
     }
 }
 
 /// Message payloads.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[allow(clippy::large_enum_variant)] // fixed-size by design: no heap on the hot path
+#[derive(Clone, Debug, PartialEq)]
 pub enum Body {
     /// SAUDE announce: the task and the announcer's own offer (Eq. 4, seconds). `round`
     /// identifies this negotiation at the announcer.

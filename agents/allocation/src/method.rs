@@ -4,7 +4,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::capability::CapabilityScore;
-use crate::dtag::{Dtag, TooManyVertices};
+use crate::dtag::Dtag;
 use crate::graph::CsrGraph;
 use crate::message::AgentId;
 use crate::method_params::MethodParams;
@@ -79,13 +79,13 @@ pub struct AgentSetup {
 }
 
 /// Build `method` for one agent.
-pub fn build(method: Method, s: AgentSetup) -> Result<Box<dyn Strategy>, TooManyVertices> {
-    Ok(match method {
+pub fn build(method: Method, s: AgentSetup) -> Box<dyn Strategy> {
+    match method {
         Method::Saude => {
             Box::new(Saude::new(s.id, s.n_agents, s.graph, s.start, s.velocity, s.score, s.params.saude))
         }
-        Method::Dtag => Box::new(Dtag::new(s.id, s.graph, s.start, s.params.dtag)?),
-        Method::Dtap => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Partition, s.params.dtap)?),
-        Method::Dtas => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Tour, s.params.dtas)?),
-    })
+        Method::Dtag => Box::new(Dtag::new(s.id, s.graph, s.start, s.params.dtag)),
+        Method::Dtap => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Partition, s.params.dtap)),
+        Method::Dtas => Box::new(Ssi::new(s.id, s.graph, s.start, BidRule::Tour, s.params.dtas)),
+    }
 }

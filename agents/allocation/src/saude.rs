@@ -85,12 +85,16 @@ use scenario::time::{SimDuration, SimTime};
 use crate::capability::{CapabilityScore, weighted_capability_term, workload};
 use crate::graph::{ArcId, Cost, CsrGraph, INF, NONE};
 use crate::message::{
-    AgentId, ArcObservation, ArcUpdate, Body, MAX_ARCS, Message, Outbox, Outcome, Position, ProtocolEvent,
-    Recipient, TaskComplete,
+    AgentId, ArcObservation, ArcUpdate, Body, Message, Outbox, Outcome, Position, ProtocolEvent, Recipient,
+    TaskComplete,
 };
 use crate::paths::ShortestPaths;
 use crate::strategy::Strategy;
 use crate::uncertain::{DEFAULT_ALPHA_PPM, Eq3Reading, UncertainCosts};
+
+/// Arc observations held without growing between two completions (a path of this many arcs):
+/// longer ones grow the buffers once.
+const OBSERVED_CAPACITY: usize = 64;
 
 /// SAUDE parameters. Durations are sim time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -237,7 +241,7 @@ struct Claim {
     expected_s: f64,
 }
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Resend {
     msg: Message,
     at: SimTime,
@@ -319,7 +323,7 @@ impl Saude {
             interrupted: false,
             done: 0,
             assigned: 0,
-            observed: Vec::with_capacity(2 * MAX_ARCS),
+            observed: Vec::with_capacity(OBSERVED_CAPACITY),
             nego: None,
             excluded: vec![false; n],
             pending: Vec::with_capacity(n_agents as usize),
@@ -327,7 +331,7 @@ impl Saude {
             award_seen: vec![None; n],
             resend: Vec::with_capacity(64),
             round: 0,
-            updates: Vec::with_capacity(MAX_ARCS),
+            updates: Vec::with_capacity(OBSERVED_CAPACITY),
             graph,
         }
     }
@@ -520,10 +524,15 @@ impl Saude {
     /// [`Saude::stop_repeating`] stops it first.
     fn send_times(&mut self, now: SimTime, to: Recipient, body: Body, sends: u8, out: &mut Outbox) {
         let msg = Message { sender: self.id, to, body };
-        out.messages.push(msg);
         if sends > 1 {
-            self.resend.push(Resend { msg, at: now + self.cfg.repeat_interval, left: sends - 1 });
+            // A copy shares a completion's arcs: no allocation.
+            self.resend.push(Resend {
+                msg: msg.clone(),
+                at: now + self.cfg.repeat_interval,
+                left: sends - 1,
+            });
         }
+        out.messages.push(msg);
     }
 
     /// A repeated message got its answer (or no longer needs one): send it no more.
@@ -657,15 +666,12 @@ impl Saude {
     /// Fig. 5 steps 1-2 for the arcs driven since the last task: returns them for step 3.
     fn apply_own_observations(&mut self) {
         self.updates.clear();
-        let skip = self.observed.len().saturating_sub(MAX_ARCS);
         for i in 0..self.observed.len() {
             let o = self.observed[i];
             let Some(arc) = self.graph.arc_between(o.from, o.to) else { continue };
             let b = self.costs.observe(arc, o.length);
             self.set_arc_cost(arc, b.phi);
-            if i >= skip {
-                self.updates.push(ArcUpdate { arc, a: b.a, b: b.b, last: b.last, phi: b.phi });
-            }
+            self.updates.push(ArcUpdate { arc, a: b.a, b: b.b, last: b.last, phi: b.phi });
         }
         self.observed.clear();
     }
@@ -926,7 +932,7 @@ impl Strategy for Saude {
         while i < self.resend.len() {
             if self.resend[i].at <= now {
                 let r = &mut self.resend[i];
-                out.messages.push(r.msg);
+                out.messages.push(r.msg.clone());
                 out.events.push(ProtocolEvent::Retransmission { kind: r.msg.body.kind() });
                 r.left -= 1;
                 r.at += self.cfg.repeat_interval;
@@ -985,23 +991,21 @@ impl Strategy for Saude {
         self.done += 1;
         self.last_visit[vertex as usize] = Some(now);
         self.claims[vertex as usize] = None;
-        let mut tc = TaskComplete {
+        // Every arc observed since the task started, in one allocation (a visit is an event).
+        let tc = TaskComplete {
             task: cur.task,
             visited_at: now,
             waiting_s: waited.min(self.cfg.never_visited_s),
-            arc_count: self.updates.len() as u8,
-            arcs: [ArcUpdate::default(); MAX_ARCS],
+            arcs: self.updates.as_slice().into(),
         };
-        tc.arcs[..self.updates.len()].copy_from_slice(&self.updates);
         self.send_times(now, Recipient::All, Body::TaskComplete(tc), self.cfg.notice_repeats, out);
         self.advance_plan(now, out);
         self.select(now, out);
     }
 
     fn on_arc_observed(&mut self, arc: ArcObservation) {
-        if self.observed.len() == self.observed.capacity() {
-            self.observed.remove(0);
-        }
+        // Every arc since the task started is kept (the completion carries them all); past the
+        // initial capacity the buffer grows once and keeps its size.
         self.observed.push(arc);
         // The arc being driven is over: reached (the next `on_position` says so) or blocked.
         if self.at == arc.from && self.toward.is_some_and(|(far, _)| far == arc.to) {

@@ -23,7 +23,6 @@ use scenario::faults::{Delivery, FaultCounters, FaultInjector, FaultModel};
 use scenario::time::{SimDuration, SimTime};
 
 use crate::capability::{self, CapabilityModel, TaskDescription};
-use crate::dtag::TooManyVertices;
 use crate::graph::{Cost, CsrGraph};
 use crate::interference::InterferenceWatch;
 use crate::message::{
@@ -105,7 +104,6 @@ pub enum SimError {
         robot: usize,
         velocity: f64,
     },
-    Graph(TooManyVertices),
     /// `run_with` needs one strategy per robot.
     StrategyCount {
         robots: usize,
@@ -126,7 +124,6 @@ impl std::fmt::Display for SimError {
             SimError::BadVelocity { robot, velocity } => {
                 write!(f, "robot {robot}: velocity {velocity} m/s must be positive")
             }
-            SimError::Graph(e) => write!(f, "{e}"),
             SimError::StrategyCount { robots, strategies } => {
                 write!(f, "{robots} robots need {robots} strategies, not {strategies}")
             }
@@ -201,11 +198,11 @@ impl Bus {
                     for _ in 0..copies {
                         let slot = match self.free.pop() {
                             Some(s) => {
-                                self.slab[s] = Some(*msg);
+                                self.slab[s] = Some(msg.clone());
                                 s
                             }
                             None => {
-                                self.slab.push(Some(*msg));
+                                self.slab.push(Some(msg.clone()));
                                 self.slab.len() - 1
                             }
                         };
@@ -255,7 +252,7 @@ pub fn run(graph: &CsrGraph, cfg: &SimConfig) -> Result<SimResult, SimError> {
             score: capability::score(&cfg.task, &model),
             params: cfg.params.clone(),
         };
-        agents.push(build(cfg.method, setup).map_err(SimError::Graph)?);
+        agents.push(build(cfg.method, setup));
     }
     run_with(graph, cfg, agents)
 }

@@ -13,10 +13,10 @@
 
 use scenario::time::{SimDuration, SimTime};
 
-use crate::dtag::{Resends, TooManyVertices};
+use crate::dtag::Resends;
 use crate::graph::CsrGraph;
 use crate::idleness::Gii;
-use crate::message::{AgentId, ArcObservation, Body, MAX_VERTICES, Message, Outbox, Position, Recipient};
+use crate::message::{AgentId, ArcObservation, Body, Message, Outbox, Position, Recipient};
 use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
@@ -97,18 +97,9 @@ pub struct Ssi {
 }
 
 impl Ssi {
-    pub fn new(
-        id: AgentId,
-        graph: CsrGraph,
-        start: u32,
-        rule: BidRule,
-        cfg: SsiConfig,
-    ) -> Result<Self, TooManyVertices> {
+    pub fn new(id: AgentId, graph: CsrGraph, start: u32, rule: BidRule, cfg: SsiConfig) -> Self {
         let n = graph.vertex_count();
-        if n > MAX_VERTICES {
-            return Err(TooManyVertices { vertices: n });
-        }
-        Ok(Ssi {
+        Ssi {
             id,
             rule,
             cfg,
@@ -129,7 +120,7 @@ impl Ssi {
             replacing: false,
             resends: Resends::default(),
             graph,
-        })
+        }
     }
 
     fn n(&self) -> usize {
@@ -380,7 +371,7 @@ impl Strategy for Ssi {
                 }
             }
             Body::Bid { task, bid } if (task as usize) < self.n() => self.update(task, bid, j),
-            Body::Idleness(m) => self.gii.merge(now, &m),
+            Body::Idleness(ref m) => self.gii.merge(now, m),
             // TARGET_REACHED is for the monitor: the reference's SSI agents ignore it.
             _ => {}
         }

@@ -28,8 +28,8 @@ fn idleness(out: &Outbox) -> allocation::message::Idleness {
     out.messages
         .iter()
         .rev()
-        .find_map(|m| match m.body {
-            Body::Idleness(i) => Some(i),
+        .find_map(|m| match &m.body {
+            Body::Idleness(i) => Some(i.clone()),
             _ => None,
         })
         .expect("an idleness broadcast")
@@ -44,7 +44,7 @@ fn requested(out: &Outbox) -> Option<(u32, f64)> {
 
 #[test]
 fn dtag_goes_to_the_best_weighted_vertex_and_zeroes_what_it_visits() {
-    let mut a = Dtag::new(0, line(), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, line(), 0, DtagConfig::default());
     let mut out = Outbox::new();
     a.start(t(0.0), &mut out);
     // U(v) = 100 - 0.75 * 10 v - 5.0 * 10 v: best is v = 1. The start vertex is reported
@@ -65,7 +65,7 @@ fn dtag_goes_to_the_best_weighted_vertex_and_zeroes_what_it_visits() {
 
 #[test]
 fn dtap_auction_round_on_a_line() {
-    let mut s = Ssi::new(0, line(), 0, BidRule::Partition, SsiConfig::default()).unwrap();
+    let mut s = Ssi::new(0, line(), 0, BidRule::Partition, SsiConfig::default());
     let mut out = Outbox::new();
     s.start(t(0.0), &mut out);
     // GII = 2N = 10; U(0, v) = 10 - 2 * hops * 5: candidate 1, bid = cost to the centre (0).
@@ -87,7 +87,7 @@ fn dtap_auction_round_on_a_line() {
 
 #[test]
 fn dtas_auction_round_on_a_line() {
-    let mut s = Ssi::new(0, line(), 0, BidRule::Tour, SsiConfig::default()).unwrap();
+    let mut s = Ssi::new(0, line(), 0, BidRule::Tour, SsiConfig::default());
     let mut out = Outbox::new();
     s.start(t(0.0), &mut out);
     // No next: the tour is 0 -> 1 -> 0, 20 m.

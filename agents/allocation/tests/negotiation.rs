@@ -5,7 +5,7 @@ mod common;
 
 use allocation::capability::{self, CapabilityModel};
 use allocation::graph::{CsrGraph, EdgeSpec};
-use allocation::message::{ArcUpdate, MAX_ARCS, Outcome, TaskComplete};
+use allocation::message::{Outcome, TaskComplete};
 use allocation::ontology::{PATROLLING_OWL, parse_task};
 use allocation::saude::{Saude, SaudeConfig};
 use allocation::{Body, Message, Outbox, ProtocolEvent, Recipient, Strategy};
@@ -36,8 +36,7 @@ fn served_except(task: u32, now: SimTime) -> Vec<Message> {
                 task: v,
                 visited_at: now,
                 waiting_s: 0.0,
-                arc_count: 0,
-                arcs: [ArcUpdate::default(); MAX_ARCS],
+                arcs: Default::default(),
             }),
         })
         .collect()
@@ -160,8 +159,8 @@ fn completion_carries_the_observed_costs_and_others_adopt_them() {
     a.on_position(allocation::Position::at(2));
     out.clear();
     a.on_arrived(t(60.0), 2, &mut out);
-    let tc = out.messages.iter().find_map(|m| match m.body {
-        Body::TaskComplete(tc) => Some((*m, tc)),
+    let tc = out.messages.iter().find_map(|m| match &m.body {
+        Body::TaskComplete(tc) => Some((m.clone(), tc.clone())),
         _ => None,
     });
     let (msg, tc) = tc.expect("task complete broadcast");
@@ -195,11 +194,11 @@ fn observations_after_an_interruption_are_discarded() {
     out.clear();
     a.on_arrived(t(100.0), goal, &mut out);
     assert_eq!(a.graph().costs(), before.as_slice());
-    let tc = out.messages.iter().find_map(|m| match m.body {
+    let tc = out.messages.iter().find_map(|m| match &m.body {
         Body::TaskComplete(tc) => Some(tc),
         _ => None,
     });
-    assert_eq!(tc.expect("completion still announced").arc_count, 0);
+    assert_eq!(tc.expect("completion still announced").arcs().len(), 0);
 }
 
 #[test]
@@ -220,8 +219,7 @@ fn a_blocked_arc_reported_before_an_interruption_changes_the_route_but_is_not_br
                 task: v,
                 visited_at: t(0.0),
                 waiting_s: 0.0,
-                arc_count: 0,
-                arcs: [ArcUpdate::default(); MAX_ARCS],
+                arcs: Default::default(),
             }),
         };
         a.on_message(t(0.0), &m, &mut out);
@@ -240,11 +238,11 @@ fn a_blocked_arc_reported_before_an_interruption_changes_the_route_but_is_not_br
     out.clear();
     if let Some(goal) = a.goal() {
         a.on_arrived(t(60.0), goal, &mut out);
-        let tc = out.messages.iter().find_map(|m| match m.body {
+        let tc = out.messages.iter().find_map(|m| match &m.body {
             Body::TaskComplete(tc) => Some(tc),
             _ => None,
         });
-        assert_eq!(tc.expect("completion").arc_count, 0);
+        assert_eq!(tc.expect("completion").arcs().len(), 0);
     }
     // Going to 3 again now avoids 1 -> 3: from 1 the route backs off through 0 and 2.
     for s in 61..200 {
@@ -289,7 +287,7 @@ fn full_plan() -> Saude {
     let mut b = plain(1, 0);
     let served: Vec<Message> = served_except(1, t(0.0))
         .into_iter()
-        .filter(|m| !matches!(m.body, Body::TaskComplete(tc) if tc.task == 2 || tc.task == 4))
+        .filter(|m| !matches!(&m.body, Body::TaskComplete(tc) if tc.task == 2 || tc.task == 4))
         .collect();
     inform(&mut b, &served, t(0.0));
     let mut out = Outbox::new();

@@ -181,7 +181,7 @@ fn the_body_reports_the_arc_being_driven_every_step() {
         SimConfig::new(Method::Dtag, vec![sim::RobotSpec { velocity: 0.5, mass: 0.1, start: 0 }], 1);
     cfg.duration = SimDuration::from_secs(21);
     let log = Rc::new(RefCell::new(Vec::new()));
-    let inner = Box::new(Dtag::new(0, g.clone(), 0, DtagConfig::default()).unwrap());
+    let inner = Box::new(Dtag::new(0, g.clone(), 0, DtagConfig::default()));
     let spy = Spy { inner, now: SimTime::ZERO, log: log.clone() };
     sim::run_with(&g, &cfg, vec![Box::new(spy)]).unwrap();
     let log = log.borrow();

@@ -38,11 +38,11 @@ fn msg(sender: u32, body: Body) -> Message {
 }
 
 fn dtap(g: CsrGraph, start: u32) -> Ssi {
-    Ssi::new(0, g, start, BidRule::Partition, SsiConfig::default()).unwrap()
+    Ssi::new(0, g, start, BidRule::Partition, SsiConfig::default())
 }
 
 fn dtas(g: CsrGraph, start: u32) -> Ssi {
-    Ssi::new(0, g, start, BidRule::Tour, SsiConfig::default()).unwrap()
+    Ssi::new(0, g, start, BidRule::Tour, SsiConfig::default())
 }
 
 fn requests(out: &Outbox) -> Vec<(u32, f64)> {
@@ -67,11 +67,7 @@ fn bids(out: &Outbox) -> Vec<(u32, f64)> {
 
 /// An idleness broadcast from another robot: `values` in seconds.
 fn idleness(next: u32, values: &[f64]) -> Body {
-    let mut m = Idleness { next, vertex_count: values.len() as u16, idleness_ms: [0; 128] };
-    for (i, v) in values.iter().enumerate() {
-        m.idleness_ms[i] = (v * 1e3) as u32;
-    }
-    Body::Idleness(m)
+    Body::Idleness(Idleness { next, idleness_ms: values.iter().map(|v| (v * 1e3) as u32).collect() })
 }
 
 #[test]
@@ -117,7 +113,7 @@ fn ssi_announcer_forces_its_own_bid() {
 fn ssi_lowest_bid_wins_by_the_hysteresis_margin() {
     // Hysteresis 0.5: a bid b replaces the standing one v only if v >= 1.5 b.
     let cfg = SsiConfig { hysteresis: 0.5, ..SsiConfig::default() };
-    let mut s = Ssi::new(0, line(5, 1.0), 0, BidRule::Partition, cfg).unwrap();
+    let mut s = Ssi::new(0, line(5, 1.0), 0, BidRule::Partition, cfg);
     let mut out = Outbox::new();
     // Robot 1 asks for 3 at 30 (inf >= 45: taken); ours is 30 too, 30 < 45: no reply.
     s.on_message(t(0.0), &msg(1, Body::BidRequest { task: 3, bid: 30.0 }), &mut out);
@@ -190,13 +186,13 @@ fn dtag_weighs_path_cost_in_graph_units() {
     };
     // 0.1 m per unit: U(1) = 100 - 0.75 * 100 - 5 * 10 = -25, U(2) = 100 - 0.75 * 300 - 5 * 5
     // = -150: go to 1.
-    let mut a = Dtag::new(0, g(0.1), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, g(0.1), 0, DtagConfig::default());
     let mut out = Outbox::new();
     a.start(t(0.0), &mut out);
     assert_eq!(a.utility(1), -25.0);
     assert_eq!(a.goal(), Some(1));
     // Metres as the unit: U(1) = 100 - 7.5 - 50 = 42.5 < U(2) = 100 - 22.5 - 25 = 52.5.
-    let mut a = Dtag::new(0, g(1.0), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, g(1.0), 0, DtagConfig::default());
     a.start(t(0.0), &mut out);
     assert_eq!(a.goal(), Some(2));
 }
@@ -223,13 +219,13 @@ fn ssi_bids_are_path_costs_in_graph_units() {
 fn initial_idleness_is_2n_for_ssi_and_100_for_dtag() {
     let mut out = Outbox::new();
     let table = |out: &Outbox| {
-        out.messages.iter().find_map(|m| match m.body {
+        out.messages.iter().find_map(|m| match &m.body {
             Body::Idleness(i) => Some((i.next, i.values().to_vec())),
             _ => None,
         })
     };
     // DTAG: GII = 100 s, the start vertex zeroed, the next vertex 1 sent as 0.
-    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default());
     a.start(t(0.0), &mut out);
     assert_eq!(table(&out), Some((1, vec![0, 0, 100_000, 100_000, 100_000])));
     // SSI: GII = 2N = 10 s, the start zeroed. The first goal complete (after the first
@@ -339,7 +335,7 @@ fn dtap_centre_is_recomputed_when_the_task_set_changes() {
 #[test]
 fn dtag_collision_re_chooses_from_the_contested_vertex() {
     // Start at 0: U(1) = 100 - 7.5 - 50 = 42.5 is the best; goal 1.
-    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default());
     let mut out = Outbox::new();
     a.start(t(0.0), &mut out);
     assert_eq!(a.goal(), Some(1));
@@ -358,7 +354,7 @@ fn dtag_collision_re_chooses_from_the_contested_vertex() {
 fn aborted_goal_is_sent_again_three_times_then_replaced() {
     // DTAG: goal 1. Three aborts resend it; the fourth chooses again from the current vertex
     // 0 without the failed 1: U(2) = 102 - 15 - 100 = -13 beats U(3) = 102 - 22.5 - 150.
-    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default());
     let mut out = Outbox::new();
     a.start(t(0.0), &mut out);
     for _ in 0..3 {
@@ -400,7 +396,7 @@ fn interference_resumes_count_as_goal_resends() {
     // DTAG, goal 1: each interference sends the type-12 report; the body resumes the goal,
     // which is a resend. The fourth in one goal chooses again (from 0 without 1, t = 31:
     // U(2) = 131 - 15 - 100 = 16 beats U(3) = 131 - 22.5 - 150).
-    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default()).unwrap();
+    let mut a = Dtag::new(0, line(5, 1.0), 0, DtagConfig::default());
     let mut out = Outbox::new();
     a.start(t(0.0), &mut out);
     for k in 0..4 {
@@ -504,7 +500,7 @@ fn interference_pauses_every_method() {
                     ),
                     params: cfg.params.clone(),
                 };
-                let inner = allocation::build(method, setup).unwrap();
+                let inner = allocation::build(method, setup);
                 Box::new(Spy { inner, now: SimTime::ZERO, seen: seen[i as usize].clone() })
                     as Box<dyn Strategy>
             })

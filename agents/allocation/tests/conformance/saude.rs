@@ -7,7 +7,7 @@
 
 use allocation::capability::CapabilityScore;
 use allocation::graph::{CsrGraph, EdgeSpec};
-use allocation::message::{ArcUpdate, MAX_ARCS, Outcome, TaskComplete};
+use allocation::message::{Outcome, TaskComplete};
 use allocation::saude::{Saude, SaudeConfig};
 use allocation::{ArcObservation, Body, Message, Outbox, Position, ProtocolEvent, Recipient, Strategy};
 use scenario::time::SimTime;
@@ -39,13 +39,7 @@ fn agent(id: u32, n: u32, start: u32, cfg: SaudeConfig) -> Saude {
 }
 
 fn completion(sender: u32, task: u32, visited_at: SimTime) -> Message {
-    let tc = TaskComplete {
-        task,
-        visited_at,
-        waiting_s: 0.0,
-        arc_count: 0,
-        arcs: [ArcUpdate::default(); MAX_ARCS],
-    };
+    let tc = TaskComplete { task, visited_at, waiting_s: 0.0, arcs: Default::default() };
     Message { sender, to: Recipient::All, body: Body::TaskComplete(tc) }
 }
 
@@ -66,7 +60,7 @@ fn take(out: &mut Outbox) -> (Vec<Message>, Vec<ProtocolEvent>) {
 }
 
 fn find(msgs: &[Message], f: impl Fn(&Body) -> bool) -> Option<Message> {
-    msgs.iter().find(|m| f(&m.body)).copied()
+    msgs.iter().find(|m| f(&m.body)).cloned()
 }
 
 fn count(msgs: &[Message], f: impl Fn(&Body) -> bool) -> usize {
@@ -244,7 +238,7 @@ fn step_d_self_allocation_is_broadcast_only_with_notify_self_allocation() {
         assert_eq!(a.goal(), Some(4));
         let award = find(&msgs, |b| matches!(b, Body::NotYou { task: 4, .. }));
         assert_eq!(
-            award.map(|m| m.body),
+            award.clone().map(|m| m.body),
             notify.then_some(Body::NotYou { round: 1, task: 4, winner: 0, winner_offer: 40.0 })
         );
         if let Some(award) = award {
@@ -610,7 +604,7 @@ fn sect41_crossing_awards_compare_the_offer_the_announcer_kept() {
         let (msgs, _) = take(&mut out);
         let replies: Vec<Message> =
             msgs.into_iter().filter(|m| matches!(m.body, Body::Offer { .. })).collect();
-        let sent: Vec<Body> = replies.iter().map(|m| m.body).collect();
+        let sent: Vec<Body> = replies.iter().map(|m| m.body.clone()).collect();
         let offer = |offer| Body::Offer { round: 1, task: 4, offer };
         assert_eq!(sent, vec![offer(40.0), offer(30.0), offer(50.0)], "{case}");
         for r in &replies {
