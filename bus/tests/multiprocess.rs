@@ -1055,3 +1055,65 @@ fn the_same_seed_gives_the_same_deliveries_in_the_same_order_across_processes() 
     assert_eq!(a, faulty_exchange(21), "same seed, same deliveries, however the OS schedules");
     assert_ne!(a, faulty_exchange(22), "another seed gives other faults");
 }
+
+#[test]
+fn a_fragmented_message_meets_one_fault_plan_and_arrives_whole_or_not_at_all() {
+    use bus::fragment::{Joined, Joiner, Parts, split_complete};
+    let run = unique_run();
+    let Trio { mut out, mut inbox_b, mut inbox_c, nodes, .. } = Trio::open(run);
+    // Loss, duplicates and reordering delays, the same seed twice: one injector for the
+    // fragmented sends, one for single samples of the same kinds.
+    let faults = model(FaultConfig {
+        rules: vec![bus::faults::FaultRule {
+            loss: Some(bus::faults::LossModel::Bernoulli { p: 0.4 }),
+            duplicate: 0.3,
+            reorder: 0.2,
+            ..Default::default()
+        }],
+    });
+    let mut injector = FaultInjector::new(&faults, 9, 0);
+    let mut single = FaultInjector::new(&faults, 9, 0);
+    let arc = |i: usize| WireArc { arc: i as u32, a: i as u64, b: 2 * i as u64, last: 3, phi: 4 };
+    let mut parts = Parts::with_capacity(1);
+    let (mut joiner_b, mut joiner_c) = (Joiner::new(), Joiner::new());
+    let mut whole = [0u64; 2];
+    let everyone = agent_bit(1) | agent_bit(2);
+    for k in 0..60u32 {
+        let t = SimTime(u64::from(k) * TICK_US);
+        split_complete(k, 7, 1.5, 100, arc, &mut parts);
+        assert_eq!(parts.as_slice().len(), 4);
+        let report = out.send_parts_with_faults(&mut injector, parts.as_slice(), everyone, t, t).unwrap();
+        assert_eq!(report.samples % 4, 0, "every plan entry publishes every part");
+        // The same fates as a one-sample message: one plan per message, the same draws.
+        let small = Coordination::complete(k, 7, 1.5, &[arc(0)]);
+        let expected = out.send_with_faults(&mut single, &small, everyone, t, t).unwrap();
+        assert_eq!(report.delivered_to, expected.delivered_to, "message {k}");
+        assert_eq!(report.samples, 4 * expected.samples, "message {k}");
+        let later = SimTime(t.micros() + 10 * TICK_US);
+        for (i, (inbox, joiner)) in
+            [(&mut inbox_b, &mut joiner_b), (&mut inbox_c, &mut joiner_c)].into_iter().enumerate()
+        {
+            inbox
+                .drain_ready(later, |env| {
+                    if let Joined::Completion(c) = joiner.push(env)
+                        && c.arcs.len() == 100
+                    {
+                        assert_eq!(c.arcs, &(0..100).map(arc).collect::<Vec<_>>()[..]);
+                        whole[i] += 1;
+                    }
+                })
+                .unwrap();
+        }
+    }
+    let c = injector.counters().kind(MessageKind::TaskComplete);
+    assert!(c.dropped > 0 && c.duplicated > 0, "{c:?}");
+    // Each receiver got whole messages only: planned deliveries (sent - dropped + duplicated)
+    // of the fragmented completions, counted across both receivers.
+    let small = single.counters().kind(MessageKind::TaskComplete);
+    assert_eq!((c.sent, c.dropped, c.duplicated), (small.sent, small.dropped, small.duplicated));
+    assert_eq!(whole[0] + whole[1], c.sent - c.dropped + c.duplicated);
+    assert_eq!((joiner_b.discarded(), joiner_c.discarded()), (0, 0));
+    assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
+    drop((out, inbox_b, inbox_c, nodes));
+    assert_run_left_nothing(run);
+}
