@@ -191,6 +191,10 @@ pub struct AgentReport {
     pub ticks: u64,
     pub tasks: TaskCounts,
     pub messages_sent: KindCounts,
+    /// Samples published for them (a message is one per distinct delivery time and copy, times
+    /// its fragments).
+    #[serde(default)]
+    pub samples_sent: KindCounts,
     pub messages_received: KindCounts,
     /// Messages addressed to this agent that were not yet due when it stopped.
     #[serde(default)]

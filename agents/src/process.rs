@@ -526,10 +526,16 @@ impl<'a> Shell<'a> {
         });
         decoder.finish();
         let mut sent = crate::metrics::KindCounts::new();
+        let mut samples = crate::metrics::KindCounts::new();
         for kind in bus::faults::MessageKind::ALL {
-            let n = ep.coord_out.counters().sent(kind) + ep.idle_out.counters().sent(kind);
+            let (coord, idle) = (ep.coord_out.counters(), ep.idle_out.counters());
+            let n = coord.sent(kind) + idle.sent(kind);
             if n > 0 {
                 sent.insert(kind.name().to_string(), n);
+            }
+            let n = coord.samples(kind) + idle.samples(kind);
+            if n > 0 {
+                samples.insert(kind.name().to_string(), n);
             }
         }
         let core = self.core.as_ref().map(AgentCore::summary).unwrap_or_default();
@@ -557,6 +563,7 @@ impl<'a> Shell<'a> {
             ticks: self.ticks,
             tasks,
             messages_sent: sent,
+            samples_sent: samples,
             messages_received: received,
             messages_in_flight_at_exit: in_flight.counts(),
             messages_discarded_incomplete: ep.decoder.discarded(),

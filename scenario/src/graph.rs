@@ -2,8 +2,8 @@
 //!
 //! Format (see shared/maps/SOURCES.md): whitespace-separated tokens; a header of vertex count N,
 //! image width and height (px), resolution (m/px) and optionally offset x, offset y (m); then for
-//! each vertex in id order: id, x (px), y (px), neighbour count k (at most 8), and k triples of
-//! neighbour id, compass direction, integer edge cost (path length in pixels).
+//! each vertex in id order: id, x (px), y (px), neighbour count k, and k triples of neighbour id,
+//! compass direction, integer edge cost (path length in pixels).
 //!
 //! A vertex's metric position is `px * resolution + offset`, the patrolling simulator's
 //! formula (getgraph.cpp); pixel coordinates may be negative (with an offset, or a map whose
@@ -17,9 +17,6 @@
 
 use std::fmt;
 use std::path::{Path, PathBuf};
-
-/// Most neighbours a vertex may list (the format's compass has 8 directions).
-pub const MAX_NEIGHBOURS: usize = 8;
 
 /// One of the eight compass directions a neighbour is listed under (informational only).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -370,11 +367,13 @@ fn parse_vertices(t: &mut Tokens<'_>, n: usize) -> Result<Vec<VertexRecord>, Gra
         let (_, x) = t.real("vertex x")?;
         let (_, y) = t.real("vertex y")?;
         let (kline, k) = t.integer("neighbour count")?;
-        if k as usize > MAX_NEIGHBOURS {
-            return Err(t.error(
-                kline,
-                format!("vertex {id} lists {k} neighbours; at most {MAX_NEIGHBOURS} are allowed"),
-            ));
+        // Choice: any degree. The reference simulator holds 8 neighbours a vertex (its
+        // compass), so a graph made for it never lists more; one made for us may. A count above
+        // the vertex count is a broken file (and would size the buffers below).
+        if k > n as u64 {
+            return Err(
+                t.error(kline, format!("vertex {id} lists {k} neighbours, but the graph has {n} vertices"))
+            );
         }
         let mut arcs = Vec::with_capacity(k as usize);
         let mut arc_lines = Vec::with_capacity(k as usize);
@@ -478,6 +477,26 @@ mod tests {
         let e = p("2 10 10 1.0 0 0\n0 1 1 2 1 E 5\n1 6 1 1 0 W 5\n").unwrap_err();
         assert!(e.message.contains("compass direction"), "{e}");
         assert_eq!(e.line, 3);
+    }
+
+    #[test]
+    fn a_vertex_may_have_more_neighbours_than_the_compass_has_directions() {
+        // A hub joined to 11 leaves (the reference simulator holds 8 per vertex; we hold any).
+        let leaves = 11;
+        let mut text = format!("{} 100 100 1.0 0 0\n0 50 50 {leaves}", leaves + 1);
+        for j in 1..=leaves {
+            text += &format!(" {j} N 5");
+        }
+        for j in 1..=leaves {
+            text += &format!("\n{j} {} 10 1 0 S 5", j * 5);
+        }
+        let g = p(&text).unwrap();
+        assert_eq!(g.vertices[0].arcs.len(), leaves);
+        assert_eq!(g.undirected_edges().len(), leaves);
+        // A count no vertex could have is a broken file, named with its line.
+        let e = p("2 10 10 1.0 0 0\n0 1 1 99999999999 1 E 5\n1 6 1 1 0 W 5\n").unwrap_err();
+        assert_eq!(e.line, 2);
+        assert!(e.message.contains("lists 99999999999 neighbours, but the graph has 2 vertices"), "{e}");
     }
 
     /// The header of the simulator's move_base_arena map (215 x 210 px at 0.05 m) with vertices
