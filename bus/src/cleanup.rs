@@ -175,6 +175,7 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
         // A run of a build from before the iceoryx2 root moved keeps its nodes in iceoryx2's
         // default root: clean those there too, and count them (alive or not) before removing
         // anything run-wide.
+        remove_half_created(run, &host, ORPHAN_AGE);
         let mut r = cleanup_dead_nodes_in(run, &host)?;
         let mut legacy = run_config_in(run, &host)?;
         legacy.global.set_root_path(Config::global_config().global.root_path());
@@ -199,6 +200,29 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
         total.failures.extend(r.failures);
     }
     Ok(total)
+}
+
+/// Remove the entries of a run that a process left half-created (it died between creating a
+/// shared-memory file and initialising it) and that are older than `ORPHAN_AGE`. iceoryx2 marks
+/// a file in creation by leaving it unreadable to its owner, and its stale-resource cleanup waits
+/// without end for such a file to become ready: the cleanup of the run would hang forever.
+/// Creation takes microseconds, so a file unreadable for minutes has no creator left. Returns
+/// how many it removed.
+fn remove_half_created(run_id: u64, host: &str, min_age: std::time::Duration) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let now = std::time::SystemTime::now();
+    let stale_and_unready = |p: &PathBuf| {
+        std::fs::symlink_metadata(p).is_ok_and(|m| {
+            let unready = m.is_file() && m.permissions().mode() & 0o400 == 0;
+            let age = m.modified().ok().and_then(|t| now.duration_since(t).ok()).unwrap_or_default();
+            unready && age >= min_age
+        })
+    };
+    run_leftovers_in(run_id, host)
+        .iter()
+        .filter(|p| stale_and_unready(p))
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .count()
 }
 
 /// How long ago the most recently changed entry of a run was changed (None: no entry).
@@ -313,6 +337,23 @@ fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_half_created_file_is_removed_and_a_ready_one_kept() {
+        use std::os::unix::fs::PermissionsExt;
+        let run = (std::process::id() as u64) << 24 | 0xbad;
+        let prefix = run_prefix_in(run, MAIN_HOST);
+        let unready = PathBuf::from(format!("/dev/shm/{prefix}test_half.connection"));
+        let ready = PathBuf::from(format!("/dev/shm/{prefix}test_ready.connection"));
+        std::fs::write(&unready, b"").unwrap();
+        std::fs::write(&ready, b"").unwrap();
+        std::fs::set_permissions(&unready, std::fs::Permissions::from_mode(0o200)).unwrap();
+        let young = remove_half_created(run, MAIN_HOST, std::time::Duration::from_secs(3600));
+        assert_eq!(young, 0, "a file younger than the age limit may still be in creation");
+        assert_eq!(remove_half_created(run, MAIN_HOST, std::time::Duration::ZERO), 1);
+        assert!(!unready.exists() && ready.exists());
+        std::fs::remove_file(&ready).unwrap();
+    }
 
     #[test]
     fn entry_names_map_to_their_run() {
