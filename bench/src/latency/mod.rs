@@ -7,10 +7,10 @@
 //! the same binary's hidden `latency-agent --role pong|leaf`, then its share of the
 //! negotiations, and the blocks are pooled. Records of every process carry
 //! CLOCK_MONOTONIC stamps and are merged per round ([`merge`]) into histograms ([`hist`]);
-//! [`measure`] runs it all with the processes of [`procs`]; [`rows`] are what a run reports,
-//! [`output`] writes them as the table, `latency.json` and `.hgrm` files, [`figure`] as the
-//! SVG; [`placement`] pins each measurement to its CPUs (`--cpus`); [`config`] holds the
-//! options. This file only runs the command: no submodule uses it.
+//! [`measure`](mod@measure) runs it all with the processes of [`procs`]; [`rows`] are what a
+//! run reports, [`output`] writes them as the table, `latency.json` and `.hgrm` files,
+//! [`figure`] as the SVG; [`placement`] pins each measurement to its CPUs (`--cpus`);
+//! [`config`] holds the options. This file only runs the command: no submodule uses it.
 
 pub mod config;
 pub mod drive;
