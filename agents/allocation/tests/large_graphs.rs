@@ -35,7 +35,8 @@ fn grid(cols: u32, rows: u32, step: f64) -> CsrGraph {
 fn every_method_patrols_a_2000_vertex_grid() {
     let g = grid(50, 40, 2.0);
     assert_eq!(g.vertex_count(), 2000);
-    let starts = [0, 49, 1950, 1999];
+    // Two robots: each baseline robot builds an all-pairs table (4 million pairs here).
+    let starts = [0, 1999];
     for method in Method::ALL {
         let robots = starts.iter().map(|&start| RobotSpec { velocity: 1.0, mass: 0.1, start }).collect();
         let mut cfg = SimConfig::new(method, robots, 3);
