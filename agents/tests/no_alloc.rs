@@ -15,11 +15,29 @@ struct Counting;
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Only the measuring test's thread counts: the test harness's own thread may allocate at any
+    // moment (its bookkeeping after spawning the test), which a loaded machine moves into the
+    // measured stretch. Const-initialised and without a destructor, so reading it never allocates.
+    static COUNTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count_allocation() {
+    if COUNTED.try_with(std::cell::Cell::get).unwrap_or(false) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// Count this thread's allocations from now on.
+fn count_this_thread() {
+    COUNTED.with(|c| c.set(true));
+}
+
 // SAFETY: every method forwards to the system allocator with its arguments unchanged, so it
 // keeps `System`'s guarantees; counting is one relaxed atomic add, which allocates nothing.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count_allocation();
         // SAFETY: the caller's guarantees for `alloc` (non-zero size) are `System.alloc`'s.
         unsafe { System.alloc(layout) }
     }
@@ -28,7 +46,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count_allocation();
         // SAFETY: `ptr` came from `System` with `layout`; the caller guarantees `new_size`.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -39,6 +57,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn driving_an_arc_allocates_nothing_per_tick() {
+    count_this_thread();
     let task =
         allocation::ontology::parse_task(allocation::ontology::PATROLLING_OWL, "shipped", "Patrolling")
             .expect("shipped task");

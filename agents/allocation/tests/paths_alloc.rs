@@ -14,10 +14,28 @@ struct Counting;
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Only the measuring test's thread counts: the test harness's own thread may allocate at any
+    // moment (its bookkeeping after spawning the test), which a loaded machine moves into the
+    // measured stretch. Const-initialised and without a destructor, so reading it never allocates.
+    static COUNTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count_allocation() {
+    if COUNTED.try_with(std::cell::Cell::get).unwrap_or(false) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// Count this thread's allocations from now on.
+fn count_this_thread() {
+    COUNTED.with(|c| c.set(true));
+}
+
 // SAFETY: forwards to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count_allocation();
         // SAFETY: the caller's contract is passed on unchanged.
         unsafe { System.alloc(layout) }
     }
@@ -26,7 +44,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count_allocation();
         // SAFETY: as above.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -37,6 +55,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn queries_after_the_first_allocate_nothing() {
+    count_this_thread();
     for mut g in [common::load_map("cumberland"), grid_graph(40, 40, 1.0, 4)] {
         let n = g.vertex_count() as u32;
         let mut sp = ShortestPaths::new(n as usize);
