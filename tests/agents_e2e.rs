@@ -4,30 +4,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use integration_tests::{describe, read_json, run_patrolbench, scratch, workspace_root};
+use integration_tests::{
+    agent_reports, describe, read_json, run_patrolbench, scratch, trials, workspace_root,
+};
 use serde_json::Value;
 
 fn scenario(name: &str) -> String {
     workspace_root().join("tests/scenarios").join(name).display().to_string()
-}
-
-fn trials(run: &Path) -> Vec<std::path::PathBuf> {
-    let mut t: Vec<_> = std::fs::read_dir(run.join("trials")).unwrap().map(|e| e.unwrap().path()).collect();
-    t.sort();
-    t
-}
-
-fn agent_reports(trial: &Path) -> Vec<Value> {
-    let mut files: Vec<_> = std::fs::read_dir(trial)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            let n = p.file_name().unwrap().to_string_lossy().to_string();
-            n.starts_with("agent-") && n.ends_with(".json")
-        })
-        .collect();
-    files.sort();
-    files.iter().map(|f| read_json(f)).collect()
 }
 
 fn counts(v: &Value) -> BTreeMap<String, u64> {

@@ -95,25 +95,6 @@ impl Lattice {
     }
 }
 
-fn trials(run: &Path) -> Vec<PathBuf> {
-    let mut t: Vec<_> = std::fs::read_dir(run.join("trials")).unwrap().map(|e| e.unwrap().path()).collect();
-    t.sort();
-    t
-}
-
-fn agent_reports(trial: &Path) -> Vec<serde_json::Value> {
-    let mut files: Vec<_> = std::fs::read_dir(trial)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            let n = p.file_name().unwrap().to_string_lossy().to_string();
-            n.starts_with("agent-") && n.ends_with(".json")
-        })
-        .collect();
-    files.sort();
-    files.iter().map(|f| read_json(f)).collect()
-}
-
 fn kind_counts(v: &serde_json::Value) -> BTreeMap<String, u64> {
     v.as_object()
         .map(|o| o.iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap_or(0))).collect())

@@ -102,3 +102,24 @@ pub fn shared_memory_entries_containing(needle: &str) -> Vec<PathBuf> {
     }
     out
 }
+
+/// The trial folders of run folder `run`, in name order.
+pub fn trials(run: &Path) -> Vec<PathBuf> {
+    let mut t: Vec<_> = std::fs::read_dir(run.join("trials")).unwrap().map(|e| e.unwrap().path()).collect();
+    t.sort();
+    t
+}
+
+/// Every `agent-<id>.json` report of trial folder `trial`, in name order.
+pub fn agent_reports(trial: &Path) -> Vec<serde_json::Value> {
+    let mut files: Vec<_> = std::fs::read_dir(trial)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            let n = p.file_name().unwrap().to_string_lossy().to_string();
+            n.starts_with("agent-") && n.ends_with(".json")
+        })
+        .collect();
+    files.sort();
+    files.iter().map(|f| read_json(f)).collect()
+}
