@@ -167,7 +167,7 @@ pub struct AgentCore {
     started: bool,
     interference: InterferenceWatch,
     /// Peers whose robots were alive in the last tick's input (bit i = agent i).
-    peers_alive: u64,
+    peers_alive: bus::wire::AgentSet,
     metrics: AgentMetrics,
     received: KindTally,
     arcs: ArcLog,
@@ -192,7 +192,7 @@ impl AgentCore {
             out: Outbox::new(),
             started: false,
             interference: InterferenceWatch::default(),
-            peers_alive: 0,
+            peers_alive: bus::wire::AgentSet::EMPTY,
             metrics: AgentMetrics::new(),
             received: KindTally::default(),
             arcs: ArcLog::default(),
@@ -264,12 +264,10 @@ impl AgentCore {
     /// Peers whose robot the world stopped (crashed, or cut off behind a dead bridge): the
     /// strategy forgets their claims at once instead of waiting for them to go stale.
     fn notice_departures(&mut self, now: SimTime, others: &[(u32, DVec2)]) {
-        let alive_now = others.iter().fold(0u64, |m, (i, _)| m | bus::wire::agent_bit(*i));
-        let mut gone = self.peers_alive & !alive_now;
+        let alive_now = others.iter().fold(bus::wire::AgentSet::EMPTY, |m, (i, _)| m | bus::wire::agent_bit(*i));
+        let gone = self.peers_alive.without(alive_now);
         self.peers_alive = alive_now;
-        while gone != 0 {
-            let peer = gone.trailing_zeros();
-            gone &= gone - 1;
+        for peer in gone {
             self.brain.strategy.on_peer_gone(now, peer, &mut self.out);
         }
     }

@@ -43,7 +43,7 @@ use allocation::paths::ShortestPaths;
 use allocation::{AgentSetup, Message, Method, Outbox, Recipient, Strategy};
 use bus::faults::{FaultConfig, FaultInjector};
 use bus::raw::{RawOptions, run_fanout_leaf, run_pong};
-use bus::wire::{self, ClockTick, Coordination, Envelope, HARNESS, TickDone};
+use bus::wire::{self, AgentSet, ClockTick, Coordination, Envelope, HARNESS, TickDone};
 use bus::{BusNode, WaitOutcome, WakeHint};
 use clap::Parser;
 use rand::{RngExt, SeedableRng};
@@ -278,7 +278,7 @@ struct Round {
     clock_offset: SimDuration,
     /// Announcer: the record being filled.
     record: Option<AnnounceRecord>,
-    answered_by: u64,
+    answered_by: AgentSet,
     decided: bool,
     done: bool,
 }
@@ -291,8 +291,10 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
         .map_err(|e| e.to_string())?;
     if args.agents < 2 || args.agents as usize > wire::MAX_AGENTS || args.agent >= args.agents {
         return Err(format!(
-            "--agent {} of --agents {}: need 0 <= agent < agents, 2..=64",
-            args.agent, args.agents
+            "--agent {} of --agents {}: need 0 <= agent < agents, 2..={}",
+            args.agent,
+            args.agents,
+            wire::MAX_AGENTS
         ));
     }
     let graph = CsrGraph::from_patrol_graph(&scenario.graph);
@@ -303,11 +305,11 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let faults_active = args.loss.is_some_and(|p| p > 0.0) || args.ack_loss.is_some_and(|p| p > 0.0);
     let mut injector = FaultInjector::new(&faults, args.seed, args.agent);
     let me = args.agent;
-    let team_mask: u64 = if args.agents >= 64 { u64::MAX } else { (1u64 << args.agents) - 1 };
-    let others = team_mask & !wire::agent_bit(me);
+    let team_mask = AgentSet::first(args.agents as usize);
+    let others = team_mask.without(wire::agent_bit(me));
     let fallback = Duration::from_millis(args.fallback_ms);
 
-    let bus = BusNode::open(args.run_id, me).map_err(|e| e.to_string())?;
+    let bus = BusNode::open_in_team(args.run_id, args.agents as usize, me).map_err(|e| e.to_string())?;
     let mut clock = bus.subscriber::<ClockTick>().map_err(|e| e.to_string())?;
     let mut done_out = bus.publisher::<TickDone>().map_err(|e| e.to_string())?;
     let mut coord_out = bus.publisher::<Coordination>().map_err(|e| e.to_string())?;
@@ -347,7 +349,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
     let mut out = Outbox::new();
     // Kept across passes: a copy out of the inbox takes only a message's used bytes.
     let mut batch: bus::Batch<Coordination> = bus::Batch::with_capacity(256);
-    let mut wake_order: Vec<(u64, WakeHint)> = Vec::with_capacity(64);
+    let mut wake_order: Vec<(AgentSet, WakeHint)> = Vec::with_capacity(64);
     let mut path_buf: Vec<u32> = Vec::with_capacity(graph.vertex_count());
     let mut noise = ChaCha8Rng::seed_from_u64(args.seed.wrapping_mul(31).wrapping_add(me as u64 + 1));
     let mut round: Option<Round> = None;
@@ -434,7 +436,7 @@ pub fn run(args: &LatencyAgentArgs) -> Result<AgentLatencyRecords, String> {
                 }
             }
             // The announcer decides once everyone answered, or after the fallback.
-            let all = r.answered_by.count_ones() + 1 >= args.agents;
+            let all = r.answered_by.len() as u32 + 1 >= args.agents;
             let timed_out = r
                 .record
                 .as_ref()
@@ -599,7 +601,7 @@ fn prepare(
         strategy,
         clock_offset: SimDuration::ZERO,
         record: None,
-        answered_by: 0,
+        answered_by: AgentSet::EMPTY,
         decided: false,
         done: false,
     })
@@ -621,8 +623,8 @@ enum Filter {
 struct Sender<'a> {
     coord_out: &'a mut bus::Publisher<Coordination>,
     injector: &'a mut FaultInjector,
-    others: u64,
-    team_mask: u64,
+    others: AgentSet,
+    team_mask: AgentSet,
     /// The wire message being sent, built in place (see `wire_map::coordination_into`).
     wire: Coordination,
 }
@@ -636,7 +638,7 @@ impl Sender<'_> {
         round: u32,
         now: SimTime,
         filter: Filter,
-        wake: &mut Vec<(u64, WakeHint)>,
+        wake: &mut Vec<(AgentSet, WakeHint)>,
         records: &mut AgentLatencyRecords,
     ) -> Result<usize, String> {
         wake.clear();
@@ -685,7 +687,7 @@ impl Sender<'_> {
         &mut self,
         announcer: u32,
         round: u32,
-        wake: &mut Vec<(u64, WakeHint)>,
+        wake: &mut Vec<(AgentSet, WakeHint)>,
     ) -> Result<(), String> {
         let report = self
             .coord_out
@@ -745,15 +747,15 @@ static SPIN: AtomicBool = AtomicBool::new(false);
 /// Wake the receivers of a batch once each, in the order of the batch's messages, with the
 /// lanes of the whole batch as the hint (an agent woken for an earlier message also learns of
 /// the later ones).
-fn wake_all(bus: &BusNode, wakers: &mut bus::Wakers, order: &[(u64, WakeHint)]) -> Result<(), String> {
+fn wake_all(bus: &BusNode, wakers: &mut bus::Wakers, order: &[(AgentSet, WakeHint)]) -> Result<(), String> {
     if SPIN.load(Ordering::Relaxed) {
         return Ok(());
     }
     let hint = order.iter().fold(WakeHint::NONE, |h, &(_, lanes)| h.union(lanes));
-    let mut woken = 0u64;
+    let mut woken = AgentSet::EMPTY;
     for &(mask, _) in order {
-        let fresh = mask & !woken;
-        if fresh != 0 {
+        let fresh = mask.without(woken);
+        if !fresh.is_empty() {
             wakers.wake_agents(bus, fresh, hint).map_err(|e| e.to_string())?;
         }
         woken |= fresh;
@@ -769,7 +771,7 @@ fn report(
     tick: u64,
 ) -> Result<(), String> {
     let now = monotonic_sim();
-    done.send(&TickDone { agent: me, tick }, 0, now, now).map_err(|e| e.to_string())?;
+    done.send(&TickDone { agent: me, tick }, AgentSet::EMPTY, now, now).map_err(|e| e.to_string())?;
     wakers.wake(bus, HARNESS).map_err(|e| e.to_string())
 }
 
@@ -784,7 +786,7 @@ fn handle(
     ctx: &mut Sender<'_>,
     out: &mut Outbox,
     records: &mut AgentLatencyRecords,
-    wake: &mut Vec<(u64, WakeHint)>,
+    wake: &mut Vec<(AgentSet, WakeHint)>,
     bus: &BusNode,
     wakers: &mut bus::Wakers,
 ) -> Result<(), String> {
@@ -795,7 +797,7 @@ fn handle(
     let from = env.header.sender;
     if let Coordination::Heartbeat { .. } = env.payload {
         if r.plan.announcer == me && !r.decided {
-            r.answered_by |= wire::agent_bit(from);
+            r.answered_by.insert(from);
         }
         return Ok(());
     }
@@ -810,7 +812,7 @@ fn handle(
         Body::Offer { .. } if r.plan.announcer == me => {
             if let Some(rec) = r.record.as_mut().filter(|_| !r.decided) {
                 rec.offers_ns.push(received_ns);
-                r.answered_by |= wire::agent_bit(from);
+                r.answered_by.insert(from);
             }
             r.strategy.on_message(now, msg, out);
             out.clear();
@@ -866,7 +868,7 @@ fn decide(
     ctx: &mut Sender<'_>,
     out: &mut Outbox,
     records: &mut AgentLatencyRecords,
-    wake: &mut Vec<(u64, WakeHint)>,
+    wake: &mut Vec<(AgentSet, WakeHint)>,
     bus: &BusNode,
     wakers: &mut bus::Wakers,
 ) -> Result<(), String> {
@@ -881,7 +883,7 @@ fn decide(
         _ => None,
     });
     if let Some(rec) = r.record.as_mut() {
-        rec.answered = r.answered_by.count_ones();
+        rec.answered = r.answered_by.len() as u32;
         rec.all_answered = all;
         rec.winner = winner;
         records.announces.push(rec.clone());
@@ -910,7 +912,7 @@ fn complete(
     ctx: &mut Sender<'_>,
     out: &mut Outbox,
     records: &mut AgentLatencyRecords,
-    wake: &mut Vec<(u64, WakeHint)>,
+    wake: &mut Vec<(AgentSet, WakeHint)>,
 ) -> Result<(), String> {
     let task = r.plan.task;
     path.clear();

@@ -28,6 +28,7 @@ use allocation::method_params::MethodParams;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
+    AgentSet,
     self, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
     VelocityCommand,
 };
@@ -208,16 +209,16 @@ struct Endpoints {
     idle_in: Inbox<IdlenessBroadcast>,
     waiter: Waiter,
     wakers: Wakers,
-    team_mask: u64,
-    others_mask: u64,
+    team_mask: AgentSet,
+    others_mask: AgentSet,
     realtime: bool,
 }
 
 impl Endpoints {
     fn open(opts: &AgentOptions) -> Result<Self, AgentError> {
-        let bus = BusNode::open(opts.run_id, opts.agent)?;
-        let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
-        let others_mask = team_mask & !wire::agent_bit(opts.agent);
+        let bus = BusNode::open_in_team(opts.run_id, opts.team_size as usize, opts.agent)?;
+        let team_mask = AgentSet::first(opts.team_size as usize);
+        let others_mask = team_mask.without(wire::agent_bit(opts.agent));
         let mut ep = Endpoints {
             me: opts.agent,
             clock: bus.subscriber()?,
@@ -229,7 +230,7 @@ impl Endpoints {
             // poll, the broadcast lanes the latency agents use would be one per team mate
             // (measured at 48 agents: +19% agent CPU, +10% wall time).
             coord_out: bus.shared_publisher()?,
-            coord_in: bus.inbox(0)?,
+            coord_in: bus.inbox(AgentSet::EMPTY)?,
             idle_out: bus.publisher()?,
             idle_in: bus.inbox(team_mask)?,
             waiter: bus.waiter(opts.spin)?,
@@ -253,7 +254,7 @@ impl Endpoints {
 
     /// Report "tick done" to the world.
     fn answer(&mut self, tick: u64, now: SimTime) -> Result<(), AgentError> {
-        self.done.send(&TickDone { agent: self.me, tick }, 0, now, now)?;
+        self.done.send(&TickDone { agent: self.me, tick }, AgentSet::EMPTY, now, now)?;
         self.wakers.wake(&self.bus, wire::WORLD)?;
         Ok(())
     }
@@ -295,7 +296,7 @@ impl Endpoints {
                 self.wakers.wake_mask(&self.bus, report.delivered_to)?;
             }
         }
-        self.commands.send(&velocity_command(self.me, output), 0, now, now)?;
+        self.commands.send(&velocity_command(self.me, output), AgentSet::EMPTY, now, now)?;
         Ok(())
     }
 }

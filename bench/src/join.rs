@@ -170,7 +170,7 @@ fn join(a: &JoinArgs, plan: &HostPlan, setup: &TrialSetup, spec: &TrialSpec) -> 
     }
     let _ = std::fs::remove_file(&ready);
     let mask = plan.agent_mask(&a.host);
-    for agent in (0..a.agents).filter(|&i| mask & (1u64 << i) != 0) {
+    for agent in (0..a.agents).filter(|&i| mask.contains(i as u32)) {
         let mut c = trial::agent_command(setup, spec, a.run_id, agent, false, Some(plan));
         let name = format!("agent-{agent}");
         c.stdin(Stdio::null()).stdout(log(&name)?).stderr(log(&format!("{name}.err"))?);

@@ -281,8 +281,9 @@ pub struct ClockWatch {
 
 impl ClockWatch {
     /// The harness handles its own signals: its node leaves iceoryx2's signal latch alone.
-    pub fn open(run_id: u64) -> Result<Self, bus::BusError> {
-        let node = bus::BusNode::open_with_own_signals(run_id, bus::wire::HARNESS)?;
+    /// `team` is the trial's team, as the world and agents are told (`--agents`).
+    pub fn open(run_id: u64, team: usize) -> Result<Self, bus::BusError> {
+        let node = bus::BusNode::open_with_own_signals(run_id, team, bus::wire::HARNESS)?;
         let clock = node.subscriber::<bus::wire::ClockTick>()?;
         Ok(ClockWatch { _bus: node, clock, last: SimTime::ZERO, final_seen: false })
     }
@@ -444,7 +445,7 @@ impl<'a> Trial<'a> {
             }
         }
         // Subscribed before the world publishes: a short trial's final tick is not missed.
-        self.watch = ClockWatch::open(run_id).ok();
+        self.watch = ClockWatch::open(run_id, spec.agents).ok();
         let mut world = world_command(setup, spec, run_id);
         world
             .stdin(Stdio::null())
@@ -910,11 +911,7 @@ fn describe_exit(event: &supervise::ExitEvent, plan: Option<&HostPlan>) -> Strin
             format!("{base}: partition, every other host is cut off from the world")
         }
         (Some(host), Some(plan)) => {
-            let mask = plan.agent_mask(host);
-            let agents: Vec<String> = (0..plan.agents() as u32)
-                .filter(|a| mask & (1u64 << a) != 0)
-                .map(|a| a.to_string())
-                .collect();
+            let agents: Vec<String> = plan.agent_mask(host).iter().map(|a| a.to_string()).collect();
             format!("{base}: partition, host {host} (agents {}) is cut off from the world", agents.join(", "))
         }
         _ => base,

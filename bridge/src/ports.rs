@@ -108,33 +108,41 @@ impl<P: Channel> Inlet for TypedInlet<P> {
     }
 }
 
+/// A run's id and team size: what every service of the run is opened with.
+#[derive(Clone, Copy)]
+pub struct RunBus {
+    pub run_id: u64,
+    pub team: usize,
+}
+
 fn service<P: Channel>(
     node: &Node<ipc::Service>,
-    run_id: u64,
+    run: RunBus,
     route: Route,
     scan_agent: u8,
 ) -> Result<PubSubService<P>, BusError> {
+    let RunBus { run_id, team } = run;
     match route {
-        Route::Scan => open_pubsub::<P>(node, run_id, &format!("scan/{scan_agent}"), &P::SPEC),
+        Route::Scan => open_pubsub::<P>(node, run_id, team, &format!("scan/{scan_agent}"), &P::SPEC),
         Route::CoordinationTo | Route::CoordinationLane => {
             let spec = if route == Route::CoordinationTo {
                 bus::services::COORDINATION_TO
             } else {
                 bus::services::COORDINATION_LANE
             };
-            open_pubsub::<P>(node, run_id, &bus::services::lane_name(&spec, scan_agent as u32), &spec)
+            open_pubsub::<P>(node, run_id, team, &bus::services::lane_name(&spec, scan_agent as u32), &spec)
         }
-        _ => open_pubsub::<P>(node, run_id, P::SPEC.name, &P::SPEC),
+        _ => open_pubsub::<P>(node, run_id, team, P::SPEC.name, &P::SPEC),
     }
 }
 
 fn outlet<P: Channel>(
     node: &Node<ipc::Service>,
-    run_id: u64,
+    run: RunBus,
     route: Route,
     scan_agent: u8,
 ) -> Result<Box<dyn Outlet>, BusError> {
-    let service = service::<P>(node, run_id, route, scan_agent)?;
+    let service = service::<P>(node, run, route, scan_agent)?;
     let port = service
         .subscriber_builder()
         .create()
@@ -144,11 +152,11 @@ fn outlet<P: Channel>(
 
 fn inlet<P: Channel>(
     node: &Node<ipc::Service>,
-    run_id: u64,
+    run: RunBus,
     route: Route,
     scan_agent: u8,
 ) -> Result<Box<dyn Inlet>, BusError> {
-    let service = service::<P>(node, run_id, route, scan_agent)?;
+    let service = service::<P>(node, run, route, scan_agent)?;
     let port = service
         .publisher_builder()
         .max_loaned_samples(2)
@@ -160,7 +168,7 @@ fn inlet<P: Channel>(
 /// Open the subscriber (`outgoing`) or publisher of `route`.
 fn open(
     node: &Node<ipc::Service>,
-    run_id: u64,
+    run: RunBus,
     route: Route,
     scan_agent: u8,
     outgoing: bool,
@@ -168,9 +176,9 @@ fn open(
     macro_rules! by_type {
         ($t:ty) => {
             if outgoing {
-                Either::Out(outlet::<$t>(node, run_id, route, scan_agent)?)
+                Either::Out(outlet::<$t>(node, run, route, scan_agent)?)
             } else {
-                Either::In(inlet::<$t>(node, run_id, route, scan_agent)?)
+                Either::In(inlet::<$t>(node, run, route, scan_agent)?)
             }
         };
     }
@@ -197,13 +205,13 @@ enum Either {
 /// hosts has an outlet and an inlet, and the outbound loop forwards local senders only).
 pub fn outlets(
     node: &Node<ipc::Service>,
-    run_id: u64,
+    run: RunBus,
     remote_agents: &[ParticipantId],
     local_agents: &[ParticipantId],
 ) -> Result<Vec<Box<dyn Outlet>>, BusError> {
     let mut out = Vec::new();
     for (route, agent) in routes(remote_agents, broadcast_lanes_of(local_agents)) {
-        if let Either::Out(o) = open(node, run_id, route, agent, true)? {
+        if let Either::Out(o) = open(node, run, route, agent, true)? {
             out.push(o);
         }
     }
@@ -215,13 +223,13 @@ pub fn outlets(
 /// broadcast lanes of the agents that live elsewhere (`remote_agents`).
 pub fn inlets(
     node: &Node<ipc::Service>,
-    run_id: u64,
+    run: RunBus,
     local_agents: &[ParticipantId],
     remote_agents: &[ParticipantId],
 ) -> Result<Vec<Box<dyn Inlet>>, BusError> {
     let mut out = Vec::new();
     for (route, agent) in routes(local_agents, broadcast_lanes_of(remote_agents)) {
-        if let Either::In(i) = open(node, run_id, route, agent, false)? {
+        if let Either::In(i) = open(node, run, route, agent, false)? {
             out.push(i);
         }
     }
@@ -243,5 +251,5 @@ fn routes(to: &[ParticipantId], lanes: u64) -> Vec<(Route, u8)> {
 
 /// The broadcast lanes of `agents` (bit k = lane k).
 fn broadcast_lanes_of(agents: &[ParticipantId]) -> u64 {
-    bus::services::broadcast_lanes_of(agents.iter().fold(0, |m, &a| m | bus::wire::agent_bit(a)))
+    bus::services::broadcast_lanes_of(agents.iter().copied().collect())
 }

@@ -242,6 +242,11 @@ fn all_participants(plan: &HostPlan) -> Vec<ParticipantId> {
     all
 }
 
+/// The run's id and team, which size its services.
+fn run_bus(opts: &BridgeOptions) -> ports::RunBus {
+    ports::RunBus { run_id: opts.run_id, team: opts.plan.agents() }
+}
+
 fn bridge_node(run_id: u64, host: &str, role: &str) -> Result<Node<ipc::Service>, String> {
     let name = format!("patrolbench-{run_id}-bridge-{host}-{role}");
     let node_name = NodeName::new(&name).map_err(|e| format!("node name {name}: {e:?}"))?;
@@ -270,11 +275,12 @@ fn outbound_loop(
     let local_agents: Vec<ParticipantId> =
         local.iter().copied().filter(|&p| (p as usize) < MAX_AGENTS).collect();
     let mut outlets =
-        ports::outlets(&node, opts.run_id, remote_agents, &local_agents).map_err(|e| e.to_string())?;
+        ports::outlets(&node, run_bus(opts), remote_agents, &local_agents).map_err(|e| e.to_string())?;
     let mut wake_services = Vec::new();
     let mut listeners = Vec::new();
     for &p in remote {
-        let service = services::open_wake_service(&node, opts.run_id, p).map_err(|e| e.to_string())?;
+        let service =
+            services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p).map_err(|e| e.to_string())?;
         let listener =
             service.listener_builder().create().map_err(|e| format!("bridge listener on wake/{p}: {e:?}"))?;
         wake_services.push(service);
@@ -439,14 +445,15 @@ fn inbound_loop(
         .filter(|&p| (p as usize) < MAX_AGENTS && !local_agents.contains(&p))
         .collect();
     let mut inlets =
-        ports::inlets(&node, opts.run_id, local_agents, &remote_agents).map_err(|e| e.to_string())?;
+        ports::inlets(&node, run_bus(opts), local_agents, &remote_agents).map_err(|e| e.to_string())?;
     let mut inlet_index: BTreeMap<(Route, u8), usize> = BTreeMap::new();
     for (i, inlet) in inlets.iter().enumerate() {
         inlet_index.insert((inlet.route(), inlet.scan_agent()), i);
     }
     let mut notifiers: Vec<(ParticipantId, Notifier<ipc::Service>, _)> = Vec::new();
     for &p in local {
-        let service = services::open_wake_service(&node, opts.run_id, p).map_err(|e| e.to_string())?;
+        let service =
+            services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p).map_err(|e| e.to_string())?;
         let notifier =
             service.notifier_builder().create().map_err(|e| format!("bridge notifier on wake/{p}: {e:?}"))?;
         notifiers.push((p, notifier, service));

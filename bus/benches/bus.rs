@@ -7,7 +7,7 @@ use std::hint::black_box;
 
 use bus::BusNode;
 use bus::faults::{FaultConfig, FaultInjector, FaultModel, MessageKind};
-use bus::wire::{ALL_AGENTS, Coordination, agent_bit};
+use bus::wire::{ALL_AGENTS, AgentSet, Coordination, agent_bit};
 use criterion::{Criterion, criterion_group, criterion_main};
 use scenario::time::{SimDuration, SimTime};
 
@@ -32,7 +32,7 @@ fn broadcast(c: &mut Criterion) {
     let receivers: Vec<BusNode> = (1..=8).map(|me| BusNode::open(run, me).expect("node")).collect();
     let mut inboxes: Vec<_> =
         receivers.iter().map(|r| r.inbox::<Coordination>(agent_bit(0)).expect("inbox")).collect();
-    let mask = (1..=8).fold(0u64, |m, a| m | agent_bit(a)) & ALL_AGENTS;
+    let mask = (1..=8).fold(AgentSet::EMPTY, |m, a| m | agent_bit(a)) & ALL_AGENTS;
     let msg = Coordination::Announce { task: 3, attempt: 1, offer: 2.5 };
     let mut t = 0u64;
     let mut deliver = |injector: &mut FaultInjector| {

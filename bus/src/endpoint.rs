@@ -22,7 +22,9 @@ use scenario::time::SimTime;
 use crate::presence::Presence;
 use crate::services::{self, BusError, Channel, EventService, PubSubService, PubSubSpec, run_config};
 use crate::waiter::Waiter;
-use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, WORLD};
+use crate::wire::{
+    AgentSet, Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, WORLD,
+};
 
 /// Latched once a SIGINT/SIGTERM was seen by any part of the bus in this process.
 static SHUTDOWN: AtomicBool = AtomicBool::new(false);
@@ -62,29 +64,50 @@ impl BusCounters {
 pub struct BusNode {
     node: Node<ipc::Service>,
     run_id: u64,
+    /// The run's team size: it sizes every service this node opens ([`services::Limit`]).
+    team: usize,
     me: ParticipantId,
 }
 
 impl BusNode {
-    /// Create this process's node for run `run_id` as participant `me`, and install the
-    /// SIGINT/SIGTERM handling right away (iceoryx2 installs it lazily; without this a process
-    /// killed by SIGTERM before its first wait would leave a dead node behind).
+    /// Create this process's node for run `run_id`, a run of `team` agents, as participant
+    /// `me`, and install the SIGINT/SIGTERM handling right away (iceoryx2 installs it lazily;
+    /// without this a process killed by SIGTERM before its first wait would leave a dead node
+    /// behind). Every process of a run must give the same `team`: it sizes the services, and
+    /// a process asking for more than a service was created with cannot open it.
+    pub fn open_in_team(run_id: u64, team: usize, me: ParticipantId) -> Result<BusNode, BusError> {
+        Self::open_with(run_id, team, me, SignalHandlingMode::HandleTerminationRequests)
+    }
+
+    /// [`BusNode::open_in_team`] for a run whose every process uses the largest team
+    /// ([`MAX_AGENTS`]): tools and tests that do not know the team, whose services are then
+    /// sized for the largest one.
     pub fn open(run_id: u64, me: ParticipantId) -> Result<BusNode, BusError> {
-        Self::open_with(run_id, me, SignalHandlingMode::HandleTerminationRequests)
+        Self::open_in_team(run_id, MAX_AGENTS, me)
     }
 
-    /// [`BusNode::open`] for a process that handles SIGINT and SIGTERM itself (the harness, see
-    /// [`crate::waiter::take_termination_signals`]): the node never looks at iceoryx2's signal
-    /// latch, so its [`BusNode::shutdown_requested`] only reports a latched shutdown.
-    pub fn open_with_own_signals(run_id: u64, me: ParticipantId) -> Result<BusNode, BusError> {
-        Self::open_with(run_id, me, SignalHandlingMode::Disabled)
+    /// [`BusNode::open_in_team`] for a process that handles SIGINT and SIGTERM itself (the
+    /// harness, see [`crate::waiter::take_termination_signals`]): the node never looks at
+    /// iceoryx2's signal latch, so its [`BusNode::shutdown_requested`] only reports a latched
+    /// shutdown.
+    pub fn open_with_own_signals(run_id: u64, team: usize, me: ParticipantId) -> Result<BusNode, BusError> {
+        Self::open_with(run_id, team, me, SignalHandlingMode::Disabled)
     }
 
-    fn open_with(run_id: u64, me: ParticipantId, signals: SignalHandlingMode) -> Result<BusNode, BusError> {
-        if me as usize >= MAX_PARTICIPANTS {
+    fn open_with(
+        run_id: u64,
+        team: usize,
+        me: ParticipantId,
+        signals: SignalHandlingMode,
+    ) -> Result<BusNode, BusError> {
+        if team == 0 || team > MAX_AGENTS {
+            return Err(BusError::new(format!("a team of {team}"), format!("teams have 1 to {MAX_AGENTS} agents")));
+        }
+        let agent_outside_team = (me as usize) >= team && (me as usize) < MAX_AGENTS;
+        if me as usize >= MAX_PARTICIPANTS || agent_outside_team {
             return Err(BusError::new(
                 format!("participant id {me}"),
-                format!("must be below {MAX_PARTICIPANTS} (agents 0..{MAX_AGENTS}, world, harness)"),
+                format!("must be an agent of the team (0..{team}), the world ({WORLD}) or the harness"),
             ));
         }
         let config = run_config(run_id)?;
@@ -96,7 +119,7 @@ impl BusNode {
             .signal_handling_mode(signals)
             .create::<ipc::Service>()
             .map_err(|e| BusError::new(format!("create node {name}"), e))?;
-        let bus = BusNode { node, run_id, me };
+        let bus = BusNode { node, run_id, team, me };
         let _ = bus.shutdown_requested();
         Ok(bus)
     }
@@ -106,6 +129,10 @@ impl BusNode {
     }
     pub fn me(&self) -> ParticipantId {
         self.me
+    }
+    /// The run's team size (see [`BusNode::open_in_team`]).
+    pub fn team(&self) -> usize {
+        self.team
     }
     /// The underlying iceoryx2 node (for services the bus does not wrap).
     pub fn node(&self) -> &Node<ipc::Service> {
@@ -155,7 +182,7 @@ impl BusNode {
         };
         if let Some(spec) = P::DIRECT {
             publisher.direct_spec = Some(spec);
-            publisher.direct = (0..MAX_AGENTS).map(|_| None).collect();
+            publisher.direct = (0..self.team).map(|_| None).collect();
         }
         Ok(publisher)
     }
@@ -177,10 +204,9 @@ impl BusNode {
 
     /// An inbox for faulted messages of `P`, accepting samples addressed to this participant;
     /// an agent's inbox also reads its own direct lane of `P`, if the type has them. For a type
-    /// with broadcast lanes ([`Channel::LANES`]) it reads the lanes of the agents in `peers` (bit
-    /// a = agent a): broadcasts of an agent on none of those lanes are not heard. Other types
-    /// ignore `peers`.
-    pub fn inbox<P: Channel>(&self, peers: u64) -> Result<Inbox<P>, BusError> {
+    /// with broadcast lanes ([`Channel::LANES`]) it reads the lanes of the agents in `peers`:
+    /// broadcasts of an agent on none of those lanes are not heard. Other types ignore `peers`.
+    pub fn inbox<P: Channel>(&self, peers: AgentSet) -> Result<Inbox<P>, BusError> {
         let mut inbox = Inbox::new(self.subscriber::<P>()?, self.me);
         if let Some(spec) = P::DIRECT
             && (self.me as usize) < MAX_AGENTS
@@ -217,6 +243,7 @@ impl BusNode {
     pub fn wakers(&self) -> Wakers {
         let mut wakers = Wakers {
             run_id: self.run_id,
+            team: self.team,
             targets: (0..MAX_PARTICIPANTS).map(|_| None).collect(),
             presence: None,
             skip_awake: false,
@@ -229,7 +256,7 @@ impl BusNode {
     }
 
     fn lane<P: Payload>(&self, name: &str, spec: &PubSubSpec) -> Result<Lane<P>, BusError> {
-        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, spec)?;
+        let service = services::open_pubsub::<P>(&self.node, self.run_id, self.team, name, spec)?;
         let port = service
             .publisher_builder()
             .max_loaned_samples(4)
@@ -253,7 +280,7 @@ impl BusNode {
     }
 
     fn subscriber_on<P: Payload>(&self, name: &str, spec: &PubSubSpec) -> Result<Subscriber<P>, BusError> {
-        let service = services::open_pubsub::<P>(&self.node, self.run_id, name, spec)?;
+        let service = services::open_pubsub::<P>(&self.node, self.run_id, self.team, name, spec)?;
         let port = service
             .subscriber_builder()
             .create()
@@ -268,7 +295,7 @@ pub struct SendReport {
     /// Samples published (0 when every receiver's copy was dropped).
     pub samples: usize,
     /// Agents that will receive at least one copy (wake these).
-    pub delivered_to: u64,
+    pub delivered_to: AgentSet,
     /// The lanes the samples went on (pass it to [`Wakers::wake_agents`]).
     pub hint: WakeHint,
 }
@@ -276,28 +303,28 @@ pub struct SendReport {
 /// What a wake-up announces: which coordination lanes of the receiver the notifier published
 /// in (the shared broadcast service, its direct lane, the broadcast lanes of some agents), so the
 /// receiver polls only those. It travels as the wake-up's iceoryx2 event id (the lanes) and, for
-/// agents' broadcast lanes, in the run's presence table (which agents: 64 bits do not fit an
-/// event id; see [`crate::presence`]). A plain notify (event id 0, what the world and the harness
+/// agents' broadcast lanes, in the run's presence table (which agents: an agent set does not fit
+/// an event id; see [`crate::presence`]). A plain notify (event id 0, what the world and the harness
 /// send) gives no hint: poll everything, the clock included.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct WakeHint {
     lanes: u8,
     /// Agents whose broadcast lanes ([`WakeHint::FROM`]) may hold new samples.
-    senders: u64,
+    senders: AgentSet,
 }
 
 impl WakeHint {
     /// No lane (nothing published).
-    pub const NONE: WakeHint = WakeHint { lanes: 0, senders: 0 };
+    pub const NONE: WakeHint = WakeHint { lanes: 0, senders: AgentSet::EMPTY };
     /// The receiver's queue on the shared broadcast service of a type (non-agent senders; for a
     /// type without per-agent lanes, every sender).
-    pub const BROADCAST: WakeHint = WakeHint { lanes: 1, senders: 0 };
+    pub const BROADCAST: WakeHint = WakeHint { lanes: 1, senders: AgentSet::EMPTY };
     /// The receiver's direct lane of a type.
-    pub const DIRECT: WakeHint = WakeHint { lanes: 2, senders: 0 };
+    pub const DIRECT: WakeHint = WakeHint { lanes: 2, senders: AgentSet::EMPTY };
     /// Lane bit of agents' broadcast lanes (whose: [`WakeHint::senders`]).
     pub(crate) const FROM: u8 = 4;
     /// No hint: poll everything.
-    pub const EVERYTHING: WakeHint = WakeHint { lanes: 0xff, senders: u64::MAX };
+    pub const EVERYTHING: WakeHint = WakeHint { lanes: 0xff, senders: AgentSet::FULL };
 
     /// Agent `sender`'s broadcast lane (see [`crate::services::COORDINATION_LANE`]).
     pub fn from_agent(sender: ParticipantId) -> WakeHint {
@@ -314,9 +341,9 @@ impl WakeHint {
     pub fn direct(self) -> bool {
         self.lanes & Self::DIRECT.lanes != 0
     }
-    /// The agents whose broadcast lanes may hold new samples (bit a = agent a).
-    pub fn senders(self) -> u64 {
-        if self.lanes & Self::FROM != 0 { self.senders } else { 0 }
+    /// The agents whose broadcast lanes may hold new samples.
+    pub fn senders(self) -> AgentSet {
+        if self.lanes & Self::FROM != 0 { self.senders } else { AgentSet::EMPTY }
     }
     /// Whether anything beyond the coordination lanes (the clock, other streams) may be new.
     pub fn everything(self) -> bool {
@@ -327,13 +354,13 @@ impl WakeHint {
     /// ids mean "everything").
     pub fn from_event_id(id: usize) -> WakeHint {
         let hint = Self::from_posted_event_id(id);
-        if hint.lanes & Self::FROM != 0 { WakeHint { senders: u64::MAX, ..hint } } else { hint }
+        if hint.lanes & Self::FROM != 0 { WakeHint { senders: AgentSet::FULL, ..hint } } else { hint }
     }
     /// The hint of a received event id, for a receiver that takes the senders from its entry of
     /// the presence table (the notifier posted them there before notifying).
     pub fn from_posted_event_id(id: usize) -> WakeHint {
         match id {
-            1..=7 => WakeHint { lanes: id as u8, senders: 0 },
+            1..=7 => WakeHint { lanes: id as u8, senders: AgentSet::EMPTY },
             _ => Self::EVERYTHING,
         }
     }
@@ -342,7 +369,7 @@ impl WakeHint {
         self.lanes
     }
     /// From [`WakeHint::lane_bits`] and a senders mask; unions of hints stay what they were.
-    pub(crate) fn from_parts(lanes: u8, senders: u64) -> WakeHint {
+    pub(crate) fn from_parts(lanes: u8, senders: AgentSet) -> WakeHint {
         WakeHint { lanes, senders }
     }
     /// The event id that carries this hint for a notifier that did not post the senders to the
@@ -412,8 +439,8 @@ pub struct Publisher<P: Payload> {
     sender: ParticipantId,
     seq: u64,
     counters: BusCounters,
-    /// Reused per send: (deliver_at, copy, receiver mask).
-    plan: Vec<(u64, u8, u64)>,
+    /// Reused per send: (deliver_at, copy, receivers).
+    plan: Vec<(u64, u8, AgentSet)>,
 }
 
 impl<P: Payload> Publisher<P> {
@@ -421,11 +448,10 @@ impl<P: Payload> Publisher<P> {
     /// service mid-run is where a SIGKILL can leave a dead node behind). From then on a sample
     /// for exactly one of them goes to that agent's queue only; others go to every subscriber of
     /// the broadcast service. No-op for types without direct lanes.
-    pub fn open_direct(&mut self, bus: &BusNode, mut agents: u64) -> Result<(), BusError> {
+    pub fn open_direct(&mut self, bus: &BusNode, agents: AgentSet) -> Result<(), BusError> {
         let Some(spec) = self.direct_spec else { return Ok(()) };
-        while agents != 0 {
-            let agent = agents.trailing_zeros() as usize;
-            agents &= agents - 1;
+        for agent in agents {
+            let agent = agent as usize;
             if let Some(slot) = self.direct.get_mut(agent)
                 && slot.is_none()
             {
@@ -438,7 +464,7 @@ impl<P: Payload> Publisher<P> {
     fn header(
         &mut self,
         kind: MessageKind,
-        receivers: u64,
+        receivers: AgentSet,
         sent_at: SimTime,
         deliver_at: u64,
         copy: u8,
@@ -460,17 +486,16 @@ impl<P: Payload> Publisher<P> {
 
     /// The receiver whose direct lane a sample for `receivers` goes on: exactly one receiver,
     /// with its lane open; anything else goes on the broadcast service.
-    fn direct_receiver(&self, receivers: u64) -> Option<usize> {
-        let receiver = receivers.trailing_zeros() as usize;
-        (receivers.is_power_of_two() && self.direct.get(receiver).is_some_and(Option::is_some))
-            .then_some(receiver)
+    fn direct_receiver(&self, receivers: AgentSet) -> Option<usize> {
+        let receiver = receivers.single()? as usize;
+        self.direct.get(receiver).is_some_and(Option::is_some).then_some(receiver)
     }
 
-    fn hint_for(&self, receivers: u64) -> WakeHint {
+    fn hint_for(&self, receivers: AgentSet) -> WakeHint {
         if self.direct_receiver(receivers).is_some() { WakeHint::DIRECT } else { self.broadcast_hint }
     }
 
-    fn lane_for(&mut self, receivers: u64) -> &mut Lane<P> {
+    fn lane_for(&mut self, receivers: AgentSet) -> &mut Lane<P> {
         match self.direct_receiver(receivers) {
             Some(receiver) => self.direct[receiver].as_mut().unwrap_or(&mut self.lane),
             None => &mut self.lane,
@@ -511,7 +536,7 @@ impl<P: Payload> Publisher<P> {
     /// samples every subscriber of the lane handed back since the last send (one queue per
     /// subscriber, in cold shared memory: 5-12 us on the 24-agent broadcast service here), so an
     /// agent arms its lanes while it is idle and its next message leaves without that work.
-    pub fn arm(&mut self, receivers: u64) -> Result<(), BusError> {
+    pub fn arm(&mut self, receivers: AgentSet) -> Result<(), BusError> {
         let lane = self.lane_for(receivers);
         if lane.armed.is_none() {
             lane.armed = Some(lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?);
@@ -524,7 +549,7 @@ impl<P: Payload> Publisher<P> {
     pub fn send(
         &mut self,
         payload: &P,
-        receivers: u64,
+        receivers: AgentSet,
         now: SimTime,
         deliver_at: SimTime,
     ) -> Result<(), BusError> {
@@ -539,7 +564,7 @@ impl<P: Payload> Publisher<P> {
     /// the payload.
     pub fn loan(
         &mut self,
-        receivers: u64,
+        receivers: AgentSet,
         now: SimTime,
         deliver_at: SimTime,
     ) -> Result<Loan<'_, P>, BusError> {
@@ -567,29 +592,29 @@ impl<P: Payload> Publisher<P> {
         &mut self,
         injector: &mut FaultInjector,
         payload: &P,
-        receivers: u64,
+        receivers: AgentSet,
         now: SimTime,
         earliest: SimTime,
     ) -> Result<SendReport, BusError> {
         let kind = payload.kind();
         self.plan.clear();
-        let mut delivered_to = 0u64;
-        let mut mask = receivers;
-        while mask != 0 {
-            let receiver = mask.trailing_zeros();
-            mask &= mask - 1;
+        let mut delivered_to = AgentSet::EMPTY;
+        for receiver in receivers {
             if let Delivery::Deliver { extra_delay, copies } = injector.plan(kind, receiver, now) {
-                delivered_to |= 1 << receiver;
+                delivered_to.insert(receiver);
                 let at = earliest.micros() + extra_delay.micros();
                 for copy in 0..copies {
                     match self.plan.iter_mut().find(|(t, c, _)| *t == at && *c == copy) {
-                        Some(entry) => entry.2 |= 1 << receiver,
-                        None => self.plan.push((at, copy, 1 << receiver)),
+                        Some(entry) => {
+                            entry.2.insert(receiver);
+                        }
+                        None => self.plan.push((at, copy, AgentSet::one(receiver))),
                     }
                 }
             }
         }
-        self.plan.sort_unstable();
+        // (delivery time, copy) is unique in the plan: that order is total.
+        self.plan.sort_unstable_by_key(|&(at, copy, _)| (at, copy));
         self.counters.sent[kind.index()] += 1;
         let samples = self.plan.len();
         for i in 0..samples {
@@ -912,6 +937,7 @@ fn poll_lane<P: Payload>(
 /// publish every sample of a tick first, then wake each receiver once.
 pub struct Wakers {
     run_id: u64,
+    team: usize,
     targets: Vec<Option<(EventService, Notifier<ipc::Service>)>>,
     /// With the run's presence table, a wake-up posts its hint to the table, and ...
     presence: Option<Arc<Presence>>,
@@ -930,7 +956,7 @@ impl Wakers {
             .get_mut(who as usize)
             .ok_or_else(|| BusError::new(format!("wake participant {who}"), "id out of range"))?;
         if slot.is_none() {
-            let service = services::open_wake_service(bus.node(), self.run_id, who)?;
+            let service = services::open_wake_service(bus.node(), self.run_id, self.team, who)?;
             let notifier = services::notifier(&service, &format!("wake/{who}"))?;
             *slot = Some((service, notifier));
         }
@@ -973,21 +999,17 @@ impl Wakers {
         Ok(())
     }
 
-    /// Wake every agent of `mask` with `hint`, ascending.
-    pub fn wake_agents(&mut self, bus: &BusNode, mut mask: u64, hint: WakeHint) -> Result<(), BusError> {
-        while mask != 0 {
-            let who = mask.trailing_zeros();
-            mask &= mask - 1;
+    /// Wake every agent of `agents` with `hint`, ascending.
+    pub fn wake_agents(&mut self, bus: &BusNode, agents: AgentSet, hint: WakeHint) -> Result<(), BusError> {
+        for who in agents {
             self.wake_hinted(bus, who, hint)?;
         }
         Ok(())
     }
 
-    /// Wake every agent in `mask`, ascending.
-    pub fn wake_mask(&mut self, bus: &BusNode, mut mask: u64) -> Result<(), BusError> {
-        while mask != 0 {
-            let who = mask.trailing_zeros();
-            mask &= mask - 1;
+    /// Wake every agent in `agents`, ascending.
+    pub fn wake_mask(&mut self, bus: &BusNode, agents: AgentSet) -> Result<(), BusError> {
+        for who in agents {
             self.wake(bus, who)?;
         }
         Ok(())
@@ -997,6 +1019,7 @@ impl Wakers {
 #[cfg(test)]
 mod tests {
     use super::WakeHint;
+    use crate::wire::AgentSet;
 
     #[test]
     fn wake_hints_survive_their_event_ids_and_a_plain_notify_means_everything() {
@@ -1018,7 +1041,7 @@ mod tests {
     #[test]
     fn an_agents_broadcast_lane_is_named_by_id_only_with_its_senders_posted() {
         let hint = WakeHint::from_agent(5).union(WakeHint::DIRECT);
-        assert_eq!(hint.senders(), 1 << 5);
+        assert_eq!(hint.senders(), AgentSet::one(5));
         assert!(hint.direct() && !hint.broadcast() && !hint.everything());
         // Without the table the event id cannot carry the sender: a plain notify.
         assert_eq!(hint.event_id(), 0);
@@ -1026,12 +1049,14 @@ mod tests {
         let id = hint.posted_event_id();
         assert!((1..=crate::services::WAKE_EVENT_ID_MAX).contains(&id));
         let by_id = WakeHint::from_posted_event_id(id);
-        assert!(by_id.direct() && by_id.senders() == 0);
+        assert!(by_id.direct() && by_id.senders().is_empty());
         assert_eq!(by_id.union(WakeHint::from_agent(5)), hint);
         // A receiver that does not read the table hears every agent's lane named.
         let blind = WakeHint::from_event_id(id);
-        assert!(blind.direct() && blind.senders() == u64::MAX && !blind.everything());
-        assert_eq!(WakeHint::EVERYTHING.senders(), u64::MAX);
-        assert_eq!(WakeHint::BROADCAST.union(WakeHint::DIRECT).senders(), 0);
+        assert!(blind.direct() && blind.senders() == AgentSet::FULL && !blind.everything());
+        assert_eq!(WakeHint::EVERYTHING.senders(), AgentSet::FULL);
+        assert_eq!(WakeHint::BROADCAST.union(WakeHint::DIRECT).senders(), AgentSet::EMPTY);
+        // An agent past the first word is named as well.
+        assert_eq!(WakeHint::from_agent(127).union(hint).senders(), [5, 127].into_iter().collect());
     }
 }

@@ -11,7 +11,7 @@
 //! [`HOST_ENV`] (unset = the main host), which the harness sets for every process it places on
 //! another host; world and agent code never looks at it.
 
-use crate::wire::{MAX_AGENTS, ParticipantId, agent_bit};
+use crate::wire::{AgentSet, ParticipantId};
 
 /// The host of the world, the harness and every agent not placed elsewhere.
 pub const MAIN_HOST: &str = "main";
@@ -54,8 +54,8 @@ pub fn local_host() -> &'static str {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct HostPlan {
     agents: usize,
-    /// Hosts other than the main one, with the agents they hold (bit mask).
-    others: Vec<(String, u64)>,
+    /// Hosts other than the main one, with the agents they hold.
+    others: Vec<(String, AgentSet)>,
 }
 
 impl HostPlan {
@@ -68,7 +68,7 @@ impl HostPlan {
     /// `b:2,3` or `b:2-3;c:4`, for a team of `agents`.
     pub fn parse(spec: &str, agents: usize) -> Result<Self, String> {
         let mut plan = HostPlan::single(agents);
-        let mut taken = 0u64;
+        let mut taken = AgentSet::EMPTY;
         for part in spec.split(';').map(str::trim).filter(|p| !p.is_empty()) {
             let (host, list) =
                 part.split_once(':').ok_or_else(|| format!("'{part}': expected HOST:AGENTS, e.g. b:2,3"))?;
@@ -82,7 +82,7 @@ impl HostPlan {
             if plan.others.iter().any(|(h, _)| h == host) {
                 return Err(format!("'{part}': host '{host}' is named twice"));
             }
-            let mut mask = 0u64;
+            let mut mask = AgentSet::EMPTY;
             for item in list.split(',').map(str::trim) {
                 let (lo, hi) = match item.split_once('-') {
                     Some((a, b)) => (a.trim(), b.trim()),
@@ -101,12 +101,10 @@ impl HostPlan {
                     ));
                 }
                 for a in lo..=hi {
-                    let bit = agent_bit(a as ParticipantId);
-                    if taken & bit != 0 {
+                    if !taken.insert(a as ParticipantId) {
                         return Err(format!("'{part}': agent {a} is placed on two hosts"));
                     }
-                    taken |= bit;
-                    mask |= bit;
+                    mask.insert(a as ParticipantId);
                 }
             }
             plan.others.push((host.to_string(), mask));
@@ -114,7 +112,7 @@ impl HostPlan {
         if plan.others.is_empty() {
             return Err(format!("'{spec}': no host given; expected HOST:AGENTS, e.g. b:2,3"));
         }
-        if taken.count_ones() as usize == agents {
+        if taken.len() == agents {
             return Err(format!(
                 "'{spec}': every agent is placed away from the main host; keep at least one there"
             ));
@@ -144,25 +142,22 @@ impl HostPlan {
 
     /// The host of participant `who` (world, harness and unplaced agents: the main host).
     pub fn host_of(&self, who: ParticipantId) -> &str {
-        let bit = agent_bit(who);
-        self.others.iter().find(|(_, m)| m & bit != 0).map_or(MAIN_HOST, |(h, _)| h.as_str())
+        self.others.iter().find(|(_, m)| m.contains(who)).map_or(MAIN_HOST, |(h, _)| h.as_str())
     }
 
-    /// The agents on `host`, as a bit mask.
-    pub fn agent_mask(&self, host: &str) -> u64 {
-        let all = if self.agents >= MAX_AGENTS { u64::MAX } else { (1u64 << self.agents) - 1 };
+    /// The agents on `host`.
+    pub fn agent_mask(&self, host: &str) -> AgentSet {
         if host == MAIN_HOST {
-            self.others.iter().fold(all, |m, (_, o)| m & !o)
+            self.others.iter().fold(AgentSet::first(self.agents), |m, (_, o)| m.without(*o))
         } else {
-            self.others.iter().find(|(h, _)| h == host).map_or(0, |(_, m)| *m)
+            self.others.iter().find(|(h, _)| h == host).map_or(AgentSet::EMPTY, |(_, m)| *m)
         }
     }
 
     /// The participants (agents, and on the main host the world and harness) living on `host`.
     pub fn participants_on(&self, host: &str) -> Vec<ParticipantId> {
         let mask = self.agent_mask(host);
-        let mut out: Vec<ParticipantId> =
-            (0..self.agents as ParticipantId).filter(|&a| mask & agent_bit(a) != 0).collect();
+        let mut out: Vec<ParticipantId> = mask.iter().collect();
         if host == MAIN_HOST {
             out.extend([crate::wire::WORLD, crate::wire::HARNESS]);
         }
@@ -174,10 +169,7 @@ impl HostPlan {
         self.others
             .iter()
             .map(|(h, m)| {
-                let list: Vec<String> = (0..MAX_AGENTS as u32)
-                    .filter(|a| m & agent_bit(*a) != 0)
-                    .map(|a| a.to_string())
-                    .collect();
+                let list: Vec<String> = m.iter().map(|a| a.to_string()).collect();
                 format!("{h}:{}", list.join(","))
             })
             .collect::<Vec<_>>()
@@ -188,7 +180,7 @@ impl HostPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::wire::{HARNESS, WORLD};
+    use crate::wire::{AgentSet, HARNESS, WORLD};
 
     #[test]
     fn a_plan_places_agents_and_keeps_the_world_on_the_main_host() {
@@ -197,13 +189,18 @@ mod tests {
         assert_eq!(plan.host_of(0), "main");
         assert_eq!(plan.host_of(3), "b");
         assert_eq!(plan.host_of(WORLD), "main");
-        assert_eq!(plan.agent_mask("main"), 0b0011);
-        assert_eq!(plan.agent_mask("b"), 0b1100);
+        assert_eq!(plan.agent_mask("main"), AgentSet::first(2));
+        assert_eq!(plan.agent_mask("b"), [2, 3].into_iter().collect());
         assert_eq!(plan.participants_on("main"), vec![0, 1, WORLD, HARNESS]);
         assert_eq!(plan.participants_on("b"), vec![2, 3]);
         assert_eq!(HostPlan::parse(&plan.to_spec(), 4).unwrap(), plan);
         let ranges = HostPlan::parse("b:1-2; c:4", 6).unwrap();
         assert_eq!(ranges.to_spec(), "b:1,2;c:4");
+        // Agents past the first word of the set.
+        let wide = HostPlan::parse("b:64-66;c:127", 128).unwrap();
+        assert_eq!((wide.host_of(65), wide.host_of(127), wide.host_of(63)), ("b", "c", "main"));
+        assert_eq!(wide.agent_mask("main").len(), 124);
+        assert_eq!(wide.to_spec(), "b:64,65,66;c:127");
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //!
 //! - [`wire`]: the fixed-size `#[repr(C)]` message types ([`wire::Envelope`] = header + payload).
 //! - [`services`]: service names (`patrolbench/<run_id>/<name>`), the one place that builds
-//!   services with explicit limits for 64 agents + world + harness, and the overflow policy.
+//!   services with explicit limits sized from the run's team, and the overflow policy.
+//! - [`agent_set`]: [`wire::AgentSet`], the fixed-width agent set of receiver and team masks.
 //! - [`endpoint`]: one [`BusNode`] per process; typed [`Publisher`]s (headers stamped, faults
 //!   injected by `send_with_faults`, single-receiver coordination samples on the receiver's
 //!   direct lane), [`Subscriber`]s and [`Inbox`]es (hold messages until their delivery time,
@@ -20,14 +21,15 @@
 //! use bus::{BusNode, WaitOutcome, wire::*, faults::*};
 //! use scenario::time::{SimTime, SimDuration};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! let (run_id, me, seed) = (42, 3, 7);
+//! let (run_id, team, me, seed) = (42, 4, 3, 7);
 //! bus::cleanup::cleanup_dead_nodes(run_id)?;          // harness: before starting a run
-//! let bus = BusNode::open(run_id, me)?;                // one node per process
+//! let bus = BusNode::open_in_team(run_id, team, me)?;  // one node per process, sized for the team
 //! let mut clock = bus.subscriber::<ClockTick>()?;      // world -> agents
 //! let mut done = bus.publisher::<TickDone>()?;         // agents -> world
 //! let mut coord_out = bus.publisher::<Coordination>()?;
-//! coord_out.open_direct(&bus, 0b1111 & !agent_bit(me))?; // unicasts to agents 0..4 go direct
-//! let mut coord_in = bus.inbox::<Coordination>(0b1111)?; // agents 0..4's broadcasts to `me`
+//! let peers = AgentSet::first(team);                   // agents 0..4
+//! coord_out.open_direct(&bus, peers.without(agent_bit(me)))?; // unicasts to them go direct
+//! let mut coord_in = bus.inbox::<Coordination>(peers)?; // their broadcasts to `me`
 //! let mut waiter = bus.waiter(false)?;                 // blocks; `true` = spin (latency runs)
 //! let mut wakers = bus.wakers();
 //! let model = FaultConfig::from_options(None, Some(0.3), None)?.validate()?;
@@ -46,7 +48,7 @@
 //!         // Delivered at the next tick plus injected latency, never in the same tick.
 //!         let sent = coord_out.send_with_faults(&mut faults, &offer, agent_bit(0), now, next_tick)?;
 //!         let t = tick.payload().payload.tick;
-//!         done.send(&TickDone { agent: me, tick: t }, 0, now, now)?;
+//!         done.send(&TickDone { agent: me, tick: t }, AgentSet::EMPTY, now, now)?;
 //!         wakers.wake(&bus, WORLD)?;                    // one wake-up per batch
 //!         // Event-driven receivers: wake these, naming the lanes the samples went on.
 //!         wakers.wake_agents(&bus, sent.delivered_to, sent.hint)?;
@@ -77,11 +79,14 @@
 //!   cannot fully remove).
 //!
 //! # Sizing and overflow
-//! Services are sized for 64 agents + world + harness ([`services`]). Queues use safe
+//! Services are sized for the run's team + world + harness + spares ([`services::Limit`]),
+//! which every process is given before it opens anything; teams have up to
+//! [`wire::MAX_AGENTS`] agents (the width of [`wire::AgentSet`]). Queues use safe
 //! overflow: a sender never blocks, not even on a dead subscriber; a live receiver that polls
 //! at least once per tick never overflows, and [`Inbox::overflowed`] counts any sample that was
 //! lost to a full queue anyway.
 
+pub mod agent_set;
 pub mod cleanup;
 pub mod endpoint;
 pub mod hosts;

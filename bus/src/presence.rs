@@ -36,15 +36,20 @@ use std::ffi::CString;
 
 use crate::endpoint::WakeHint;
 use crate::services::{BusError, run_prefix_in};
-use crate::wire::{MAX_PARTICIPANTS, ParticipantId};
+use crate::agent_set::AGENT_SET_WORDS;
+use crate::wire::{AgentSet, MAX_PARTICIPANTS, ParticipantId};
 
 /// One participant's entry, alone on its cache line (senders write other entries).
 #[repr(C, align(64))]
 struct Entry {
     awake: AtomicU32,
     pending: AtomicU32,
-    senders: AtomicU64,
+    /// An [`AgentSet`], word by word: a post ORs in the words its senders are in, a take swaps
+    /// every word (each word follows the protocol on its own; see the module doc).
+    senders: [AtomicU64; AGENT_SET_WORDS],
 }
+
+const _: () = assert!(core::mem::size_of::<Entry>() == 64, "one cache line per participant");
 
 /// Marks a post in `pending` whatever its hint.
 const POSTED: u32 = 0x100;
@@ -111,8 +116,10 @@ impl Presence {
     /// (it is asleep, or does not take part).
     pub fn post(&self, to: ParticipantId, hint: WakeHint) -> bool {
         let e = self.entry(to);
-        if hint.senders() != 0 {
-            e.senders.fetch_or(hint.senders(), Ordering::SeqCst);
+        for (word, bits) in e.senders.iter().zip(hint.senders().words()) {
+            if bits != 0 {
+                word.fetch_or(bits, Ordering::SeqCst);
+            }
         }
         e.pending.fetch_or(POSTED | hint.lane_bits() as u32, Ordering::SeqCst);
         e.awake.load(Ordering::SeqCst) == 0
@@ -126,7 +133,11 @@ impl Presence {
             0 => return WakeHint::EVERYTHING,
             lanes => lanes,
         };
-        let senders = if lanes & WakeHint::FROM != 0 { e.senders.swap(0, Ordering::SeqCst) } else { 0 };
+        let senders = if lanes & WakeHint::FROM != 0 {
+            AgentSet::from_words(core::array::from_fn(|w| e.senders[w].swap(0, Ordering::SeqCst)))
+        } else {
+            AgentSet::EMPTY
+        };
         WakeHint::from_parts(lanes, senders)
     }
 
@@ -240,18 +251,19 @@ mod tests {
         // Posts for agents' broadcast lanes name their senders, taken with them, once.
         assert!(!sender.post(3, WakeHint::from_agent(5)));
         assert!(!sender.post(3, WakeHint::from_agent(9).union(WakeHint::DIRECT)));
+        assert!(!sender.post(3, WakeHint::from_agent(100)), "an agent of the second word");
         let taken = sleeper.take_posted(3).expect("posted");
-        assert_eq!((taken.senders(), taken.direct()), ((1 << 5) | (1 << 9), true));
+        assert_eq!((taken.senders(), taken.direct()), ([5, 9, 100].into_iter().collect(), true));
         assert!(!sender.post(3, WakeHint::DIRECT));
         assert_eq!(
             sleeper.take_posted(3).map(WakeHint::senders),
-            Some(0),
+            Some(AgentSet::EMPTY),
             "the senders went with their posts"
         );
         // Hints only (not taking part): the same posts, awake untouched.
         sleeper.leave(3);
         assert!(sender.post(3, WakeHint::from_agent(7)), "not awake: notified");
-        assert_eq!(sleeper.take(3).senders(), 1 << 7);
+        assert_eq!(sleeper.take(3).senders(), AgentSet::one(7));
         assert_eq!(sleeper.take(3), WakeHint::NONE);
         assert!(sender.post(3, WakeHint::DIRECT), "still not awake");
         assert_eq!(sleeper.woke(3), WakeHint::DIRECT);

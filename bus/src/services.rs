@@ -21,7 +21,7 @@
 //! them every wake-up, never overflow in normal use:
 //! - latest-value streams (poses, scans, clock) keep a short queue: only the newest matters;
 //! - one-per-agent-per-tick streams (tick-done, commands) hold several ticks of a full team;
-//! - coordination holds 256 samples per receiver: a negotiation round of 64 agents puts at
+//! - coordination holds 256 samples per receiver: a negotiation round of a whole team puts at
 //!   most one announce, one offer and one award per agent in a receiver's queue per tick; the
 //!   same holds for each agent's direct lane (`coordination-to/<agent>`).
 
@@ -35,13 +35,9 @@ use iceoryx2::prelude::{FileName, SemanticString, ServiceName, ipc};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::wire::{
-    ClockTick, Coordination, Envelope, IdlenessBroadcast, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS,
-    ParticipantId, Payload, RobotPoses, TickDone, VelocityCommand,
+    AgentSet, ClockTick, Coordination, Envelope, IdlenessBroadcast, LaserScan, ParticipantId, Payload,
+    RobotPoses, TickDone, VelocityCommand,
 };
-
-/// Most nodes (processes) that may open one service: every participant plus a few helpers
-/// (a cleanup tool, a monitor).
-pub const MAX_NODES: usize = MAX_PARTICIPANTS + 6;
 
 /// Why a service or port could not be opened.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -132,35 +128,106 @@ pub fn service_name(run_id: u64, name: &str) -> Result<ServiceName, BusError> {
     ServiceName::new(&full).map_err(|e| BusError::new(format!("service name '{full}'"), e))
 }
 
-/// The limits of one publish-subscribe service.
+/// How one limit of a service follows the run's team.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Limit {
+    /// The same for every team.
+    Fixed(usize),
+    /// One port per participant of the run (its agents, the world, the harness), plus
+    /// [`SPARE_PORTS`].
+    Participants,
+    /// The agents of one broadcast lane ([`COORDINATION_LANE`]), plus a bridge and a spare.
+    LaneAgents,
+}
+
+/// Ports a team-sized service keeps beyond one per participant: a host's bridge, a monitor or
+/// cleanup tool. A bridged host's remote agents reach its services through its one bridge.
+pub const SPARE_PORTS: usize = 2;
+
+/// The participants of a run with `team` agents: the agents, the world and the harness.
+pub const fn participants(team: usize) -> usize {
+    team + 2
+}
+
+impl Limit {
+    /// The limit for a run of `team` agents.
+    pub const fn of(self, team: usize) -> usize {
+        match self {
+            Limit::Fixed(n) => n,
+            Limit::Participants => participants(team) + SPARE_PORTS,
+            Limit::LaneAgents => team.div_ceil(BROADCAST_LANES as usize) + 2,
+        }
+    }
+}
+
+/// Most nodes (processes) that may open one service of a run with `team` agents: every
+/// participant, a bridge's two nodes, and a few helpers (a cleanup tool, a monitor).
+pub const fn max_nodes(team: usize) -> usize {
+    participants(team) + 6
+}
+
+/// Most notifiers of one wake-up service ([`open_wake_service`]) in a run with `team` agents.
+pub const fn max_notifiers(team: usize) -> usize {
+    participants(team) + 2 + SPARE_PORTS
+}
+
+/// The limits of one publish-subscribe service. Team-sized limits ([`Limit`]) are computed
+/// from the run's team when the service is opened: every process of a run is told the team
+/// before it opens anything (`--agents`, as it is told the run id), so all of them ask for the
+/// same limits and a small team's segments stay small.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PubSubSpec {
     pub name: &'static str,
-    pub max_publishers: usize,
-    pub max_subscribers: usize,
+    pub publishers: Limit,
+    pub subscribers: Limit,
     pub buffer_size: usize,
 }
 
+impl PubSubSpec {
+    pub const fn max_publishers(&self, team: usize) -> usize {
+        self.publishers.of(team)
+    }
+    pub const fn max_subscribers(&self, team: usize) -> usize {
+        self.subscribers.of(team)
+    }
+}
+
 /// Clock ticks: world -> every agent and the harness; short queue, newest wins.
-pub const CLOCK: PubSubSpec =
-    PubSubSpec { name: "clock", max_publishers: 2, max_subscribers: MAX_PARTICIPANTS, buffer_size: 16 };
+pub const CLOCK: PubSubSpec = PubSubSpec {
+    name: "clock",
+    publishers: Limit::Fixed(2),
+    subscribers: Limit::Participants,
+    buffer_size: 16,
+};
 /// Tick-done: every agent -> world (and harness); room for four ticks of a full team.
-pub const TICK_DONE: PubSubSpec =
-    PubSubSpec { name: "tick-done", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
+pub const TICK_DONE: PubSubSpec = PubSubSpec {
+    name: "tick-done",
+    publishers: Limit::Participants,
+    subscribers: Limit::Fixed(4),
+    buffer_size: 256,
+};
 /// Poses: world -> everyone; only the newest matters.
-pub const POSES: PubSubSpec =
-    PubSubSpec { name: "poses", max_publishers: 2, max_subscribers: MAX_PARTICIPANTS, buffer_size: 2 };
+pub const POSES: PubSubSpec = PubSubSpec {
+    name: "poses",
+    publishers: Limit::Fixed(2),
+    subscribers: Limit::Participants,
+    buffer_size: 2,
+};
 /// Velocity commands: every agent -> world.
-pub const COMMANDS: PubSubSpec =
-    PubSubSpec { name: "commands", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
+pub const COMMANDS: PubSubSpec = PubSubSpec {
+    name: "commands",
+    publishers: Limit::Participants,
+    subscribers: Limit::Fixed(4),
+    buffer_size: 256,
+};
 /// Shared coordination broadcasts: of participants that are not agents (tools, tests), and of
 /// agents of teams that poll every queue each tick (the lockstep simulation agents,
 /// [`crate::BusNode::shared_publisher`]). Every agent reads it. Event-driven agents (the latency
 /// agents) broadcast on broadcast lanes instead ([`COORDINATION_LANE`]).
 pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",
-    max_publishers: MAX_PARTICIPANTS,
-    max_subscribers: MAX_PARTICIPANTS,
+    publishers: Limit::Participants,
+    subscribers: Limit::Participants,
     buffer_size: 256,
 };
 /// Direct coordination: one service per agent, `coordination-to/<agent>`: any agent -> that
@@ -168,8 +235,8 @@ pub const COORDINATION: PubSubSpec = PubSubSpec {
 /// they reach one queue instead of every agent's. Two subscribers: the owner and a bridge.
 pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
     name: "coordination-to",
-    max_publishers: MAX_PARTICIPANTS,
-    max_subscribers: 2,
+    publishers: Limit::Participants,
+    subscribers: Limit::Fixed(2),
     buffer_size: 256,
 };
 /// Agents' broadcast lanes: [`BROADCAST_LANES`] services, `coordination-lane/<k>`, agent `a`
@@ -189,8 +256,8 @@ pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
 /// agents broadcast on the shared service ([`COORDINATION`]).
 pub const COORDINATION_LANE: PubSubSpec = PubSubSpec {
     name: "coordination-lane",
-    max_publishers: MAX_AGENTS / BROADCAST_LANES as usize + 2,
-    max_subscribers: MAX_PARTICIPANTS,
+    publishers: Limit::LaneAgents,
+    subscribers: Limit::Participants,
     buffer_size: 256,
 };
 
@@ -203,10 +270,10 @@ pub const fn broadcast_lane(agent: ParticipantId) -> u32 {
 }
 
 /// The broadcast lanes of the agents in `agents` (bit k = lane k): lane k holds the agents whose
-/// id is k modulo [`BROADCAST_LANES`] (a power of two), i.e. the mask folded onto its low
-/// `BROADCAST_LANES` bits.
-pub const fn broadcast_lanes_of(agents: u64) -> u64 {
-    let mut lanes = agents;
+/// id is k modulo [`BROADCAST_LANES`] (a power of two dividing 64), i.e. the set's words OR-ed
+/// together and folded onto their low `BROADCAST_LANES` bits.
+pub fn broadcast_lanes_of(agents: AgentSet) -> u64 {
+    let mut lanes = agents.words().iter().fold(0, |m, w| m | w);
     let mut width = u64::BITS;
     while width > BROADCAST_LANES {
         width /= 2;
@@ -218,8 +285,8 @@ pub const fn broadcast_lanes_of(agents: u64) -> u64 {
 /// Idleness broadcasts (baselines): every agent -> every agent, one per agent per tick at most.
 pub const IDLENESS: PubSubSpec = PubSubSpec {
     name: "idleness",
-    max_publishers: MAX_PARTICIPANTS,
-    max_subscribers: MAX_PARTICIPANTS,
+    publishers: Limit::Participants,
+    subscribers: Limit::Participants,
     buffer_size: 128,
 };
 
@@ -261,27 +328,32 @@ impl Channel for IdlenessBroadcast {
 }
 /// Laser scans: one service per agent, `scan/<agent>`: world -> that agent (and a monitor).
 impl Channel for LaserScan {
-    const SPEC: PubSubSpec =
-        PubSubSpec { name: "scan", max_publishers: 2, max_subscribers: 4, buffer_size: 2 };
+    const SPEC: PubSubSpec = PubSubSpec {
+        name: "scan",
+        publishers: Limit::Fixed(2),
+        subscribers: Limit::Fixed(4),
+        buffer_size: 2,
+    };
 }
 
 /// A publish-subscribe service handle.
 pub type PubSubService<P> = publish_subscribe::PortFactory<ipc::Service, Envelope<P>, ()>;
 
-/// Open (or create) the publish-subscribe service `name` of run `run_id` with the limits `spec`.
-/// The only place where pub-sub services are built.
+/// Open (or create) the publish-subscribe service `name` of run `run_id`, a run of `team`
+/// agents, with the limits `spec`. The only place where pub-sub services are built.
 pub fn open_pubsub<P: Payload>(
     node: &Node<ipc::Service>,
     run_id: u64,
+    team: usize,
     name: &str,
     spec: &PubSubSpec,
 ) -> Result<PubSubService<P>, BusError> {
     node.service_builder(&service_name(run_id, name)?)
         .publish_subscribe::<Envelope<P>>()
         .enable_safe_overflow(true)
-        .max_publishers(spec.max_publishers)
-        .max_subscribers(spec.max_subscribers)
-        .max_nodes(MAX_NODES)
+        .max_publishers(spec.max_publishers(team))
+        .max_subscribers(spec.max_subscribers(team))
+        .max_nodes(max_nodes(team))
         .subscriber_max_buffer_size(spec.buffer_size)
         .subscriber_max_borrowed_samples(2)
         .history_size(0)
@@ -300,6 +372,7 @@ pub const WAKE_EVENT_ID_MAX: usize = 7;
 pub fn open_wake_service(
     node: &Node<ipc::Service>,
     run_id: u64,
+    team: usize,
     owner: ParticipantId,
 ) -> Result<EventService, BusError> {
     let name = format!("wake/{owner}");
@@ -309,8 +382,8 @@ pub fn open_wake_service(
         // default of 256 ids made that drain ~2 us (256 atomic swaps); we send ids 0..=7.
         .event_id_max_value(WAKE_EVENT_ID_MAX)
         .max_listeners(2)
-        .max_notifiers(MAX_PARTICIPANTS + 2)
-        .max_nodes(MAX_NODES)
+        .max_notifiers(max_notifiers(team))
+        .max_nodes(max_nodes(team))
         .open_or_create()
         .map_err(|e| BusError::new(format!("open event service '{name}'"), e))
 }
@@ -326,19 +399,41 @@ pub(crate) fn notifier(service: &EventService, what: &str) -> Result<Notifier<ip
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::wire::{MAX_AGENTS, agent_bit};
 
     #[test]
     fn every_agent_is_on_the_lane_of_its_id_modulo_the_lane_count() {
         assert!(BROADCAST_LANES.is_power_of_two() && BROADCAST_LANES <= u64::BITS);
         for agent in 0..MAX_AGENTS as u32 {
-            assert_eq!(broadcast_lanes_of(1 << agent), 1 << broadcast_lane(agent), "agent {agent}");
+            assert_eq!(broadcast_lanes_of(agent_bit(agent)), 1 << broadcast_lane(agent), "agent {agent}");
         }
-        assert_eq!(broadcast_lanes_of(0), 0);
-        assert_eq!(broadcast_lanes_of(u64::MAX).count_ones(), BROADCAST_LANES);
-        let three = (1 << 3) | (1 << 11) | (1 << 63);
-        let lanes = [3, 11, 63].iter().fold(0, |m, &a| m | 1 << broadcast_lane(a));
+        assert_eq!(broadcast_lanes_of(AgentSet::EMPTY), 0);
+        assert_eq!(broadcast_lanes_of(AgentSet::FULL).count_ones(), BROADCAST_LANES);
+        let three: AgentSet = [3, 11, 63, 64 + 11, 127].into_iter().collect();
+        let lanes = [3, 11, 63, 75, 127].iter().fold(0, |m, &a| m | 1 << broadcast_lane(a));
         assert_eq!(broadcast_lanes_of(three), lanes);
-        let needed = MAX_AGENTS.div_ceil(BROADCAST_LANES as usize);
-        assert!(COORDINATION_LANE.max_publishers > needed, "every agent of a lane and a bridge");
+        for team in [1, 4, 32, 33, 64, 100, MAX_AGENTS] {
+            let needed = team.div_ceil(BROADCAST_LANES as usize);
+            assert!(COORDINATION_LANE.max_publishers(team) > needed, "every agent of a lane and a bridge");
+        }
+    }
+
+    #[test]
+    fn team_sized_limits_follow_the_team_and_fixed_ones_do_not() {
+        // Every participant of a team of any size gets a port, with spares for a bridge and a tool.
+        for team in [1, 4, 64, 72, MAX_AGENTS] {
+            for spec in [COORDINATION, IDLENESS, TICK_DONE, COMMANDS, COORDINATION_TO] {
+                assert!(spec.max_publishers(team) >= team + 2 + 1, "{} for {team}", spec.name);
+            }
+            for spec in [COORDINATION, IDLENESS, CLOCK, POSES, COORDINATION_LANE] {
+                assert!(spec.max_subscribers(team) >= team + 2 + 1, "{} for {team}", spec.name);
+            }
+            assert!(max_nodes(team) >= team + 2 + 2);
+        }
+        // A small team's services are small: the limits of 4 agents, not of the largest team.
+        assert_eq!(COORDINATION.max_publishers(4), 8);
+        assert_eq!(COORDINATION_LANE.max_publishers(4), 3);
+        assert!(COORDINATION.max_subscribers(4) < COORDINATION.max_subscribers(MAX_AGENTS) / 10);
+        assert_eq!(CLOCK.max_publishers(4), CLOCK.max_publishers(MAX_AGENTS));
     }
 }

@@ -87,7 +87,7 @@ pub struct Waiter {
 
 impl Waiter {
     pub(crate) fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
-        let service = services::open_wake_service(bus.node(), bus.run_id(), bus.me())?;
+        let service = services::open_wake_service(bus.node(), bus.run_id(), bus.team(), bus.me())?;
         let listener = services::listener(&service, "own wake-up service")?;
         Ok(Waiter {
             listener,

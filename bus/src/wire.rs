@@ -35,28 +35,31 @@ use core::mem::offset_of;
 use iceoryx2::prelude::ZeroCopySend;
 use scenario::faults::MessageKind;
 
+pub use crate::agent_set::AgentSet;
+
 /// A process's id on the bus: agents are `0..MAX_AGENTS`, then the world and the harness.
 pub type ParticipantId = u32;
 
-/// Largest team the bus is sized for (the receiver mask is a `u64`).
-pub const MAX_AGENTS: usize = 64;
+/// Largest team the bus carries: the capacity of the receiver mask ([`AgentSet`]). A run's
+/// services are sized for its own team ([`crate::services`]), not for this.
+pub const MAX_AGENTS: usize = crate::agent_set::AGENT_SET_CAPACITY;
 /// The world process's participant id.
 pub const WORLD: ParticipantId = MAX_AGENTS as u32;
 /// The harness's participant id.
 pub const HARNESS: ParticipantId = MAX_AGENTS as u32 + 1;
-/// Every participant that can exist in one run (agents + world + harness).
+/// Every participant id that can exist in one run (agents + world + harness).
 pub const MAX_PARTICIPANTS: usize = MAX_AGENTS + 2;
 
 /// Receiver mask meaning "every agent".
-pub const ALL_AGENTS: u64 = u64::MAX;
+pub const ALL_AGENTS: AgentSet = AgentSet::FULL;
 
 /// Value of a `to` field meaning "addressed to everyone" (a broadcast).
 pub const ALL_PARTICIPANTS: ParticipantId = u32::MAX;
 
-/// The receiver-mask bit of one agent; participants outside `0..64` (world, harness) have no bit:
-/// they read services that only they subscribe to and accept every sample.
-pub const fn agent_bit(agent: ParticipantId) -> u64 {
-    if (agent as usize) < MAX_AGENTS { 1u64 << agent } else { 0 }
+/// The receiver mask of one agent; participants outside `0..MAX_AGENTS` (world, harness) have
+/// none: they read services that only they subscribe to and accept every sample.
+pub const fn agent_bit(agent: ParticipantId) -> AgentSet {
+    AgentSet::one(agent)
 }
 
 /// Most robots in one [`RobotPoses`] sample.
@@ -79,8 +82,8 @@ pub struct Header {
     pub sent_at_us: u64,
     /// Sim time (us) before which the receiver must not see it.
     pub deliver_at_us: u64,
-    /// Agents that must accept it (bit i = agent i); see [`agent_bit`].
-    pub receivers: u64,
+    /// Agents that must accept it; see [`agent_bit`].
+    pub receivers: AgentSet,
     pub sender: ParticipantId,
     /// [`MessageKind`] discriminant.
     pub kind: u16,
@@ -99,7 +102,7 @@ impl Header {
     }
     /// Whether `me` must accept this sample.
     pub fn is_for(&self, me: ParticipantId) -> bool {
-        (me as usize) >= MAX_AGENTS || self.receivers & agent_bit(me) != 0
+        (me as usize) >= MAX_AGENTS || self.receivers.contains(me)
     }
 }
 
@@ -484,9 +487,21 @@ macro_rules! payload_kind {
 
 payload_kind!(ClockTick, MessageKind::Clock);
 payload_kind!(TickDone, MessageKind::TickDone);
-payload_kind!(RobotPoses, MessageKind::Pose);
 payload_kind!(LaserScan, MessageKind::Scan);
 payload_kind!(VelocityCommand, MessageKind::Command);
+
+// SAFETY: repr(C), plain numbers, all-zero valid; `used_len` ends at the `count`th pose (poses
+// past `count` are never read: `as_slice()`), so a 4-robot table copies 4 poses, not the
+// MAX_ROBOTS the type holds.
+unsafe impl Payload for RobotPoses {
+    fn kind(&self) -> MessageKind {
+        MessageKind::Pose
+    }
+    fn used_len(&self) -> usize {
+        let n = (self.count as usize).min(MAX_ROBOTS);
+        self.poses.as_ptr() as usize + n * size_of::<RobotPose>() - self as *const Self as usize
+    }
+}
 
 // SAFETY: repr(C), plain numbers, all-zero valid; `used_len` ends at the `count`th entry of the
 // table (entries past `count` are never read: `idleness_ms()`).
@@ -517,15 +532,16 @@ mod tests {
     }
 
     #[test]
-    fn sizes_stay_small_enough_for_64_agent_queues() {
+    fn sizes_stay_small_enough_for_128_agent_queues() {
         assert!(core::mem::size_of::<Envelope<Coordination>>() <= 1400);
+        assert_eq!(core::mem::size_of::<Header>(), 64, "one cache line");
         assert!(core::mem::size_of::<Envelope<LaserScan>>() <= 4 * 1024 + 128);
     }
 
     #[test]
     fn receiver_mask_selects_agents_and_world_accepts_all() {
-        let h = Header { receivers: agent_bit(3) | agent_bit(63), ..Header::default() };
-        assert!(h.is_for(3) && h.is_for(63) && !h.is_for(4));
+        let h = Header { receivers: agent_bit(3) | agent_bit(63) | agent_bit(127), ..Header::default() };
+        assert!(h.is_for(3) && h.is_for(63) && h.is_for(127) && !h.is_for(4) && !h.is_for(64));
         assert!(h.is_for(WORLD) && h.is_for(HARNESS));
     }
 
@@ -602,6 +618,29 @@ mod tests {
         sent.copy_to(&mut buffer);
         assert_eq!((buffer.payload.next, buffer.payload.idleness_ms()), (3, table.idleness_ms()));
         assert!(sent.used_len() <= size_of::<Header>() + 8 + 40 * 4);
+    }
+
+    #[test]
+    fn a_pose_table_copies_its_count_poses_only() {
+        let mut table = RobotPoses { tick: 9, count: 4, ..RobotPoses::default() };
+        for (i, p) in table.poses.iter_mut().take(4).enumerate() {
+            p.x = i as f64;
+            p.alive = true;
+        }
+        let sent = Envelope { header: Header::default(), payload: table };
+        let mut buffer = Envelope {
+            header: Header::default(),
+            payload: RobotPoses {
+                tick: 1,
+                count: MAX_ROBOTS as u32,
+                poses: [RobotPose { x: -1.0, ..RobotPose::default() }; MAX_ROBOTS],
+            },
+        };
+        sent.copy_to(&mut buffer);
+        assert_eq!((buffer.payload.tick, buffer.payload.as_slice()), (9, table.as_slice()));
+        assert!(sent.used_len() <= size_of::<Header>() + 16 + 4 * size_of::<RobotPose>());
+        let full = RobotPoses { count: MAX_ROBOTS as u32, ..RobotPoses::default() };
+        assert_eq!(full.used_len(), size_of::<RobotPoses>());
     }
 
     #[test]

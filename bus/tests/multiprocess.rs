@@ -1,5 +1,5 @@
 //! Acceptance tests of the bus with real child processes (`bus-peer agent`): injected loss,
-//! latency, the acknowledgement-only filter, crash cleanup, SIGTERM, a 64-agent team, and the
+//! latency, the acknowledgement-only filter, crash cleanup, SIGTERM, 64- and 72-agent teams, and the
 //! raw ping-pong baseline. Every test uses its own run id (pid + counter), so tests running in
 //! parallel, and other users of the machine, never see each other.
 
@@ -113,7 +113,15 @@ struct World {
 
 impl World {
     fn new(run: u64) -> World {
-        let bus = BusNode::open(run, WORLD).expect("world node");
+        World::of(BusNode::open(run, WORLD).expect("world node"))
+    }
+
+    /// The world of a run whose services are sized for a team of `team`.
+    fn in_team(run: u64, team: usize) -> World {
+        World::of(BusNode::open_in_team(run, team, WORLD).expect("world node"))
+    }
+
+    fn of(bus: BusNode) -> World {
         World {
             clock: bus.publisher().expect("clock"),
             done: bus.subscriber().expect("tick-done"),
@@ -160,7 +168,7 @@ impl World {
         }
     }
 
-    fn send(&mut self, injector: &mut FaultInjector, msg: &Coordination, to: u64) {
+    fn send(&mut self, injector: &mut FaultInjector, msg: &Coordination, to: AgentSet) {
         let (now, next) = (self.now(), self.next());
         self.coord.send_with_faults(injector, msg, to, now, next).expect("send with faults");
     }
@@ -336,9 +344,21 @@ fn sigterm_makes_a_child_exit_cleanly_without_leaving_a_dead_node() {
 
 #[test]
 fn a_64_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
+    team_of_processes(64);
+}
+
+/// Past the first word of the receiver mask.
+#[test]
+fn a_72_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
+    team_of_processes(72);
+}
+
+/// `n` agent processes (`bus-peer agent --team n`) and a world, every service sized for the
+/// team: three ticks of poses, scans and one announce per agent to every other agent per tick.
+fn team_of_processes(n: u32) {
     let run = unique_run();
-    let team: Vec<u32> = (0..MAX_AGENTS as u32).collect();
-    let mut world = World::new(run);
+    let team: Vec<u32> = (0..n).collect();
+    let mut world = World::in_team(run, n as usize);
     let mut poses = world.bus.publisher::<RobotPoses>().expect("poses");
     let commands = world.bus.subscriber::<VelocityCommand>().expect("commands");
     let mut scans: Vec<Publisher<LaserScan>> =
@@ -348,7 +368,7 @@ fn a_64_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
         .iter()
         .map(|&me| {
             let mut child = Command::new(PEER)
-                .args(["agent", "--run", &run.to_string(), "--me", &me.to_string(), "--team", "64"])
+                .args(["agent", "--run", &run.to_string(), "--me", &me.to_string(), "--team", &n.to_string()])
                 .stdout(Stdio::piped())
                 .spawn()
                 .expect("spawn bus-peer");
@@ -364,11 +384,11 @@ fn a_64_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
             a
         })
         .collect();
-    eprintln!("64 agent processes opened their endpoints in {:?}", start.elapsed());
+    eprintln!("{n} agent processes opened their endpoints in {:?}", start.elapsed());
 
     for t in 0..3 {
         let now = world.next();
-        poses.send(&RobotPoses { count: 64, ..RobotPoses::default() }, ALL_AGENTS, now, now).expect("poses");
+        poses.send(&RobotPoses { count: n, ..RobotPoses::default() }, ALL_AGENTS, now, now).expect("poses");
         for (a, scan) in scans.iter_mut().enumerate() {
             // The world fills each scan in place in loaned shared memory.
             let mut loan = scan.loan(agent_bit(a as u32), now, now).expect("loan scan");
@@ -380,11 +400,12 @@ fn a_64_agent_team_of_processes_opens_all_its_endpoints_and_broadcasts() {
         }
         world.step(&team, t == 2);
     }
+    let expected = 2 * u64::from(n - 1);
     for (me, agent) in agents.into_iter().enumerate() {
         let stats = agent.finish();
-        // Ticks 1 and 2 broadcast one announce each to the 63 others; ticks 2 and 3 drain them.
-        assert_eq!(stats.kinds.get("announce"), Some(&126), "agent {me}: {stats:?}");
-        assert_eq!(stats.received, 126);
+        // Ticks 1 and 2 broadcast one announce each to the n-1 others; ticks 2 and 3 drain them.
+        assert_eq!(stats.kinds.get("announce"), Some(&expected), "agent {me}: {stats:?}");
+        assert_eq!(stats.received, expected);
         assert_eq!((stats.poses, stats.scans), (3, 3), "agent {me}");
         assert_eq!(stats.overflowed, 0, "agent {me}");
     }
@@ -623,7 +644,7 @@ fn wake_ups_skipped_for_awake_peers_are_never_lost() {
         ticks
             .send(
                 &ClockTick { tick: i, sim_time_us: i, is_control_tick: false, is_final: false },
-                0,
+                AgentSet::EMPTY,
                 now,
                 now,
             )
@@ -658,7 +679,7 @@ fn wake_ups_skipped_for_awake_peers_are_never_lost() {
     }
     let now = SimTime(0);
     ticks
-        .send(&ClockTick { tick: 0, sim_time_us: 0, is_control_tick: false, is_final: true }, 0, now, now)
+        .send(&ClockTick { tick: 0, sim_time_us: 0, is_control_tick: false, is_final: true }, AgentSet::EMPTY, now, now)
         .expect("send");
     wakers.wake(&bus, peer).expect("wake");
     let mut line = String::new();
@@ -1004,7 +1025,7 @@ fn a_wake_up_names_the_agents_whose_broadcast_lanes_were_posted() {
         if takes_part {
             // It took the posts before draining its listener: the notifications they answered
             // wake it once more, naming no sender.
-            assert_eq!(wait(&mut waiter).senders(), 0);
+            assert_eq!(wait(&mut waiter).senders(), AgentSet::EMPTY);
         }
         assert_eq!(waiter.wait(Duration::from_millis(10)).expect("wait"), WaitOutcome::Timeout);
     }

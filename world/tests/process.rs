@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread;
 use std::time::Duration;
 
-use bus::wire::{ClockTick, LaserScan, RobotPoses, TickDone, VelocityCommand, WORLD};
+use bus::wire::{AgentSet, ClockTick, LaserScan, RobotPoses, TickDone, VelocityCommand, WORLD};
 use bus::{BusNode, WaitOutcome};
 use scenario::SimTime;
 
@@ -29,7 +29,8 @@ struct AgentReport {
 /// front beams see, its goal the vertex it starts on in grid-test: 0 or 24) and a tick-done;
 /// quits (dropping its node) at `die_at_s` if given.
 fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentReport {
-    let bus = BusNode::open(run, me).unwrap();
+    // The world's team (`--agents 2`): every process of a run sizes its services alike.
+    let bus = BusNode::open_in_team(run, 2, me).unwrap();
     let mut clock = bus.subscriber::<ClockTick>().unwrap();
     let mut poses = bus.subscriber::<RobotPoses>().unwrap();
     let mut scans = bus.scan_subscriber(me).unwrap();
@@ -71,7 +72,7 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentRepor
             last_tick = Some(tick.tick);
             if tick.is_final {
                 report.saw_final = true;
-                done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
+                done.send(&TickDone { agent: me, tick: tick.tick }, AgentSet::EMPTY, now, now).unwrap();
                 wakers.wake(&bus, WORLD).unwrap();
                 return report;
             }
@@ -83,8 +84,8 @@ fn agent(run: u64, me: u32, die_at_s: Option<f64>, pace: Duration) -> AgentRepor
             let turn = if front < 1.0 { 1.5 } else { 0.0 };
             let goal = if me == 0 { 0 } else { 24 };
             let c = VelocityCommand { agent: me, vx: 0.4, omega: turn, goal, ..Default::default() };
-            cmd.send(&c, 0, now, now).unwrap();
-            done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now).unwrap();
+            cmd.send(&c, AgentSet::EMPTY, now, now).unwrap();
+            done.send(&TickDone { agent: me, tick: tick.tick }, AgentSet::EMPTY, now, now).unwrap();
             wakers.wake(&bus, WORLD).unwrap();
         }
     }

@@ -11,7 +11,7 @@ use clap::ValueEnum;
 use agents::latency::{AgentLatencyRecords, monotonic_ns, round_plan};
 use allocation::graph::CsrGraph;
 use bus::hosts::{HostPlan, MAIN_HOST};
-use bus::wire::{ClockTick, HARNESS, TickDone};
+use bus::wire::{AgentSet, ClockTick, HARNESS, TickDone};
 use bus::{BusNode, WaitOutcome};
 use scenario::time::SimTime;
 
@@ -84,17 +84,17 @@ struct Harness {
     done: bus::Subscriber<TickDone>,
     waiter: bus::Waiter,
     wakers: bus::Wakers,
-    team: u64,
+    team: AgentSet,
     /// The patrol graph the agents negotiate on (the harness derives the same round plan).
     graph: CsrGraph,
 }
 
 impl Harness {
     /// Publish a tick and wake the agents of `wake` (the others read it on their next wake-up).
-    fn tick_to(&mut self, tick: u64, is_final: bool, wake: u64) -> Result<(), LatencyError> {
+    fn tick_to(&mut self, tick: u64, is_final: bool, wake: AgentSet) -> Result<(), LatencyError> {
         let now = SimTime(monotonic_ns() / 1000);
         let t = ClockTick { tick, sim_time_us: now.micros(), is_control_tick: true, is_final };
-        self.clock.send(&t, 0, now, now).map_err(|e| err(e.to_string()))?;
+        self.clock.send(&t, AgentSet::EMPTY, now, now).map_err(|e| err(e.to_string()))?;
         self.wakers.wake_mask(&self.bus, wake).map_err(|e| err(e.to_string()))
     }
 
@@ -109,8 +109,8 @@ impl Harness {
         deadline: Instant,
         children: &mut [Child],
         repeat: bool,
-    ) -> Result<u64, LatencyError> {
-        let mut seen = 0u64;
+    ) -> Result<AgentSet, LatencyError> {
+        let mut seen = AgentSet::EMPTY;
         let mut last_repeat = Instant::now();
         while seen != self.team {
             let now = Instant::now();
@@ -128,7 +128,7 @@ impl Harness {
             while let Some(s) = self.done.receive().map_err(|e| err(e.to_string()))? {
                 let d = s.payload().payload;
                 if d.tick == tick {
-                    seen |= bus::wire::agent_bit(d.agent);
+                    seen.insert(d.agent);
                 }
             }
             if repeat && seen != self.team && last_repeat.elapsed() > Duration::from_millis(100) {
@@ -154,7 +154,7 @@ pub fn negotiations(
     plan: Option<&HostPlan>,
 ) -> Result<TeamRecords, LatencyError> {
     let folder = agents_folder(n, plan);
-    let bus = BusNode::open(run_id, HARNESS).map_err(|e| err(e.to_string()))?;
+    let bus = BusNode::open_in_team(run_id, n as usize, HARNESS).map_err(|e| err(e.to_string()))?;
     let clock = bus.publisher::<ClockTick>().map_err(|e| err(e.to_string()))?;
     let done = bus.subscriber::<TickDone>().map_err(|e| err(e.to_string()))?;
     let waiter = bus.waiter(false).map_err(|e| err(e.to_string()))?;
@@ -162,7 +162,7 @@ pub fn negotiations(
     for i in 0..n {
         wakers.prepare(&bus, i).map_err(|e| err(e.to_string()))?;
     }
-    let team = if n >= 64 { u64::MAX } else { (1u64 << n) - 1 };
+    let team = AgentSet::first(n as usize);
     let scenario = scenario::embedded::find(agents::latency::SCENARIO)
         .ok_or_else(|| err("the embedded Cumberland scenario is missing"))?
         .load()
@@ -204,7 +204,7 @@ pub fn negotiations(
 
 fn drive_rounds(cfg: &LatencyConfig, h: &mut Harness, children: &mut [Child]) -> Result<u32, LatencyError> {
     let round_timeout = Duration::from_millis(200) + 4 * cfg.max_delay;
-    let plans = round_plan(&h.graph, h.team.count_ones(), cfg.warmup + cfg.rounds, cfg.seed, cfg.announcers);
+    let plans = round_plan(&h.graph, h.team.len() as u32, cfg.warmup + cfg.rounds, cfg.seed, cfg.announcers);
     let mut incomplete = 0;
     for r in 0..(cfg.warmup + cfg.rounds) as u64 {
         h.tick(2 * r, false)?;
@@ -229,6 +229,6 @@ fn drive_rounds(cfg: &LatencyConfig, h: &mut Harness, children: &mut [Child]) ->
     Ok(incomplete)
 }
 
-fn missing(seen: u64, team: u64) -> Vec<u32> {
-    (0..64).filter(|i| team & (1 << i) != 0 && seen & (1 << i) == 0).collect()
+fn missing(seen: AgentSet, team: AgentSet) -> Vec<u32> {
+    team.without(seen).iter().collect()
 }

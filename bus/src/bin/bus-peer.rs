@@ -20,8 +20,8 @@ use std::time::Duration;
 use bus::faults::{FaultInjector, FaultModel, MessageKind};
 use bus::raw::{RawOptions, run_fanout_leaf, run_pong};
 use bus::wire::{
-    ALL_AGENTS, ClockTick, Coordination, IdlenessBroadcast, Payload, RobotPoses, TickDone, VelocityCommand,
-    WORLD, agent_bit,
+    AgentSet, ClockTick, Coordination, IdlenessBroadcast, MAX_AGENTS, Payload, RobotPoses, TickDone,
+    VelocityCommand, WORLD, agent_bit,
 };
 use bus::{BusError, BusNode, WaitOutcome, WakeHint};
 use scenario::time::SimTime;
@@ -101,7 +101,11 @@ impl Stats {
 }
 
 fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
-    let bus = BusNode::open(run, me)?;
+    // Without `--team`, the services are sized for the largest team, as the tests' own nodes.
+    let bus = match team {
+        0 => BusNode::open(run, me)?,
+        n => BusNode::open_in_team(run, n as usize, me)?,
+    };
     let mut clock = bus.subscriber::<ClockTick>()?;
     let mut done = bus.publisher::<TickDone>()?;
     let mut coord_out = bus.publisher::<Coordination>()?;
@@ -110,10 +114,10 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     let _commands = bus.publisher::<VelocityCommand>()?;
     let _idleness_out = bus.publisher::<IdlenessBroadcast>()?;
     let mut injector = FaultInjector::new(&FaultModel::none(), 1, me);
-    let team_mask = if team >= 64 { ALL_AGENTS } else { (1u64 << team) - 1 };
+    let team_mask = if team == 0 { AgentSet::first(MAX_AGENTS) } else { AgentSet::first(team as usize) };
     let mut inbox = bus.inbox::<Coordination>(team_mask)?;
     let _idleness_in = bus.inbox::<IdlenessBroadcast>(team_mask)?;
-    let others = team_mask & !agent_bit(me);
+    let others = if team == 0 { AgentSet::EMPTY } else { team_mask.without(agent_bit(me)) };
     coord_out.open_direct(&bus, others)?;
     let mut waiter = bus.waiter(false)?;
     let mut wakers = bus.wakers();
@@ -160,12 +164,12 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
             if scan.latest()?.is_some_and(|s| s.payload().payload.agent == me) {
                 stats.scans += 1;
             }
-            if others != 0 && !tick.is_final {
+            if !others.is_empty() && !tick.is_final {
                 let announce = Coordination::Announce { task: me, attempt: tick.tick as u32, offer: 1.0 };
                 let next = SimTime(now.micros() + 1);
                 coord_out.send_with_faults(&mut injector, &announce, others, now, next)?;
             }
-            done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
+            done.send(&TickDone { agent: me, tick: tick.tick }, AgentSet::EMPTY, now, now)?;
             wakers.wake(&bus, WORLD)?;
             if tick.is_final {
                 println!("{}", stats.line("final"));
@@ -218,7 +222,7 @@ fn presence_pong(run: u64, me: u32, target: u32) -> Result<(), BusError> {
             // Uneven work before the reply, so that the pinger is sometimes still awake.
             busy_pause(&mut spin);
             let now = SimTime(tick.sim_time_us);
-            done.send(&TickDone { agent: me, tick: tick.tick }, 0, now, now)?;
+            done.send(&TickDone { agent: me, tick: tick.tick }, AgentSet::EMPTY, now, now)?;
             skipped += u64::from(!presence.post(target, WakeHint::NONE));
             wakers.wake(&bus, target)?;
             // And after it, so that the next tick is often posted while the pong is still
