@@ -273,6 +273,9 @@ pub(crate) fn log_file(dir: &Path, name: &str) -> std::io::Result<Stdio> {
 
 /// Sim time the world has reached, read from its clock service (for progress and `--kill`).
 pub struct ClockWatch {
+    /// The run's services on the main host, created before any process starts (see
+    /// [`bus::services::create_run_services`]); declared first, dropped before the node.
+    _services: bus::services::RunServices,
     _bus: bus::BusNode,
     clock: bus::Subscriber<bus::wire::ClockTick>,
     last: SimTime,
@@ -284,8 +287,9 @@ impl ClockWatch {
     /// `team` is the trial's team, as the world and agents are told (`--agents`).
     pub fn open(run_id: u64, team: usize) -> Result<Self, bus::BusError> {
         let node = bus::BusNode::open_with_own_signals(run_id, team, bus::wire::HARNESS)?;
+        let services = bus::services::create_run_services(node.node(), run_id, team)?;
         let clock = node.subscriber::<bus::wire::ClockTick>()?;
-        Ok(ClockWatch { _bus: node, clock, last: SimTime::ZERO, final_seen: false })
+        Ok(ClockWatch { _services: services, _bus: node, clock, last: SimTime::ZERO, final_seen: false })
     }
 
     pub fn now(&mut self) -> SimTime {
@@ -444,7 +448,8 @@ impl<'a> Trial<'a> {
                 self.logs.insert(format!("bridge-{host}"), format!("bridge-{host}.err.log"));
             }
         }
-        // Subscribed before the world publishes: a short trial's final tick is not missed.
+        // Subscribed before the world publishes: a short trial's final tick is not missed. The
+        // run's services are created with it, before the world and the agents open them.
         self.watch = ClockWatch::open(run_id, spec.agents).ok();
         let mut world = world_command(setup, spec, run_id);
         world

@@ -388,6 +388,52 @@ pub fn open_wake_service(
         .map_err(|e| BusError::new(format!("open event service '{name}'"), e))
 }
 
+/// Every service the processes of a run with `team` agents open on one host, created ahead of
+/// them; dropping it closes this process's handles (the services live on while others hold
+/// theirs).
+pub struct RunServices {
+    _clock: PubSubService<ClockTick>,
+    _tick_done: PubSubService<TickDone>,
+    _poses: PubSubService<RobotPoses>,
+    _commands: PubSubService<VelocityCommand>,
+    _coordination: PubSubService<Coordination>,
+    _idleness: PubSubService<IdlenessBroadcast>,
+    _per_agent: Vec<(PubSubService<Coordination>, PubSubService<LaserScan>)>,
+    _wake: Vec<EventService>,
+}
+
+/// Create the services every process of a run of `team` agents opens (the shared ones, each
+/// agent's direct lane, scan service and wake-up service, the world's and the harness's
+/// wake-up services), before any of them starts. Why: iceoryx2 retries an open without pause
+/// while another process is still creating the service, and a team's agents all open the
+/// same services at once (every agent a direct lane to every other: team x team opens); on a
+/// loaded 2-core machine 128 agents then spun in those retries for minutes, starving the
+/// creators. Opening a service that exists is the cheap path. Broadcast lanes are left to the
+/// latency agents that use them.
+pub fn create_run_services(node: &Node<ipc::Service>, run_id: u64, team: usize) -> Result<RunServices, BusError> {
+    let mut per_agent = Vec::with_capacity(team);
+    let mut wake = Vec::with_capacity(team + 2);
+    for agent in 0..team as ParticipantId {
+        let direct = open_pubsub(node, run_id, team, &lane_name(&COORDINATION_TO, agent), &COORDINATION_TO)?;
+        let scan = open_pubsub(node, run_id, team, &format!("scan/{agent}"), &LaserScan::SPEC)?;
+        per_agent.push((direct, scan));
+        wake.push(open_wake_service(node, run_id, team, agent)?);
+    }
+    for other in [crate::wire::WORLD, crate::wire::HARNESS] {
+        wake.push(open_wake_service(node, run_id, team, other)?);
+    }
+    Ok(RunServices {
+        _clock: open_pubsub(node, run_id, team, CLOCK.name, &CLOCK)?,
+        _tick_done: open_pubsub(node, run_id, team, TICK_DONE.name, &TICK_DONE)?,
+        _poses: open_pubsub(node, run_id, team, POSES.name, &POSES)?,
+        _commands: open_pubsub(node, run_id, team, COMMANDS.name, &COMMANDS)?,
+        _coordination: open_pubsub(node, run_id, team, COORDINATION.name, &COORDINATION)?,
+        _idleness: open_pubsub(node, run_id, team, IDLENESS.name, &IDLENESS)?,
+        _per_agent: per_agent,
+        _wake: wake,
+    })
+}
+
 pub(crate) fn listener(service: &EventService, what: &str) -> Result<Listener<ipc::Service>, BusError> {
     service.listener_builder().create().map_err(|e| BusError::new(format!("listener on {what}"), e))
 }

@@ -359,6 +359,8 @@ fn team_of_processes(n: u32) {
     let run = unique_run();
     let team: Vec<u32> = (0..n).collect();
     let mut world = World::in_team(run, n as usize);
+    // As the harness does: the run's services exist before the team opens them.
+    let services = bus::services::create_run_services(world.bus.node(), run, n as usize).expect("services");
     let mut poses = world.bus.publisher::<RobotPoses>().expect("poses");
     let commands = world.bus.subscriber::<VelocityCommand>().expect("commands");
     let mut scans: Vec<Publisher<LaserScan>> =
@@ -409,7 +411,7 @@ fn team_of_processes(n: u32) {
         assert_eq!((stats.poses, stats.scans), (3, 3), "agent {me}");
         assert_eq!(stats.overflowed, 0, "agent {me}");
     }
-    drop((poses, scans, commands));
+    drop((poses, scans, commands, services));
     drop(world);
     assert_run_left_nothing(run);
 }
