@@ -258,12 +258,15 @@ fn write_results(
     Ok(RunResult { summary, outcomes, interrupted, planned: trials.len() })
 }
 
-/// A generous wall-clock limit per trial, so a hung child never hangs the harness.
+/// A generous wall-clock limit per trial, so a hung child never hangs the harness; the
+/// largest team's start-up allowance on top ([`bus::services::startup_allowance`]).
 fn wall_timeout(cfg: &RunConfig) -> Duration {
     let sim = cfg.duration.as_secs_f64();
+    let team = cfg.team_sizes.iter().copied().max().unwrap_or(1);
+    let start = bus::services::startup_allowance(team).as_secs_f64();
     let secs = match cfg.clock {
-        ClockMode::Lockstep => 120.0 + sim * 2.0,
-        ClockMode::Realtime(f) => 120.0 + sim / f * 2.0,
+        ClockMode::Lockstep => 120.0 + start + sim * 2.0,
+        ClockMode::Realtime(f) => 120.0 + start + sim / f * 2.0,
     };
     Duration::from_secs_f64(secs)
 }

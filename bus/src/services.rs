@@ -388,6 +388,18 @@ pub fn open_wake_service(
         .map_err(|e| BusError::new(format!("open event service '{name}'"), e))
 }
 
+/// How long the processes of a team of `team` may take to open their services, in wall time:
+/// 60 s, plus 20 ms per ordered pair of agents. Why per pair: iceoryx2 connects every
+/// publisher to every subscriber of a service through files in one /dev/shm directory, and an
+/// agent publishes to every other's direct lane and subscribes to every other's broadcasts, so
+/// a team's start-up creates team x team files, one at a time under the directory's lock
+/// (measured: 128 agents made about 54,000 files in 2.5 minutes on the loaded 2-core machine).
+/// 128 agents get 388 s; up to 54 agents, 60 s.
+pub fn startup_allowance(team: usize) -> std::time::Duration {
+    let pairs = (team * team.saturating_sub(1)) as u64;
+    std::time::Duration::from_secs(60).max(std::time::Duration::from_millis(60_000 + 20 * pairs))
+}
+
 /// Every service the processes of a run with `team` agents open on one host, created ahead of
 /// them; dropping it closes this process's handles (the services live on while others hold
 /// theirs).
@@ -481,5 +493,14 @@ mod tests {
         assert_eq!(COORDINATION_LANE.max_publishers(4), 3);
         assert!(COORDINATION.max_subscribers(4) < COORDINATION.max_subscribers(MAX_AGENTS) / 10);
         assert_eq!(CLOCK.max_publishers(4), CLOCK.max_publishers(MAX_AGENTS));
+    }
+
+    #[test]
+    fn a_large_team_gets_more_time_to_start() {
+        use std::time::Duration;
+        assert_eq!(startup_allowance(1), Duration::from_secs(60));
+        assert_eq!(startup_allowance(4), Duration::from_millis(60_240));
+        assert_eq!(startup_allowance(128), Duration::from_millis(60_000 + 20 * 128 * 127));
+        assert!(startup_allowance(72) > startup_allowance(64));
     }
 }

@@ -51,6 +51,8 @@ pub struct Clock {
     agents: BTreeMap<u32, AgentState>,
     dropped: Vec<u32>,
     heartbeat_timeout: Duration,
+    /// How long an agent never heard from may take to show up ([`Clock::with_startup_timeout`]).
+    startup_timeout: Duration,
     start: Option<Instant>,
 }
 
@@ -70,8 +72,16 @@ impl Clock {
             agents: BTreeMap::new(),
             dropped: Vec::new(),
             heartbeat_timeout,
+            startup_timeout: STARTUP_TIMEOUT,
             start: None,
         }
+    }
+
+    /// Give agents never heard from `timeout` to show up instead of [`STARTUP_TIMEOUT`] (a
+    /// large team starts slowly: [`bus::services::startup_allowance`]).
+    pub fn with_startup_timeout(mut self, timeout: Duration) -> Clock {
+        self.startup_timeout = timeout;
+        self
     }
 
     pub fn mode(&self) -> ClockMode {
@@ -152,7 +162,7 @@ impl Clock {
             .agents
             .iter()
             .find(|(_, a)| {
-                let limit = if a.heard { timeout } else { timeout.max(STARTUP_TIMEOUT) };
+                let limit = if a.heard { timeout } else { timeout.max(self.startup_timeout) };
                 wall.saturating_duration_since(a.last_heard) > limit
             })
             .map(|(id, _)| *id)

@@ -87,7 +87,8 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
         scenario.rates.physics_dt(),
         scenario.rates.control_period(),
         opts.heartbeat_timeout,
-    );
+    )
+    .with_startup_timeout(bus::services::startup_allowance(opts.team));
     let start = Instant::now();
     for a in 0..opts.team as u32 {
         clock.register(a, start);
