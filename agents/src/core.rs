@@ -264,7 +264,8 @@ impl AgentCore {
     /// Peers whose robot the world stopped (crashed, or cut off behind a dead bridge): the
     /// strategy forgets their claims at once instead of waiting for them to go stale.
     fn notice_departures(&mut self, now: SimTime, others: &[(u32, DVec2)]) {
-        let alive_now = others.iter().fold(bus::wire::AgentSet::EMPTY, |m, (i, _)| m | bus::wire::agent_bit(*i));
+        let alive_now =
+            others.iter().fold(bus::wire::AgentSet::EMPTY, |m, (i, _)| m | bus::wire::agent_bit(*i));
         let gone = self.peers_alive.without(alive_now);
         self.peers_alive = alive_now;
         for peer in gone {

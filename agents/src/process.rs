@@ -28,8 +28,7 @@ use allocation::method_params::MethodParams;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
-    AgentSet,
-    self, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
+    self, AgentSet, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
     VelocityCommand,
 };
 use bus::{BusError, BusNode, Inbox, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};

@@ -279,8 +279,8 @@ fn outbound_loop(
     let mut wake_services = Vec::new();
     let mut listeners = Vec::new();
     for &p in remote {
-        let service =
-            services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p).map_err(|e| e.to_string())?;
+        let service = services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p)
+            .map_err(|e| e.to_string())?;
         let listener =
             service.listener_builder().create().map_err(|e| format!("bridge listener on wake/{p}: {e:?}"))?;
         wake_services.push(service);
@@ -452,8 +452,8 @@ fn inbound_loop(
     }
     let mut notifiers: Vec<(ParticipantId, Notifier<ipc::Service>, _)> = Vec::new();
     for &p in local {
-        let service =
-            services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p).map_err(|e| e.to_string())?;
+        let service = services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p)
+            .map_err(|e| e.to_string())?;
         let notifier =
             service.notifier_builder().create().map_err(|e| format!("bridge notifier on wake/{p}: {e:?}"))?;
         notifiers.push((p, notifier, service));

@@ -101,7 +101,10 @@ impl BusNode {
         signals: SignalHandlingMode,
     ) -> Result<BusNode, BusError> {
         if team == 0 || team > MAX_AGENTS {
-            return Err(BusError::new(format!("a team of {team}"), format!("teams have 1 to {MAX_AGENTS} agents")));
+            return Err(BusError::new(
+                format!("a team of {team}"),
+                format!("teams have 1 to {MAX_AGENTS} agents"),
+            ));
         }
         let agent_outside_team = (me as usize) >= team && (me as usize) < MAX_AGENTS;
         if me as usize >= MAX_PARTICIPANTS || agent_outside_team {

@@ -34,9 +34,9 @@
 use core::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::ffi::CString;
 
+use crate::agent_set::AGENT_SET_WORDS;
 use crate::endpoint::WakeHint;
 use crate::services::{BusError, run_prefix_in};
-use crate::agent_set::AGENT_SET_WORDS;
 use crate::wire::{AgentSet, MAX_PARTICIPANTS, ParticipantId};
 
 /// One participant's entry, alone on its cache line (senders write other entries).

@@ -422,7 +422,11 @@ pub struct RunServices {
 /// loaded 2-core machine 128 agents then spun in those retries for minutes, starving the
 /// creators. Opening a service that exists is the cheap path. Broadcast lanes are left to the
 /// latency agents that use them.
-pub fn create_run_services(node: &Node<ipc::Service>, run_id: u64, team: usize) -> Result<RunServices, BusError> {
+pub fn create_run_services(
+    node: &Node<ipc::Service>,
+    run_id: u64,
+    team: usize,
+) -> Result<RunServices, BusError> {
     let mut per_agent = Vec::with_capacity(team);
     let mut wake = Vec::with_capacity(team + 2);
     for agent in 0..team as ParticipantId {

@@ -681,7 +681,12 @@ fn wake_ups_skipped_for_awake_peers_are_never_lost() {
     }
     let now = SimTime(0);
     ticks
-        .send(&ClockTick { tick: 0, sim_time_us: 0, is_control_tick: false, is_final: true }, AgentSet::EMPTY, now, now)
+        .send(
+            &ClockTick { tick: 0, sim_time_us: 0, is_control_tick: false, is_final: true },
+            AgentSet::EMPTY,
+            now,
+            now,
+        )
         .expect("send");
     wakers.wake(&bus, peer).expect("wake");
     let mut line = String::new();

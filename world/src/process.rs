@@ -70,7 +70,8 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
         return Err(format!("--agents {}: the bus carries at most {MAX_ROBOTS} robots", opts.team));
     }
     let mut world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
-    let bus = BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
+    let bus =
+        BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
     let mut clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
     let mut poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
     let mut scan_pubs = (0..opts.team as u32)
