@@ -167,8 +167,8 @@ const PLANNING_MARGIN_M: f64 = 0.05;
 pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let wall_start = Instant::now();
     let scenario = scenario::spec::load(&opts.scenario).map_err(|e| fail!("{e}"))?;
-    if opts.team_size == 0 || opts.team_size as usize > wire::MAX_AGENTS {
-        return Err(fail!("--agents {}: a team has 1 to {} agents", opts.team_size, wire::MAX_AGENTS));
+    if opts.team_size == 0 || opts.team_size as usize > wire::MAX_TEAM {
+        return Err(fail!("--agents {}: a team has 1 to {} agents", opts.team_size, wire::MAX_TEAM));
     }
     if opts.agent >= opts.team_size {
         return Err(fail!("--agent {} must be below --agents {}", opts.agent, opts.team_size));

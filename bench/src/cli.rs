@@ -512,7 +512,7 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
         (None, None) => Method::ALL.to_vec(),
     };
     // Teams larger than the scenario's robot list repeat it (see `Scenario::robot_for`).
-    let max_team = bus::wire::MAX_AGENTS;
+    let max_team = bus::wire::MAX_TEAM;
     let team_sizes = match (&a.agents, &exp.agents) {
         (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
             usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::clock::ClockMode;
-use bus::wire::MAX_ROBOTS;
+use bus::wire::MAX_TEAM;
 use clap::Parser;
 use scenario::check::{self, RunPlan};
 use scenario::embedded;
@@ -131,7 +131,7 @@ fn check_run(args: &Args, scenario: &Scenario, team: usize) -> Result<(), String
     let plan = RunPlan {
         teams: &teams,
         teams_from: if args.agents == 0 { "robots" } else { "--agents" },
-        max_team: MAX_ROBOTS,
+        max_team: MAX_TEAM,
         duration: args.duration.unwrap_or(scenario.duration),
         duration_from: if args.duration.is_some() { "--duration" } else { "duration" },
     };

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use bus::wire::MAX_ROBOTS;
+use bus::wire::MAX_TEAM;
 use scenario::check::{self, RunPlan};
 use scenario::{graph, map, robot, spec};
 
@@ -28,7 +28,7 @@ pub fn validate(path: &Path) -> Result<Validated, String> {
             let plan = RunPlan {
                 teams: &teams,
                 teams_from: "robots",
-                max_team: MAX_ROBOTS,
+                max_team: MAX_TEAM,
                 duration: s.duration,
                 duration_from: "duration",
             };

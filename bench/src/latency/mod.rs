@@ -138,8 +138,8 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
             .trim()
             .parse()
             .map_err(|_| format!("--agents: '{}' is not a team size (e.g. 2,8,24)", part.trim()))?;
-        if !(2..=bus::wire::MAX_AGENTS as u32).contains(&n) {
-            return Err(format!("--agents: {n}: a latency team has 2 to {} agents", bus::wire::MAX_AGENTS));
+        if !(2..=bus::wire::MAX_TEAM as u32).contains(&n) {
+            return Err(format!("--agents: {n}: a latency team has 2 to {} agents", bus::wire::MAX_TEAM));
         }
         if !teams.contains(&n) {
             teams.push(n);
