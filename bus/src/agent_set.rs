@@ -223,7 +223,7 @@ mod tests {
     #[test]
     fn insert_contains_remove_and_count_reach_every_word() {
         let mut set = AgentSet::EMPTY;
-        assert!(set.is_empty() && set.len() == 0 && set.lowest().is_none());
+        assert!(set.is_empty() && set.lowest().is_none());
         for a in [0, 1, 63, 64, 65, 127] {
             assert!(set.insert(a), "agent {a} is new");
             assert!(!set.insert(a), "agent {a} is there already");
@@ -288,6 +288,6 @@ mod tests {
         assert_eq!(zeroed, AgentSet::EMPTY);
         assert_eq!(core::mem::size_of::<AgentSet>(), 8 * AGENT_SET_WORDS);
         assert_eq!(core::mem::align_of::<AgentSet>(), 8);
-        assert!(AGENT_SET_CAPACITY >= 128, "issue 22: teams of at least 128 agents");
+        const _: () = assert!(AGENT_SET_CAPACITY >= 128, "issue 22: teams of at least 128 agents");
     }
 }

@@ -485,10 +485,10 @@ mod tests {
         // Every participant of a team of any size gets a port, with spares for a bridge and a tool.
         for team in [1, 4, 64, 72, MAX_AGENTS] {
             for spec in [COORDINATION, IDLENESS, TICK_DONE, COMMANDS, COORDINATION_TO] {
-                assert!(spec.max_publishers(team) >= team + 2 + 1, "{} for {team}", spec.name);
+                assert!(spec.max_publishers(team) > team + 2, "{} for {team}", spec.name);
             }
             for spec in [COORDINATION, IDLENESS, CLOCK, POSES, COORDINATION_LANE] {
-                assert!(spec.max_subscribers(team) >= team + 2 + 1, "{} for {team}", spec.name);
+                assert!(spec.max_subscribers(team) > team + 2, "{} for {team}", spec.name);
             }
             assert!(max_nodes(team) >= team + 2 + 2);
         }
