@@ -28,7 +28,7 @@ use allocation::method_params::MethodParams;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
 use bus::wire::{
-    self, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
+    self, AgentSet, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
     VelocityCommand,
 };
 use bus::{BusError, BusNode, Inbox, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
@@ -167,8 +167,8 @@ const PLANNING_MARGIN_M: f64 = 0.05;
 pub fn run(opts: &AgentOptions) -> Result<AgentReport, AgentError> {
     let wall_start = Instant::now();
     let scenario = scenario::spec::load(&opts.scenario).map_err(|e| fail!("{e}"))?;
-    if opts.team_size == 0 || opts.team_size as usize > wire::MAX_AGENTS {
-        return Err(fail!("--agents {}: a team has 1 to {} agents", opts.team_size, wire::MAX_AGENTS));
+    if opts.team_size == 0 || opts.team_size as usize > wire::MAX_TEAM {
+        return Err(fail!("--agents {}: a team has 1 to {} agents", opts.team_size, wire::MAX_TEAM));
     }
     if opts.agent >= opts.team_size {
         return Err(fail!("--agent {} must be below --agents {}", opts.agent, opts.team_size));
@@ -211,16 +211,16 @@ struct Endpoints {
     /// Core messages into samples (fragments when too big for one) and back.
     encoder: wire_map::Encoder,
     decoder: wire_map::Decoder,
-    team_mask: u64,
-    others_mask: u64,
+    team_mask: AgentSet,
+    others_mask: AgentSet,
     realtime: bool,
 }
 
 impl Endpoints {
     fn open(opts: &AgentOptions) -> Result<Self, AgentError> {
-        let bus = BusNode::open(opts.run_id, opts.agent)?;
-        let team_mask: u64 = if opts.team_size >= 64 { u64::MAX } else { (1u64 << opts.team_size) - 1 };
-        let others_mask = team_mask & !wire::agent_bit(opts.agent);
+        let bus = BusNode::open_in_team(opts.run_id, opts.team_size as usize, opts.agent)?;
+        let team_mask = AgentSet::first(opts.team_size as usize);
+        let others_mask = team_mask.without(wire::agent_bit(opts.agent));
         let mut ep = Endpoints {
             me: opts.agent,
             clock: bus.subscriber()?,
@@ -232,7 +232,7 @@ impl Endpoints {
             // poll, the broadcast lanes the latency agents use would be one per team mate
             // (measured at 48 agents: +19% agent CPU, +10% wall time).
             coord_out: bus.shared_publisher()?,
-            coord_in: bus.inbox(0)?,
+            coord_in: bus.inbox(AgentSet::EMPTY)?,
             idle_out: bus.publisher()?,
             idle_in: bus.inbox(team_mask)?,
             waiter: bus.waiter(opts.spin)?,
@@ -258,7 +258,7 @@ impl Endpoints {
 
     /// Report "tick done" to the world.
     fn answer(&mut self, tick: u64, now: SimTime) -> Result<(), AgentError> {
-        self.done.send(&TickDone { agent: self.me, tick }, 0, now, now)?;
+        self.done.send(&TickDone { agent: self.me, tick }, AgentSet::EMPTY, now, now)?;
         self.wakers.wake(&self.bus, wire::WORLD)?;
         Ok(())
     }
@@ -298,7 +298,7 @@ impl Endpoints {
                 self.wakers.wake_mask(&self.bus, report.delivered_to)?;
             }
         }
-        self.commands.send(&velocity_command(self.me, output), 0, now, now)?;
+        self.commands.send(&velocity_command(self.me, output), AgentSet::EMPTY, now, now)?;
         Ok(())
     }
 }

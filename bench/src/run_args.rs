@@ -322,7 +322,7 @@ fn team_sizes(
     scenario: &scenario::spec::Scenario,
     file: &str,
 ) -> Result<Vec<usize>, UsageError> {
-    let max_team = bus::wire::MAX_AGENTS;
+    let max_team = bus::wire::MAX_TEAM;
     match (&a.agents, &exp.agents) {
         (Some(t), _) => plan::parse_team_sizes(t, max_team).map_err(|e| {
             usage(format!("--agents: {e} (the scenario defines {} robots)", scenario.robots.len()))
@@ -534,7 +534,7 @@ fn check_scenario(
         } else {
             "robots"
         },
-        max_team: bus::wire::MAX_AGENTS,
+        max_team: bus::wire::MAX_TEAM,
         duration,
         duration_from: if a.duration.is_some() {
             "--duration"

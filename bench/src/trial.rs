@@ -251,6 +251,9 @@ pub(crate) fn log_file(dir: &Path, name: &str) -> std::io::Result<Stdio> {
 
 /// Sim time the world has reached, read from its clock service (for progress and `--kill`).
 pub struct ClockWatch {
+    /// The run's services on the main host, created before any process starts (see
+    /// [`bus::services::create_run_services`]); declared first, dropped before the node.
+    _services: bus::services::RunServices,
     _bus: bus::BusNode,
     clock: bus::Subscriber<bus::wire::ClockTick>,
     last: SimTime,
@@ -259,10 +262,12 @@ pub struct ClockWatch {
 
 impl ClockWatch {
     /// The harness handles its own signals: its node leaves iceoryx2's signal latch alone.
-    pub fn open(run_id: u64) -> Result<Self, bus::BusError> {
-        let node = bus::BusNode::open_with_own_signals(run_id, bus::wire::HARNESS)?;
+    /// `team` is the trial's team, as the world and agents are told (`--agents`).
+    pub fn open(run_id: u64, team: usize) -> Result<Self, bus::BusError> {
+        let node = bus::BusNode::open_with_own_signals(run_id, team, bus::wire::HARNESS)?;
+        let services = bus::services::create_run_services(node.node(), run_id, team)?;
         let clock = node.subscriber::<bus::wire::ClockTick>()?;
-        Ok(ClockWatch { _bus: node, clock, last: SimTime::ZERO, final_seen: false })
+        Ok(ClockWatch { _services: services, _bus: node, clock, last: SimTime::ZERO, final_seen: false })
     }
 
     pub fn now(&mut self) -> SimTime {
@@ -421,8 +426,9 @@ impl<'a> Trial<'a> {
                 self.logs.insert(format!("bridge-{host}"), format!("bridge-{host}.err.log"));
             }
         }
-        // Subscribed before the world publishes: a short trial's final tick is not missed.
-        self.watch = ClockWatch::open(run_id).ok();
+        // Subscribed before the world publishes: a short trial's final tick is not missed. The
+        // run's services are created with it, before the world and the agents open them.
+        self.watch = ClockWatch::open(run_id, spec.agents).ok();
         let mut world = world_command(setup, spec, run_id);
         world
             .stdin(Stdio::null())
@@ -888,11 +894,7 @@ fn describe_exit(event: &supervise::ExitEvent, plan: Option<&HostPlan>) -> Strin
             format!("{base}: partition, every other host is cut off from the world")
         }
         (Some(host), Some(plan)) => {
-            let mask = plan.agent_mask(host);
-            let agents: Vec<String> = (0..plan.agents() as u32)
-                .filter(|a| mask & (1u64 << a) != 0)
-                .map(|a| a.to_string())
-                .collect();
+            let agents: Vec<String> = plan.agent_mask(host).iter().map(|a| a.to_string()).collect();
             format!("{base}: partition, host {host} (agents {}) is cut off from the world", agents.join(", "))
         }
         _ => base,

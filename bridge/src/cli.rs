@@ -71,8 +71,8 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> i32 {
 }
 
 fn options(args: Args) -> Result<BridgeOptions, String> {
-    if !(1..=bus::wire::MAX_AGENTS).contains(&args.agents) {
-        return Err(format!("--agents {}: must be 1..={}", args.agents, bus::wire::MAX_AGENTS));
+    if !(1..=bus::wire::MAX_TEAM).contains(&args.agents) {
+        return Err(format!("--agents {}: must be 1..={}", args.agents, bus::wire::MAX_TEAM));
     }
     let plan = HostPlan::parse(&args.hosts, args.agents).map_err(|e| format!("--hosts {e}"))?;
     if !plan.has_host(&args.host) {
