@@ -54,6 +54,9 @@ pub struct Clock {
     /// How long an agent never heard from may take to show up ([`Clock::with_startup_timeout`]).
     startup_timeout: Duration,
     start: Option<Instant>,
+    /// Lockstep: the tick the world last gated and the wall time it first did (when it asked
+    /// the agents for that tick).
+    asked: Option<(u64, Instant)>,
 }
 
 impl Clock {
@@ -74,6 +77,7 @@ impl Clock {
             heartbeat_timeout,
             startup_timeout: STARTUP_TIMEOUT,
             start: None,
+            asked: None,
         }
     }
 
@@ -155,15 +159,38 @@ impl Clock {
     }
 
     /// May the next tick start now? Drops agents that timed out.
+    ///
+    /// Lockstep: only an agent that owes the current control tick can time out, and its silence
+    /// counts from when that tick was asked for: an agent that answered and waits while a large
+    /// team is still starting (minutes at 128 agents) is not silent, it has nothing to say.
     pub fn gate(&mut self, wall: Instant) -> Gate {
         let timeout = self.heartbeat_timeout;
+        let lockstep = self.mode == ClockMode::Lockstep;
+        let asked_at = match self.asked {
+            Some((tick, at)) if tick == self.tick => at,
+            _ => {
+                self.asked = Some((self.tick, wall));
+                wall
+            }
+        };
+        let tick = self.tick;
         // no allocation unless someone timed out
         while let Some(id) = self
             .agents
             .iter()
             .find(|(_, a)| {
-                let limit = if a.heard { timeout } else { timeout.max(self.startup_timeout) };
-                wall.saturating_duration_since(a.last_heard) > limit
+                let owes = a.done.is_none_or(|d| d < tick);
+                if lockstep && !owes {
+                    return false;
+                }
+                let (since, limit) = if !a.heard {
+                    (a.last_heard, timeout.max(self.startup_timeout))
+                } else if lockstep {
+                    (a.last_heard.max(asked_at), timeout)
+                } else {
+                    (a.last_heard, timeout)
+                };
+                wall.saturating_duration_since(since) > limit
             })
             .map(|(id, _)| *id)
         {
@@ -249,7 +276,34 @@ mod tests {
         }
         c.heard_from(0, t0);
         assert_eq!(c.gate(t0 + Duration::from_secs(1)), Gate::WaitForAgents(1));
-        assert_eq!(c.gate(t0 + Duration::from_secs(3)), Gate::Go);
+        // silent for more than the 2 s timeout since the tick was asked (at 1 s)
+        assert_eq!(c.gate(t0 + Duration::from_secs(4)), Gate::Go);
+        assert_eq!(c.take_dropped(), vec![0]);
+    }
+
+    #[test]
+    fn an_agent_that_answered_is_not_dropped_while_others_start_and_has_the_timeout_to_answer_the_next() {
+        let t0 = Instant::now();
+        let mut c = lockstep().with_startup_timeout(Duration::from_secs(600));
+        c.register(0, t0);
+        c.register(1, t0);
+        assert_eq!(c.gate(t0), Gate::WaitForAgents(2));
+        c.tick_done(0, 0, t0);
+        // agent 1 takes minutes to start; agent 0 answered tick 0 and says nothing meanwhile
+        assert_eq!(c.gate(t0 + Duration::from_secs(300)), Gate::WaitForAgents(1));
+        c.tick_done(1, 0, t0 + Duration::from_secs(300));
+        assert_eq!(c.gate(t0 + Duration::from_secs(300)), Gate::Go);
+        assert!(c.take_dropped().is_empty(), "nobody owed the tick for longer than the timeout");
+        for _ in 0..5 {
+            c.advance();
+        }
+        // tick 5 is asked at 300 s: agent 0's silence counts from then, not from t0
+        let asked = t0 + Duration::from_secs(300);
+        assert_eq!(c.gate(asked), Gate::WaitForAgents(2));
+        c.tick_done(1, 5, asked);
+        assert_eq!(c.gate(asked + Duration::from_secs(1)), Gate::WaitForAgents(1));
+        assert!(c.take_dropped().is_empty());
+        assert_eq!(c.gate(asked + Duration::from_secs(3)), Gate::Go);
         assert_eq!(c.take_dropped(), vec![0]);
     }
 
