@@ -3,9 +3,12 @@
 //! the iceoryx2 root, [`crate::services::iceoryx_root`], which lies there).
 //!
 //! Each run has its own iceoryx2 file prefix (`pb<run_id>_`, see [`crate::services`]), so a
-//! run's entries can be found by name. Entries are only ever removed through iceoryx2's
-//! dead-node cleanup: deleting files by hand (e.g. only the iceoryx2 root's) leaks shared-memory
-//! segments for good.
+//! run's entries can be found by name. While any process of a run is alive, entries are only
+//! removed through iceoryx2's dead-node cleanup (deleting some files by hand, e.g. only the
+//! iceoryx2 root's, leaks the segments they describe). Once no node of the run is alive, every
+//! entry with the run's prefix is removed by name: nobody can use them any more, and iceoryx2's
+//! per-port cleanup lists all of `/dev/shm` for every port of a dead node, which for a killed
+//! 128-agent run (about 50,000 files) takes hours.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -120,9 +123,13 @@ fn cleanup_dead_nodes_with(run_id: u64, config: &Config) -> Result<CleanupReport
 
 /// How many nodes of run `run_id` are alive and how many are dead (not cleaned up yet).
 pub fn node_counts(run_id: u64) -> Result<(usize, usize), BusError> {
-    let config = run_config(run_id)?;
+    node_counts_with(run_id, &run_config(run_id)?)
+}
+
+/// [`node_counts`] of the nodes listed under `config`'s root.
+fn node_counts_with(run_id: u64, config: &Config) -> Result<(usize, usize), BusError> {
     let (mut alive, mut dead) = (0, 0);
-    Node::<ipc::Service>::list(&config, |state| {
+    Node::<ipc::Service>::list(config, |state| {
         match state {
             NodeState::Alive(_) => alive += 1,
             NodeState::Dead(_) => dead += 1,
@@ -173,33 +180,56 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
         let entries_before = run_leftovers_in(run, &host).len();
         let old_enough = newest_entry_age(run, &host).is_some_and(|age| age >= ORPHAN_AGE);
         // A run of a build from before the iceoryx2 root moved keeps its nodes in iceoryx2's
-        // default root: clean those there too, and count them (alive or not) before removing
-        // anything run-wide.
-        remove_half_created(run, &host, ORPHAN_AGE);
-        let mut r = cleanup_dead_nodes_in(run, &host)?;
-        let mut legacy = run_config_in(run, &host)?;
+        // default root: count those too before removing anything run-wide.
+        let config = run_config_in(run, &host)?;
+        let mut legacy = config.clone();
         legacy.global.set_root_path(Config::global_config().global.root_path());
-        let old = cleanup_dead_nodes_with(run, &legacy)?;
-        r.alive += old.alive;
-        r.cleaned += old.cleaned;
-        r.failed += old.failed;
-        r.failures.extend(old.failures);
-        if r.alive == 0 && r.failed == 0 && (r.cleaned > 0 || old_enough) {
+        let (alive, dead) = node_counts_with(run, &config)?;
+        let (old_alive, old_dead) = node_counts_with(run, &legacy)?;
+        let (alive, dead) = (alive + old_alive, dead + old_dead);
+        total.alive += alive;
+        if alive > 0 {
+            // A live run (another harness's): clean only what its dead processes left.
+            remove_half_created(run, &host, ORPHAN_AGE);
+            let r = cleanup_dead_nodes_with(run, &config)?;
+            total.cleaned += r.cleaned;
+            total.failed += r.failed;
+            total.failures.extend(r.failures);
+        } else if dead > 0 || old_enough {
             remove_run_wide_state(run, &host)?;
+            remove_by_name(run, &host);
+            total.cleaned += dead;
             total.removed_runs.push(RemovedRun {
                 run_id: run,
                 host: host.clone(),
-                dead_nodes: r.cleaned,
+                dead_nodes: dead,
                 entries_before,
                 entries_after: run_leftovers_in(run, &host).len(),
             });
         }
-        total.alive += r.alive;
-        total.cleaned += r.cleaned;
-        total.failed += r.failed;
-        total.failures.extend(r.failures);
     }
     Ok(total)
+}
+
+/// Remove every entry of run `run_id` in `host`'s domain by name, and the node folders of the
+/// iceoryx2 root that held only its files. Only once no node of the run is alive.
+fn remove_by_name(run_id: u64, host: &str) -> usize {
+    let mut removed = 0;
+    for path in run_leftovers_in(run_id, host) {
+        let gone = match std::fs::symlink_metadata(&path) {
+            Ok(m) if m.is_dir() => std::fs::remove_dir_all(&path).is_ok(),
+            Ok(_) => std::fs::remove_file(&path).is_ok(),
+            Err(_) => false,
+        };
+        removed += usize::from(gone);
+        // a node's folder (`nodes/<id>/`) holds only that node's files: drop it once empty
+        if let Some(parent) = path.parent()
+            && parent.parent().and_then(Path::file_name).is_some_and(|n| n == "nodes")
+        {
+            let _ = std::fs::remove_dir(parent);
+        }
+    }
+    removed
 }
 
 /// Remove the entries of a run that a process left half-created (it died between creating a
@@ -278,9 +308,9 @@ pub fn participant_alive(run_id: u64, who: ParticipantId) -> bool {
     alive
 }
 
-/// Clean the dead nodes of `run_id`; when no node of the run is left, also remove the run's
-/// iceoryx2 management segment (a persistent node counter iceoryx2 keeps per file prefix, which
-/// would otherwise stay in `/dev/shm` after every run). Returns what is still left of the run:
+/// Remove what run `run_id` left: when no node of the run is alive, every entry of it by name
+/// (its iceoryx2 management segment included: a persistent node counter iceoryx2 keeps per file
+/// prefix); otherwise only its dead nodes' resources. Returns what is still left of the run:
 /// nothing, once every process of the run has exited or died. Call it only after the run's
 /// processes have finished (the harness does, after its children exited).
 pub fn remove_run(run_id: u64) -> Result<Vec<PathBuf>, BusError> {
@@ -289,9 +319,13 @@ pub fn remove_run(run_id: u64) -> Result<Vec<PathBuf>, BusError> {
 
 /// [`remove_run`] in host `host`'s domain.
 pub fn remove_run_in(run_id: u64, host: &str) -> Result<Vec<PathBuf>, BusError> {
-    let report = cleanup_dead_nodes_in(run_id, host)?;
-    if report.alive == 0 && report.failed == 0 {
+    let config = run_config_in(run_id, host)?;
+    let (alive, _) = node_counts_with(run_id, &config)?;
+    if alive == 0 {
         remove_run_wide_state(run_id, host)?;
+        remove_by_name(run_id, host);
+    } else {
+        cleanup_dead_nodes_with(run_id, &config)?;
     }
     Ok(run_leftovers_in(run_id, host))
 }
