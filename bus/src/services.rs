@@ -79,6 +79,14 @@ pub fn run_config_in(run_id: u64, host: &str) -> Result<Config, BusError> {
         .map_err(|e| BusError::new(format!("iceoryx2 root '{root}'"), e))?;
     config.global.set_root_path(&path);
     config.defaults.publish_subscribe.subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
+    // iceoryx2 scans for dead nodes on every node creation and destruction and every service
+    // open, each scan listing the run's node folder (one file per node and service it uses:
+    // about 22,000 at 128 agents), so a large team's start-up grew with the cube of its size.
+    // Dead nodes are cleaned where a death is noticed instead ([`crate::cleanup`]: the
+    // harness before a restart and after a run, the world when an agent is gone).
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
     Ok(config)
 }
 
