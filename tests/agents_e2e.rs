@@ -5,13 +5,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use integration_tests::{
-    agent_reports, describe, read_json, run_patrolbench, scratch, trials, workspace_root,
+    Run, agent_reports, describe, read_json, run_patrolbench, scratch, trials, workspace_root,
 };
 use serde_json::Value;
-
-fn scenario(name: &str) -> String {
-    workspace_root().join("tests/scenarios").join(name).display().to_string()
-}
 
 fn counts(v: &Value) -> BTreeMap<String, u64> {
     v.as_object()
@@ -23,20 +19,11 @@ fn counts(v: &Value) -> BTreeMap<String, u64> {
 fn four_agents_on_cumberland_visit_every_target_with_every_method() {
     let out = scratch("e2e-four");
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--scenario",
-        &scenario("cumberland-fast4.toml"),
-        "--methods",
-        "saude,dtap,dtas,dtag",
-        "--agents",
-        "4",
-        "--duration",
-        "10m",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::test_scenario("cumberland-fast4.toml")
+        .methods("saude,dtap,dtas,dtag")
+        .agents(4)
+        .duration("10m")
+        .output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let summary = read_json(&run.join("summary.json"));
     let trials_json = summary["trials"].as_array().unwrap();
@@ -93,18 +80,7 @@ const WALLED_EDGE: (u64, u64) = (17, 27);
 fn agents_route_around_a_wall_closed_across_a_corridor() {
     let out = scratch("e2e-wall");
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--scenario",
-        &scenario("cumberland-wall.toml"),
-        "--methods",
-        "saude,dtap,dtas",
-        "--agents",
-        "4",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::test_scenario("cumberland-wall.toml").methods("saude,dtap,dtas").agents(4).output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let mut blocks = 0;
     for trial in trials(&run) {
@@ -167,18 +143,7 @@ fn agents_route_around_a_wall_closed_across_a_corridor() {
 fn a_team_of_24_agent_processes_completes_five_minutes() {
     let out = scratch("e2e-24");
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--methods",
-        "saude",
-        "--agents",
-        "24",
-        "--duration",
-        "5m",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::default_scenario().methods("saude").agents(24).duration("5m").output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let summary = read_json(&run.join("summary.json"));
     let t = &summary["trials"][0];
@@ -280,18 +245,7 @@ fn robots_patrol_dead_end_corridors_without_getting_stuck() {
     let out = scratch("e2e-deadend");
     let scenario = DeadEndMap::write(&out);
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--scenario",
-        scenario.to_str().unwrap(),
-        "--methods",
-        "saude,dtap,dtas,dtag",
-        "--agents",
-        "3",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::scenario(&scenario).methods("saude,dtap,dtas,dtag").agents(3).output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let summary = read_json(&run.join("summary.json"));
     for t in summary["trials"].as_array().unwrap() {
@@ -331,28 +285,13 @@ fn robots_patrol_dead_end_corridors_without_getting_stuck() {
 fn method_parameters_from_the_command_line_reach_the_agents_and_the_summary() {
     let out = scratch("e2e-set");
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--preset",
-        "grid-test",
-        "--methods",
-        "saude,dtag",
-        "--agents",
-        "3",
-        "--duration",
-        "3m",
-        "--set",
-        "saude.window=2s",
-        "--set",
-        "saude.repeats=1",
-        "--set",
-        "saude.notice_repeats=1",
-        "--set",
-        "interference.enabled=false",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::preset("grid-test")
+        .methods("saude,dtag")
+        .agents(3)
+        .duration("3m")
+        .args(["--set", "saude.window=2s", "--set", "saude.repeats=1", "--set", "saude.notice_repeats=1"])
+        .args(["--set", "interference.enabled=false"])
+        .output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let summary = read_json(&run.join("summary.json"));
     for t in summary["trials"].as_array().unwrap() {
@@ -404,18 +343,7 @@ fn a_graph_with_negative_pixel_coordinates_runs_with_every_method() {
     std::fs::write(&graph, shifted.join("\n") + "\n").unwrap();
     let scenario = files.join("scenarios/grid-test.toml");
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--scenario",
-        scenario.to_str().unwrap(),
-        "--agents",
-        "3",
-        "--duration",
-        "3m",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::scenario(&scenario).agents(3).duration("3m").output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let summary = read_json(&run.join("summary.json"));
     let trials = summary["trials"].as_array().unwrap();

@@ -7,53 +7,28 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use integration_tests::{
-    bridge, describe, patrolbench, read_json, run_patrolbench, scratch, shared_memory_entries_containing,
-    workspace_root,
+    Run, assert_no_shared_memory_left, bridge, describe, deterministic_summary, read_json, scratch,
+    test_scenario,
 };
 use serde_json::Value;
-
-fn fast4() -> String {
-    workspace_root().join("tests/scenarios/cumberland-fast4.toml").display().to_string()
-}
 
 /// `patrolbench run` of SAUDE with 4 agents on the fast Cumberland scenario, plus `extra`.
 fn run(dir: &Path, duration: &str, extra: &[&str]) -> std::process::Output {
     // The harness finds the bridge beside itself; make sure it is built.
     let _ = bridge();
-    let fast4 = fast4();
-    let mut args = vec![
-        "run",
-        "--scenario",
-        &fast4,
-        "--methods",
-        "saude",
-        "--agents",
-        "4",
-        "--duration",
-        duration,
-        "--seed",
-        "42",
-        "--quiet",
-        "--out",
-        dir.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    run_patrolbench(&args)
+    Run::test_scenario("cumberland-fast4.toml")
+        .methods("saude")
+        .agents(4)
+        .duration(duration)
+        .seed(42)
+        .args(extra)
+        .output(dir)
 }
 
 /// summary.json without the wall clock, the command line, and the process list (a split run has
 /// two bridge processes more).
-fn deterministic(mut summary: Value) -> Value {
-    let top = summary.as_object_mut().unwrap();
-    top.remove("wall_clock");
-    top.remove("created_by");
-    for t in top.get_mut("trials").unwrap().as_array_mut().unwrap() {
-        let t = t.as_object_mut().unwrap();
-        for k in ["wall_seconds", "wall_clock", "processes"] {
-            t.remove(k);
-        }
-    }
-    summary
+fn deterministic(summary: Value) -> Value {
+    deterministic_summary(summary, &["processes"])
 }
 
 fn trial_dir(run: &Path) -> PathBuf {
@@ -62,12 +37,7 @@ fn trial_dir(run: &Path) -> PathBuf {
 }
 
 fn assert_nothing_left(run: &Path) {
-    let h = read_json(&trial_dir(run).join("harness.json"));
-    assert_eq!(h["shared_memory_leftovers"].as_array().map(Vec::len), Some(0), "{h}");
-    let id = h["run_id"].as_u64().unwrap();
-    // both domains: pb<id>_ (main) and pb<id>hb_ (host b)
-    let left = shared_memory_entries_containing(&format!("pb{id}"));
-    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+    assert_no_shared_memory_left(&trial_dir(run));
 }
 
 #[test]
@@ -183,11 +153,14 @@ fn run_remote_prints_a_join_command_that_completes_the_run_like_one_host() {
 
     let port = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap().local_addr().unwrap().port();
     let listen = format!("tcp/127.0.0.1:{port}");
-    let fast4 = fast4();
-    let mut harness = Command::new(integration_tests::patrolbench())
-        .args(["run", "--scenario", &fast4, "--methods", "saude", "--agents", "4", "--duration", "3m"])
-        .args(["--seed", "42", "--quiet", "--hosts", "b:2,3", "--remote", "b", "--listen", &listen, "--out"])
-        .arg(&main)
+    let fast4 = test_scenario("cumberland-fast4.toml");
+    let mut harness = Run::scenario(&fast4)
+        .methods("saude")
+        .agents(4)
+        .duration("3m")
+        .seed(42)
+        .args(["--hosts", "b:2,3", "--remote", "b", "--listen", &listen])
+        .command(&main)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -243,14 +216,13 @@ fn a_bridge_program_of_another_build_is_refused_by_name_before_the_run() {
     let stale = dir.join("stale-patrolbench-bridge");
     std::fs::write(&stale, "#!/bin/sh\necho 0123456789abcdef\n").unwrap();
     std::fs::set_permissions(&stale, std::fs::Permissions::from_mode(0o755)).unwrap();
-    let fast4 = fast4();
-    let out_dir = dir.join("run");
-    let o = std::process::Command::new(patrolbench())
-        .env("PATROLBENCH_BRIDGE", &stale)
-        .args(["run", "--scenario", &fast4, "--methods", "saude", "--agents", "4", "--duration", "1m"])
-        .args(["--hosts", "b:2,3", "--quiet", "--out", out_dir.to_str().unwrap()])
-        .output()
-        .expect("start patrolbench");
+    let o = Run::test_scenario("cumberland-fast4.toml")
+        .methods("saude")
+        .agents(4)
+        .duration("1m")
+        .args(["--hosts", "b:2,3"])
+        .env("PATROLBENCH_BRIDGE", stale.to_str().unwrap())
+        .output(&dir.join("run"));
     assert!(!o.status.success(), "{}", describe(&o));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -3,62 +3,26 @@
 //! byte-identical `visits.csv` and the same `summary.json` once its wall-clock fields (and the
 //! command line, which names the output folder) are set aside.
 
-use integration_tests::{describe, read_json, run_patrolbench, scratch, workspace_root};
-use serde_json::Value;
-
-/// summary.json without what depends on the wall clock or the output folder (the same fields
-/// `Summary::deterministic_json` drops).
-fn deterministic(mut summary: Value) -> Value {
-    let top = summary.as_object_mut().unwrap();
-    top.remove("wall_clock");
-    top.remove("created_by");
-    for t in top.get_mut("trials").unwrap().as_array_mut().unwrap() {
-        let t = t.as_object_mut().unwrap();
-        t.remove("wall_seconds");
-        t.remove("wall_clock");
-    }
-    summary
-}
+use integration_tests::{Run, describe, deterministic_summary, read_json, scratch};
 
 #[test]
 fn three_identical_lockstep_runs_with_faults_give_identical_results() {
     let base = scratch("determinism");
-    let fast4 = workspace_root().join("tests/scenarios/cumberland-fast4.toml").display().to_string();
     let mut visits = Vec::new();
     let mut summaries = Vec::new();
     for i in 0..3 {
         let run = base.join(format!("run-{i}"));
-        let o = run_patrolbench(&[
-            "run",
-            "--scenario",
-            &fast4,
-            "--methods",
-            "saude",
-            "--agents",
-            "4",
-            "--duration",
-            "6m",
-            "--seed",
-            "42",
-            "--loss",
-            "0.1",
-            "--ack-loss",
-            "0.3",
-            "--latency",
-            "300ms:200ms",
-            "--duplicate",
-            "0.05",
-            "--reorder",
-            "0.05",
-            "--kill",
-            "1@3m",
-            "--quiet",
-            "--out",
-            run.to_str().unwrap(),
-        ]);
+        let o = Run::test_scenario("cumberland-fast4.toml")
+            .methods("saude")
+            .agents(4)
+            .duration("6m")
+            .seed(42)
+            .args(["--loss", "0.1", "--ack-loss", "0.3", "--latency", "300ms:200ms"])
+            .args(["--duplicate", "0.05", "--reorder", "0.05", "--kill", "1@3m"])
+            .output(&run);
         assert!(o.status.success(), "{}", describe(&o));
         visits.push(std::fs::read(run.join("visits.csv")).unwrap());
-        summaries.push(deterministic(read_json(&run.join("summary.json"))));
+        summaries.push(deterministic_summary(read_json(&run.join("summary.json")), &[]));
     }
     let rows = String::from_utf8_lossy(&visits[0]).lines().count();
     assert!(rows > 20, "too few visits to compare: {rows}");

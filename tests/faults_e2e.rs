@@ -8,35 +8,18 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use integration_tests::{
-    describe, read_json, run_patrolbench, scratch, shared_memory_entries_containing, workspace_root,
-};
+use integration_tests::{Run, describe, read_json, run_id_of, scratch, shared_memory_entries_containing};
 use serde_json::Value;
-
-fn scenario(name: &str) -> String {
-    workspace_root().join("tests/scenarios").join(name).display().to_string()
-}
 
 /// `patrolbench run` on the fast four-robot Cumberland scenario with SAUDE, plus `extra`.
 fn run_saude(name: &str, duration: &str, extra: &[&str]) -> (PathBuf, std::process::Output) {
     let run = scratch(name).join("run");
-    let fast4 = scenario("cumberland-fast4.toml");
-    let mut args = vec![
-        "run",
-        "--scenario",
-        &fast4,
-        "--methods",
-        "saude",
-        "--agents",
-        "4",
-        "--duration",
-        duration,
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let o = run_patrolbench(&args);
+    let o = Run::test_scenario("cumberland-fast4.toml")
+        .methods("saude")
+        .agents(4)
+        .duration(duration)
+        .args(extra)
+        .output(&run);
     (run, o)
 }
 
@@ -62,18 +45,9 @@ fn visits(run: &Path) -> Vec<(f64, String, u32)> {
         .collect()
 }
 
-/// The run id the harness recorded for a trial (harness.json).
-fn run_id_of(trial_dir: &Path) -> u64 {
-    let h = read_json(&trial_dir.join("harness.json"));
-    assert_eq!(h["shared_memory_leftovers"].as_array().map(Vec::len), Some(0), "{h}");
-    h["run_id"].as_u64().unwrap()
-}
-
 fn assert_no_shared_memory_left(trial_dir: &Path, trial: &Value) {
     assert!(trial["processes"].get("shared_memory_leftovers").is_none(), "{}", trial["processes"]);
-    let prefix = format!("pb{}_", run_id_of(trial_dir));
-    let left = shared_memory_entries_containing(&prefix);
-    assert!(left.is_empty(), "shared memory of the run left behind: {left:?}");
+    integration_tests::assert_no_shared_memory_left(trial_dir);
 }
 
 /// Duplicate allocations under lost acknowledgements must be resolved within this many sim

@@ -110,18 +110,7 @@ fn run_and_check(map: &Lattice, methods: &str) -> BTreeMap<String, u64> {
     let run = out.join("run");
     let started = std::time::Instant::now();
     let agents = map.robots.to_string();
-    let o = run_patrolbench(&[
-        "run",
-        "--scenario",
-        scenario.to_str().unwrap(),
-        "--methods",
-        methods,
-        "--agents",
-        &agents,
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::scenario(&scenario).methods(methods).agents(map.robots).output(&run);
     eprintln!(
         "{}: {methods}, {agents} agents, {}: {:.1} s wall",
         map.name,

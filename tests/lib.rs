@@ -4,6 +4,7 @@
 //! The tests drive real processes (the harness, the world, one process per agent) exactly as a
 //! user does; nothing here reaches into the libraries.
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
@@ -65,6 +66,88 @@ pub fn run_patrolbench(args: &[&str]) -> Output {
     Command::new(patrolbench()).args(args).output().expect("start patrolbench")
 }
 
+/// A test scenario of `tests/scenarios/`, as a command-line argument.
+pub fn test_scenario(name: &str) -> String {
+    workspace_root().join("tests/scenarios").join(name).display().to_string()
+}
+
+/// One `patrolbench run` of the end-to-end tests: the scenario (a file, a preset or the
+/// default), the options set here, in this order, and always `--quiet --out OUT` last. Every test
+/// that runs an experiment builds it with this, so a new option reaches them all alike.
+#[derive(Clone, Debug, Default)]
+pub struct Run {
+    args: Vec<OsString>,
+    env: Vec<(String, String)>,
+}
+
+impl Run {
+    /// The default scenario (no `--scenario`, no `--preset`).
+    pub fn default_scenario() -> Run {
+        Run::default()
+    }
+
+    /// `--scenario FILE`.
+    pub fn scenario(file: impl AsRef<Path>) -> Run {
+        Run::default().arg("--scenario").arg(file.as_ref())
+    }
+
+    /// `--scenario tests/scenarios/NAME`.
+    pub fn test_scenario(name: &str) -> Run {
+        Run::scenario(test_scenario(name))
+    }
+
+    /// `--preset NAME`.
+    pub fn preset(name: &str) -> Run {
+        Run::default().arg("--preset").arg(name)
+    }
+
+    pub fn methods(self, methods: &str) -> Run {
+        self.arg("--methods").arg(methods)
+    }
+
+    pub fn agents(self, agents: impl ToString) -> Run {
+        self.arg("--agents").arg(agents.to_string())
+    }
+
+    pub fn duration(self, duration: &str) -> Run {
+        self.arg("--duration").arg(duration)
+    }
+
+    pub fn seed(self, seed: u64) -> Run {
+        self.arg("--seed").arg(seed.to_string())
+    }
+
+    /// Further options, as given.
+    pub fn args<S: AsRef<std::ffi::OsStr>>(mut self, args: impl IntoIterator<Item = S>) -> Run {
+        self.args.extend(args.into_iter().map(|a| a.as_ref().to_os_string()));
+        self
+    }
+
+    /// An environment variable for the harness (and the processes it starts).
+    pub fn env(mut self, key: &str, value: &str) -> Run {
+        self.env.push((key.to_string(), value.to_string()));
+        self
+    }
+
+    fn arg(mut self, a: impl AsRef<std::ffi::OsStr>) -> Run {
+        self.args.push(a.as_ref().to_os_string());
+        self
+    }
+
+    /// The command writing into run folder `out`, to spawn or run.
+    pub fn command(&self, out: &Path) -> Command {
+        let mut c = Command::new(patrolbench());
+        c.arg("run").args(&self.args).args(["--quiet", "--out"]).arg(out);
+        c.envs(self.env.iter().map(|(k, v)| (k, v)));
+        c
+    }
+
+    /// Run it into `out` and wait for it.
+    pub fn output(&self, out: &Path) -> Output {
+        self.command(out).output().expect("start patrolbench")
+    }
+}
+
 /// Format a failed command's output for an assertion message.
 pub fn describe(output: &Output) -> String {
     format!(
@@ -122,4 +205,37 @@ pub fn agent_reports(trial: &Path) -> Vec<serde_json::Value> {
         .collect();
     files.sort();
     files.iter().map(|f| read_json(f)).collect()
+}
+
+/// summary.json without what depends on the wall clock or the output folder (the fields
+/// `Summary::deterministic_json` drops), and without each trial's `extra` fields.
+pub fn deterministic_summary(mut summary: serde_json::Value, extra: &[&str]) -> serde_json::Value {
+    let top = summary.as_object_mut().expect("summary.json is an object");
+    top.remove("wall_clock");
+    top.remove("created_by");
+    for t in top.get_mut("trials").and_then(|t| t.as_array_mut()).expect("trials") {
+        let t = t.as_object_mut().expect("a trial is an object");
+        for k in ["wall_seconds", "wall_clock"].iter().chain(extra) {
+            t.remove(*k);
+        }
+    }
+    summary
+}
+
+/// The run id the harness recorded for a trial (its harness.json), asserting that the harness
+/// found no shared memory of it left.
+pub fn run_id_of(trial_dir: &Path) -> u64 {
+    let h = read_json(&trial_dir.join("harness.json"));
+    assert_eq!(h["shared_memory_leftovers"].as_array().map(Vec::len), Some(0), "{h}");
+    h["run_id"].as_u64().expect("harness.json run_id")
+}
+
+/// Asserts a trial left no shared memory behind: [`run_id_of`], and no entry of the run's bus
+/// domains (`pb<id>_` on the main host, `pb<id>hb_` on a bridged host b) is left.
+pub fn assert_no_shared_memory_left(trial_dir: &Path) {
+    let id = run_id_of(trial_dir);
+    for prefix in [format!("pb{id}_"), format!("pb{id}hb_")] {
+        let left = shared_memory_entries_containing(&prefix);
+        assert!(left.is_empty(), "shared memory of the run left behind: {left:?}");
+    }
 }

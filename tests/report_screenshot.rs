@@ -5,7 +5,7 @@
 
 use std::process::Command;
 
-use integration_tests::{describe, run_patrolbench, scratch};
+use integration_tests::{Run, describe, scratch};
 
 fn chromium() -> Option<String> {
     ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
@@ -20,18 +20,7 @@ fn index_html_renders_with_its_figures_in_headless_chromium() {
         chromium().expect("chromium is not installed: run ./scripts/test, which installs Debian's chromium");
     let out = scratch("screenshot");
     let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--preset",
-        "grid-test",
-        "--methods",
-        "saude,dtag",
-        "--duration",
-        "4m",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = Run::preset("grid-test").methods("saude,dtag").duration("4m").output(&run);
     assert!(o.status.success(), "{}", describe(&o));
     let html = std::fs::read_to_string(run.join("index.html")).unwrap();
     let figures: Vec<&str> =

@@ -5,17 +5,19 @@
 //! and the next `patrolbench run` removes the shared memory they left, saying so.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-use integration_tests::{patrolbench, read_json, scratch, shared_memory_entries_containing};
+use integration_tests::{Run, read_json, scratch, shared_memory_entries_containing};
 
 /// `patrolbench run` of `trials` trials of one agent for 3 simulated hours, in the background.
 fn start_long_run(out: &Path, agents: &str, trials: &str) -> Child {
-    Command::new(patrolbench())
-        .args(["run", "--preset", "grid-test", "--methods", "saude", "--agents", agents, "--trials", trials])
-        .args(["--duration", "3h", "--jobs", "1", "--quiet", "--out"])
-        .arg(out)
+    Run::preset("grid-test")
+        .methods("saude")
+        .agents(agents)
+        .duration("3h")
+        .args(["--trials", trials, "--jobs", "1"])
+        .command(out)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -141,12 +143,7 @@ fn sigkill_of_the_harness_takes_its_children_along_and_the_next_run_cleans_up() 
     let prefix = format!("pb{run_id}_");
     // Another harness on this machine may clean it first: then there is nothing to say.
     let left_before = !shared_memory_entries_containing(&prefix).is_empty();
-    let next = Command::new(patrolbench())
-        .args(["run", "--preset", "grid-test", "--methods", "saude", "--agents", "1", "--duration", "10s"])
-        .args(["--quiet", "--out"])
-        .arg(dir.join("next"))
-        .output()
-        .expect("start patrolbench");
+    let next = Run::preset("grid-test").methods("saude").agents(1).duration("10s").output(&dir.join("next"));
     let stderr = String::from_utf8_lossy(&next.stderr);
     assert!(next.status.success(), "{stderr}");
     if left_before {

@@ -5,10 +5,8 @@
 //! in the terminal table, `summary.json`, `index.html` and every figure, leaves it out of the
 //! ANOVA, and exits 3; `patrolbench report` re-renders the folder with the same rules.
 
-use std::process::Command;
-
 use integration_tests::{
-    describe, patrolbench, read_json, run_patrolbench, scratch, shared_memory_entries_containing,
+    Run, describe, read_json, run_patrolbench, scratch, shared_memory_entries_containing,
 };
 
 const HOOK_LINE: &str = "exiting with status 2 as PATROLBENCH_TEST_AGENT_EXIT asks";
@@ -16,13 +14,13 @@ const HOOK_LINE: &str = "exiting with status 2 as PATROLBENCH_TEST_AGENT_EXIT as
 #[test]
 fn a_method_whose_agents_exit_2_is_failed_left_out_of_the_anova_and_the_run_exits_3() {
     let run = scratch("status-failed").join("run");
-    let o = Command::new(patrolbench())
+    let o = Run::preset("grid-test")
+        .methods("saude,dtap,dtag")
+        .agents(2)
+        .duration("20m")
+        .args(["--jobs", "1"])
         .env("PATROLBENCH_TEST_AGENT_EXIT", "dtag:all:2")
-        .args(["run", "--preset", "grid-test", "--methods", "saude,dtap,dtag", "--agents", "2"])
-        .args(["--duration", "20m", "--jobs", "1", "--quiet", "--out"])
-        .arg(&run)
-        .output()
-        .expect("start patrolbench");
+        .output(&run);
     let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert_eq!(o.status.code(), Some(3), "{}", describe(&o));
     assert!(!stderr.contains("panicked"), "{}", describe(&o));
