@@ -16,7 +16,7 @@
 use std::fmt;
 use std::path::Path;
 
-use crate::graph::{GraphError, PatrolGraph};
+use crate::graph::PatrolGraph;
 use crate::spec::{Scenario, ScenarioError, locate_field};
 use crate::starts::{self, TeamStarts};
 use crate::time::SimDuration;
@@ -76,7 +76,7 @@ pub fn check(s: &Scenario, plan: &RunPlan) -> Result<Checked, CheckError> {
     check_teams(s, plan)?;
     check_robots(s)?;
     let mut warnings =
-        check_graph(&s.graph, &s.graph_file).map_err(|e| CheckError::File(named_by_graph(s, e.into())))?;
+        check_graph(&s.graph, &s.graph_file).map_err(|e| CheckError::File(named_by_graph(s, e)))?;
     let mut all = Vec::with_capacity(plan.teams.len());
     for &team in plan.teams {
         let t = starts::plan(s, team).map_err(CheckError::File)?;
@@ -92,16 +92,16 @@ pub fn check(s: &Scenario, plan: &RunPlan) -> Result<Checked, CheckError> {
 }
 
 /// The graph on its own: an error if it is not strongly connected, else its warnings.
-pub fn check_graph(g: &PatrolGraph, file: &Path) -> Result<Vec<String>, GraphError> {
+pub fn check_graph(g: &PatrolGraph, file: &Path) -> Result<Vec<String>, ScenarioError> {
     if let Some((from, to)) = g.unreachable_pair() {
         let cut_off = if from == 0 { to } else { from };
-        return Err(GraphError {
-            file: file.to_path_buf(),
-            line: g.vertices[cut_off as usize].line,
-            message: format!(
+        return Err(ScenarioError::at(
+            file,
+            g.vertices[cut_off as usize].line,
+            format!(
                 "the patrol graph is not strongly connected: vertex {to} cannot be reached from vertex {from} along the listed arcs"
             ),
-        });
+        ));
     }
     Ok(g
         .coincident_pairs()

@@ -33,6 +33,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Serialize, Serializer};
 
+use crate::error::ScenarioError;
 use crate::time::{SimDuration, SimTime, parse_duration};
 
 /// Every kind of message that crosses a process boundary. The names are what users type in
@@ -191,13 +192,13 @@ pub enum DurationSpec {
 }
 
 impl DurationSpec {
-    fn resolve(&self, field: &str) -> Result<SimDuration, FaultConfigError> {
+    fn resolve(&self, field: &str) -> Result<SimDuration, ScenarioError> {
         match self {
             DurationSpec::Text(text) => {
-                parse_duration(text).map_err(|problem| FaultConfigError::new(field, problem))
+                parse_duration(text).map_err(|problem| ScenarioError::value(field, problem))
             }
             DurationSpec::Seconds(s) if s.is_finite() && *s >= 0.0 => Ok(SimDuration::from_secs_f64(*s)),
-            DurationSpec::Seconds(s) => Err(FaultConfigError::new(
+            DurationSpec::Seconds(s) => Err(ScenarioError::value(
                 field,
                 format!("{s} is not a non-negative, finite number of seconds"),
             )),
@@ -298,33 +299,11 @@ pub struct Partition {
     pub until: DurationSpec,
 }
 
-/// A configuration value that cannot be used, with the path of the field that holds it
-/// (`faults.rules[2].loss.p`, or a CLI option such as `--ack-loss`).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct FaultConfigError {
-    pub field: String,
-    pub problem: String,
-}
-
-impl FaultConfigError {
-    fn new(field: &str, problem: impl Into<String>) -> Self {
-        FaultConfigError { field: field.to_string(), problem: problem.into() }
-    }
-}
-
-impl fmt::Display for FaultConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.field, self.problem)
-    }
-}
-
-impl std::error::Error for FaultConfigError {}
-
-fn check_probability(field: &str, p: f64) -> Result<f64, FaultConfigError> {
+fn check_probability(field: &str, p: f64) -> Result<f64, ScenarioError> {
     if (0.0..=1.0).contains(&p) {
         Ok(p)
     } else {
-        Err(FaultConfigError::new(field, format!("{p} is outside [0, 1]")))
+        Err(ScenarioError::value(field, format!("{p} is outside [0, 1]")))
     }
 }
 
@@ -343,7 +322,7 @@ impl FaultConfig {
         loss: Option<f64>,
         ack_loss: Option<f64>,
         latency: Option<&str>,
-    ) -> Result<FaultConfig, FaultConfigError> {
+    ) -> Result<FaultConfig, ScenarioError> {
         let mut rules = Vec::new();
         if let Some(p) = loss {
             check_probability("--loss", p)?;
@@ -367,9 +346,9 @@ impl FaultConfig {
                 None => (text, None),
             };
             let fixed =
-                parse_duration(fixed).map_err(|problem| FaultConfigError::new("--latency", problem))?;
+                parse_duration(fixed).map_err(|problem| ScenarioError::value("--latency", problem))?;
             let jitter = jitter
-                .map(|j| parse_duration(j).map_err(|p| FaultConfigError::new("--latency", p)))
+                .map(|j| parse_duration(j).map_err(|p| ScenarioError::value("--latency", p)))
                 .transpose()?;
             rules.push(FaultRule {
                 kinds: Some(vec!["coordination".into()]),
@@ -385,7 +364,7 @@ impl FaultConfig {
 
     /// Check every value and compile the rules into a [`FaultModel`]. `prefix` is not needed:
     /// fields are named as in a scenario file, under `faults.`.
-    pub fn validate(&self) -> Result<FaultModel, FaultConfigError> {
+    pub fn validate(&self) -> Result<FaultModel, ScenarioError> {
         let rules = self
             .rules
             .iter()
@@ -397,11 +376,11 @@ impl FaultConfig {
 }
 
 impl FaultRule {
-    fn compile(&self, at: &str) -> Result<CompiledRule, FaultConfigError> {
+    fn compile(&self, at: &str) -> Result<CompiledRule, ScenarioError> {
         let kinds = match &self.kinds {
             None => KindSet::ALL,
             Some(names) if names.is_empty() => {
-                return Err(FaultConfigError::new(
+                return Err(ScenarioError::value(
                     &format!("{at}.kinds"),
                     "an empty list matches nothing (leave it out to match every kind)",
                 ));
@@ -411,7 +390,7 @@ impl FaultRule {
                 for (j, name) in names.iter().enumerate() {
                     let kind = KindSet::from_name(name).ok_or_else(|| {
                         let known: Vec<&str> = MessageKind::ALL.iter().map(|k| k.name()).collect();
-                        FaultConfigError::new(
+                        ScenarioError::value(
                             &format!("{at}.kinds[{j}]"),
                             format!(
                                 "unknown message kind '{name}' (known: {}, coordination, all)",
@@ -427,7 +406,7 @@ impl FaultRule {
         let ids = |list: &Option<Vec<u32>>, field: &str| -> Result<Option<Vec<u32>>, _> {
             match list {
                 None => Ok(None),
-                Some(v) if v.is_empty() => Err(FaultConfigError::new(
+                Some(v) if v.is_empty() => Err(ScenarioError::value(
                     &format!("{at}.{field}"),
                     "an empty list matches nothing (leave it out to match everyone)",
                 )),
@@ -482,7 +461,7 @@ impl FaultRule {
         for (j, p) in self.partitions.iter().enumerate() {
             let here = format!("{at}.partitions[{j}]");
             if p.agents.is_empty() {
-                return Err(FaultConfigError::new(
+                return Err(ScenarioError::value(
                     &format!("{here}.agents"),
                     "a partition needs at least one agent",
                 ));
@@ -490,7 +469,7 @@ impl FaultRule {
             let from = p.from.resolve(&format!("{here}.from"))?;
             let until = p.until.resolve(&format!("{here}.until"))?;
             if until <= from {
-                return Err(FaultConfigError::new(
+                return Err(ScenarioError::value(
                     &format!("{here}.until"),
                     format!("the window [{from}, {until}) is empty: until must be after from"),
                 ));
@@ -1053,11 +1032,11 @@ mod tests {
         let e = FaultConfig::from_options(Some(1.2), None, None).unwrap_err();
         assert_eq!(e.to_string(), "--loss: 1.2 is outside [0, 1]");
         let e = FaultConfig::from_options(None, Some(-0.2), None).unwrap_err();
-        assert_eq!(e.field, "--ack-loss");
+        assert_eq!(e.field.as_deref(), Some("--ack-loss"));
         let e = FaultConfig::from_options(None, None, Some("-5ms")).unwrap_err();
-        assert_eq!(e.field, "--latency");
+        assert_eq!(e.field.as_deref(), Some("--latency"));
         let e = FaultConfig::from_options(None, None, Some("5ms:x")).unwrap_err();
-        assert_eq!(e.field, "--latency");
+        assert_eq!(e.field.as_deref(), Some("--latency"));
         let c = FaultConfig::from_options(Some(0.1), Some(0.5), Some("50ms:10ms")).unwrap();
         assert_eq!(c.rules.len(), 3);
         let m = c.validate().unwrap();

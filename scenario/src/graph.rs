@@ -15,8 +15,9 @@
 //! ([`PatrolGraph::unreachable_pair`], [`PatrolGraph::coincident_pairs`]) because the simulator
 //! reads such graphs (they are judged by `scenario::check`).
 
-use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use crate::error::ScenarioError;
 
 /// One of the eight compass directions a neighbour is listed under (informational only).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -188,34 +189,10 @@ fn first_unreached(adjacency: &[Vec<u32>]) -> Option<u32> {
     seen.iter().position(|s| !s).map(|v| v as u32)
 }
 
-/// A parse or validation error, naming the file and the line it was found on.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct GraphError {
-    pub file: PathBuf,
-    /// 1-based line; 0 when the error concerns the file as a whole.
-    pub line: usize,
-    pub message: String,
-}
-
-impl fmt::Display for GraphError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.line == 0 {
-            write!(f, "{}: {}", self.file.display(), self.message)
-        } else {
-            write!(f, "{}:{}: {}", self.file.display(), self.line, self.message)
-        }
-    }
-}
-
-impl std::error::Error for GraphError {}
-
 /// Read and parse a `.graph` file.
-pub fn load(path: &Path) -> Result<PatrolGraph, GraphError> {
-    let text = std::fs::read_to_string(path).map_err(|e| GraphError {
-        file: path.to_path_buf(),
-        line: 0,
-        message: format!("cannot read patrol graph: {e}"),
-    })?;
+pub fn load(path: &Path) -> Result<PatrolGraph, ScenarioError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ScenarioError::at(path, 0, format!("cannot read patrol graph: {e}")))?;
     parse(&text, path)
 }
 
@@ -239,15 +216,15 @@ impl<'a> Tokens<'a> {
         self.items.last().map_or(1, |(l, _)| *l)
     }
 
-    fn error(&self, line: usize, message: String) -> GraphError {
-        GraphError { file: self.file.to_path_buf(), line, message }
+    fn error(&self, line: usize, message: String) -> ScenarioError {
+        ScenarioError::at(self.file, line, message)
     }
 
     fn peek_line(&self) -> usize {
         self.items.get(self.next).map_or(self.last_line(), |(l, _)| *l)
     }
 
-    fn next_token(&mut self, what: &str) -> Result<(usize, &'a str), GraphError> {
+    fn next_token(&mut self, what: &str) -> Result<(usize, &'a str), ScenarioError> {
         match self.items.get(self.next) {
             Some(&t) => {
                 self.next += 1;
@@ -257,14 +234,14 @@ impl<'a> Tokens<'a> {
         }
     }
 
-    fn integer(&mut self, what: &str) -> Result<(usize, u64), GraphError> {
+    fn integer(&mut self, what: &str) -> Result<(usize, u64), ScenarioError> {
         let (line, tok) = self.next_token(what)?;
         tok.parse::<u64>()
             .map(|v| (line, v))
             .map_err(|_| self.error(line, format!("{what}: expected a non-negative integer, found '{tok}'")))
     }
 
-    fn real(&mut self, what: &str) -> Result<(usize, f64), GraphError> {
+    fn real(&mut self, what: &str) -> Result<(usize, f64), ScenarioError> {
         let (line, tok) = self.next_token(what)?;
         match tok.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok((line, v)),
@@ -278,7 +255,7 @@ impl<'a> Tokens<'a> {
 }
 
 /// Parse the text of a `.graph` file; `file` names it in error messages.
-pub fn parse(text: &str, file: &Path) -> Result<PatrolGraph, GraphError> {
+pub fn parse(text: &str, file: &Path) -> Result<PatrolGraph, ScenarioError> {
     let mut t = Tokens::new(text, file);
     if t.at_end() {
         return Err(t.error(0, "empty patrol graph file".into()));
@@ -306,7 +283,7 @@ pub fn parse(text: &str, file: &Path) -> Result<PatrolGraph, GraphError> {
         let (_, ox) = t.real("offset x")?;
         let (_, oy) = t.real("offset y")?;
         let vertices = parse_vertices(&mut t, n as usize)?;
-        Ok::<_, GraphError>(([ox, oy], vertices))
+        Ok::<_, ScenarioError>(([ox, oy], vertices))
     })();
     let (offset_m, vertices) = match long {
         Ok(v) if t.at_end() => v,
@@ -354,7 +331,7 @@ impl VertexRecord {
     }
 }
 
-fn parse_vertices(t: &mut Tokens<'_>, n: usize) -> Result<Vec<VertexRecord>, GraphError> {
+fn parse_vertices(t: &mut Tokens<'_>, n: usize) -> Result<Vec<VertexRecord>, ScenarioError> {
     let mut out = Vec::with_capacity(n);
     for expected in 0..n {
         let (line, id) = t.integer("vertex id")?;
@@ -404,8 +381,8 @@ fn parse_vertices(t: &mut Tokens<'_>, n: usize) -> Result<Vec<VertexRecord>, Gra
     Ok(out)
 }
 
-fn validate(records: &[VertexRecord], file: &Path) -> Result<(), GraphError> {
-    let err = |line: usize, message: String| GraphError { file: file.to_path_buf(), line, message };
+fn validate(records: &[VertexRecord], file: &Path) -> Result<(), ScenarioError> {
+    let err = |line: usize, message: String| ScenarioError::at(file, line, message);
     let n = records.len();
     for v in records {
         for (arc, &line) in v.arcs.iter().zip(&v.arc_lines) {
@@ -438,7 +415,7 @@ fn validate(records: &[VertexRecord], file: &Path) -> Result<(), GraphError> {
 mod tests {
     use super::*;
 
-    fn p(text: &str) -> Result<PatrolGraph, GraphError> {
+    fn p(text: &str) -> Result<PatrolGraph, ScenarioError> {
         parse(text, Path::new("t.graph"))
     }
 

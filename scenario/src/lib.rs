@@ -1,13 +1,15 @@
 //! Shared domain vocabulary used by the world, the agents and the harness, with no physics, no
 //! transport and no I/O beyond reading input files: the patrol graph format, simulation time,
 //! and (added by their owners) the occupancy map, robot descriptions, scenario files and the
-//! fault model, and the checks a run must pass before it starts ([`check`], [`starts`]). It
-//! exists so that `agents` and `world` can share these without depending on each other.
+//! fault model, and the checks a run must pass before it starts ([`check`], [`starts`]); the one
+//! error type of every reader ([`error::ScenarioError`]). It exists so that `agents` and `world`
+//! can share these without depending on each other.
 
 #![forbid(unsafe_code)]
 
 pub mod check;
 pub mod embedded;
+pub mod error;
 pub mod faults;
 pub mod graph;
 pub mod map;

@@ -13,9 +13,9 @@
 //!
 //! Every error names the file and the line (yaml, pgm header) or field.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
+use crate::error::ScenarioError;
 use crate::source::{FileSource, FsSource, resolve};
 
 /// How a cell of the occupancy image is classified.
@@ -125,41 +125,22 @@ impl OccupancyMap {
     }
 }
 
-/// A map error, naming the file and the line (0 = the file as a whole) or the field.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct MapError {
-    pub file: PathBuf,
-    pub line: usize,
-    pub field: Option<String>,
-    pub message: String,
-}
-
-impl fmt::Display for MapError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if self.line > 0 {
-            write!(f, ":{}", self.line)?;
-        }
-        if let Some(field) = &self.field {
-            write!(f, ": field '{field}'")?;
-        }
-        write!(f, ": {}", self.message)
+fn err(file: &Path, line: usize, field: Option<&str>, message: impl Into<String>) -> ScenarioError {
+    ScenarioError {
+        file: file.to_path_buf(),
+        line,
+        field: field.map(str::to_string),
+        message: message.into(),
     }
 }
 
-impl std::error::Error for MapError {}
-
-fn err(file: &Path, line: usize, field: Option<&str>, message: impl Into<String>) -> MapError {
-    MapError { file: file.to_path_buf(), line, field: field.map(str::to_string), message: message.into() }
-}
-
 /// Load a map from its `.yaml` file (which names the image).
-pub fn load(yaml: &Path) -> Result<OccupancyMap, MapError> {
+pub fn load(yaml: &Path) -> Result<OccupancyMap, ScenarioError> {
     load_from(&FsSource, yaml)
 }
 
 /// Load a map through a [`FileSource`] (the file system or the embedded scenarios).
-pub fn load_from(source: &dyn FileSource, yaml: &Path) -> Result<OccupancyMap, MapError> {
+pub fn load_from(source: &dyn FileSource, yaml: &Path) -> Result<OccupancyMap, ScenarioError> {
     let bytes =
         source.read(yaml).map_err(|e| err(yaml, 0, None, format!("cannot read map metadata: {e}")))?;
     let text = String::from_utf8(bytes).map_err(|_| err(yaml, 0, None, "map metadata is not UTF-8 text"))?;
@@ -173,7 +154,7 @@ pub fn load_from(source: &dyn FileSource, yaml: &Path) -> Result<OccupancyMap, M
 }
 
 /// Load a `.pgm` image alone (for `world --validate`).
-pub fn load_pgm(path: &Path) -> Result<GreyImage, MapError> {
+pub fn load_pgm(path: &Path) -> Result<GreyImage, ScenarioError> {
     let bytes = std::fs::read(path).map_err(|e| err(path, 0, None, format!("cannot read image: {e}")))?;
     parse_pgm(&bytes, path)
 }
@@ -209,7 +190,7 @@ pub fn classify(meta: &MapMeta, image: &GreyImage, yaml: &Path, image_file: &Pat
 }
 
 /// Parse the `map_server` yaml: `key: value` lines, `#` comments, `[a, b, c]` lists.
-pub fn parse_yaml(text: &str, file: &Path) -> Result<MapMeta, MapError> {
+pub fn parse_yaml(text: &str, file: &Path) -> Result<MapMeta, ScenarioError> {
     let mut image = None;
     let mut resolution = None;
     let mut origin = None;
@@ -226,7 +207,7 @@ pub fn parse_yaml(text: &str, file: &Path) -> Result<MapMeta, MapError> {
             return Err(err(file, line, None, format!("expected 'key: value', found '{content}'")));
         };
         let (key, value) = (key.trim(), value.trim());
-        let number = |v: &str| -> Result<f64, MapError> {
+        let number = |v: &str| -> Result<f64, ScenarioError> {
             v.parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
@@ -304,76 +285,127 @@ pub fn parse_yaml(text: &str, file: &Path) -> Result<MapMeta, MapError> {
 }
 
 /// Parse a PGM image: binary `P5` (1 or 2 bytes per sample) or ASCII `P2`, with `#` comments.
-pub fn parse_pgm(bytes: &[u8], file: &Path) -> Result<GreyImage, MapError> {
-    let mut pos = 0usize;
-    let mut line = 1usize;
-    // Reads the next header token, skipping whitespace and comments; tracks the line number.
-    let token = |what: &str, pos: &mut usize, line: &mut usize| -> Result<(String, usize), MapError> {
+pub fn parse_pgm(bytes: &[u8], file: &Path) -> Result<GreyImage, ScenarioError> {
+    let mut r = PgmReader { bytes, file, pos: 0, line: 1 };
+    let header = r.header()?;
+    let pixels = if header.binary { r.binary_raster(&header)? } else { r.ascii_raster(&header)? };
+    let PgmHeader { width, height, maxval, .. } = header;
+    if let Some((i, v)) = pixels.iter().enumerate().find(|(_, v)| **v as u32 > maxval) {
+        return Err(err(
+            file,
+            0,
+            None,
+            format!("pixel {i} has value {v}, above the maximum grey value {maxval}"),
+        ));
+    }
+    Ok(GreyImage { width, height, maxval: maxval as u16, pixels })
+}
+
+/// A PGM header, with the line of its maximum grey value (the raster starts after it).
+struct PgmHeader {
+    binary: bool,
+    width: u32,
+    height: u32,
+    maxval: u32,
+    maxval_line: usize,
+}
+
+impl PgmHeader {
+    fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// A cursor over a PGM file's bytes that tracks the 1-based line for error messages.
+struct PgmReader<'a> {
+    bytes: &'a [u8],
+    file: &'a Path,
+    pos: usize,
+    line: usize,
+}
+
+impl PgmReader<'_> {
+    /// The next token, skipping whitespace and comments, with the line it stands on.
+    fn token(&mut self, what: &str) -> Result<(String, usize), ScenarioError> {
         loop {
-            match bytes.get(*pos) {
+            match self.bytes.get(self.pos) {
                 None => {
-                    return Err(err(file, *line, None, format!("file ends where the {what} was expected")));
+                    return Err(err(
+                        self.file,
+                        self.line,
+                        None,
+                        format!("file ends where the {what} was expected"),
+                    ));
                 }
                 Some(b'#') => {
-                    while let Some(&c) = bytes.get(*pos) {
-                        if c == b'\n' {
-                            break;
-                        }
-                        *pos += 1;
+                    while self.bytes.get(self.pos).is_some_and(|&c| c != b'\n') {
+                        self.pos += 1;
                     }
                 }
                 Some(b'\n') => {
-                    *line += 1;
-                    *pos += 1;
+                    self.line += 1;
+                    self.pos += 1;
                 }
-                Some(c) if c.is_ascii_whitespace() => *pos += 1,
+                Some(c) if c.is_ascii_whitespace() => self.pos += 1,
                 Some(_) => break,
             }
         }
-        let start = *pos;
-        while bytes.get(*pos).is_some_and(|c| !c.is_ascii_whitespace() && *c != b'#') {
-            *pos += 1;
+        let start = self.pos;
+        while self.bytes.get(self.pos).is_some_and(|c| !c.is_ascii_whitespace() && *c != b'#') {
+            self.pos += 1;
         }
-        Ok((String::from_utf8_lossy(&bytes[start..*pos]).into_owned(), *line))
-    };
-    let (magic, _) = token("magic number", &mut pos, &mut line)?;
-    let binary = match magic.as_str() {
-        "P5" => true,
-        "P2" => false,
-        other => {
-            return Err(err(
-                file,
-                1,
-                None,
-                format!("not a PGM image: magic number '{other}' (expected P5 or P2)"),
-            ));
-        }
-    };
-    let header_number = |what: &str, pos: &mut usize, line: &mut usize| -> Result<(u32, usize), MapError> {
-        let (t, l) = token(what, pos, line)?;
+        Ok((String::from_utf8_lossy(&self.bytes[start..self.pos]).into_owned(), self.line))
+    }
+
+    fn header_number(&mut self, what: &str) -> Result<(u32, usize), ScenarioError> {
+        let (t, l) = self.token(what)?;
         t.parse::<u32>()
             .map(|v| (v, l))
-            .map_err(|_| err(file, l, None, format!("{what}: expected a positive integer, found '{t}'")))
-    };
-    let (width, wl) = header_number("image width", &mut pos, &mut line)?;
-    let (height, _) = header_number("image height", &mut pos, &mut line)?;
-    if width == 0 || height == 0 || (width as u64) * (height as u64) > 100_000_000 {
-        return Err(err(file, wl, None, format!("image size {width} x {height} px is not valid")));
+            .map_err(|_| err(self.file, l, None, format!("{what}: expected a positive integer, found '{t}'")))
     }
-    let (maxval, ml) = header_number("maximum grey value", &mut pos, &mut line)?;
-    if maxval == 0 || maxval > 65535 {
-        return Err(err(file, ml, None, format!("maximum grey value must be in 1..=65535, found {maxval}")));
+
+    /// Magic number, width, height and maximum grey value, each checked.
+    fn header(&mut self) -> Result<PgmHeader, ScenarioError> {
+        let (magic, _) = self.token("magic number")?;
+        let binary = match magic.as_str() {
+            "P5" => true,
+            "P2" => false,
+            other => {
+                return Err(err(
+                    self.file,
+                    1,
+                    None,
+                    format!("not a PGM image: magic number '{other}' (expected P5 or P2)"),
+                ));
+            }
+        };
+        let (width, wl) = self.header_number("image width")?;
+        let (height, _) = self.header_number("image height")?;
+        if width == 0 || height == 0 || (width as u64) * (height as u64) > 100_000_000 {
+            return Err(err(self.file, wl, None, format!("image size {width} x {height} px is not valid")));
+        }
+        let (maxval, ml) = self.header_number("maximum grey value")?;
+        if maxval == 0 || maxval > 65535 {
+            return Err(err(
+                self.file,
+                ml,
+                None,
+                format!("maximum grey value must be in 1..=65535, found {maxval}"),
+            ));
+        }
+        Ok(PgmHeader { binary, width, height, maxval, maxval_line: ml })
     }
-    let n = width as usize * height as usize;
-    let mut pixels = Vec::with_capacity(n);
-    if binary {
-        // exactly one whitespace byte separates the header from the raster
-        if bytes.get(pos).is_none_or(|c| !c.is_ascii_whitespace()) {
+
+    /// The `P5` raster: exactly one whitespace byte after the header, then exactly
+    /// width x height samples of 1 byte (maximum grey value below 256) or 2 (big-endian).
+    fn binary_raster(&mut self, h: &PgmHeader) -> Result<Vec<u16>, ScenarioError> {
+        let (file, ml, n) = (self.file, h.maxval_line, h.pixel_count());
+        let (width, height) = (h.width, h.height);
+        if self.bytes.get(self.pos).is_none_or(|c| !c.is_ascii_whitespace()) {
             return Err(err(file, ml, None, "missing whitespace after the maximum grey value"));
         }
-        pos += 1;
-        let bps = if maxval < 256 { 1 } else { 2 };
-        let data = &bytes[pos..];
+        let bps = if h.maxval < 256 { 1 } else { 2 };
+        let data = &self.bytes[self.pos + 1..];
         if data.len() < n * bps {
             return Err(err(
                 file,
@@ -398,40 +430,37 @@ pub fn parse_pgm(bytes: &[u8], file: &Path) -> Result<GreyImage, MapError> {
                 ),
             ));
         }
+        Ok(if bps == 1 {
+            data.iter().map(|&b| b as u16).collect()
+        } else {
+            data.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect()
+        })
+    }
+
+    /// The `P2` raster: width x height decimal samples, and nothing after them.
+    fn ascii_raster(&mut self, h: &PgmHeader) -> Result<Vec<u16>, ScenarioError> {
+        let (width, height, n) = (h.width, h.height, h.pixel_count());
+        let mut pixels = Vec::with_capacity(n);
         for i in 0..n {
-            let v =
-                if bps == 1 { data[i] as u16 } else { u16::from_be_bytes([data[2 * i], data[2 * i + 1]]) };
-            pixels.push(v);
-        }
-    } else {
-        for i in 0..n {
-            let (t, l) = token("pixel value", &mut pos, &mut line).map_err(|e| MapError {
+            let (t, l) = self.token("pixel value").map_err(|e| ScenarioError {
                 message: format!("{} (pixel {i} of the header's {width} x {height} = {n})", e.message),
                 ..e
             })?;
-            let v: u32 = t
-                .parse()
-                .map_err(|_| err(file, l, None, format!("pixel value: expected an integer, found '{t}'")))?;
+            let v: u32 = t.parse().map_err(|_| {
+                err(self.file, l, None, format!("pixel value: expected an integer, found '{t}'"))
+            })?;
             pixels.push(v as u16);
         }
-        if let Ok((t, l)) = token("end", &mut pos, &mut line) {
+        if let Ok((t, l)) = self.token("end") {
             return Err(err(
-                file,
+                self.file,
                 l,
                 None,
                 format!("unexpected data '{t}' after the header's {width} x {height} pixels"),
             ));
         }
+        Ok(pixels)
     }
-    if let Some((i, v)) = pixels.iter().enumerate().find(|(_, v)| **v as u32 > maxval) {
-        return Err(err(
-            file,
-            0,
-            None,
-            format!("pixel {i} has value {v}, above the maximum grey value {maxval}"),
-        ));
-    }
-    Ok(GreyImage { width, height, maxval: maxval as u16, pixels })
 }
 
 #[cfg(test)]

@@ -9,9 +9,9 @@
 //! Capabilities (max velocity, max acceleration, and the mass capability SAUDE negotiates with)
 //! are declared in the scenario file, as in the paper's Table 2.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
+use crate::error::ScenarioError;
 use crate::source::{FileSource, FsSource};
 
 /// The parts of a URDF the bench uses.
@@ -36,55 +36,24 @@ pub struct Capabilities {
     pub mass: f64,
 }
 
-/// A robot file error naming the file, the line where known (0 otherwise) and the field.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct RobotError {
-    pub file: PathBuf,
-    pub line: usize,
-    pub field: Option<String>,
-    pub message: String,
-}
-
-impl fmt::Display for RobotError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if self.line > 0 {
-            write!(f, ":{}", self.line)?;
-        }
-        if let Some(field) = &self.field {
-            write!(f, ": {field}")?;
-        }
-        write!(f, ": {}", self.message)
-    }
-}
-
-impl std::error::Error for RobotError {}
-
 /// Read and interpret a URDF file.
-pub fn load(path: &Path) -> Result<RobotDescription, RobotError> {
+pub fn load(path: &Path) -> Result<RobotDescription, ScenarioError> {
     load_from(&FsSource, path)
 }
 
 /// Read a URDF through a [`FileSource`].
-pub fn load_from(source: &dyn FileSource, path: &Path) -> Result<RobotDescription, RobotError> {
-    let bytes = source.read(path).map_err(|e| RobotError {
-        file: path.to_path_buf(),
-        line: 0,
-        field: None,
-        message: format!("cannot read robot description: {e}"),
-    })?;
-    let text = String::from_utf8(bytes).map_err(|_| RobotError {
-        file: path.to_path_buf(),
-        line: 0,
-        field: None,
-        message: "robot description is not UTF-8 text".into(),
-    })?;
+pub fn load_from(source: &dyn FileSource, path: &Path) -> Result<RobotDescription, ScenarioError> {
+    let bytes = source
+        .read(path)
+        .map_err(|e| ScenarioError::at(path, 0, format!("cannot read robot description: {e}")))?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| ScenarioError::at(path, 0, "robot description is not UTF-8 text"))?;
     parse(&text, path)
 }
 
 /// Interpret URDF text; `file` names it in errors.
-pub fn parse(text: &str, file: &Path) -> Result<RobotDescription, RobotError> {
-    let e = |line: usize, field: Option<String>, message: String| RobotError {
+pub fn parse(text: &str, file: &Path) -> Result<RobotDescription, ScenarioError> {
+    let e = |line: usize, field: Option<String>, message: String| ScenarioError {
         file: file.to_path_buf(),
         line,
         field,
@@ -109,7 +78,7 @@ pub fn parse(text: &str, file: &Path) -> Result<RobotDescription, RobotError> {
         if !m.is_finite() || m < 0.0 {
             return Err(e(
                 line_of(text, &format!("name=\"{}\"", link.name)),
-                Some(format!("link '{}' inertial/mass@value", link.name)),
+                Some(format!("link[{}]/inertial/mass@value", link.name)),
                 format!("mass must be a non-negative number, found {m}"),
             ));
         }
@@ -141,14 +110,14 @@ pub fn parse(text: &str, file: &Path) -> Result<RobotDescription, RobotError> {
     let radius = radius.ok_or_else(|| {
         e(
             base_line,
-            Some(format!("link '{}' collision/geometry/cylinder", base.name)),
+            Some(format!("link[{}]/collision/geometry/cylinder", base.name)),
             "the base link has no cylinder geometry to take the footprint radius from".into(),
         )
     })?;
     if !radius.is_finite() || radius <= 0.0 || radius > 5.0 {
         return Err(e(
             base_line,
-            Some(format!("link '{}' cylinder@radius", base.name)),
+            Some(format!("link[{}]/cylinder@radius", base.name)),
             format!("footprint radius must be in (0, 5] m, found {radius}"),
         ));
     }

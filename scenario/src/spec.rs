@@ -35,57 +35,17 @@
 //! [experiment]              # optional, read by patrolbench: methods, agents, trials, duration...
 //! ```
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+pub use crate::error::ScenarioError;
 use crate::faults::FaultConfig;
 use crate::graph::{self, PatrolGraph};
 use crate::map::{self, OccupancyMap};
 use crate::robot::{self, Capabilities, RobotDescription};
 use crate::source::{FileSource, FsSource, resolve};
 use crate::time::{SimDuration, parse_duration};
-
-/// A scenario error: the file, the 1-based line where known (0 otherwise), the field where known.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ScenarioError {
-    pub file: PathBuf,
-    pub line: usize,
-    pub field: Option<String>,
-    pub message: String,
-}
-
-impl fmt::Display for ScenarioError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file.display())?;
-        if self.line > 0 {
-            write!(f, ":{}", self.line)?;
-        }
-        if let Some(field) = &self.field {
-            write!(f, ": field '{field}'")?;
-        }
-        write!(f, ": {}", self.message)
-    }
-}
-
-impl std::error::Error for ScenarioError {}
-
-impl From<map::MapError> for ScenarioError {
-    fn from(e: map::MapError) -> Self {
-        ScenarioError { file: e.file, line: e.line, field: e.field, message: e.message }
-    }
-}
-impl From<graph::GraphError> for ScenarioError {
-    fn from(e: graph::GraphError) -> Self {
-        ScenarioError { file: e.file, line: e.line, field: None, message: e.message }
-    }
-}
-impl From<robot::RobotError> for ScenarioError {
-    fn from(e: robot::RobotError) -> Self {
-        ScenarioError { file: e.file, line: e.line, field: e.field, message: e.message }
-    }
-}
 
 /// Which range sensor a robot carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -535,7 +495,7 @@ impl Validator<'_> {
         let rates = Rates { physics_hz, control_hz };
 
         let map_file = resolve(self.file, &raw.map);
-        let map = map::load_from(source, &map_file).map_err(|e| self.referenced("map", e.into()))?;
+        let map = map::load_from(source, &map_file).map_err(|e| self.referenced("map", e))?;
         let graph_file = resolve(self.file, &raw.graph);
         let graph = read_graph(source, &graph_file).map_err(|e| self.referenced("graph", e))?;
         self.check_graph_against_map(&graph, &graph_file, &map)?;
@@ -602,7 +562,7 @@ impl Validator<'_> {
             return Err(self.err("people.walk", "must be longer than 0 when people.count > 0"));
         }
         if let Some(f) = &raw.faults {
-            f.validate().map_err(|e| self.err(&e.field, e.problem))?;
+            f.validate().map_err(|e| self.err(e.field.as_deref().unwrap_or("faults"), e.message))?;
         }
         Ok(Scenario {
             name: raw.name,
@@ -722,8 +682,7 @@ impl Validator<'_> {
             return Err(self.err(&f("name"), "must not be empty"));
         }
         let urdf = resolve(self.file, &r.urdf);
-        let description =
-            robot::load_from(source, &urdf).map_err(|e| self.referenced(&f("urdf"), e.into()))?;
+        let description = robot::load_from(source, &urdf).map_err(|e| self.referenced(&f("urdf"), e))?;
         let max_velocity = self.positive(&f("max_velocity"), r.max_velocity)?;
         let max_acceleration = self.positive(&f("max_acceleration"), r.max_acceleration)?;
         let mass = self.positive(&f("mass"), r.mass.unwrap_or(description.mass_kg))?;
@@ -843,7 +802,7 @@ fn read_graph(source: &dyn FileSource, path: &Path) -> Result<PatrolGraph, Scena
     let e = |message: String| ScenarioError { file: path.to_path_buf(), line: 0, field: None, message };
     let bytes = source.read(path).map_err(|err| e(format!("cannot read patrol graph: {err}")))?;
     let text = String::from_utf8(bytes).map_err(|_| e("patrol graph is not UTF-8 text".into()))?;
-    Ok(graph::parse(&text, path)?)
+    graph::parse(&text, path)
 }
 
 #[cfg(test)]
