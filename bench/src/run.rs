@@ -361,7 +361,7 @@ fn longest_wait(dir: &Path, end_s: f64) -> Option<f64> {
     let targets: Vec<u32> = world.per_target.iter().map(|t| t.target).collect();
     let visits = results::csv::read_trial_visits(&dir.join("visits.csv")).ok()?;
     Some(crate::health::longest_wait(
-        visits.iter().map(|v| (v.value.time_s, v.value.target)),
+        visits.iter().map(|v| (results::csv::seconds(v.value.time.micros()), v.value.target)),
         &targets,
         end_s,
     ))

@@ -44,7 +44,7 @@ fn write_run_then_read_back() {
     for line in trial_rows.lines().skip(1) {
         assert!(run_rows.contains(&format!("saude,2,1,1001,{line}\n")), "missing {line}");
     }
-    let intervals = data.visits.iter().filter(|(_, v)| v.interval_s.is_some()).count() as u64;
+    let intervals = data.visits.iter().filter(|(_, v)| v.interval.is_some()).count() as u64;
     assert_eq!(intervals, summary.trials.iter().map(|t| t.waiting.count).sum::<u64>());
     assert_eq!(data.visits.len() as u64, summary.trials.iter().map(|t| t.total_visits).sum::<u64>());
     assert_eq!(data.windows.len(), summary.trials.len() * 10);
@@ -230,7 +230,7 @@ fn table3_text_shows_methods_bound_and_pooled_stats() {
         .visits
         .iter()
         .filter(|(k, _)| k.agents == 2 && k.method == "saude")
-        .filter_map(|(_, v)| v.interval_s)
+        .filter_map(|(_, v)| v.interval.map(|w| w.as_secs_f64()))
         .collect();
     let mean = w.iter().sum::<f64>() / w.len() as f64;
     let saude_mean_row = text.lines().nth(2).unwrap();

@@ -2,7 +2,7 @@
 //! tables, the k = 2 identity with Student's t, and R's ANOVA / TukeyHSD output for the
 //! PlantGrowth data (Dobson 1983), a textbook worked example.
 
-use patrolbench::stats::{Descriptive, Group, one_way, ptukey, qtukey, tukey_hsd};
+use patrolbench::stats::{Group, Summary, median, one_way, ptukey, qtukey, tukey_hsd};
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// Published critical values q(p; k, df), tabulated to 3 decimals (e.g. Harter 1960, reproduced
@@ -141,9 +141,9 @@ fn tukey_letters_separate_clearly_different_groups() {
 
 #[test]
 fn descriptive_uses_population_std() {
-    let d = Descriptive::of(&[1.0, 3.0]).unwrap();
+    let d = Summary::of(&[1.0, 3.0]).unwrap();
     assert_eq!(d.std, 1.0);
-    assert_eq!(d.median, 2.0);
+    assert_eq!(median(&[1.0, 3.0]), Some(2.0));
 }
 
 #[test]

@@ -28,81 +28,22 @@ use std::fmt::Write as _;
 use scenario::SimTime;
 use scenario::map::OccupancyMap;
 use scenario::spec::{MonitorSpec, VisitCounting};
+use scenario::stats::{Summary, median};
 use scenario::time::SimDuration;
 use serde_json::{Value, json};
 
-/// Why a visit counted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum VisitKind {
-    /// The vertex the robot started on, at time 0.
-    Start,
-    /// The robot reached the vertex it had chosen as its goal.
-    Goal,
-    /// The robot passed a vertex that was not its goal (counted under `visits = "passed"` only).
-    Passed,
-}
-
-impl VisitKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            VisitKind::Start => "start",
-            VisitKind::Goal => "goal",
-            VisitKind::Passed => "passed",
-        }
-    }
-}
-
-/// One visit of a target by a robot.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Visit {
-    pub time: SimTime,
-    pub robot: u32,
-    pub target: u32,
-    /// Time since the previous visit of this target; `None` on its first visit.
-    pub interval: Option<SimDuration>,
-    /// Cumulative interference count at the time of the visit.
-    pub interferences: u64,
-    pub kind: VisitKind,
-}
+pub use scenario::visit::{Visit, VisitKind};
 
 /// One row of the time series.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TimeseriesRow {
     pub time: SimTime,
-    /// Intervals (s) that ended in this window.
-    pub window: Stats,
+    /// Intervals (s) that ended in this window; `None` when none did.
+    pub window: Option<Summary>,
     pub idleness_mean: f64,
     pub idleness_max: f64,
     pub total_visits: u64,
     pub interferences: u64,
-}
-
-/// Summary statistics of a sample (population std).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Stats {
-    pub count: u64,
-    pub mean: f64,
-    pub std: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl Stats {
-    pub fn of(xs: &[f64]) -> Stats {
-        if xs.is_empty() {
-            return Stats::default();
-        }
-        let n = xs.len() as f64;
-        let mean = xs.iter().sum::<f64>() / n;
-        let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
-        Stats {
-            count: xs.len() as u64,
-            mean,
-            std: var.sqrt(),
-            min: xs.iter().copied().fold(f64::INFINITY, f64::min),
-            max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        }
-    }
 }
 
 /// Watches robot positions and records visits and interferences.
@@ -277,12 +218,13 @@ impl Monitor {
             .iter()
             .map(|l| t.saturating_since(l.unwrap_or(SimTime::ZERO)).as_secs_f64())
             .collect();
-        let idle_stats = Stats::of(&idle);
+        // A graph has at least one vertex; 0 keeps the columns numeric if it had none.
+        let (idleness_mean, idleness_max) = Summary::of(&idle).map_or((0.0, 0.0), |s| (s.mean, s.max));
         self.rows.push(TimeseriesRow {
             time: t,
-            window: Stats::of(&self.window),
-            idleness_mean: idle_stats.mean,
-            idleness_max: idle_stats.max,
+            window: Summary::of(&self.window),
+            idleness_mean,
+            idleness_max,
             total_visits: self.visits.len() as u64,
             interferences: self.interferences,
         });
@@ -331,17 +273,19 @@ impl Monitor {
             "time_s,window_intervals,window_min_s,window_mean_s,window_std_s,window_max_s,idleness_mean_s,idleness_max_s,total_visits,interferences\n",
         );
         for r in &self.rows {
-            let w = &r.window;
-            let f = |x: f64| if w.count == 0 { String::new() } else { format!("{x:.3}") };
+            // An empty window has no statistics: its columns are left empty.
+            let f = |x: fn(&Summary) -> f64| {
+                r.window.as_ref().map(|w| format!("{:.3}", x(w))).unwrap_or_default()
+            };
             let _ = writeln!(
                 s,
                 "{},{},{},{},{},{},{:.3},{:.3},{},{}",
                 secs3(r.time.micros()),
-                w.count,
-                f(w.min),
-                f(w.mean),
-                f(w.std),
-                f(w.max),
+                r.window.map_or(0, |w| w.count),
+                f(|w| w.min),
+                f(|w| w.mean),
+                f(|w| w.std),
+                f(|w| w.max),
                 r.idleness_mean,
                 r.idleness_max,
                 r.total_visits,
@@ -354,33 +298,25 @@ impl Monitor {
     /// The world's part of `summary.json`.
     pub fn summary_json(&self, sim_seconds: f64) -> Value {
         let all: Vec<f64> = self.intervals_per_target.iter().flatten().copied().collect();
-        let st = Stats::of(&all);
-        let opt = |present: bool, x: f64| if present { json!(round6(x)) } else { Value::Null };
-        let mut sorted = all.clone();
-        sorted.sort_by(f64::total_cmp);
-        let median = if sorted.is_empty() {
-            Value::Null
-        } else if sorted.len() % 2 == 1 {
-            json!(round6(sorted[sorted.len() / 2]))
-        } else {
-            json!(round6((sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2]) / 2.0))
-        };
+        let st = Summary::of(&all);
+        // A statistic of an empty sample is null.
+        let opt = |x: Option<f64>| x.map_or(Value::Null, |x| json!(round6(x)));
         let mut per_target = Vec::new();
         let mut target_means = Vec::new();
         for (t, iv) in self.intervals_per_target.iter().enumerate() {
-            let s = Stats::of(iv);
-            if s.count > 0 {
+            let s = Summary::of(iv);
+            if let Some(s) = s {
                 target_means.push(s.mean);
             }
             per_target.push(json!({
                 "target": t,
                 "visits": self.visits_per_target[t],
-                "mean": opt(s.count > 0, s.mean),
-                "std": opt(s.count > 0, s.std),
-                "max": opt(s.count > 0, s.max),
+                "mean": opt(s.map(|s| s.mean)),
+                "std": opt(s.map(|s| s.std)),
+                "max": opt(s.map(|s| s.max)),
             }));
         }
-        let means = Stats::of(&target_means);
+        let means = Summary::of(&target_means);
         let never: Vec<u32> = self
             .visits_per_target
             .iter()
@@ -396,16 +332,16 @@ impl Monitor {
             "targets_never_visited": never,
             "total_visits": self.visits.len(),
             "waiting": {
-                "mean": opt(st.count > 0, st.mean),
-                "std": opt(st.count > 0, st.std),
-                "max": opt(st.count > 0, st.max),
-                "min": opt(st.count > 0, st.min),
-                "count": st.count,
-                "median": median,
+                "mean": opt(st.map(|s| s.mean)),
+                "std": opt(st.map(|s| s.std)),
+                "max": opt(st.map(|s| s.max)),
+                "min": opt(st.map(|s| s.min)),
+                "count": st.map_or(0, |s| s.count),
+                "median": opt(median(&all)),
             },
             "per_target": per_target,
-            "worst_idleness": opt(means.count > 0, means.max),
-            "average_idleness": opt(means.count > 0, means.mean),
+            "worst_idleness": opt(means.map(|s| s.max)),
+            "average_idleness": opt(means.map(|s| s.mean)),
             "complete_cycles": self.visits_per_target.iter().copied().min().unwrap_or(0),
             "interferences": self.interferences,
             "interference_rate_per_min": if minutes > 0.0 { round6(self.interferences as f64 / minutes) } else { 0.0 },
@@ -471,8 +407,8 @@ mod tests {
         // rows at 10 s (no interval ended yet) and 20 s (the 12 s interval)
         let rows = m.timeseries();
         assert_eq!(rows.len(), 2);
-        assert_eq!(rows[0].window.count, 0);
-        assert_eq!(rows[1].window.count, 1);
+        assert_eq!(rows[0].window, None);
+        assert_eq!(rows[1].window.map(|w| w.count), Some(1));
         assert_eq!(rows[1].idleness_max, 15.0); // target 1 last visited at 5 s
         let j = m.summary_json(25.0);
         assert_eq!(j["waiting"]["count"], 1);

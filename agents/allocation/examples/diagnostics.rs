@@ -39,13 +39,15 @@ fn main() {
         let mut cfg = SimConfig::new(method, team.clone(), seed);
         cfg.dynamics = Some(Dynamics { period: SimDuration::from_secs(600), edges: 4, factor: 3.0 });
         let r = sim::run(&graph, &cfg).expect("valid configuration");
-        let w = r.monitor.waiting();
+        // NaN: no target was visited twice.
+        let nan = f64::NAN;
+        let (mean, std, max) = r.monitor.waiting().map_or((nan, nan, nan), |w| (w.mean, w.std, w.max));
         println!(
             "{method}: visits {} waiting mean {:.1} std {:.1} max {:.1} s; metres per visit {:.1}; idle {:.2?}",
             r.monitor.visits().len(),
-            w.mean,
-            w.std,
-            w.max,
+            mean,
+            std,
+            max,
             r.distance_m.iter().sum::<f64>() / r.monitor.visits().len().max(1) as f64,
             r.idle_fraction
         );

@@ -85,12 +85,12 @@ fn row(graph: &CsrGraph, o: &Options, robots: usize, value: &str) -> Result<Stri
         cfg.params.saude.set(&o.key, value).map_err(|e| e.to_string())?;
         let r = sim::run(graph, &cfg).map_err(|e| e.to_string())?;
         pooled.extend_from_slice(r.monitor.intervals());
-        means.push(r.monitor.waiting().mean);
+        means.extend(r.monitor.waiting().map(|w| w.mean));
         awarded += r.events.awarded;
         negotiations += r.events.negotiations;
         never += r.monitor.never_visited().len();
     }
-    let s = Summary::of(&pooled);
+    let s = Summary::of(&pooled).ok_or("no waiting time: no target was visited twice")?;
     let (lo, hi) = means.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &m| (l.min(m), h.max(m)));
     let share = 100.0 * awarded as f64 / negotiations.max(1) as f64;
     Ok(format!(

@@ -16,8 +16,8 @@ use crate::sim::{self, Dynamics, SimConfig, SimError};
 pub struct Cell {
     pub robots: usize,
     pub method: Method,
-    /// Waiting times pooled over the trials.
-    pub waiting: Summary,
+    /// Waiting times pooled over the trials (`None`: no target was visited twice).
+    pub waiting: Option<Summary>,
     /// Targets some trial never visited (union, sorted).
     pub never_visited: Vec<u32>,
     pub visits: usize,
@@ -90,9 +90,9 @@ pub fn format_table3(cells: &[Cell]) -> String {
             }
             s.push('\n');
         };
-        row(&mut s, "Mean", &|c| format!("{:.1}", c.waiting.mean));
-        row(&mut s, "std dev", &|c| format!("{:.1}", c.waiting.std));
-        row(&mut s, "Max", &|c| format!("{:.1}", c.waiting.max));
+        row(&mut s, "Mean", &|c| c.waiting.map_or("-".into(), |w| format!("{:.1}", w.mean)));
+        row(&mut s, "std dev", &|c| c.waiting.map_or("-".into(), |w| format!("{:.1}", w.std)));
+        row(&mut s, "Max", &|c| c.waiting.map_or("-".into(), |w| format!("{:.1}", w.max)));
         row(&mut s, "unvisited", &|c| c.never_visited.len().to_string());
     }
     s

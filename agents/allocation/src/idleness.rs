@@ -1,6 +1,7 @@
 //! The baselines' global instantaneous idleness estimate `GII[v]` (seconds since v was last
 //! visited, as far as this robot knows), advanced with sim time and merged with broadcasts.
 
+use scenario::stats::Summary;
 use scenario::time::SimTime;
 
 use crate::message::Idleness;
@@ -64,12 +65,10 @@ impl Gii {
         Idleness { next, idleness_ms }
     }
 
-    /// Population mean and standard deviation.
+    /// Population mean and standard deviation of the table ([`Summary::of`]; NaN for a graph
+    /// without vertices, which compares false with everything, so no vertex stands out).
     pub fn mean_std(&self) -> (f64, f64) {
-        let n = self.values.len() as f64;
-        let mean = self.values.iter().sum::<f64>() / n;
-        let var = self.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-        (mean, var.sqrt())
+        Summary::of(&self.values).map_or((f64::NAN, f64::NAN), |s| (s.mean, s.std))
     }
 }
 

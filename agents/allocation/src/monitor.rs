@@ -2,44 +2,15 @@
 //! statistics, as shared/docs/baselines.md defines them. The first visit of a target is not an
 //! interval.
 
-use scenario::time::SimTime;
+use scenario::time::{SimDuration, SimTime};
 
 use crate::message::AgentId;
 
-/// One visit.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Visit {
-    pub time: SimTime,
-    pub robot: AgentId,
-    pub target: u32,
-    /// Seconds since the previous visit of this target (None for the first visit).
-    pub interval_s: Option<f64>,
-}
+pub use scenario::stats::Summary;
+pub use scenario::visit::{Visit, VisitKind};
 
-/// Mean, population standard deviation, min and max of a sample.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Summary {
-    pub count: usize,
-    pub mean: f64,
-    pub std: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl Summary {
-    pub fn of(xs: &[f64]) -> Summary {
-        if xs.is_empty() {
-            return Summary::default();
-        }
-        let n = xs.len() as f64;
-        let mean = xs.iter().sum::<f64>() / n;
-        let std = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
-        let min = xs.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        Summary { count: xs.len(), mean, std, min, max }
-    }
-}
-
+/// Records the visits of the in-process simulation: every visit is a goal reached (the
+/// simulation has no start row and counts no interferences).
 #[derive(Clone, Debug)]
 pub struct Monitor {
     last_visit: Vec<Option<SimTime>>,
@@ -54,12 +25,12 @@ impl Monitor {
 
     pub fn record(&mut self, time: SimTime, robot: AgentId, target: u32) -> Visit {
         let last = &mut self.last_visit[target as usize];
-        let interval_s = last.map(|t| time.saturating_since(t).as_secs_f64());
+        let interval: Option<SimDuration> = last.map(|t| time.saturating_since(t));
         *last = Some(time);
-        if let Some(i) = interval_s {
-            self.intervals.push(i);
+        if let Some(i) = interval {
+            self.intervals.push(i.as_secs_f64());
         }
-        let v = Visit { time, robot, target, interval_s };
+        let v = Visit { time, robot, target, interval, interferences: 0, kind: VisitKind::Goal };
         self.visits.push(v);
         v
     }
@@ -73,7 +44,8 @@ impl Monitor {
         &self.intervals
     }
 
-    pub fn waiting(&self) -> Summary {
+    /// The waiting times' summary; `None` before any target was visited twice.
+    pub fn waiting(&self) -> Option<Summary> {
         Summary::of(&self.intervals)
     }
 
@@ -81,12 +53,12 @@ impl Monitor {
         (0..self.last_visit.len() as u32).filter(|&v| self.last_visit[v as usize].is_none()).collect()
     }
 
-    /// Per-target summaries of intervals.
-    pub fn per_target(&self) -> Vec<Summary> {
+    /// Per-target summaries of intervals (`None` for a target visited less than twice).
+    pub fn per_target(&self) -> Vec<Option<Summary>> {
         let mut per: Vec<Vec<f64>> = vec![Vec::new(); self.last_visit.len()];
         for v in &self.visits {
-            if let Some(i) = v.interval_s {
-                per[v.target as usize].push(i);
+            if let Some(i) = v.interval {
+                per[v.target as usize].push(i.as_secs_f64());
             }
         }
         per.iter().map(|xs| Summary::of(xs)).collect()
@@ -106,9 +78,10 @@ mod tests {
         m.record(t(30.0), 0, 0);
         m.record(t(5.0), 0, 1);
         assert_eq!(m.intervals(), &[10.0, 20.0]);
-        let s = m.waiting();
+        let s = m.waiting().unwrap();
         assert_eq!((s.count, s.mean, s.std, s.max, s.min), (2, 15.0, 5.0, 20.0, 10.0));
         assert_eq!(m.never_visited(), vec![2]);
-        assert_eq!(m.per_target()[0].mean, 15.0);
+        assert_eq!(m.per_target()[0].map(|s| s.mean), Some(15.0));
+        assert_eq!(m.per_target()[2], None);
     }
 }

@@ -29,14 +29,10 @@ fn every_method_visits_all_40_targets_with_2_4_and_6_robots_and_the_table_prints
             c.robots,
             c.never_visited
         );
-        assert!(
-            c.waiting.count >= 10,
-            "{} with {} robots: only {} waiting samples",
-            c.method,
-            c.robots,
-            c.waiting.count
-        );
-        assert!(c.waiting.mean > 0.0 && c.waiting.max >= c.waiting.mean && c.waiting.max <= 1800.0);
+        let w =
+            c.waiting.unwrap_or_else(|| panic!("{} with {} robots: no waiting sample", c.method, c.robots));
+        assert!(w.count >= 10, "{} with {} robots: only {} waiting samples", c.method, c.robots, w.count);
+        assert!(w.mean > 0.0 && w.max >= w.mean && w.max <= 1800.0);
     }
     for header in [
         "SAUDE",
@@ -52,7 +48,7 @@ fn every_method_visits_all_40_targets_with_2_4_and_6_robots_and_the_table_prints
     }
     // More robots serve targets more often, whatever the method.
     for m in Method::ALL {
-        let mean = |n| cells.iter().find(|c| c.robots == n && c.method == m).unwrap().waiting.mean;
+        let mean = |n| cells.iter().find(|c| c.robots == n && c.method == m).unwrap().waiting.unwrap().mean;
         assert!(mean(6) < mean(2), "{m}: 6 robots ({}) should beat 2 ({})", mean(6), mean(2));
     }
 }
@@ -203,9 +199,9 @@ fn every_robot_start_counts_as_a_visit_at_time_zero() {
     let r = sim::run(&g, &cfg).unwrap();
     // Start at 1 (t = 0), reach 0 at 20 s, 1 again at 40 s: one interval, 40 s, at vertex 1.
     let v = r.monitor.visits();
-    assert_eq!((v[0].time, v[0].target, v[0].interval_s), (SimTime::ZERO, 1, None));
-    assert_eq!((v[1].target, v[1].interval_s), (0, None));
-    assert_eq!((v[2].target, v[2].interval_s), (1, Some(40.0)));
+    assert_eq!((v[0].time, v[0].target, v[0].interval), (SimTime::ZERO, 1, None));
+    assert_eq!((v[1].target, v[1].interval), (0, None));
+    assert_eq!((v[2].target, v[2].interval), (1, Some(SimDuration::from_secs(40))));
 }
 
 #[test]

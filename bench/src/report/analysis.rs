@@ -268,7 +268,11 @@ fn method_result(run: &RunData, agents: u32, method: String) -> MethodResult {
         .iter()
         .filter(|(k, _)| mine(k))
         .filter_map(|(_, v)| {
-            v.interval_s.map(|w| Sample { target: v.target, time_s: v.time_s, waiting_s: w })
+            v.interval.map(|w| Sample {
+                target: v.target,
+                time_s: crate::results::csv::seconds(v.time.micros()),
+                waiting_s: crate::results::csv::seconds(w.micros()),
+            })
         })
         .collect();
     let window_means =
@@ -316,17 +320,17 @@ pub fn paper_order_lines(team_methods: &[(String, Pooled)], paper: &PaperTeam) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::stats::Descriptive;
+    use crate::stats::{Summary, median};
 
     fn stats(v: &[f64]) -> WaitingStats {
-        let d = Descriptive::of(v).unwrap();
+        let d = Summary::of(v).unwrap();
         WaitingStats {
             mean: d.mean,
             std: d.std,
             max: d.max,
             min: d.min,
             count: d.count as u64,
-            median: d.median,
+            median: median(v).unwrap(),
         }
     }
 
@@ -335,7 +339,7 @@ mod tests {
         let a = [10.0, 20.0, 30.0];
         let b = [100.0, 5.0];
         let pooled = pool(&[&stats(&a), &stats(&b)]);
-        let all = Descriptive::of(&[10.0, 20.0, 30.0, 100.0, 5.0]).unwrap();
+        let all = Summary::of(&[10.0, 20.0, 30.0, 100.0, 5.0]).unwrap();
         assert_eq!(pooled.count, 5);
         assert!((pooled.mean - all.mean).abs() < 1e-12);
         assert!((pooled.std - all.std).abs() < 1e-12);

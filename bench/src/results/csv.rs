@@ -4,6 +4,9 @@
 //! is a number or a bare identifier. Every error names the file and the 1-based line.
 
 use super::error::ResultsError;
+use scenario::time::{SimDuration, SimTime};
+pub use scenario::visit::Visit;
+use scenario::visit::VisitKind;
 use std::path::Path;
 use std::str::FromStr;
 
@@ -13,19 +16,6 @@ pub const TRIAL_VISITS_HEADER: &str = "time_s,robot,target,interval_s,interferen
 pub const TRIAL_TIMESERIES_HEADER: &str = "time_s,window_intervals,window_min_s,window_mean_s,window_std_s,window_max_s,idleness_mean_s,idleness_max_s,total_visits,interferences";
 /// Columns the run-level files put in front of the per-trial columns.
 pub const RUN_PREFIX_HEADER: &str = "method,agents,trial,seed";
-
-/// One visit of a target.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Visit {
-    pub time_s: f64,
-    pub robot: String,
-    pub target: u32,
-    /// None on the target's first visit.
-    pub interval_s: Option<f64>,
-    pub interferences: u64,
-    /// Why the visit counted: `start`, `goal` or `passed`.
-    pub kind: String,
-}
 
 /// One 180-second window of the time series.
 #[derive(Clone, Debug, PartialEq)]
@@ -104,6 +94,33 @@ impl<'a> Fields<'a> {
         }
     }
 
+    /// Non-negative decimal seconds, as whole microseconds (the simulation's clock unit).
+    fn micros(&mut self) -> Result<u64, ResultsError> {
+        let (name, text) = self.raw();
+        match text.parse::<f64>() {
+            Ok(v) if v.is_finite() && v >= 0.0 => Ok((v * 1e6).round() as u64),
+            Ok(v) if v < 0.0 => {
+                Err(self.err(format!("column {name}: a time cannot be negative, found {text:?}")))
+            }
+            _ => Err(self.err(format!("column {name}: cannot read {text:?} as a number"))),
+        }
+    }
+
+    /// [`Fields::micros`] that may be empty to mean "no value".
+    fn opt_micros(&mut self) -> Result<Option<u64>, ResultsError> {
+        if self.fields[self.next].trim().is_empty() {
+            self.next += 1;
+            return Ok(None);
+        }
+        self.micros().map(Some)
+    }
+
+    fn kind(&mut self) -> Result<VisitKind, ResultsError> {
+        let (name, text) = self.raw();
+        VisitKind::from_name(text)
+            .ok_or_else(|| self.err(format!("column {name}: expected start, goal or passed, found {text:?}")))
+    }
+
     fn text(&mut self) -> Result<String, ResultsError> {
         let (name, text) = self.raw();
         if text.is_empty() {
@@ -157,16 +174,20 @@ fn parse_rows<T>(
 }
 
 fn visit(f: &mut Fields) -> Result<Visit, ResultsError> {
-    let time_s = f.finite()?;
-    let robot = f.text()?;
-    let target = f.parse()?;
-    let interval_s = f.opt_f64()?;
-    let interferences = f.parse()?;
-    let kind = f.text()?;
-    if interval_s.is_some_and(|v| v < 0.0) {
-        return Err(f.err("column interval_s: a waiting time cannot be negative".into()));
-    }
-    Ok(Visit { time_s, robot, target, interval_s, interferences, kind })
+    Ok(Visit {
+        time: SimTime(f.micros()?),
+        robot: f.parse()?,
+        target: f.parse()?,
+        interval: f.opt_micros()?.map(SimDuration),
+        interferences: f.parse()?,
+        kind: f.kind()?,
+    })
+}
+
+/// Whole microseconds as seconds: the very value parsing the CSV's decimal text gives (both are
+/// the double nearest micros / 10^6), so statistics of a read-back visit match the file's.
+pub fn seconds(micros: u64) -> f64 {
+    micros as f64 / 1e6
 }
 
 fn window(f: &mut Fields) -> Result<Window, ResultsError> {

@@ -7,6 +7,6 @@ pub mod ptukey;
 pub mod tukey;
 
 pub use anova::{Anova, AnovaError, Group, one_way};
-pub use descriptive::Descriptive;
+pub use descriptive::{Summary, median};
 pub use ptukey::{TukeyDistError, ptukey, qtukey};
 pub use tukey::{PairComparison, RankedGroup, TukeyError, TukeyHsd, tukey_hsd};

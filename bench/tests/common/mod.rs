@@ -8,7 +8,7 @@ use patrolbench::results::{
     FaultCounters, LatencyPercentiles, ProcessCounters, ProcessDeath, RunInfo, ScenarioInfo, TrialRecord,
     trial_dir,
 };
-use patrolbench::stats::Descriptive;
+use patrolbench::stats::{Summary, median};
 use scenario::graph::PatrolGraph;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -95,7 +95,7 @@ pub fn write_trial(run: &Path, method: &str, agents: u32, trial: u32) {
         let w: Vec<f64> =
             intervals.iter().filter(|(t, _)| *t > end - 180.0 && *t <= end).map(|x| x.1).collect();
         let total = intervals.iter().filter(|(t, _)| *t <= end).count() + 4;
-        match Descriptive::of(&w) {
+        match Summary::of(&w) {
             Some(d) => {
                 let _ = writeln!(
                     ts,
@@ -118,17 +118,17 @@ pub fn write_trial(run: &Path, method: &str, agents: u32, trial: u32) {
     std::fs::write(dir.join("timeseries.csv"), ts).unwrap();
 
     let all: Vec<f64> = intervals.iter().map(|x| x.1).collect();
-    let d = Descriptive::of(&all).unwrap();
+    let d = Summary::of(&all).unwrap();
     let per: Vec<String> = (0..4)
         .map(|g| {
-            let s = Descriptive::of(&per_target[g]).unwrap();
+            let s = Summary::of(&per_target[g]).unwrap();
             format!(
                 "{{\"target\":{g},\"visits\":{},\"mean\":{},\"std\":{},\"max\":{}}}",
                 counts[g], s.mean, s.std, s.max
             )
         })
         .collect();
-    let worst = (0..4).map(|g| Descriptive::of(&per_target[g]).unwrap().mean).fold(0.0, f64::max);
+    let worst = (0..4).map(|g| Summary::of(&per_target[g]).unwrap().mean).fold(0.0, f64::max);
     let json = format!(
         "{{\"sim_seconds\":{SIM_SECONDS},\"targets\":4,\"targets_never_visited\":[],\
 \"waiting\":{{\"mean\":{},\"std\":{},\"max\":{},\"min\":{},\"count\":{},\"median\":{}}},\
@@ -139,7 +139,7 @@ pub fn write_trial(run: &Path, method: &str, agents: u32, trial: u32) {
         d.max,
         d.min,
         d.count,
-        d.median,
+        median(&all).unwrap(),
         per.join(","),
         d.mean,
         counts.iter().min().unwrap()
