@@ -1,5 +1,4 @@
-//! DTAG, the greedy baseline (docs/baselines.md; Farinelli et al. 2017), and the goal
-//! resend count both baselines share.
+//! DTAG, the greedy baseline (docs/baselines.md; Farinelli et al. 2017).
 //!
 //! Units follow the reference: path costs are sums of the `.graph` file's edge costs in the
 //! file's own units (`CsrGraph::in_file_units`), distances from the origin are metres, idleness
@@ -7,10 +6,10 @@
 
 use scenario::time::SimTime;
 
+use crate::baseline::BaselineCore;
 use crate::graph::{CsrGraph, INF};
 use crate::idleness::Gii;
 use crate::message::{AgentId, ArcObservation, Body, Message, Outbox, Position, Recipient};
-use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
 /// DTAG weights (profile "default").
@@ -43,38 +42,11 @@ crate::params!(DtagConfig {
     goal_resends: "", "times an aborted or interfered goal is sent again before a new vertex is chosen";
 });
 
-/// The reference agent's resend count: an aborted goal, and a goal resumed after an
-/// interference (the reference resends it too), is sent again up to `limit` times during one
-/// goal; the next failure chooses a new vertex. Reaching a goal starts the count again.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct Resends {
-    used: u32,
-}
-
-impl Resends {
-    /// True: send the same goal again. False: the resends are used up, choose a new vertex
-    /// (the count starts again).
-    pub(crate) fn another(&mut self, limit: u32) -> bool {
-        if self.used < limit {
-            self.used += 1;
-            true
-        } else {
-            self.used = 0;
-            false
-        }
-    }
-
-    pub(crate) fn reset(&mut self) {
-        self.used = 0;
-    }
-}
-
 #[derive(Clone, Debug)]
 pub struct Dtag {
-    id: AgentId,
+    core: BaselineCore,
     cfg: DtagConfig,
     graph: CsrGraph,
-    pairs: PairTable,
     gii: Gii,
     /// The reference measures odist from the robot's initial pose; ours starts on a vertex.
     origin: u32,
@@ -82,31 +54,26 @@ pub struct Dtag {
     /// pretended reached.
     current: u32,
     goal: Option<u32>,
-    at: u32,
-    resends: Resends,
 }
 
 impl Dtag {
     pub fn new(id: AgentId, graph: CsrGraph, start: u32, cfg: DtagConfig) -> Self {
         let n = graph.vertex_count();
         Dtag {
-            id,
+            core: BaselineCore::new(id, &graph, start, cfg.goal_resends),
             cfg,
-            pairs: PairTable::full(&graph),
             gii: Gii::new(n, cfg.initial_idleness_s, SimTime::ZERO),
             graph,
             origin: start,
             current: start,
             goal: None,
-            at: start,
-            resends: Resends::default(),
         }
     }
 
     /// U(v) from the current vertex: path cost in file units, origin distance in metres.
     pub fn utility(&self, v: u32) -> f64 {
         self.cfg.theta_idl * self.gii.get(v)
-            + self.cfg.theta_nav * self.graph.in_file_units(self.pairs.cost(self.current, v))
+            + self.cfg.theta_nav * self.graph.in_file_units(self.core.pairs.cost(self.current, v))
             + self.cfg.theta_odist * self.graph.euclid(self.origin, v)
     }
 
@@ -117,7 +84,7 @@ impl Dtag {
         self.gii.set(self.current, 0.0);
         let mut best: Option<(f64, u32)> = None;
         for v in 0..self.graph.vertex_count() as u32 {
-            if v == self.current || Some(v) == avoid || self.pairs.cost(self.current, v) == INF {
+            if v == self.current || Some(v) == avoid || self.core.pairs.cost(self.current, v) == INF {
                 continue;
             }
             let u = self.utility(v);
@@ -133,9 +100,9 @@ impl Dtag {
     /// table with `next` (sent as 0), drive.
     fn pick_and_broadcast(&mut self, now: SimTime, out: &mut Outbox) {
         self.goal = self.compute_next(now, None);
-        out.send(self.id, Recipient::All, Body::TargetReached { vertex: self.current });
+        out.send(self.core.id, Recipient::All, Body::TargetReached { vertex: self.current });
         if let Some(next) = self.goal {
-            out.send(self.id, Recipient::All, Body::Idleness(self.gii.to_message(Some(next), true)));
+            out.send(self.core.id, Recipient::All, Body::Idleness(self.gii.to_message(Some(next), true)));
         }
         out.go(self.goal);
     }
@@ -157,7 +124,7 @@ impl Strategy for Dtag {
     }
 
     fn on_message(&mut self, now: SimTime, msg: &Message, out: &mut Outbox) {
-        if msg.sender == self.id {
+        if msg.sender == self.core.id {
             return;
         }
         if let Body::Idleness(m) = &msg.body {
@@ -176,33 +143,29 @@ impl Strategy for Dtag {
     fn on_tick(&mut self, _now: SimTime, _out: &mut Outbox) {}
 
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
-        self.at = vertex;
+        self.core.at = vertex;
         if Some(vertex) != self.goal {
             return;
         }
         self.current = vertex;
-        self.resends.reset();
+        self.core.goal_reached();
         self.pick_and_broadcast(now, out);
     }
 
     fn on_arc_observed(&mut self, _arc: ArcObservation) {}
 
     fn on_position(&mut self, pos: Position) {
-        self.at = pos.last;
+        self.core.on_position(pos);
     }
 
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox) {
-        if self.resends.another(self.cfg.goal_resends) {
-            out.go(self.goal);
-        } else {
+        if !self.core.resend_interrupted(self.goal, out) {
             self.goal_not_complete(now, out);
         }
     }
 
     fn on_interference(&mut self, now: SimTime, out: &mut Outbox) {
-        out.send(self.id, Recipient::All, Body::Interference);
-        // The body pauses and resumes the goal; resuming counts as a resend.
-        if !self.resends.another(self.cfg.goal_resends) {
+        if self.core.interfered(true, out) {
             self.goal_not_complete(now, out);
         }
     }
@@ -212,11 +175,11 @@ impl Strategy for Dtag {
     }
 
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32> {
-        self.pairs.first_hop(from, goal)
+        self.core.next_hop(from, goal)
     }
 
     fn position(&self) -> u32 {
-        self.at
+        self.core.at
     }
 
     fn name(&self) -> &'static str {

@@ -5,6 +5,7 @@
 
 #![forbid(unsafe_code)]
 
+mod baseline;
 pub mod capability;
 pub mod dtag;
 pub mod experiment;

@@ -13,11 +13,10 @@
 
 use scenario::time::{SimDuration, SimTime};
 
-use crate::dtag::Resends;
+use crate::baseline::BaselineCore;
 use crate::graph::CsrGraph;
 use crate::idleness::Gii;
 use crate::message::{AgentId, ArcObservation, Body, Message, Outbox, Position, Recipient};
-use crate::paths::PairTable;
 use crate::strategy::Strategy;
 
 /// Which bid rule the auction uses.
@@ -68,11 +67,10 @@ struct Choosing {
 
 #[derive(Clone, Debug)]
 pub struct Ssi {
-    id: AgentId,
+    core: BaselineCore,
     rule: BidRule,
     cfg: SsiConfig,
     graph: CsrGraph,
-    pairs: PairTable,
     gii: Gii,
     bids: Vec<(f64, Option<AgentId>)>,
     /// The reference's `tasks`: the vertices whose bid I held at the last update. A forced
@@ -88,22 +86,19 @@ pub struct Ssi {
     choosing: Option<Choosing>,
     excluded: Vec<bool>,
     scratch: Vec<u32>,
-    at: u32,
     /// The first choice is the reference's first goal complete (it reports the start vertex).
     first_vertex: bool,
     /// A replacement for a failed `next` is being chosen: the goal is withheld meanwhile.
     replacing: bool,
-    resends: Resends,
 }
 
 impl Ssi {
     pub fn new(id: AgentId, graph: CsrGraph, start: u32, rule: BidRule, cfg: SsiConfig) -> Self {
         let n = graph.vertex_count();
         Ssi {
-            id,
+            core: BaselineCore::new(id, &graph, start, cfg.goal_resends),
             rule,
             cfg,
-            pairs: PairTable::full(&graph),
             gii: Gii::new(n, 2.0 * n as f64, SimTime::ZERO),
             bids: vec![(f64::INFINITY, None); n],
             tasks: vec![false; n],
@@ -115,10 +110,8 @@ impl Ssi {
             choosing: None,
             excluded: vec![false; n],
             scratch: Vec::with_capacity(n),
-            at: start,
             first_vertex: true,
             replacing: false,
-            resends: Resends::default(),
             graph,
         }
     }
@@ -129,7 +122,7 @@ impl Ssi {
 
     /// `U(c, v) = theta_idl * GII[v] + theta_hop * hops(c, v) * N`.
     pub fn utility(&self, c: u32, v: u32) -> f64 {
-        let hops = self.pairs.hops(c, v);
+        let hops = self.core.pairs.hops(c, v);
         if hops == u32::MAX {
             return f64::NEG_INFINITY;
         }
@@ -138,7 +131,7 @@ impl Ssi {
 
     /// Path cost in the `.graph` file's units.
     fn path(&self, a: u32, b: u32) -> f64 {
-        self.graph.in_file_units(self.pairs.cost(a, b))
+        self.graph.in_file_units(self.core.pairs.cost(a, b))
     }
 
     /// The standing bid on `v` (value, holder).
@@ -162,7 +155,7 @@ impl Ssi {
         let mut changed = false;
         let mut count = 0;
         for (t, b) in self.tasks.iter_mut().zip(&self.bids) {
-            let mine = b.1 == Some(self.id);
+            let mine = b.1 == Some(self.core.id);
             changed |= *t != mine;
             *t = mine;
             count += mine as usize;
@@ -282,8 +275,8 @@ impl Ssi {
         let b = self.bid(m);
         // The announcer forces its own bid, whatever stood; its task set follows at the next
         // update.
-        self.bids[m as usize] = (b, Some(self.id));
-        out.send(self.id, Recipient::All, Body::BidRequest { task: m, bid: b });
+        self.bids[m as usize] = (b, Some(self.core.id));
+        out.send(self.core.id, Recipient::All, Body::BidRequest { task: m, bid: b });
         let active = match self.rule {
             BidRule::Tour => 0, // never updated for DTAS in the reference: the wait is always 1 s
             BidRule::Partition => self.active_tasks,
@@ -306,8 +299,8 @@ impl Ssi {
             self.next = Some(m);
             if std::mem::take(&mut self.first_vertex) {
                 // The reference's first goal complete reports the start vertex and broadcasts.
-                out.send(self.id, Recipient::All, Body::TargetReached { vertex: self.current });
-                out.send(self.id, Recipient::All, Body::Idleness(self.gii.to_message(self.next, false)));
+                out.send(self.core.id, Recipient::All, Body::TargetReached { vertex: self.current });
+                out.send(self.core.id, Recipient::All, Body::Idleness(self.gii.to_message(self.next, false)));
             } else {
                 // We reached the target before this choice was made (the reference's blocking
                 // choice makes the goal complete wait for it): finish the goal complete's part
@@ -324,7 +317,9 @@ impl Ssi {
 
     fn greedy_override(&self, c: u32, m: u32) -> bool {
         let (mean, std) = self.gii.mean_std();
-        self.pairs.hops(c, m) <= 1 && self.gii.get(m) > mean + 2.0 * std && self.bids[m as usize].0 != 0.0
+        self.core.pairs.hops(c, m) <= 1
+            && self.gii.get(m) > mean + 2.0 * std
+            && self.bids[m as usize].0 != 0.0
     }
 
     /// The resends are used up: auction a replacement for `next` from the current vertex,
@@ -357,7 +352,7 @@ impl Strategy for Ssi {
     }
 
     fn on_message(&mut self, now: SimTime, msg: &Message, out: &mut Outbox) {
-        if msg.sender == self.id {
+        if msg.sender == self.core.id {
             return;
         }
         let j = msg.sender;
@@ -365,9 +360,13 @@ impl Strategy for Ssi {
             Body::BidRequest { task, bid } if (task as usize) < self.n() => {
                 self.update(task, bid, j);
                 let mine = self.bid(task);
-                self.update(task, mine, self.id);
-                if self.bids[task as usize].1 == Some(self.id) {
-                    out.send(self.id, Recipient::All, Body::Bid { task, bid: self.bids[task as usize].0 });
+                self.update(task, mine, self.core.id);
+                if self.bids[task as usize].1 == Some(self.core.id) {
+                    out.send(
+                        self.core.id,
+                        Recipient::All,
+                        Body::Bid { task, bid: self.bids[task as usize].0 },
+                    );
                 }
             }
             Body::Bid { task, bid } if (task as usize) < self.n() => self.update(task, bid, j),
@@ -383,7 +382,7 @@ impl Strategy for Ssi {
             return;
         }
         let m = ch.candidate;
-        if self.bids[m as usize].1 == Some(self.id) {
+        if self.bids[m as usize].1 == Some(self.core.id) {
             self.update_tasks();
             self.finish_choose(m, now, out);
         } else if self.greedy_override(ch.from, m) {
@@ -395,7 +394,7 @@ impl Strategy for Ssi {
     }
 
     fn on_arrived(&mut self, now: SimTime, vertex: u32, out: &mut Outbox) {
-        self.at = vertex;
+        self.core.at = vertex;
         if Some(vertex) != self.next || self.replacing {
             return;
         }
@@ -408,9 +407,9 @@ impl Strategy for Ssi {
         if let Some(n) = self.next {
             self.gii.set(n, 0.0);
         }
-        self.resends.reset();
-        out.send(self.id, Recipient::All, Body::TargetReached { vertex });
-        out.send(self.id, Recipient::All, Body::Idleness(self.gii.to_message(self.next, false)));
+        self.core.goal_reached();
+        out.send(self.core.id, Recipient::All, Body::TargetReached { vertex });
+        out.send(self.core.id, Recipient::All, Body::Idleness(self.gii.to_message(self.next, false)));
         out.go(self.next);
         if let Some(n) = self.next
             && self.choosing.is_none()
@@ -422,24 +421,21 @@ impl Strategy for Ssi {
     fn on_arc_observed(&mut self, _arc: ArcObservation) {}
 
     fn on_position(&mut self, pos: Position) {
-        self.at = pos.last;
+        self.core.on_position(pos);
     }
 
     fn on_interrupted(&mut self, now: SimTime, out: &mut Outbox) {
+        // Nothing to resend while no goal is out (none chosen yet, or a replacement is).
         if self.next.is_none() || self.replacing {
             return;
         }
-        if self.resends.another(self.cfg.goal_resends) {
-            out.go(self.next);
-        } else {
+        if !self.core.resend_interrupted(self.next, out) {
             self.goal_not_complete(now, out);
         }
     }
 
     fn on_interference(&mut self, now: SimTime, out: &mut Outbox) {
-        out.send(self.id, Recipient::All, Body::Interference);
-        // The body pauses and resumes the goal; resuming counts as a resend.
-        if self.next.is_some() && !self.replacing && !self.resends.another(self.cfg.goal_resends) {
+        if self.core.interfered(self.next.is_some() && !self.replacing, out) {
             self.goal_not_complete(now, out);
         }
     }
@@ -449,11 +445,11 @@ impl Strategy for Ssi {
     }
 
     fn path_next_hop(&self, from: u32, goal: u32) -> Option<u32> {
-        self.pairs.first_hop(from, goal)
+        self.core.next_hop(from, goal)
     }
 
     fn position(&self) -> u32 {
-        self.at
+        self.core.at
     }
 
     fn name(&self) -> &'static str {
