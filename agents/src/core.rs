@@ -24,27 +24,16 @@ use allocation::{Body, Message, Outbox, Strategy};
 use glam::DVec2;
 use scenario::time::SimTime;
 
-use crate::gridpath::GridPlanner;
+pub use crate::brain::Brain;
 use crate::metrics::{
     AgentMetrics, ArcEvent, GoalChange, GoalLog, KindCounts, KindTally, Percentiles, TaskCounts,
 };
-use crate::nav::{Command, Limits, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
+use crate::nav::{Command, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
 pub use crate::notes::Note;
 use crate::route::{Applied, Route, vertex_pos};
-use crate::router::{BLOCKED_ARC_METRES, Router};
-use crate::watchdog::{Finding, IdleReason, StuckRule, Watchdog, free_space};
+use crate::router::BLOCKED_ARC_METRES;
+use crate::watchdog::{Finding, IdleReason, Observation, StuckRule, Watchdog, free_space};
 use crate::wire_map;
-
-/// The strategy and everything it was built from.
-pub struct Brain {
-    pub strategy: Box<dyn Strategy>,
-    pub graph: CsrGraph,
-    pub limits: Limits,
-    /// Plans each leg on the static occupancy map (graph edges are not straight lines).
-    pub planner: GridPlanner,
-    /// The baselines' routing memory of blocked edges (None for SAUDE, which routes itself).
-    pub router: Option<Router>,
-}
 
 /// What the core needs beyond its brain.
 #[derive(Clone, Copy, Debug)]
@@ -329,8 +318,14 @@ impl AgentCore {
         let has_goal = self.route.goal.is_some();
         let waiting = self.interference.paused(input.now);
         let (now, goal) = (input.now, self.route.goal);
-        let finding =
-            self.watchdog.observe(now, self.cfg.dt, pose.position, has_goal, waiting, at_vertex, free);
+        let seen = Observation {
+            position: pose.position,
+            has_goal,
+            waiting,
+            progressed: at_vertex,
+            free_space: free,
+        };
+        let finding = self.watchdog.observe(now, self.cfg.dt, seen);
         let note = match finding {
             Finding::Fine => return,
             Finding::Idle { since, reason } => Note::Idle { since, reason, pose },

@@ -11,7 +11,7 @@ use allocation::graph::CsrGraph;
 use allocation::{GoalUpdate, Outbox};
 use glam::DVec2;
 
-use crate::core::Brain;
+use crate::brain::Brain;
 use crate::nav::Navigator;
 
 /// What a goal update did to the route.

@@ -72,6 +72,21 @@ impl fmt::Display for IdleReason {
     }
 }
 
+/// What the body did in one control tick, as the watchdog judges it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// Where the robot is.
+    pub position: DVec2,
+    /// It holds a goal.
+    pub has_goal: bool,
+    /// It stands still on purpose (e.g. an interference pause).
+    pub waiting: bool,
+    /// It reached a vertex this tick.
+    pub progressed: bool,
+    /// Its scan sees free space around it ([`free_space`]).
+    pub free_space: bool,
+}
+
 /// What the watchdog found this tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Finding {
@@ -132,20 +147,9 @@ impl Watchdog {
         }
     }
 
-    /// One control tick of `dt` seconds at `now`, the robot at `position`: `has_goal`, `waiting`
-    /// (standing still on purpose, e.g. an interference pause), `progressed` (a vertex reached
-    /// this tick), `free_space` around it.
-    #[allow(clippy::too_many_arguments)]
-    pub fn observe(
-        &mut self,
-        now: SimTime,
-        dt: f64,
-        position: DVec2,
-        has_goal: bool,
-        waiting: bool,
-        progressed: bool,
-        free_space: bool,
-    ) -> Finding {
+    /// One control tick of `dt` seconds at `now`, in which the body did what `seen` says.
+    pub fn observe(&mut self, now: SimTime, dt: f64, seen: Observation) -> Finding {
+        let Observation { position, has_goal, waiting, progressed, free_space } = seen;
         if let Some(l) = self.last {
             self.distance_m += (position - l).length();
         }
@@ -207,13 +211,24 @@ mod tests {
         SimTime::from_secs_f64(s)
     }
 
+    /// A tick's observation: at `position`, with or without a goal, waiting, progressed, free.
+    fn seen(
+        position: DVec2,
+        has_goal: bool,
+        waiting: bool,
+        progressed: bool,
+        free_space: bool,
+    ) -> Observation {
+        Observation { position, has_goal, waiting, progressed, free_space }
+    }
+
     #[test]
     fn no_progress_with_a_goal_is_stuck_after_a_minute_and_gives_up_after_five() {
         let mut w = Watchdog::new(StuckRule::default());
         let p = DVec2::new(1.0, 1.0);
         let mut found = Vec::new();
         for k in 0..=3100 {
-            let f = w.observe(t(k as f64 * 0.1), 0.1, p, true, false, false, true);
+            let f = w.observe(t(k as f64 * 0.1), 0.1, seen(p, true, false, false, true));
             if f != Finding::Fine {
                 found.push((k, f));
             }
@@ -231,7 +246,7 @@ mod tests {
         for k in 0..2000 {
             let x = if (k / 50) % 2 == 0 { (k % 50) as f64 * 0.02 } else { 1.0 - (k % 50) as f64 * 0.02 };
             assert_eq!(
-                w.observe(t(k as f64 * 0.1), 0.1, DVec2::new(x, 0.0), true, false, false, true),
+                w.observe(t(k as f64 * 0.1), 0.1, seen(DVec2::new(x, 0.0), true, false, false, true)),
                 Finding::Fine
             );
         }
@@ -245,11 +260,7 @@ mod tests {
                 let f = w.observe(
                     t(k as f64 * 0.1),
                     0.1,
-                    DVec2::ZERO,
-                    true,
-                    waiting,
-                    k % progress_every == 0,
-                    free,
+                    seen(DVec2::ZERO, true, waiting, k % progress_every == 0, free),
                 );
                 assert_eq!(f, Finding::Fine, "{progress_every} {waiting} {free}");
             }
@@ -262,7 +273,7 @@ mod tests {
         let mut w = Watchdog::new(StuckRule::default());
         w.idle_reason = IdleReason::Arrived(4);
         let found: Vec<_> = (0..100)
-            .map(|k| w.observe(t(k as f64 * 0.1), 0.1, DVec2::ZERO, false, false, false, true))
+            .map(|k| w.observe(t(k as f64 * 0.1), 0.1, seen(DVec2::ZERO, false, false, false, true)))
             .filter(|f| *f != Finding::Fine)
             .collect();
         assert_eq!(found, vec![Finding::Idle { since: t(0.0), reason: IdleReason::Arrived(4) }]);

@@ -97,7 +97,9 @@ pub fn main() -> ExitCode {
             Some(code) => code,
             None => agents::cli::main_with_args(prefixed("agent", args)),
         },
-        Command::LatencyAgent { args } => agents::latency::main_with_args(prefixed("latency-agent", args)),
+        Command::LatencyAgent { args } => {
+            crate::latency::agent::main_with_args(prefixed("latency-agent", args))
+        }
         Command::Latency(args) => match crate::latency::resolve(&args, default_out)
             .and_then(|cfg| crate::latency::create_out(&cfg).map(|()| cfg))
         {

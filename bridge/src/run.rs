@@ -39,9 +39,10 @@ use bus::services::{self, run_config};
 use bus::wire::{HARNESS, MAX_AGENTS, ParticipantId, WORLD};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use iceoryx2::node::{Node, NodeBuilder};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{CallbackProgression, EventId, NodeName, WaitSetBuilder, ipc};
-use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunResult};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Locality, Sample, SampleKind};
@@ -156,9 +157,54 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
         .map_err(|e| format!("declare the Zenoh publisher: {e}"))?;
 
     let (tx, rx) = crossbeam_channel::unbounded::<Event>();
-    let data_tx = tx.clone();
+    let _data_sub = subscribe_data(&session, opts, tx.clone())?;
+    let _live_sub = subscribe_hosts(&session, opts, tx)?;
+
+    let flags = Arc::new(Flags::default());
+    let sides = Sides { local, local_agents, remote, remote_agents };
+    let inbound = {
+        let (opts, sides, flags) = (opts.clone(), sides.clone(), Arc::clone(&flags));
+        std::thread::Builder::new()
+            .name("bridge-in".into())
+            .spawn(move || {
+                let r = inbound_loop(&opts, &sides, &rx, &flags);
+                flags.stop.store(true, Ordering::SeqCst);
+                r
+            })
+            .map_err(|e| format!("start the inbound thread: {e}"))?
+    };
+
+    let mut sent = RouteCounts::default();
+    let outbound = outbound_loop(opts, &sides, &publisher, &flags, &mut sent);
+    flags.stop.store(true, Ordering::SeqCst);
+    let inbound = inbound.join().map_err(|_| "the inbound thread panicked".to_string())?;
+    let _ = session.close().wait();
+    let (received, refused, partitions) = inbound?;
+    let report = BridgeReport {
+        host: opts.host.clone(),
+        sent: sent.to_map(),
+        received: received.to_map(),
+        refused,
+        partitions,
+        exit: outbound?,
+    };
+    if let Some(dir) = &opts.out {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())? + "\n";
+        let path = dir.join(format!("bridge-{}.json", opts.host));
+        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(report)
+}
+
+/// Other hosts' frames, as `Event::Data` on `tx` (this host's own key is skipped).
+fn subscribe_data(
+    session: &zenoh::Session,
+    opts: &BridgeOptions,
+    data_tx: Sender<Event>,
+) -> Result<zenoh::pubsub::Subscriber<()>, String> {
+    let prefix = key_prefix(opts.run_id);
     let own_key = format!("{prefix}/data/{}", opts.host);
-    let _data_sub = session
+    session
         .declare_subscriber(format!("{prefix}/data/*"))
         .allowed_origin(Locality::Remote)
         .callback(move |s: Sample| {
@@ -167,12 +213,20 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
             }
         })
         .wait()
-        .map_err(|e| format!("declare the Zenoh subscriber: {e}"))?;
-    let live_tx: Sender<Event> = tx;
+        .map_err(|e| format!("declare the Zenoh subscriber: {e}"))
+}
+
+/// Other hosts' liveliness tokens, as `Event::Alive`, `Gone` or `Incompatible` on `tx`.
+fn subscribe_hosts(
+    session: &zenoh::Session,
+    opts: &BridgeOptions,
+    live_tx: Sender<Event>,
+) -> Result<zenoh::pubsub::Subscriber<()>, String> {
+    let prefix = key_prefix(opts.run_id);
     let host_key = format!("{prefix}/host/");
     let me = opts.host.clone();
     let own_fingerprint = format!("{:016x}", bus::wire::layout_fingerprint());
-    let _live_sub = session
+    session
         .liveliness()
         .declare_subscriber(format!("{prefix}/host/*/*"))
         .history(true)
@@ -195,45 +249,7 @@ pub fn run(opts: &BridgeOptions) -> Result<BridgeReport, String> {
             });
         })
         .wait()
-        .map_err(|e| format!("declare the Zenoh liveliness subscriber: {e}"))?;
-
-    let stop = Arc::new(AtomicBool::new(false));
-    // Set once the run's final clock tick crossed this bridge, either way.
-    let run_over = Arc::new(AtomicBool::new(false));
-    let inbound = {
-        let (opts, stop, run_over) = (opts.clone(), Arc::clone(&stop), Arc::clone(&run_over));
-        let (local, local_agents) = (local.clone(), local_agents.clone());
-        std::thread::Builder::new()
-            .name("bridge-in".into())
-            .spawn(move || {
-                let r = inbound_loop(&opts, &local, &local_agents, &rx, &stop, &run_over);
-                stop.store(true, Ordering::SeqCst);
-                r
-            })
-            .map_err(|e| format!("start the inbound thread: {e}"))?
-    };
-
-    let mut sent = RouteCounts::default();
-    let outbound =
-        outbound_loop(opts, &local, &remote, &remote_agents, &publisher, &stop, &run_over, &mut sent);
-    stop.store(true, Ordering::SeqCst);
-    let inbound = inbound.join().map_err(|_| "the inbound thread panicked".to_string())?;
-    let _ = session.close().wait();
-    let (received, refused, partitions) = inbound?;
-    let report = BridgeReport {
-        host: opts.host.clone(),
-        sent: sent.to_map(),
-        received: received.to_map(),
-        refused,
-        partitions,
-        exit: outbound?,
-    };
-    if let Some(dir) = &opts.out {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())? + "\n";
-        let path = dir.join(format!("bridge-{}.json", opts.host));
-        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    Ok(report)
+        .map_err(|e| format!("declare the Zenoh liveliness subscriber: {e}"))
 }
 
 fn all_participants(plan: &HostPlan) -> Vec<ParticipantId> {
@@ -257,70 +273,108 @@ fn bridge_node(run_id: u64, host: &str, role: &str) -> Result<Node<ipc::Service>
         .map_err(|e| format!("create node {name}: {e:?}"))
 }
 
+/// Who lives where, as this bridge sees it: participants on its own host and elsewhere, and
+/// the agents among them (in the order of [`all_participants`]).
+#[derive(Clone, Debug)]
+struct Sides {
+    local: Vec<ParticipantId>,
+    local_agents: Vec<ParticipantId>,
+    remote: Vec<ParticipantId>,
+    remote_agents: Vec<ParticipantId>,
+}
+
+/// What the two directions tell each other.
+#[derive(Default)]
+struct Flags {
+    /// Either side stopped: the other stops too.
+    stop: AtomicBool,
+    /// The run's final clock tick crossed this bridge, either way.
+    run_over: AtomicBool,
+}
+
 /// Local -> Zenoh. Returns why it stopped.
-#[allow(clippy::too_many_arguments)]
 fn outbound_loop(
     opts: &BridgeOptions,
-    local: &[ParticipantId],
-    remote: &[ParticipantId],
-    remote_agents: &[ParticipantId],
+    sides: &Sides,
     publisher: &zenoh::pubsub::Publisher<'_>,
-    stop: &AtomicBool,
-    run_over: &AtomicBool,
+    flags: &Flags,
     sent: &mut RouteCounts,
 ) -> Result<String, String> {
     let node = bridge_node(opts.run_id, &opts.host, "out")?;
     // Install iceoryx2's SIGINT/SIGTERM handling now (it is lazy otherwise).
     let _ = node.wait(Duration::ZERO);
-    let local_agents: Vec<ParticipantId> =
-        local.iter().copied().filter(|&p| (p as usize) < MAX_AGENTS).collect();
-    let mut outlets =
-        ports::outlets(&node, run_bus(opts), remote_agents, &local_agents).map_err(|e| e.to_string())?;
-    let mut wake_services = Vec::new();
-    let mut listeners = Vec::new();
-    for &p in remote {
-        let service = services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p)
-            .map_err(|e| e.to_string())?;
-        let listener =
-            service.listener_builder().create().map_err(|e| format!("bridge listener on wake/{p}: {e:?}"))?;
-        wake_services.push(service);
-        listeners.push(listener);
-    }
+    let mut out = Outbound::open(&node, opts, sides)?;
+    let taps = WakeTaps::open(&node, opts, &sides.remote)?;
     let waitset =
         WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| format!("create WaitSet: {e:?}"))?;
     let mut guards = Vec::new();
-    for l in &listeners {
+    for l in &taps.listeners {
         guards.push(waitset.attach_notification(l).map_err(|e| format!("attach listener: {e:?}"))?);
     }
-    let is_local = |p: ParticipantId| local.contains(&p);
-    let mut woken: Vec<Option<WakeHint>> = vec![None; remote.len()];
-    // Tick-done and commands are for the world alone: the main host keeps its own.
-    let world_is_local = local.contains(&WORLD);
-    outlets.retain(|o| !(world_is_local && matches!(o.route(), Route::TickDone | Route::Commands)));
-    let mut frame_buf = Vec::with_capacity(8 * 1024);
-    // Barrier frames of one pass, in buffers reused from pass to pass.
-    let mut barriers: Vec<(Route, Vec<u8>)> = Vec::new();
-    let mut barrier_count;
-    let mut seen_local = false;
-    let mut local_gone_since: Option<Instant> = None;
-    let mut last_presence_check = Instant::now();
+    let mut presence = LocalPresence::new();
     loop {
-        if stop.load(Ordering::SeqCst) {
+        if flags.stop.load(Ordering::SeqCst) {
             return Ok("the inbound side stopped".into());
         }
-        // What local senders told each remote participant (index as in `remote`): the union of
-        // their wake hints, None for not woken.
+        if !taps.wait(&waitset, &guards, &mut out.woken)? {
+            return Ok("SIGTERM/SIGINT".into());
+        }
+        out.forward(sides, publisher, &flags.run_over, sent)?;
+        if presence.all_gone(opts, &sides.local) {
+            return Ok("every participant of this host has exited".into());
+        }
+    }
+}
+
+/// The wake-up listeners of the remote participants (index as in `Sides::remote`): a local
+/// sender wakes its receiver abroad through them.
+struct WakeTaps {
+    listeners: Vec<Listener<ipc::Service>>,
+    _services: Vec<services::EventService>,
+}
+
+impl WakeTaps {
+    fn open(
+        node: &Node<ipc::Service>,
+        opts: &BridgeOptions,
+        remote: &[ParticipantId],
+    ) -> Result<WakeTaps, String> {
+        let mut taps = WakeTaps { listeners: Vec::new(), _services: Vec::new() };
+        for &p in remote {
+            let service = services::open_wake_service(node, opts.run_id, opts.plan.agents(), p)
+                .map_err(|e| e.to_string())?;
+            let listener = service
+                .listener_builder()
+                .create()
+                .map_err(|e| format!("bridge listener on wake/{p}: {e:?}"))?;
+            taps._services.push(service);
+            taps.listeners.push(listener);
+        }
+        Ok(taps)
+    }
+
+    /// Add what local senders told remote participant `i` to `woken[i]` (the union of their
+    /// wake hints).
+    fn drain(&self, i: usize, woken: &mut [Option<WakeHint>]) {
+        let _ = self.listeners[i].try_wait(|event| {
+            let hint = WakeHint::from_event_id(event.id.as_value());
+            woken[i] = Some(woken[i].map_or(hint, |h| h.union(hint)));
+        });
+    }
+
+    /// Fill `woken` with this pass's wake-ups, blocking up to 100 ms when there is none yet.
+    /// False on SIGTERM/SIGINT.
+    fn wait(
+        &self,
+        waitset: &WaitSet<ipc::Service>,
+        guards: &[WaitSetGuard<'_, '_, ipc::Service>],
+        woken: &mut [Option<WakeHint>],
+    ) -> Result<bool, String> {
         woken.fill(None);
-        let drain = |i: usize, woken: &mut [Option<WakeHint>]| {
-            let _ = listeners[i].try_wait(|event| {
-                let hint = WakeHint::from_event_id(event.id.as_value());
-                woken[i] = Some(woken[i].map_or(hint, |h| h.union(hint)));
-            });
-        };
         // Drain every listener before blocking, not only those the WaitSet reports: iceoryx2
         // can leave a listener marked "notified" with nothing to read, and then skips every
         // later notify's write (see `bus::waiter`); only a drain clears the mark.
-        (0..listeners.len()).for_each(|i| drain(i, &mut woken));
+        (0..self.listeners.len()).for_each(|i| self.drain(i, woken));
         let timeout =
             if woken.iter().any(Option::is_some) { Duration::ZERO } else { Duration::from_millis(100) };
         let result = waitset
@@ -328,7 +382,7 @@ fn outbound_loop(
                 |id| {
                     for (i, guard) in guards.iter().enumerate() {
                         if id.has_event_from(guard) {
-                            drain(i, &mut woken);
+                            self.drain(i, woken);
                         }
                     }
                     CallbackProgression::Continue
@@ -336,38 +390,57 @@ fn outbound_loop(
                 timeout,
             )
             .map_err(|e| format!("wait on WaitSet: {e:?}"))?;
-        if result == WaitSetRunResult::TerminationRequest {
-            return Ok("SIGTERM/SIGINT".into());
-        }
-        // Barriers first: everything their senders published before them is already queued, so
-        // forwarding the rest before them keeps each host's causal order.
-        barrier_count = 0;
-        for outlet in outlets.iter_mut().filter(|o| o.route().is_barrier()) {
-            let (route, agent) = (outlet.route(), outlet.scan_agent());
-            outlet
-                .drain(&mut |bytes| {
-                    if is_local(header_sender(bytes)) {
-                        if route == Route::Clock && is_final_tick(bytes) {
-                            run_over.store(true, Ordering::SeqCst);
-                        }
-                        if barrier_count == barriers.len() {
-                            barriers.push((route, Vec::with_capacity(128)));
-                        }
-                        let slot = &mut barriers[barrier_count];
-                        slot.0 = route;
-                        frame::encode(route, agent, bytes, &mut slot.1);
-                        barrier_count += 1;
-                    }
-                })
-                .map_err(|e| e.to_string())?;
-        }
+        Ok(result != WaitSetRunResult::TerminationRequest)
+    }
+}
+
+/// The outbound side's ports and buffers, reused from pass to pass.
+struct Outbound {
+    outlets: Vec<Box<dyn ports::Outlet>>,
+    /// What local senders told each remote participant this pass (index as in `Sides::remote`):
+    /// the union of their wake hints, None for not woken.
+    woken: Vec<Option<WakeHint>>,
+    frame_buf: Vec<u8>,
+    /// Barrier frames of one pass; the first `barrier_count` are this pass's.
+    barriers: Vec<(Route, Vec<u8>)>,
+    barrier_count: usize,
+}
+
+impl Outbound {
+    fn open(node: &Node<ipc::Service>, opts: &BridgeOptions, sides: &Sides) -> Result<Outbound, String> {
+        let mut outlets = ports::outlets(node, run_bus(opts), &sides.remote_agents, &sides.local_agents)
+            .map_err(|e| e.to_string())?;
+        // Tick-done and commands are for the world alone: the main host keeps its own.
+        let world_is_local = sides.local.contains(&WORLD);
+        outlets.retain(|o| !(world_is_local && matches!(o.route(), Route::TickDone | Route::Commands)));
+        Ok(Outbound {
+            outlets,
+            woken: vec![None; sides.remote.len()],
+            frame_buf: Vec::with_capacity(8 * 1024),
+            barriers: Vec::new(),
+            barrier_count: 0,
+        })
+    }
+
+    /// One pass: every local sample whose sender lives here goes to Zenoh, barriers after the
+    /// rest, then the wake frame naming the remote participants woken.
+    fn forward(
+        &mut self,
+        sides: &Sides,
+        publisher: &zenoh::pubsub::Publisher<'_>,
+        run_over: &AtomicBool,
+        sent: &mut RouteCounts,
+    ) -> Result<(), String> {
+        let is_local = |p: ParticipantId| sides.local.contains(&p);
+        self.take_barriers(&is_local, run_over)?;
         let mut put_error = None;
-        for outlet in outlets.iter_mut().filter(|o| !o.route().is_barrier()) {
+        let frame_buf = &mut self.frame_buf;
+        for outlet in self.outlets.iter_mut().filter(|o| !o.route().is_barrier()) {
             let (route, agent) = (outlet.route(), outlet.scan_agent());
             outlet
                 .drain(&mut |bytes| {
                     if put_error.is_none() && is_local(header_sender(bytes)) {
-                        frame::encode(route, agent, bytes, &mut frame_buf);
+                        frame::encode(route, agent, bytes, frame_buf);
                         match publisher.put(frame_buf.as_slice()).wait() {
                             Ok(()) => sent.add(route),
                             Err(e) => put_error = Some(format!("Zenoh put: {e}")),
@@ -376,7 +449,7 @@ fn outbound_loop(
                 })
                 .map_err(|e| e.to_string())?;
         }
-        for (route, f) in &barriers[..barrier_count] {
+        for (route, f) in &self.barriers[..self.barrier_count] {
             let route = *route;
             if put_error.is_none() {
                 match publisher.put(f.as_slice()).wait() {
@@ -386,31 +459,85 @@ fn outbound_loop(
             }
         }
         // The wake-ups last: each receiver abroad is woken once everything for it has arrived.
-        if woken.iter().any(Option::is_some) && put_error.is_none() {
-            let pairs =
-                woken.iter().zip(remote).filter_map(|(h, &p)| h.map(|h| (p as u8, h.event_id() as u8)));
-            frame::encode_wake(pairs, &mut frame_buf);
-            match publisher.put(frame_buf.as_slice()).wait() {
+        if self.woken.iter().any(Option::is_some) && put_error.is_none() {
+            let pairs = self
+                .woken
+                .iter()
+                .zip(&sides.remote)
+                .filter_map(|(h, &p)| h.map(|h| (p as u8, h.event_id() as u8)));
+            frame::encode_wake(pairs, &mut self.frame_buf);
+            match publisher.put(self.frame_buf.as_slice()).wait() {
                 Ok(()) => sent.add(Route::Wake),
                 Err(e) => put_error = Some(format!("Zenoh put: {e}")),
             }
         }
-        if let Some(e) = put_error {
-            return Err(e);
+        match put_error {
+            Some(e) => Err(e),
+            None => Ok(()),
         }
-        if last_presence_check.elapsed() >= Duration::from_millis(500) {
-            last_presence_check = Instant::now();
-            let any = local.iter().any(|&p| bus::cleanup::participant_alive(opts.run_id, p));
-            seen_local |= any;
-            match (any, local_gone_since) {
-                (true, _) => local_gone_since = None,
-                (false, None) if seen_local => local_gone_since = Some(Instant::now()),
-                (false, Some(t)) if t.elapsed() >= opts.idle_exit => {
-                    return Ok("every participant of this host has exited".into());
-                }
-                _ => {}
-            }
+    }
+
+    /// Encode the barrier streams' local samples (clock, tick-done) into `barriers`, to be put
+    /// after the rest: everything their senders published before them is already queued, so
+    /// forwarding the rest before them keeps each host's causal order.
+    fn take_barriers(
+        &mut self,
+        is_local: &dyn Fn(ParticipantId) -> bool,
+        run_over: &AtomicBool,
+    ) -> Result<(), String> {
+        self.barrier_count = 0;
+        let (barriers, barrier_count) = (&mut self.barriers, &mut self.barrier_count);
+        for outlet in self.outlets.iter_mut().filter(|o| o.route().is_barrier()) {
+            let (route, agent) = (outlet.route(), outlet.scan_agent());
+            outlet
+                .drain(&mut |bytes| {
+                    if is_local(header_sender(bytes)) {
+                        if route == Route::Clock && is_final_tick(bytes) {
+                            run_over.store(true, Ordering::SeqCst);
+                        }
+                        if *barrier_count == barriers.len() {
+                            barriers.push((route, Vec::with_capacity(128)));
+                        }
+                        let slot = &mut barriers[*barrier_count];
+                        slot.0 = route;
+                        frame::encode(route, agent, bytes, &mut slot.1);
+                        *barrier_count += 1;
+                    }
+                })
+                .map_err(|e| e.to_string())?;
         }
+        Ok(())
+    }
+}
+
+/// Whether this host's own participants are still there, looked at every 500 ms.
+struct LocalPresence {
+    seen_local: bool,
+    local_gone_since: Option<Instant>,
+    last_check: Instant,
+}
+
+impl LocalPresence {
+    fn new() -> LocalPresence {
+        LocalPresence { seen_local: false, local_gone_since: None, last_check: Instant::now() }
+    }
+
+    /// True once the host's participants, after they were seen, have all been gone for
+    /// `opts.idle_exit`.
+    fn all_gone(&mut self, opts: &BridgeOptions, local: &[ParticipantId]) -> bool {
+        if self.last_check.elapsed() < Duration::from_millis(500) {
+            return false;
+        }
+        self.last_check = Instant::now();
+        let any = local.iter().any(|&p| bus::cleanup::participant_alive(opts.run_id, p));
+        self.seen_local |= any;
+        match (any, self.local_gone_since) {
+            (true, _) => self.local_gone_since = None,
+            (false, None) if self.seen_local => self.local_gone_since = Some(Instant::now()),
+            (false, Some(t)) if t.elapsed() >= opts.idle_exit => return true,
+            _ => {}
+        }
+        false
     }
 }
 
@@ -433,42 +560,15 @@ type InboundResult = (RouteCounts, u64, Vec<Partition>);
 /// Zenoh -> local, and the proxy nodes of the other hosts' participants.
 fn inbound_loop(
     opts: &BridgeOptions,
-    local: &[ParticipantId],
-    local_agents: &[ParticipantId],
+    sides: &Sides,
     rx: &Receiver<Event>,
-    stop: &AtomicBool,
-    run_over: &AtomicBool,
+    flags: &Flags,
 ) -> Result<InboundResult, String> {
     let started = Instant::now();
     let node = bridge_node(opts.run_id, &opts.host, "in")?;
-    let remote_agents: Vec<ParticipantId> = all_participants(&opts.plan)
-        .into_iter()
-        .filter(|&p| (p as usize) < MAX_AGENTS && !local_agents.contains(&p))
-        .collect();
-    let mut inlets =
-        ports::inlets(&node, run_bus(opts), local_agents, &remote_agents).map_err(|e| e.to_string())?;
-    let mut inlet_index: BTreeMap<(Route, u8), usize> = BTreeMap::new();
-    for (i, inlet) in inlets.iter().enumerate() {
-        inlet_index.insert((inlet.route(), inlet.scan_agent()), i);
-    }
-    let mut notifiers: Vec<(ParticipantId, Notifier<ipc::Service>, _)> = Vec::new();
-    for &p in local {
-        let service = services::open_wake_service(&node, opts.run_id, opts.plan.agents(), p)
-            .map_err(|e| e.to_string())?;
-        let notifier =
-            service.notifier_builder().create().map_err(|e| format!("bridge notifier on wake/{p}: {e:?}"))?;
-        notifiers.push((p, notifier, service));
-    }
-    let others: Vec<String> = opts.plan.hosts().filter(|h| *h != opts.host).map(str::to_string).collect();
-    let mut proxies: BTreeMap<String, Vec<Node<ipc::Service>>> = BTreeMap::new();
-    let mut received = RouteCounts::default();
-    let mut refused = 0u64;
-    let mut partitions = Vec::new();
-    let mut ready_written = false;
+    let mut inbound = Inbound::open(&node, opts, sides, started)?;
     let mut batch: Vec<Event> = Vec::with_capacity(256);
-    // Wake-ups of the batch per local participant id: the union of the senders' hints.
-    let mut wake: Vec<Option<WakeHint>> = vec![None; bus::wire::MAX_PARTICIPANTS];
-    while !stop.load(Ordering::SeqCst) {
+    while !flags.stop.load(Ordering::SeqCst) {
         match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(e) => batch.push(e),
             Err(RecvTimeoutError::Timeout) => continue,
@@ -480,106 +580,193 @@ fn inbound_loop(
                 Err(_) => break,
             }
         }
-        // Local participants to wake once the whole batch is published (bit p = participant p).
-        wake.fill(None);
+        inbound.wake.fill(None);
         for event in batch.drain(..) {
-            match event {
-                Event::Data(sample) => {
-                    let bytes = sample.payload().to_bytes();
-                    let Ok(f) = frame::decode(&bytes) else {
-                        refused += 1;
-                        continue;
-                    };
-                    if f.route == Route::Wake {
-                        for (who, event) in frame::wake_pairs(f.bytes) {
-                            let hint = WakeHint::from_event_id(event as usize);
-                            if let Some(slot) = wake.get_mut(who as usize) {
-                                *slot = Some(slot.map_or(hint, |h| h.union(hint)));
-                            }
-                        }
-                        received.add(f.route);
-                        continue;
-                    }
-                    let header = f.header();
-                    let Some(&i) =
-                        inlet_index.get(&(f.route, if f.route.is_per_agent() { f.scan_agent } else { 0 }))
-                    else {
-                        refused += 1;
-                        continue;
-                    };
-                    if header.run_id != opts.run_id || f.bytes.len() > inlets[i].envelope_size() {
-                        refused += 1;
-                        continue;
-                    }
-                    if f.route == Route::Clock && is_final_tick(f.bytes) {
-                        run_over.store(true, Ordering::SeqCst);
-                    }
-                    inlets[i].publish(f.bytes).map_err(|e| e.to_string())?;
-                    received.add(f.route);
-                }
-                Event::Alive(host) if others.contains(&host) && !proxies.contains_key(&host) => {
-                    let mut nodes = Vec::new();
-                    for p in opts.plan.participants_on(&host) {
-                        let name = services::node_name(opts.run_id, p);
-                        let node_name =
-                            NodeName::new(&name).map_err(|e| format!("node name {name}: {e:?}"))?;
-                        nodes.push(
-                            NodeBuilder::new()
-                                .name(&node_name)
-                                .config(&run_config(opts.run_id).map_err(|e| e.to_string())?)
-                                .create::<ipc::Service>()
-                                .map_err(|e| format!("create proxy node {name}: {e:?}"))?,
-                        );
-                    }
-                    eprintln!("bridge {}: host {host} is connected", opts.host);
-                    proxies.insert(host, nodes);
-                }
-                Event::Gone(host) if run_over.load(Ordering::SeqCst) && proxies.remove(&host).is_some() => {
-                    eprintln!("bridge {}: host {host} left after the run's final tick", opts.host);
-                }
-                Event::Gone(host) if proxies.remove(&host).is_some() => {
-                    let agents: Vec<ParticipantId> = opts
-                        .plan
-                        .participants_on(&host)
-                        .into_iter()
-                        .filter(|&p| (p as usize) < MAX_AGENTS)
-                        .collect();
-                    eprintln!(
-                        "bridge {}: host {host} is gone (its bridge died or the link broke): agents {agents:?} are partitioned",
-                        opts.host
-                    );
-                    partitions.push(Partition {
-                        host,
-                        agents,
-                        after_seconds: started.elapsed().as_secs_f64(),
-                    });
-                    // Let local processes notice now rather than at their next timeout.
-                    wake.fill(Some(WakeHint::EVERYTHING));
-                }
-                Event::Incompatible(host, theirs) => {
-                    return Err(format!(
-                        "host {host}'s bridge was built with another wire layout (fingerprint {theirs}, this one {:016x}): \
-                         build patrolbench and patrolbench-bridge from the same sources on every host",
-                        bus::wire::layout_fingerprint()
-                    ));
-                }
-                Event::Alive(_) | Event::Gone(_) => {}
-            }
+            inbound.on_event(event, &flags.run_over)?;
         }
-        for (p, notifier, _) in &notifiers {
-            if let Some(hint) = wake[*p as usize] {
+        inbound.notify()?;
+        inbound.write_ready_once()?;
+    }
+    Ok((inbound.received, inbound.refused, inbound.partitions))
+}
+
+/// The inbound side's ports, the proxy nodes and what it counted.
+/// (Fields drop in order: the proxy nodes go first, the ports last.)
+struct Inbound<'a> {
+    opts: &'a BridgeOptions,
+    started: Instant,
+    proxies: BTreeMap<String, Vec<Node<ipc::Service>>>,
+    /// The other hosts of the plan.
+    others: Vec<String>,
+    /// The local participants' wake-up notifiers (with the service each belongs to).
+    notifiers: Vec<(ParticipantId, Notifier<ipc::Service>, services::EventService)>,
+    inlet_index: BTreeMap<(Route, u8), usize>,
+    inlets: Vec<Box<dyn ports::Inlet>>,
+    received: RouteCounts,
+    refused: u64,
+    partitions: Vec<Partition>,
+    ready_written: bool,
+    /// Wake-ups of the batch per local participant id: the union of the senders' hints.
+    wake: Vec<Option<WakeHint>>,
+}
+
+impl<'a> Inbound<'a> {
+    fn open(
+        node: &Node<ipc::Service>,
+        opts: &'a BridgeOptions,
+        sides: &Sides,
+        started: Instant,
+    ) -> Result<Inbound<'a>, String> {
+        let inlets = ports::inlets(node, run_bus(opts), &sides.local_agents, &sides.remote_agents)
+            .map_err(|e| e.to_string())?;
+        let mut inlet_index: BTreeMap<(Route, u8), usize> = BTreeMap::new();
+        for (i, inlet) in inlets.iter().enumerate() {
+            inlet_index.insert((inlet.route(), inlet.scan_agent()), i);
+        }
+        let mut notifiers = Vec::new();
+        for &p in &sides.local {
+            let service = services::open_wake_service(node, opts.run_id, opts.plan.agents(), p)
+                .map_err(|e| e.to_string())?;
+            let notifier = service
+                .notifier_builder()
+                .create()
+                .map_err(|e| format!("bridge notifier on wake/{p}: {e:?}"))?;
+            notifiers.push((p, notifier, service));
+        }
+        Ok(Inbound {
+            opts,
+            started,
+            proxies: BTreeMap::new(),
+            others: opts.plan.hosts().filter(|h| *h != opts.host).map(str::to_string).collect(),
+            notifiers,
+            inlet_index,
+            inlets,
+            received: RouteCounts::default(),
+            refused: 0,
+            partitions: Vec::new(),
+            ready_written: false,
+            wake: vec![None; bus::wire::MAX_PARTICIPANTS],
+        })
+    }
+
+    fn on_event(&mut self, event: Event, run_over: &AtomicBool) -> Result<(), String> {
+        match event {
+            Event::Data(sample) => self.on_data(&sample, run_over)?,
+            Event::Alive(host) if self.others.contains(&host) && !self.proxies.contains_key(&host) => {
+                self.connect(host)?;
+            }
+            Event::Gone(host) if run_over.load(Ordering::SeqCst) && self.proxies.remove(&host).is_some() => {
+                eprintln!("bridge {}: host {host} left after the run's final tick", self.opts.host);
+            }
+            Event::Gone(host) if self.proxies.remove(&host).is_some() => self.partitioned(host),
+            Event::Incompatible(host, theirs) => {
+                return Err(format!(
+                    "host {host}'s bridge was built with another wire layout (fingerprint {theirs}, this one {:016x}): \
+                     build patrolbench and patrolbench-bridge from the same sources on every host",
+                    bus::wire::layout_fingerprint()
+                ));
+            }
+            Event::Alive(_) | Event::Gone(_) => {}
+        }
+        Ok(())
+    }
+
+    /// A frame from another host: a wake frame's wake-ups are noted for the end of the batch;
+    /// a sample is published into its local service.
+    fn on_data(&mut self, sample: &Sample, run_over: &AtomicBool) -> Result<(), String> {
+        let bytes = sample.payload().to_bytes();
+        let Ok(f) = frame::decode(&bytes) else {
+            self.refused += 1;
+            return Ok(());
+        };
+        if f.route == Route::Wake {
+            for (who, event) in frame::wake_pairs(f.bytes) {
+                let hint = WakeHint::from_event_id(event as usize);
+                if let Some(slot) = self.wake.get_mut(who as usize) {
+                    *slot = Some(slot.map_or(hint, |h| h.union(hint)));
+                }
+            }
+            self.received.add(f.route);
+            return Ok(());
+        }
+        let header = f.header();
+        let Some(&i) =
+            self.inlet_index.get(&(f.route, if f.route.is_per_agent() { f.scan_agent } else { 0 }))
+        else {
+            self.refused += 1;
+            return Ok(());
+        };
+        if header.run_id != self.opts.run_id || f.bytes.len() > self.inlets[i].envelope_size() {
+            self.refused += 1;
+            return Ok(());
+        }
+        if f.route == Route::Clock && is_final_tick(f.bytes) {
+            run_over.store(true, Ordering::SeqCst);
+        }
+        self.inlets[i].publish(f.bytes).map_err(|e| e.to_string())?;
+        self.received.add(f.route);
+        Ok(())
+    }
+
+    /// Host `host`'s bridge is alive: a proxy node for each of its participants.
+    fn connect(&mut self, host: String) -> Result<(), String> {
+        let opts = self.opts;
+        let mut nodes = Vec::new();
+        for p in opts.plan.participants_on(&host) {
+            let name = services::node_name(opts.run_id, p);
+            let node_name = NodeName::new(&name).map_err(|e| format!("node name {name}: {e:?}"))?;
+            nodes.push(
+                NodeBuilder::new()
+                    .name(&node_name)
+                    .config(&run_config(opts.run_id).map_err(|e| e.to_string())?)
+                    .create::<ipc::Service>()
+                    .map_err(|e| format!("create proxy node {name}: {e:?}"))?,
+            );
+        }
+        eprintln!("bridge {}: host {host} is connected", opts.host);
+        self.proxies.insert(host, nodes);
+        Ok(())
+    }
+
+    /// Host `host` went away during the run (its proxies are gone already): a partition.
+    fn partitioned(&mut self, host: String) {
+        let agents: Vec<ParticipantId> = self
+            .opts
+            .plan
+            .participants_on(&host)
+            .into_iter()
+            .filter(|&p| (p as usize) < MAX_AGENTS)
+            .collect();
+        eprintln!(
+            "bridge {}: host {host} is gone (its bridge died or the link broke): agents {agents:?} are partitioned",
+            self.opts.host
+        );
+        self.partitions.push(Partition { host, agents, after_seconds: self.started.elapsed().as_secs_f64() });
+        // Let local processes notice now rather than at their next timeout.
+        self.wake.fill(Some(WakeHint::EVERYTHING));
+    }
+
+    /// The batch's wake-ups, each local receiver once, after every sample was published.
+    fn notify(&self) -> Result<(), String> {
+        for (p, notifier, _) in &self.notifiers {
+            if let Some(hint) = self.wake[*p as usize] {
                 notifier
                     .notify_with_custom_event_id(EventId::new(hint.event_id()))
                     .map_err(|e| format!("notify wake/{p}: {e:?}"))?;
             }
         }
-        if !ready_written && others.iter().all(|h| proxies.contains_key(h)) {
-            ready_written = true;
-            if let Some(dir) = &opts.out {
-                let path = dir.join(format!("bridge-{}.ready", opts.host));
+        Ok(())
+    }
+
+    /// `bridge-<host>.ready` once every other host is connected.
+    fn write_ready_once(&mut self) -> Result<(), String> {
+        if !self.ready_written && self.others.iter().all(|h| self.proxies.contains_key(h)) {
+            self.ready_written = true;
+            if let Some(dir) = &self.opts.out {
+                let path = dir.join(format!("bridge-{}.ready", self.opts.host));
                 std::fs::write(&path, "connected\n").map_err(|e| format!("{}: {e}", path.display()))?;
             }
         }
+        Ok(())
     }
-    Ok((received, refused, partitions))
 }

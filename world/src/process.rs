@@ -24,11 +24,12 @@
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
+use bus::wire::LaserScan;
 use bus::wire::{
     ALL_AGENTS, ClockTick, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, RobotPose, RobotPoses, TickDone,
     VelocityCommand as WireCommand, WORLD, agent_bit,
 };
-use bus::{BusNode, WaitOutcome};
+use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
 use scenario::spec::Scenario;
 
 use crate::clock::{Clock, ClockMode, Gate};
@@ -69,42 +70,102 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     if opts.team > MAX_ROBOTS {
         return Err(format!("--agents {}: the bus carries at most {MAX_ROBOTS} robots", opts.team));
     }
-    let mut world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
-    let bus =
-        BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
-    let mut clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
-    let mut poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
-    let mut scan_pubs = (0..opts.team as u32)
-        .map(|a| bus.scan_publisher(a))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(err("scan publishers"))?;
-    let mut done_sub = bus.subscriber::<TickDone>().map_err(err("tick-done subscriber"))?;
-    let mut cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
-    let mut waiter = bus.waiter(false).map_err(err("waiter"))?;
-    let mut wakers = bus.wakers();
-
-    let mut clock = Clock::new(
-        opts.clock,
-        scenario.rates.physics_dt(),
-        scenario.rates.control_period(),
-        opts.heartbeat_timeout,
-    )
-    .with_startup_timeout(bus::services::startup_allowance(opts.team));
-    let start = Instant::now();
-    for a in 0..opts.team as u32 {
-        clock.register(a, start);
+    let world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
+    let ports = Ports::open(opts)?;
+    let mut run = Session::new(scenario, opts, world, ports);
+    while run.world.time() < run.end {
+        run.publish_scans()?;
+        let tick = run.publish_control_tick()?;
+        run.wait_for_gate(&tick)?;
+        if run.outcome.interrupted {
+            break;
+        }
+        run.world.step_physics(&run.commands);
+        run.clock.advance();
     }
-    let end = scenario::SimTime::ZERO + opts.duration.unwrap_or(scenario.duration);
-    let mut commands = vec![VelocityCommand::default(); opts.team];
-    let mut heard: BTreeSet<u32> = BTreeSet::new();
-    let mut outcome = RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new() };
-    let mut poses = Box::<RobotPoses>::default();
-    let mut last_liveness_check = Instant::now();
+    run.finish()
+}
 
-    while world.time() < end {
+/// The world's ends of the bus.
+/// (Fields drop in order: the node goes last.)
+struct Ports {
+    wakers: Wakers,
+    waiter: Waiter,
+    cmd_sub: Subscriber<WireCommand>,
+    done_sub: Subscriber<TickDone>,
+    /// One per agent, index = agent id.
+    scan_pubs: Vec<Publisher<LaserScan>>,
+    poses_pub: Publisher<RobotPoses>,
+    clock_pub: Publisher<ClockTick>,
+    bus: BusNode,
+}
+
+impl Ports {
+    fn open(opts: &RunOptions) -> Result<Ports, String> {
+        let bus =
+            BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
+        let clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
+        let poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
+        let scan_pubs = (0..opts.team as u32)
+            .map(|a| bus.scan_publisher(a))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(err("scan publishers"))?;
+        let done_sub = bus.subscriber::<TickDone>().map_err(err("tick-done subscriber"))?;
+        let cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
+        let waiter = bus.waiter(false).map_err(err("waiter"))?;
+        let wakers = bus.wakers();
+        Ok(Ports { wakers, waiter, cmd_sub, done_sub, scan_pubs, poses_pub, clock_pub, bus })
+    }
+}
+
+/// A bus-driven run in progress: the world, its clock protocol's state and its ports.
+struct Session<'a> {
+    opts: &'a RunOptions,
+    world: World,
+    ports: Ports,
+    clock: Clock,
+    end: scenario::SimTime,
+    /// The newest command of each agent, applied to every physics tick until the next.
+    commands: Vec<VelocityCommand>,
+    /// Agents heard from at least once (only those can be found gone).
+    heard: BTreeSet<u32>,
+    outcome: RunOutcome,
+    poses: Box<RobotPoses>,
+    last_liveness_check: Instant,
+}
+
+impl<'a> Session<'a> {
+    fn new(scenario: &Scenario, opts: &'a RunOptions, world: World, ports: Ports) -> Session<'a> {
+        let mut clock = Clock::new(
+            opts.clock,
+            scenario.rates.physics_dt(),
+            scenario.rates.control_period(),
+            opts.heartbeat_timeout,
+        )
+        .with_startup_timeout(bus::services::startup_allowance(opts.team));
+        let start = Instant::now();
+        for a in 0..opts.team as u32 {
+            clock.register(a, start);
+        }
+        Session {
+            opts,
+            world,
+            ports,
+            clock,
+            end: scenario::SimTime::ZERO + opts.duration.unwrap_or(scenario.duration),
+            commands: vec![VelocityCommand::default(); opts.team],
+            heard: BTreeSet::new(),
+            outcome: RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new() },
+            poses: Box::<RobotPoses>::default(),
+            last_liveness_check: Instant::now(),
+        }
+    }
+
+    /// The scans due at this tick, straight into shared memory.
+    fn publish_scans(&mut self) -> Result<(), String> {
+        let world = &mut self.world;
         let now = world.time();
-        // scans due at this tick, straight into shared memory
-        for (r, publisher) in scan_pubs.iter_mut().enumerate() {
+        for (r, publisher) in self.ports.scan_pubs.iter_mut().enumerate() {
             if world.robots()[r].alive && world.scan_due(r) {
                 let mut loan =
                     publisher.loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;
@@ -123,154 +184,188 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 loan.send().map_err(err("send a scan"))?;
             }
         }
-        let control = clock.is_control_tick();
+        Ok(())
+    }
+
+    /// At a control tick: the poses and the clock tick, then every live agent woken (a dropped
+    /// one now and then). Returns this tick (published or not, it is what the agents answer).
+    fn publish_control_tick(&mut self) -> Result<ClockTick, String> {
+        let now = self.world.time();
+        let control = self.clock.is_control_tick();
         let tick = ClockTick {
-            tick: world.tick(),
+            tick: self.world.tick(),
             sim_time_us: now.micros(),
             is_control_tick: true,
             is_final: false,
         };
         if control {
-            fill_poses(&world, &mut poses);
-            poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
-            clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
-            for a in 0..opts.team as u32 {
-                if clock.is_live(a) {
-                    wakers.wake(&bus, a).map_err(err("wake an agent"))?;
-                } else if (world.tick() / clock.ticks_per_control()).is_multiple_of(DROPPED_WAKE_EVERY) {
+            let p = &mut self.ports;
+            fill_poses(&self.world, &mut self.poses);
+            p.poses_pub.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+            p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+            for a in 0..self.opts.team as u32 {
+                if self.clock.is_live(a) {
+                    p.wakers.wake(&p.bus, a).map_err(err("wake an agent"))?;
+                } else if (self.world.tick() / self.clock.ticks_per_control())
+                    .is_multiple_of(DROPPED_WAKE_EVERY)
+                {
                     // a dropped agent may have been restarted: let it hear the clock now and
                     // then (notifying a dead process's listener is slow: not every tick)
-                    let _ = wakers.wake(&bus, a);
+                    let _ = p.wakers.wake(&p.bus, a);
                 }
             }
         }
+        Ok(tick)
+    }
+
+    /// Wait until the tick may go on (or a stop signal, which sets `outcome.interrupted`),
+    /// collecting tick-done and commands meanwhile.
+    fn wait_for_gate(&mut self, tick: &ClockTick) -> Result<(), String> {
         let mut last_publish = Instant::now();
-        // wait until the tick may go on, collecting tick-done and commands meanwhile
         loop {
             let wall = Instant::now();
-            while let Some(s) = done_sub.receive().map_err(err("receive tick-done"))? {
-                let d = s.payload().payload;
-                rejoin_if_restarted(d.agent, &mut clock, &mut world, &mut outcome, opts, wall);
-                heard.insert(d.agent);
-                clock.tick_done(d.agent, d.tick, wall);
-            }
-            while let Some(s) = cmd_sub.receive().map_err(err("receive a command"))? {
-                let c = s.payload().payload;
-                rejoin_if_restarted(c.agent, &mut clock, &mut world, &mut outcome, opts, wall);
-                if let Some(slot) = commands.get_mut(c.agent as usize) {
-                    let goal = (c.goal != NO_GOAL).then_some(c.goal);
-                    *slot = VelocityCommand {
-                        linear: c.vx,
-                        angular: c.omega,
-                        goal,
-                        interferences: c.interferences,
-                    };
-                    heard.insert(c.agent);
-                    clock.heard_from(c.agent, wall);
-                }
-            }
-            let gate = clock.gate(wall);
+            self.collect(wall)?;
+            let gate = self.clock.gate(wall);
             let waiting = matches!(gate, Gate::WaitForAgents(_));
             // An agent that started late (or missed its wake-up) gets the tick again; agents
             // ignore a tick number they already answered.
             if waiting && wall.duration_since(last_publish) > REPUBLISH_AFTER {
                 last_publish = wall;
-                poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
-                clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
-                for a in clock.missing_agents() {
-                    wakers.wake(&bus, a).map_err(err("wake an agent"))?;
-                }
+                self.republish(tick)?;
             }
-            if waiting && wall.duration_since(last_liveness_check) > Duration::from_millis(250) {
-                last_liveness_check = wall;
-                // an agent we heard from whose node is gone has exited
-                loop {
-                    let gone = clock
-                        .missing_agents()
-                        .find(|a| heard.contains(a) && !bus::cleanup::participant_alive(opts.run_id, *a));
-                    match gone {
-                        Some(a) => clock.exited(a),
-                        None => break,
-                    }
-                }
+            if waiting && wall.duration_since(self.last_liveness_check) > Duration::from_millis(250) {
+                self.last_liveness_check = wall;
+                self.find_exited();
             }
-            for a in clock.take_dropped() {
-                world.set_robot_alive(a as usize, false);
-                commands[a as usize] = VelocityCommand::default();
-                outcome.dropped.push((a, world.time().micros()));
-                eprintln!(
-                    "world: agent {a} is gone at {}: its robot stops; the run goes on without it",
-                    world.time()
-                );
-                // A dead process's ports slow every publisher that still delivers to them until
-                // iceoryx2 cleans its node up: do it now (the harness does too).
-                let _ = bus::cleanup::cleanup_dead_nodes(opts.run_id);
-            }
-            let timeout = match clock.gate(Instant::now()) {
-                Gate::Go => break,
+            self.drop_gone();
+            let timeout = match self.clock.gate(Instant::now()) {
+                Gate::Go => return Ok(()),
                 Gate::WaitForAgents(_) => Duration::from_millis(100),
                 Gate::WaitUntil(t) => t.saturating_duration_since(Instant::now()),
             };
-            match waiter.wait(timeout).map_err(err("wait"))? {
+            match self.ports.waiter.wait(timeout).map_err(err("wait"))? {
                 WaitOutcome::Shutdown => {
-                    outcome.interrupted = true;
-                    break;
+                    self.outcome.interrupted = true;
+                    return Ok(());
                 }
                 WaitOutcome::Woken | WaitOutcome::Timeout => {}
             }
         }
-        if outcome.interrupted {
-            break;
-        }
-        world.step_physics(&commands);
-        clock.advance();
     }
-    let now = world.time();
-    let tick =
-        ClockTick { tick: world.tick(), sim_time_us: now.micros(), is_control_tick: true, is_final: true };
-    clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
-    let mut waiting_for: BTreeSet<u32> = clock.live_agents().collect();
-    for &a in &waiting_for {
-        let _ = wakers.wake(&bus, a);
-    }
-    // Stay until every live agent has seen the final tick (it answers with a tick-done): a
-    // publisher that goes away takes its undelivered samples with it.
-    let deadline = Instant::now() + FINAL_TICK_GRACE;
-    while !waiting_for.is_empty() && Instant::now() < deadline && !outcome.interrupted {
-        while let Some(s) = done_sub.receive().map_err(err("receive tick-done"))? {
+
+    /// Take every tick-done and command queued (heard at `wall`).
+    fn collect(&mut self, wall: Instant) -> Result<(), String> {
+        while let Some(s) = self.ports.done_sub.receive().map_err(err("receive tick-done"))? {
             let d = s.payload().payload;
-            if d.tick >= tick.tick {
-                waiting_for.remove(&d.agent);
+            self.rejoin_if_restarted(d.agent, wall);
+            self.heard.insert(d.agent);
+            self.clock.tick_done(d.agent, d.tick, wall);
+        }
+        while let Some(s) = self.ports.cmd_sub.receive().map_err(err("receive a command"))? {
+            let c = s.payload().payload;
+            self.rejoin_if_restarted(c.agent, wall);
+            if let Some(slot) = self.commands.get_mut(c.agent as usize) {
+                let goal = (c.goal != NO_GOAL).then_some(c.goal);
+                *slot =
+                    VelocityCommand { linear: c.vx, angular: c.omega, goal, interferences: c.interferences };
+                self.heard.insert(c.agent);
+                self.clock.heard_from(c.agent, wall);
             }
         }
-        waiting_for.retain(|&a| bus::cleanup::participant_alive(opts.run_id, a));
-        if let WaitOutcome::Shutdown = waiter.wait(Duration::from_millis(50)).map_err(err("wait"))? {
-            break;
+        Ok(())
+    }
+
+    /// The same poses and tick again, and the agents that have not answered woken.
+    fn republish(&mut self, tick: &ClockTick) -> Result<(), String> {
+        let now = self.world.time();
+        let p = &mut self.ports;
+        p.poses_pub.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+        p.clock_pub.send(tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+        for a in self.clock.missing_agents() {
+            p.wakers.wake(&p.bus, a).map_err(err("wake an agent"))?;
+        }
+        Ok(())
+    }
+
+    /// An agent we heard from whose node is gone has exited.
+    fn find_exited(&mut self) {
+        loop {
+            let gone = self
+                .clock
+                .missing_agents()
+                .find(|a| self.heard.contains(a) && !bus::cleanup::participant_alive(self.opts.run_id, *a));
+            match gone {
+                Some(a) => self.clock.exited(a),
+                None => break,
+            }
         }
     }
-    Ok((world, outcome))
-}
 
-/// A dropped agent whose node is alive again (the harness restarted it) rejoins the clock and
-/// its robot moves again. Samples a dead process left in a queue do not count: its node is gone.
-fn rejoin_if_restarted(
-    agent: u32,
-    clock: &mut Clock,
-    world: &mut World,
-    outcome: &mut RunOutcome,
-    opts: &RunOptions,
-    wall: Instant,
-) {
-    if (agent as usize) >= opts.team
-        || clock.is_live(agent)
-        || !bus::cleanup::participant_alive(opts.run_id, agent)
-    {
-        return;
+    /// The robots of agents the clock dropped stop and leave the floor.
+    fn drop_gone(&mut self) {
+        for a in self.clock.take_dropped() {
+            self.world.set_robot_alive(a as usize, false);
+            self.commands[a as usize] = VelocityCommand::default();
+            self.outcome.dropped.push((a, self.world.time().micros()));
+            eprintln!(
+                "world: agent {a} is gone at {}: its robot stops; the run goes on without it",
+                self.world.time()
+            );
+            // A dead process's ports slow every publisher that still delivers to them until
+            // iceoryx2 cleans its node up: do it now (the harness does too).
+            let _ = bus::cleanup::cleanup_dead_nodes(self.opts.run_id);
+        }
     }
-    clock.register(agent, wall);
-    world.set_robot_alive(agent as usize, true);
-    outcome.rejoined.push((agent, world.time().micros()));
-    eprintln!("world: agent {agent} is back at {}: its robot moves again", world.time());
+
+    /// A dropped agent whose node is alive again (the harness restarted it) rejoins the clock
+    /// and its robot moves again. Samples a dead process left in a queue do not count: its node
+    /// is gone.
+    fn rejoin_if_restarted(&mut self, agent: u32, wall: Instant) {
+        if (agent as usize) >= self.opts.team
+            || self.clock.is_live(agent)
+            || !bus::cleanup::participant_alive(self.opts.run_id, agent)
+        {
+            return;
+        }
+        self.clock.register(agent, wall);
+        self.world.set_robot_alive(agent as usize, true);
+        self.outcome.rejoined.push((agent, self.world.time().micros()));
+        eprintln!("world: agent {agent} is back at {}: its robot moves again", self.world.time());
+    }
+
+    /// The final tick, and a wait until every live agent has seen it (it answers with a
+    /// tick-done): a publisher that goes away takes its undelivered samples with it.
+    fn finish(mut self) -> Result<(World, RunOutcome), String> {
+        let now = self.world.time();
+        let tick = ClockTick {
+            tick: self.world.tick(),
+            sim_time_us: now.micros(),
+            is_control_tick: true,
+            is_final: true,
+        };
+        let p = &mut self.ports;
+        p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
+        let mut waiting_for: BTreeSet<u32> = self.clock.live_agents().collect();
+        for &a in &waiting_for {
+            let _ = p.wakers.wake(&p.bus, a);
+        }
+        let deadline = Instant::now() + FINAL_TICK_GRACE;
+        while !waiting_for.is_empty() && Instant::now() < deadline && !self.outcome.interrupted {
+            while let Some(s) = p.done_sub.receive().map_err(err("receive tick-done"))? {
+                let d = s.payload().payload;
+                if d.tick >= tick.tick {
+                    waiting_for.remove(&d.agent);
+                }
+            }
+            waiting_for.retain(|&a| bus::cleanup::participant_alive(self.opts.run_id, a));
+            if let WaitOutcome::Shutdown = p.waiter.wait(Duration::from_millis(50)).map_err(err("wait"))? {
+                break;
+            }
+        }
+        let Session { world, ports, outcome, .. } = self;
+        drop(ports);
+        Ok((world, outcome))
+    }
 }
 
 /// Turn a bus error into a message saying what the world was doing.

@@ -146,25 +146,32 @@ pub struct ScanScratch {
     inv: Vec<[f32; 2]>,
 }
 
+/// Where a scan is taken from: the sensor's position and heading, and the disc of the robot
+/// that carries it (which its own sensor does not see).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Viewpoint {
+    pub origin: [f32; 2],
+    pub heading: f32,
+    pub own_disc: Option<usize>,
+}
+
 /// Dynamic obstacles at the time of the scan.
 pub struct DynamicScene<'a> {
     pub rects: &'a [Rect],
     pub discs: &'a [Disc],
 }
 
-/// Fill `out[i]` with the distance along beam `i` to the nearest obstacle, or `beams.range` if
-/// nothing is hit. `skip_disc` is the scanning robot's own disc.
-#[allow(clippy::too_many_arguments)]
+/// Fill `out[i]` with the distance along beam `i` to the nearest obstacle seen from `from`, or
+/// `beams.range` if nothing is hit.
 pub fn scan(
     index: &StaticIndex,
     dynamic: &DynamicScene<'_>,
-    skip_disc: Option<usize>,
-    origin: [f32; 2],
-    heading: f32,
+    from: Viewpoint,
     beams: &BeamTable,
     scratch: &mut ScanScratch,
     out: &mut [f32],
 ) {
+    let Viewpoint { origin, heading, own_disc: skip_disc } = from;
     let n = beams.beams.min(out.len());
     let range = beams.range;
     out[..n].fill(range);
@@ -412,7 +419,8 @@ mod tests {
         let mut out = [0.0; 4];
         let mut scratch = ScanScratch::default();
         let none = DynamicScene { rects: &[], discs: &[] };
-        scan(&index, &none, None, [1.0, 0.5], 0.0, &beams, &mut scratch, &mut out);
+        let from = Viewpoint { origin: [1.0, 0.5], heading: 0.0, own_disc: None };
+        scan(&index, &none, from, &beams, &mut scratch, &mut out);
         // beams at -pi (west), -pi/2 (south), 0 (east), pi/2 (north)
         for (got, want) in out.iter().zip([2.0, 0.5, 2.0, 0.5]) {
             assert!((got - want).abs() < 1e-5, "{out:?}");

@@ -510,16 +510,12 @@ impl World {
             SensorKind::Depth => &self.depth.1,
         };
         let scene = DynamicScene { rects: &self.dyn_rects, discs: &self.dyn_discs };
-        scan::scan(
-            &self.index,
-            &scene,
-            Some(robot),
-            [pose.x as f32, pose.y as f32],
-            pose.theta as f32,
-            beams,
-            &mut self.scratch,
-            out,
-        );
+        let from = scan::Viewpoint {
+            origin: [pose.x as f32, pose.y as f32],
+            heading: pose.theta as f32,
+            own_disc: Some(robot),
+        };
+        scan::scan(&self.index, &scene, from, beams, &mut self.scratch, out);
     }
 
     /// The same scan by rapier ray casts (the correctness oracle; slower).

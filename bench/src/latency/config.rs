@@ -5,7 +5,7 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Duration;
 
-pub use agents::latency::Announcers;
+pub use super::plan::Announcers;
 use clap::Args;
 
 use super::placement;

@@ -8,7 +8,6 @@ use std::time::{Duration, Instant};
 
 use clap::ValueEnum;
 
-use agents::latency::{AgentLatencyRecords, monotonic_ns, round_plan};
 use allocation::graph::CsrGraph;
 use bus::hosts::{HostPlan, MAIN_HOST};
 use bus::wire::{AgentSet, ClockTick, HARNESS, TickDone};
@@ -16,7 +15,9 @@ use bus::{BusNode, WaitOutcome};
 use scenario::time::SimTime;
 
 use super::config::{LatencyConfig, LatencyError, err};
+use super::plan::{SCENARIO, round_plan};
 use super::procs::{reap, spawn_role};
+use super::records::{AgentLatencyRecords, monotonic_ns};
 
 /// How long agents get to start and answer the first prepare tick.
 const STARTUP: Duration = Duration::from_secs(20);
@@ -164,7 +165,7 @@ pub fn negotiations(
         wakers.prepare(&bus, i).map_err(|e| err(e.to_string()))?;
     }
     let team = AgentSet::first(n as usize);
-    let scenario = scenario::embedded::find(agents::latency::SCENARIO)
+    let scenario = scenario::embedded::find(SCENARIO)
         .ok_or_else(|| err("the embedded Cumberland scenario is missing"))?
         .load()
         .map_err(|e| err(e.to_string()))?;

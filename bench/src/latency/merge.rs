@@ -1,7 +1,7 @@
 //! Merging the per-process records of one team, round by round, into latency histograms
 //! (nanoseconds). Every stamp is CLOCK_MONOTONIC, so differences across processes are valid.
 
-use agents::latency::AgentLatencyRecords;
+use super::records::AgentLatencyRecords;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
@@ -142,7 +142,7 @@ pub fn merge(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use agents::latency::{AnnounceRecord, RoundTime};
+    use crate::latency::records::{AnnounceRecord, RoundTime};
 
     #[test]
     fn rounds_merge_across_processes_and_skip_the_warmup() {

@@ -1,17 +1,21 @@
 //! `patrolbench latency`: negotiation round trip and shortest-path update latency across real
-//! processes, beside the raw iceoryx2 transport measured in the same run.
+//! processes, beside the raw iceoryx2 transport measured in the same run. Both sides of the
+//! benchmark live here: the harness and, in [`agent`], the latency agents it starts.
 //!
-//! For each team size N it spawns N latency-agent processes ([`agents::latency`]) and drives
-//! a fixed number of SAUDE negotiations as a clock-only world ([`drive`]), in blocks: each
-//! block runs the raw ping-pong and the raw N-way fan-out ([`bus::raw`]) with peers spawned as
-//! the same binary's hidden `latency-agent --role pong|leaf`, then its share of the
-//! negotiations, and the blocks are pooled. Records of every process carry
-//! CLOCK_MONOTONIC stamps and are merged per round ([`merge`]) into histograms ([`hist`]);
-//! [`measure`](mod@measure) runs it all with the processes of [`procs`]; [`rows`] are what a
-//! run reports, [`output`] writes them as the table, `latency.json` and `.hgrm` files,
-//! [`figure`] as the SVG; [`placement`] pins each measurement to its CPUs (`--cpus`);
-//! [`config`] holds the options. This file only runs the command: no submodule uses it.
+//! For each team size N it spawns N latency-agent processes (this binary's hidden
+//! `latency-agent` role, [`agent`]) and drives a fixed number of SAUDE negotiations as a
+//! clock-only world ([`drive`]), in blocks: each block runs the raw ping-pong and the raw N-way
+//! fan-out ([`bus::raw`]) with peers spawned as the same role's `--role pong|leaf`, then its
+//! share of the negotiations, and the blocks are pooled. Harness and agents derive the same
+//! round plan ([`plan`]); every process's records ([`records`]) carry CLOCK_MONOTONIC stamps
+//! and are merged per round ([`merge`]) into histograms ([`hist`]); [`measure`](mod@measure)
+//! runs it all with the processes of [`procs`]; [`rows`] are what a run reports, [`output`]
+//! writes them as the table, `latency.json` and `.hgrm` files, [`figure`] as the SVG;
+//! [`placement`] pins each measurement to its CPUs (`--cpus`); [`config`] holds the options.
+//! The agent side uses only [`plan`] and [`records`] of the harness side's modules. This file
+//! only runs the command: no submodule uses it.
 
+pub mod agent;
 pub mod config;
 pub mod drive;
 pub mod figure;
@@ -20,7 +24,9 @@ pub mod measure;
 pub mod merge;
 pub mod output;
 pub mod placement;
+pub mod plan;
 pub mod procs;
+pub mod records;
 pub mod rows;
 
 pub use config::{Announcers, LatencyArgs, LatencyConfig, LatencyError, create_out, resolve};

@@ -218,7 +218,7 @@ struct Options<'a> {
     spin: bool,
     notify_always: bool,
     all_reply: bool,
-    announcers: agents::latency::Announcers,
+    announcers: super::plan::Announcers,
     seed: u64,
 }
 
