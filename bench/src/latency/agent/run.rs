@@ -320,7 +320,7 @@ impl Agent {
         }
         if self.last_tick.is_some_and(|t| tick.tick <= t) {
             // The harness repeats the first prepare tick until every agent is up.
-            if self.last_tick == Some(tick.tick) && tick.tick % 2 == 0 {
+            if self.last_tick == Some(tick.tick) && tick.tick.is_multiple_of(2) {
                 self.ctx.report(tick.tick)?;
             }
             return Ok(TickStep::Next);
@@ -330,7 +330,7 @@ impl Agent {
         if index as usize >= self.script.plans.len() {
             return Ok(TickStep::Next);
         }
-        if tick.tick % 2 == 0 {
+        if tick.tick.is_multiple_of(2) {
             self.begin_round(index, tick.tick)?;
         } else if let Some(r) =
             self.round.as_mut().filter(|r| r.index == index && r.plan.announcer == self.ctx.me)
