@@ -1,49 +1,30 @@
-//! The report a run writes is a page a person can look at (issue 6): headless Chromium renders
-//! `index.html` with every figure, and the screenshot is far from blank.
+//! The report a run writes is a page a person can look at, with figures a paper can use:
+//! headless Chromium renders `index.html` with every figure (the screenshot is far from blank),
+//! and lays out each figure on its own so the test can read the real geometry of every label
+//! (`getBoundingClientRect` after the browser's own font layout): text at least 12 px, no two
+//! labels overlapping (the critical-difference diagram's above all), whole-number ticks on the
+//! axes of counts and seconds, one colour per method across every figure, and the wall moves,
+//! kills and partitions marked on the time axis. The page states the experiment and has the
+//! per-robot table.
 //!
 //! Needs Debian's `chromium` (`./scripts/test` installs it when missing).
 
-use std::process::Command;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+use std::process::{Command, Output};
 
 use integration_tests::{describe, run_patrolbench, scratch};
 
 fn chromium() -> Option<String> {
     ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
         .iter()
-        .find(|p| std::path::Path::new(p).is_file())
+        .find(|p| Path::new(p).is_file())
         .map(|p| p.to_string())
 }
 
-#[test]
-fn index_html_renders_with_its_figures_in_headless_chromium() {
-    let browser =
-        chromium().expect("chromium is not installed: run ./scripts/test, which installs Debian's chromium");
-    let out = scratch("screenshot");
-    let run = out.join("run");
-    let o = run_patrolbench(&[
-        "run",
-        "--preset",
-        "grid-test",
-        "--methods",
-        "saude,dtag",
-        "--duration",
-        "4m",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", describe(&o));
-    let html = std::fs::read_to_string(run.join("index.html")).unwrap();
-    let figures: Vec<&str> =
-        html.match_indices("figures/").map(|(i, _)| &html[i..i + html[i..].find('"').unwrap()]).collect();
-    assert!(figures.len() >= 4, "index.html shows {} figures", figures.len());
-    for f in &figures {
-        let svg = std::fs::read_to_string(run.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
-        assert!(svg.contains("<svg") && svg.trim_end().ends_with("</svg>"), "{f} is not a complete SVG");
-    }
-    let shot = out.join("index.png");
-    let profile = out.join("chromium-profile");
-    let status = Command::new(browser)
+/// Headless Chromium with no network, no sync and its own profile, on one `file://` page.
+fn browse(browser: &str, profile: &Path, page: &Path, extra: &[String]) -> Output {
+    Command::new(browser)
         .args([
             "--headless",
             "--no-sandbox",
@@ -54,14 +35,182 @@ fn index_html_renders_with_its_figures_in_headless_chromium() {
             "--disable-component-update",
             "--disable-sync",
             "--hide-scrollbars",
-            "--window-size=1200,3000",
         ])
         .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(format!("--screenshot={}", shot.display()))
-        .arg(format!("file://{}", run.join("index.html").display()))
+        .args(extra)
+        .arg(format!("file://{}", page.display()))
         .output()
-        .expect("start chromium");
-    assert!(status.status.success(), "{}", describe(&status));
+        .expect("start chromium")
+}
+
+/// One `<text>` of a figure as the browser laid it out.
+#[derive(Debug)]
+struct Label {
+    text: String,
+    fill: String,
+    size_px: f64,
+    rect: [f64; 4],
+}
+
+/// Every non-empty `<text>` of `svg`, laid out by Chromium at the figure's natural width.
+fn layout(browser: &str, dir: &Path, name: &str, svg: &str) -> Vec<Label> {
+    let page = dir.join(format!("{name}.probe.html"));
+    let html = format!(
+        "<!DOCTYPE html><html><body style=\"margin:0\">{svg}<pre id=\"out\"></pre><script>\
+const r=[...document.querySelectorAll('svg text')].filter(t=>t.textContent.trim()!=='').map(t=>{{\
+const b=t.getBoundingClientRect();return {{text:t.textContent,fill:t.getAttribute('fill')||'',\
+size:parseFloat(getComputedStyle(t).fontSize),rect:[b.left,b.top,b.right,b.bottom]}}}});\
+document.getElementById('out').textContent=JSON.stringify(r);</script></body></html>"
+    );
+    std::fs::write(&page, html).unwrap();
+    let o = browse(browser, &dir.join("profile-probe"), &page, &["--dump-dom".to_string()]);
+    assert!(o.status.success(), "{}", describe(&o));
+    let dom = String::from_utf8_lossy(&o.stdout);
+    let start = dom.find("<pre id=\"out\">").expect("probe output") + "<pre id=\"out\">".len();
+    let json = dom[start..start + dom[start..].find("</pre>").unwrap()]
+        .replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&amp;", "&");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{name}: {e}: {json}"));
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|l| Label {
+            text: l["text"].as_str().unwrap().to_string(),
+            fill: l["fill"].as_str().unwrap().to_ascii_uppercase(),
+            size_px: l["size"].as_f64().unwrap(),
+            rect: [0, 1, 2, 3].map(|i| l["rect"][i].as_f64().unwrap()),
+        })
+        .collect()
+}
+
+/// Pairs of labels whose boxes overlap by more than a pixel each way.
+fn overlaps(labels: &[Label]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (i, a) in labels.iter().enumerate() {
+        for b in &labels[i + 1..] {
+            let w = a.rect[2].min(b.rect[2]) - a.rect[0].max(b.rect[0]);
+            let h = a.rect[3].min(b.rect[3]) - a.rect[1].max(b.rect[1]);
+            if w > 1.0 && h > 1.0 {
+                out.push(format!("'{}' {:?} overlaps '{}' {:?}", a.text, a.rect, b.text, b.rect));
+            }
+        }
+    }
+    out
+}
+
+/// Every `#RRGGBB` of fills and strokes that is not a grey (r = g = b).
+fn colours(svg: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for attr in ["fill=\"#", "stroke=\"#"] {
+        for (i, _) in svg.match_indices(attr) {
+            let hex = svg[i + attr.len()..i + attr.len() + 6].to_ascii_uppercase();
+            if !(hex[0..2] == hex[2..4] && hex[2..4] == hex[4..6]) {
+                out.insert(format!("#{hex}"));
+            }
+        }
+    }
+    out
+}
+
+fn run_the_report() -> (std::path::PathBuf, std::path::PathBuf) {
+    let out = scratch("screenshot");
+    let run = out.join("run");
+    // Two trials (error bars), grid-test's walls (60 s, 180 s), a kill with a restart and a
+    // partition: every kind of event on the time axis.
+    let o = run_patrolbench(&[
+        "run",
+        "--preset",
+        "grid-test",
+        "--methods",
+        "saude,dtag",
+        "--duration",
+        "4m",
+        "--trials",
+        "2",
+        "--kill",
+        "1@90s:150s",
+        "--partition",
+        "0@100s-130s",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", describe(&o));
+    (out, run)
+}
+
+#[test]
+fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
+    let browser =
+        chromium().expect("chromium is not installed: run ./scripts/test, which installs Debian's chromium");
+    let (out, run) = run_the_report();
+    let html = std::fs::read_to_string(run.join("index.html")).unwrap();
+    let figures: Vec<&str> =
+        html.match_indices("figures/").map(|(i, _)| &html[i..i + html[i..].find('"').unwrap()]).collect();
+    assert!(figures.len() >= 4, "index.html shows {} figures", figures.len());
+
+    // The method colours, from the critical-difference diagram's labels ("SAUDE #1 a (..%)").
+    let cd_file = figures.iter().find(|f| f.contains("/cd-")).expect("a critical-difference diagram");
+    let cd_svg = std::fs::read_to_string(run.join(cd_file)).unwrap();
+    let cd = layout(&browser, &out, "cd", &cd_svg);
+    let mut method_colour: BTreeMap<String, String> = BTreeMap::new();
+    for l in cd.iter().filter(|l| l.text.contains(" #")) {
+        method_colour.insert(l.text.split(' ').next().unwrap().to_string(), l.fill.clone());
+    }
+    assert_eq!(method_colour.keys().collect::<Vec<_>>(), ["DTAG", "SAUDE"], "{cd:?}");
+    let palette: BTreeSet<String> = method_colour.values().cloned().collect();
+    assert_eq!(palette.len(), 2, "one colour per method: {method_colour:?}");
+
+    for f in &figures {
+        let svg = std::fs::read_to_string(run.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(svg.contains("<svg") && svg.trim_end().ends_with("</svg>"), "{f} is not a complete SVG");
+        let name = Path::new(f).file_stem().unwrap().to_string_lossy().into_owned();
+        let own = (f != cd_file).then(|| layout(&browser, &out, &name, &svg));
+        let labels = own.as_ref().unwrap_or(&cd);
+        assert!(!labels.is_empty(), "{f}: no text");
+        for l in labels {
+            assert!(l.size_px >= 12.0, "{f}: '{}' is {} px", l.text, l.size_px);
+        }
+        let clashes = overlaps(labels);
+        assert!(clashes.is_empty(), "{f}: overlapping labels:\n{}", clashes.join("\n"));
+        assert_eq!(colours(&svg), palette, "{f}: its colours are exactly the methods' ({method_colour:?})");
+        if f != cd_file {
+            // Counts and seconds: every tick label that is a number is a whole one.
+            for l in labels.iter().filter(|l| l.text.trim().parse::<f64>().is_ok()) {
+                assert!(!l.text.contains('.'), "{f}: tick label '{}' is not a whole number", l.text);
+            }
+        }
+    }
+
+    // The time axis marks the walls (grid-test toggles them at 60 and 180 s), the kill and the
+    // partition; the bars have whiskers across the two trials.
+    let scatter_file = figures.iter().find(|f| f.contains("/scatter-")).unwrap();
+    let scatter = std::fs::read_to_string(run.join(scatter_file)).unwrap();
+    for mark in ["wall", "kill agent-1", "partition 0", "partition ends 0"] {
+        assert!(scatter.contains(mark), "{scatter_file} does not mark '{mark}'");
+    }
+    let bars =
+        std::fs::read_to_string(run.join(figures.iter().find(|f| f.contains("/bars-")).unwrap())).unwrap();
+    assert!(bars.contains("range across trials"), "the bar graph has no error bars across its 2 trials");
+
+    // The page states the experiment, has the per-robot table, and keeps the paper's columns
+    // out (grid-test is not the paper's experiment).
+    for part in ["<h2>Experiment</h2>", "grid.yaml", "kill agent-1 at 90 s", "partitions", "Robots per trial"]
+    {
+        assert!(html.contains(part), "index.html lacks '{part}'");
+    }
+    assert!(!html.contains("class=\"paper\">paper "), "paper columns on a run that is not the paper's");
+    assert!(html.contains("<th>distance (m)</th><th>idle (s)</th><th>stuck (s)</th>"));
+
+    let shot = out.join("index.png");
+    let o = browse(
+        &browser,
+        &out.join("chromium-profile"),
+        &run.join("index.html"),
+        &["--window-size=1200,3000".to_string(), format!("--screenshot={}", shot.display())],
+    );
+    assert!(o.status.success(), "{}", describe(&o));
     let png = std::fs::read(&shot).expect("screenshot written");
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // A blank 1200 x 3000 page compresses to a few KiB; tables and four charts to far more.

@@ -30,9 +30,13 @@ enum Command {
     Run(Box<RunArgs>),
     /// List the presets (or write one out as an editable scenario folder).
     Presets {
-        /// Write the named preset's scenario files into DIR.
-        #[arg(long, num_args = 2, value_names = ["NAME", "DIR"])]
+        /// Write the named preset's scenario files into DIR [default: ./NAME, a folder named
+        /// after the preset] and print the `run --scenario` command that runs them.
+        #[arg(long, num_args = 1..=2, value_names = ["NAME", "DIR"])]
         write: Option<Vec<String>>,
+        /// With --write: overwrite files that exist [default: refuse and name them].
+        #[arg(long, requires = "write")]
+        force: bool,
     },
     /// Rebuild the figures (figures/*.svg) and index.html of a run folder from its raw files
     /// (summary.json, visits.csv, timeseries.csv) and print the Table-3 table.
@@ -53,13 +57,13 @@ enum Command {
         args: Vec<OsString>,
     },
     /// The world process (started by `run`; runnable by hand, see `patrolbench world --help`).
-    #[command(hide = true, disable_help_flag = true)]
+    #[command(disable_help_flag = true)]
     World {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<OsString>,
     },
     /// An agent process (started by `run`; see `patrolbench agent --help`).
-    #[command(hide = true, disable_help_flag = true)]
+    #[command(disable_help_flag = true)]
     Agent {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<OsString>,
@@ -108,7 +112,7 @@ pub fn main() -> ExitCode {
             Ok(cfg) => crate::latency::command(&cfg),
         },
         Command::Join(args) => crate::join::command(&args),
-        Command::Presets { write } => presets_command(write),
+        Command::Presets { write, force } => presets_command(write, force),
         Command::Report { dir } => report_command(&dir),
         Command::Run(args) if args.sweep.is_some() => sweep_command(&args),
         Command::Run(args) => match resolve_run(&args) {
@@ -162,21 +166,16 @@ fn prefixed(name: &str, args: Vec<OsString>) -> Vec<OsString> {
     std::iter::once(OsString::from(name)).chain(args).collect()
 }
 
-fn presets_command(write: Option<Vec<String>>) -> ExitCode {
+fn presets_command(write: Option<Vec<String>>, force: bool) -> ExitCode {
     if let Some(w) = write {
-        let (name, dir) = (&w[0], Path::new(&w[1]));
-        let Some(p) = presets::find(name) else {
-            eprintln!("patrolbench presets: unknown preset '{name}' (see `patrolbench presets`)");
-            return ExitCode::from(2);
-        };
-        return match presets::write_preset(p, dir) {
-            Ok(path) => {
-                println!("wrote {}", path.display());
+        return match write_preset_command(&w[0], w.get(1).map(Path::new), force) {
+            Ok(text) => {
+                print!("{text}");
                 ExitCode::SUCCESS
             }
-            Err(e) => {
-                eprintln!("patrolbench presets: {}: {e}", dir.display());
-                ExitCode::from(2)
+            Err(msg) => {
+                eprintln!("patrolbench presets: {msg}");
+                ExitCode::from(exit_code::BAD_INPUT)
             }
         };
     }
@@ -185,9 +184,37 @@ fn presets_command(write: Option<Vec<String>>) -> ExitCode {
         println!("{:<16} {}", p.name, p.summary);
     }
     println!(
-        "\n`patrolbench presets --write NAME DIR` writes a preset's scenario files to edit and run with --scenario."
+        "\n`patrolbench presets --write NAME [DIR]` writes a preset's scenario files (into ./NAME by default) to edit and run with --scenario."
     );
     ExitCode::SUCCESS
+}
+
+/// Where `presets --write` writes: DIR, else a folder named after the preset.
+fn preset_folder(p: &presets::Preset, dir: Option<&Path>) -> PathBuf {
+    dir.map_or_else(|| PathBuf::from(p.name), Path::to_path_buf)
+}
+
+/// `presets --write NAME [DIR]`: the preset's files into DIR (default `./NAME`), refusing to
+/// overwrite any file without `force`; what to print on success (the `run --scenario` command).
+fn write_preset_command(name: &str, dir: Option<&Path>, force: bool) -> Result<String, String> {
+    let p = presets::find(name).ok_or_else(|| presets::unknown_preset("--write", name))?;
+    let dir = preset_folder(p, dir);
+    let existing = presets::existing_files(p, &dir);
+    if !force && let Some(first) = existing.first() {
+        return Err(format!(
+            "--write {name} {}: {} exists ({} of the preset's files are there already); nothing written: choose another folder or add --force to overwrite",
+            dir.display(),
+            first.display(),
+            existing.len()
+        ));
+    }
+    let path =
+        presets::write_preset(p, &dir).map_err(|e| format!("--write {name} {}: {e}", dir.display()))?;
+    Ok(format!(
+        "wrote preset '{name}' into {}\nrun it with:\n  patrolbench run --scenario {}\n",
+        dir.display(),
+        path.display()
+    ))
 }
 
 fn report_command(dir: &Path) -> ExitCode {
@@ -368,4 +395,56 @@ fn sweep_command(args: &RunArgs) -> ExitCode {
 /// The world role: the world binary's entry point, run inside this executable.
 fn world_role(args: Vec<OsString>) -> ExitCode {
     world::cli::main_with_args(args)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn top_level_help_lists_world_and_agent() {
+        let help = Cli::command().render_help().to_string();
+        for sub in ["run", "presets", "report", "world", "agent"] {
+            assert!(help.lines().any(|l| l.trim_start().starts_with(&format!("{sub} "))), "{sub}:\n{help}");
+        }
+        assert!(!help.contains("latency-agent"), "the latency bench's peer stays hidden:\n{help}");
+    }
+
+    #[test]
+    fn a_misspelt_subcommand_gets_a_suggestion() {
+        let e = Cli::try_parse_from(["patrolbench", "rnu"]).err().expect("refused").render().to_string();
+        assert!(e.contains("similar subcommand exists: 'run'"), "{e}");
+        let e = Cli::try_parse_from(["patrolbench", "preset"]).err().expect("refused").render().to_string();
+        assert!(e.contains("'presets'"), "{e}");
+    }
+
+    #[test]
+    fn presets_write_refuses_to_overwrite_without_force_and_prints_the_run_command() {
+        let dir = std::env::temp_dir().join(format!("term-presets-write-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let said = write_preset_command("grid-test", Some(&dir), false).unwrap_or_else(|e| panic!("{e}"));
+        let toml = dir.join("scenarios/grid-test.toml");
+        assert!(said.contains(&format!("patrolbench run --scenario {}", toml.display())), "{said}");
+        scenario::spec::load(&toml).expect("the written scenario loads");
+        std::fs::write(&toml, "edited").unwrap();
+        let e = write_preset_command("grid-test", Some(&dir), false).expect_err("refused");
+        assert!(e.contains("exists") && e.contains("--force") && e.contains("nothing written"), "{e}");
+        assert_eq!(std::fs::read_to_string(&toml).unwrap(), "edited", "the user's edit is kept");
+        write_preset_command("grid-test", Some(&dir), true).unwrap_or_else(|e| panic!("{e}"));
+        assert_ne!(std::fs::read_to_string(&toml).unwrap(), "edited", "--force overwrites");
+        let e = write_preset_command("grid-tset", Some(&dir), false).expect_err("unknown");
+        assert!(e.contains("did you mean 'grid-test'?"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn presets_write_without_a_folder_names_it_after_the_preset() {
+        let p = presets::find("crash").unwrap();
+        assert_eq!(preset_folder(p, None), PathBuf::from("crash"));
+        assert_eq!(preset_folder(p, Some(Path::new("x/y"))), PathBuf::from("x/y"));
+        let cli =
+            Cli::try_parse_from(["patrolbench", "presets", "--write", "crash"]).expect("DIR is optional");
+        assert!(matches!(cli.command, Command::Presets { write: Some(w), force: false } if w == ["crash"]));
+    }
 }

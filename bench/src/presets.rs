@@ -306,7 +306,7 @@ pub fn preset_text(p: &Preset) -> Result<(&'static scenario::embedded::EmbeddedS
 }
 
 /// Write a preset's scenario files into `dir` with its `[experiment]` table appended to the
-/// scenario file ([`preset_text`]); returns the scenario file's path.
+/// scenario file ([`preset_text`]); returns the scenario file's path. Overwrites.
 pub fn write_preset(p: &Preset, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
     let (embedded, text) =
         preset_text(p).map_err(|e| std::io::Error::new(std::io::ErrorKind::NotFound, e))?;
@@ -315,8 +315,43 @@ pub fn write_preset(p: &Preset, dir: &std::path::Path) -> std::io::Result<std::p
     Ok(path)
 }
 
+/// The files [`write_preset`] would write into `dir` that already exist.
+pub fn existing_files(p: &Preset, dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    scenario::embedded::find(p.scenario)
+        .map(|e| e.files.iter().map(|f| dir.join(f.path)).filter(|f| f.exists()).collect())
+        .unwrap_or_default()
+}
+
 pub fn find(name: &str) -> Option<&'static Preset> {
     PRESETS.iter().find(|p| p.name == name)
+}
+
+/// "OPTION NAME: unknown preset (did you mean 'X'?; see `patrolbench presets`)": the nearest
+/// preset names by edit distance, offered when at most a third of the name is wrong.
+pub fn unknown_preset(option: &str, name: &str) -> String {
+    let best = PRESETS.iter().map(|p| (edit_distance(name, p.name), p.name)).min();
+    match best {
+        Some((d, near)) if d <= (name.chars().count() / 3).max(2) => {
+            format!("{option} {name}: unknown preset (did you mean '{near}'? see `patrolbench presets`)")
+        }
+        _ => format!("{option} {name}: unknown preset (see `patrolbench presets`)"),
+    }
+}
+
+/// Levenshtein distance over characters (insert, delete, substitute: cost 1).
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let substitute = diagonal + usize::from(ca != *cb);
+            diagonal = row[j + 1];
+            row[j + 1] = substitute.min(row[j] + 1).min(diagonal + 1);
+        }
+    }
+    row[b.len()]
 }
 
 /// `--burst-loss P:MEAN_BURST`: bursty loss of every coordination message, as a Gilbert-Elliott
@@ -406,6 +441,36 @@ mod tests {
         assert_eq!(experiment_of("name = 'x'\n", "s.toml").unwrap(), Experiment::default());
         let err = experiment_of("[experiment]\ntrails = 3\n", "s.toml").unwrap_err();
         assert!(err.contains("s.toml") && err.contains("trails"), "{err}");
+    }
+
+    #[test]
+    fn edit_distance_counts_single_edits() {
+        assert_eq!(edit_distance("crash", "crash"), 0);
+        assert_eq!(edit_distance("crsh", "crash"), 1);
+        assert_eq!(edit_distance("grid-tset", "grid-test"), 2);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+    }
+
+    #[test]
+    fn a_misspelt_preset_gets_the_nearest_name() {
+        let e = unknown_preset("--preset", "paper-virtul");
+        assert!(e.contains("did you mean 'paper-virtual'?"), "{e}");
+        let e = unknown_preset("--preset", "grid-tset");
+        assert!(e.contains("did you mean 'grid-test'?"), "{e}");
+        let e = unknown_preset("--preset", "zzzzzzzzzz");
+        assert!(!e.contains("did you mean") && e.contains("--preset zzzzzzzzzz: unknown preset"), "{e}");
+    }
+
+    #[test]
+    fn existing_files_are_found_before_writing() {
+        let dir = std::env::temp_dir().join(format!("term-presets-exist-{}", std::process::id()));
+        let p = find("grid-test").unwrap();
+        assert!(existing_files(p, &dir).is_empty());
+        write_preset(p, &dir).unwrap();
+        let found = existing_files(p, &dir);
+        assert!(found.contains(&dir.join("scenarios/grid-test.toml")), "{found:?}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -138,11 +138,62 @@ fn progress_bar(cfg: &RunConfig, total_us: u64) -> ProgressBar {
     }
     let bar = ProgressBar::new(total_us);
     bar.set_draw_target(ProgressDrawTarget::stderr_with_hz(4));
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    // The whole line is [`progress_line`], so its width is ours to bound.
+    bar.set_style(ProgressStyle::with_template("{msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     bar
+}
+
+/// What the progress line shows.
+pub struct Progress<'a> {
+    pub finished: usize,
+    pub trials: usize,
+    /// The trial that reported last, e.g. `saude-4r-t1`.
+    pub label: &'a str,
+    /// That trial's own sim time and its duration.
+    pub trial_sim_s: f64,
+    pub duration_s: f64,
+    /// Sim time of the whole run done and planned (every trial's), and wall time so far.
+    pub done_s: f64,
+    pub total_s: f64,
+    pub wall_s: f64,
+}
+
+/// Width the progress line never exceeds (a classic terminal).
+pub const PROGRESS_COLUMNS: usize = 80;
+
+/// `2/8 saude-4r-t1 sim 12:34/30:00 | 85.3x real time | ETA 3:20 [#####-----]`: the trial
+/// that reported last and its own sim time, the run's sim seconds per wall second (every
+/// trial in flight counted), the wall time left at that rate, and a bar of the whole run.
+pub fn progress_line(p: &Progress) -> String {
+    let rate = if p.wall_s > 0.0 { p.done_s / p.wall_s } else { 0.0 };
+    let eta = match (p.total_s - p.done_s).max(0.0) / rate {
+        _ if rate <= 0.0 => "--".to_string(),
+        left if left >= 100.0 * 3600.0 => ">99h".to_string(),
+        left => clock(left),
+    };
+    let speed = if rate < 100.0 { format!("{rate:.1}") } else { format!("{:.0}", rate.min(99_999.0)) };
+    let times = format!("sim {}/{}", clock(p.trial_sim_s), clock(p.duration_s));
+    let rest = format!("{times} | {speed}x real time | ETA {eta}");
+    let count = format!("{}/{}", p.finished, p.trials);
+    // The label gives way first, so the numbers always show.
+    let room = PROGRESS_COLUMNS.saturating_sub(count.chars().count() + rest.chars().count() + 2);
+    let label: String = p.label.chars().take(room).collect();
+    let mut line = format!("{count} {label} {rest}");
+    let room = PROGRESS_COLUMNS.saturating_sub(line.chars().count() + 3);
+    if room >= 5 {
+        let width = room.min(20);
+        let full = if p.total_s > 0.0 { (p.done_s / p.total_s).clamp(0.0, 1.0) } else { 0.0 };
+        let n = (full * width as f64).round() as usize;
+        line.push_str(&format!(" [{}{}]", "#".repeat(n), "-".repeat(width - n)));
+    }
+    line
+}
+
+/// Seconds as `m:ss`, or `h:mm:ss` from an hour on (at most 999 h).
+fn clock(s: f64) -> String {
+    let s = if s.is_finite() { s.clamp(0.0, 999.0 * 3600.0).round() as u64 } else { 0 };
+    let (h, m, s) = (s / 3600, s / 60 % 60, s % 60);
+    if h > 0 { format!("{h}:{m:02}:{s:02}") } else { format!("{m}:{s:02}") }
 }
 
 /// Run the trials, `cfg.jobs` at a time, until all are done or the harness is asked to stop;
@@ -167,15 +218,16 @@ fn run_all(
         let live: u64 = in_flight.iter().map(|a| a.load(Ordering::Relaxed)).sum();
         let pos = done_us.load(Ordering::Relaxed) + live;
         bar.set_position(pos);
-        let wall = started.elapsed().as_secs_f64().max(1e-3);
-        bar.set_message(format!(
-            "{label} | sim {:.0}/{:.0} s | {:.1}x real time | trials {}/{}",
-            pos as f64 * 1e-6,
-            total_us as f64 * 1e-6,
-            pos as f64 * 1e-6 / wall,
-            finished.load(Ordering::Relaxed),
-            trials.len()
-        ));
+        bar.set_message(progress_line(&Progress {
+            finished: finished.load(Ordering::Relaxed),
+            trials: trials.len(),
+            label,
+            trial_sim_s: sim_us.min(cfg.duration.micros()) as f64 * 1e-6,
+            duration_s: cfg.duration.as_secs_f64(),
+            done_s: pos as f64 * 1e-6,
+            total_s: total_us as f64 * 1e-6,
+            wall_s: started.elapsed().as_secs_f64(),
+        }));
     };
     let tell = |spec: &TrialSpec, f: &crate::status::TrialFailure, now: scenario::time::SimTime| {
         bar.suspend(|| {
@@ -419,7 +471,11 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
         .map(|d| ProcessDeath {
             name: d.process.clone(),
             how: without_pid(&d.description),
-            sim_seconds: None,
+            // An injected kill is the harness acting at its `--kill` sim time.
+            sim_seconds: d
+                .injected
+                .then(|| cfg.kills.iter().find(|k| k.process() == d.process).map(|k| k.at.as_secs_f64()))
+                .flatten(),
             injected: d.injected,
         })
         .collect();
@@ -461,5 +517,59 @@ fn trial_record(cfg: &RunConfig, o: &TrialOutcome) -> TrialRecord {
         sim_seconds_seen: o.sim_seconds,
         parameters: cfg.params.entries_for(o.spec.method).into_iter().collect(),
         robots: robot_bodies(&reports, o.spec.agents),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(
+        label: &str,
+        trial_sim_s: f64,
+        duration_s: f64,
+        done_s: f64,
+        total_s: f64,
+        wall_s: f64,
+    ) -> String {
+        progress_line(&Progress {
+            finished: 1,
+            trials: 8,
+            label,
+            trial_sim_s,
+            duration_s,
+            done_s,
+            total_s,
+            wall_s,
+        })
+    }
+
+    #[test]
+    fn the_progress_line_shows_the_trials_sim_time_the_speed_and_an_eta() {
+        // 1200 sim s of 4800 done in 10 wall s: 120x; 3600 sim s left take 30 s.
+        let l = line("saude-4r-t1", 754.0, 1800.0, 1200.0, 4800.0, 10.0);
+        assert!(l.contains("1/8 saude-4r-t1 sim 12:34/30:00"), "{l}");
+        assert!(l.contains("| 120.0x real time |"), "{l}");
+        assert!(l.contains("ETA 0:30"), "{l}");
+        assert!(l.contains("[#####"), "a quarter of the bar is full: {l}");
+        assert!(l.chars().count() <= PROGRESS_COLUMNS, "{} columns: {l}", l.chars().count());
+        assert!(line("dtag-2r-t1", 0.0, 60.0, 0.0, 60.0, 0.0).contains("ETA --"));
+    }
+
+    #[test]
+    fn the_progress_line_fits_80_columns_whatever_the_numbers() {
+        let long = "saude-128r-t1000";
+        for (sim, dur, done, total, wall) in [
+            (1e9, 1e9, 1e9, 1e12, 1e-6),
+            (86_399.0, 360_000.0, 5.0, 1e8, 1e6),
+            (359_999.0, 359_999.0, 1e5, 1e9, 1e3),
+            (0.0, 1.0, 0.0, 1.0, 1.0),
+        ] {
+            let l = line(long, sim, dur, done, total, wall);
+            assert!(l.chars().count() <= PROGRESS_COLUMNS, "{} columns: {l}", l.chars().count());
+            assert!(l.contains("saude-") && l.contains("x real time") && l.contains("ETA"), "{l}");
+        }
+        assert_eq!(clock(3725.0), "1:02:05");
+        assert_eq!(clock(65.4), "1:05");
     }
 }

@@ -14,88 +14,100 @@ use crate::trial::{self, ClockMode, KillSpec, KillTarget};
 
 #[derive(Args, Debug, Clone)]
 pub(crate) struct RunArgs {
-    /// A preset (see `patrolbench presets`); default: the embedded default.
+    /// A preset (see `patrolbench presets`). [default: default]
     #[arg(long, conflicts_with = "scenario")]
     pub(crate) preset: Option<String>,
     /// A scenario file (TOML); its [experiment] table gives the defaults of the options below.
+    /// [default: none: the preset runs]
     #[arg(long)]
     pub(crate) scenario: Option<PathBuf>,
-    /// Methods, comma-separated: saude,dtap,dtas,dtag.
+    /// Methods, comma-separated: saude,dtap,dtas,dtag. [default: [experiment] methods, else all four]
     #[arg(long)]
     pub(crate) methods: Option<String>,
     /// Team size(s), comma-separated, e.g. 2,4,6.
+    /// [default: [experiment] agents, else the scenario's robots, at most 4]
     #[arg(long)]
     pub(crate) agents: Option<String>,
-    /// Trials per method and team size.
+    /// Trials per method and team size. [default: [experiment] trials, else 1]
     #[arg(long)]
     pub(crate) trials: Option<u32>,
     /// Simulated duration of each trial (s, m, h suffixes).
+    /// [default: [experiment] duration, else the scenario's]
     #[arg(long)]
     pub(crate) duration: Option<String>,
-    /// Run seed (trial seeds derive from it).
+    /// Run seed (trial seeds derive from it). [default: the scenario's seed]
     #[arg(long)]
     pub(crate) seed: Option<u64>,
-    /// lockstep (default), realtime or realtime:FACTOR.
+    /// lockstep, realtime or realtime:FACTOR. [default: [experiment] clock, else lockstep]
     #[arg(long)]
     pub(crate) clock: Option<String>,
-    /// Loss probability of every coordination message.
+    /// Loss probability of every coordination message. [default: [experiment] loss, else 0]
     #[arg(long)]
     pub(crate) loss: Option<f64>,
-    /// Loss probability of acknowledgements only.
+    /// Loss probability of acknowledgements only. [default: [experiment] ack_loss, else 0]
     #[arg(long)]
     pub(crate) ack_loss: Option<f64>,
     /// Latency of coordination messages: `DUR[:JITTER]` (sim time), e.g. 200ms:100ms.
+    /// [default: [experiment] latency, else none]
     #[arg(long)]
     pub(crate) latency: Option<String>,
     /// Bursty loss of every coordination message (Gilbert-Elliott): P:MEAN_BURST, e.g. 0.3:5
     /// (long-run loss rate P, bursts of MEAN_BURST messages on average).
+    /// [default: [experiment] burst_loss, else none]
     #[arg(long)]
     pub(crate) burst_loss: Option<String>,
     /// Probability that a coordination message is delivered twice.
+    /// [default: [experiment] duplicate, else 0]
     #[arg(long)]
     pub(crate) duplicate: Option<f64>,
     /// Probability that a coordination message is held back behind later ones.
+    /// [default: [experiment] reorder, else 0]
     #[arg(long)]
     pub(crate) reorder: Option<f64>,
     /// Cut agents off from the rest of the team for a while: AGENTS@FROM-UNTIL, e.g. 0,1@5m-10m
-    /// (repeatable).
+    /// (repeatable). [default: [experiment] partition, else none]
     #[arg(long)]
     pub(crate) partition: Vec<String>,
     /// SIGKILL an agent at a sim time, optionally restarting it: AGENT@TIME[:RESTART_AT]; or
-    /// the world: world@TIME (repeatable).
+    /// the world: world@TIME (repeatable). [default: [experiment] kill, else none]
     #[arg(long)]
     pub(crate) kill: Vec<String>,
     /// Run agents on other hosts: HOST:AGENTS[;HOST:AGENTS...], e.g. b:2,3. On this machine each
     /// host is its own iceoryx2 domain with its own bridge (patrolbench-bridge), the bridges
     /// connected by Zenoh over loopback TCP; the world and unlisted agents stay on `main`.
+    /// [default: [experiment] hosts, else every process on this host]
     #[arg(long)]
     pub(crate) hosts: Option<String>,
     /// Hosts of --hosts that are other machines (comma-separated): the harness prints the
     /// `patrolbench join` command to run on each and waits for them (one trial only).
+    /// [default: none: every host is this machine]
     #[arg(long, requires = "hosts")]
     pub(crate) remote: Option<String>,
-    /// Zenoh endpoint the main host's bridge listens on, e.g. tcp/0.0.0.0:7447 (default: a free
-    /// loopback port; give one other machines can reach with --remote).
+    /// Zenoh endpoint the main host's bridge listens on, e.g. tcp/0.0.0.0:7447 (give one other
+    /// machines can reach with --remote). [default: a free loopback port]
     #[arg(long, requires = "hosts")]
     pub(crate) listen: Option<String>,
     /// Run one experiment per fault level: FAULT=L1,L2,... with FAULT one of ack-loss, loss,
     /// duplicate, reorder, burst-loss (mean burst 5), e.g. ack-loss=0,0.1,0.3,0.5,0.9, or a
     /// numeric method parameter SECTION.KEY (e.g. saude.utility_cost_weight=0.5,1,2). Each
     /// level goes into OUT/FAULT-LEVEL/; OUT gets sweep.json and sweep.svg.
+    /// [default: none: one experiment]
     #[arg(long)]
     pub(crate) sweep: Option<String>,
     /// Set a method parameter over the scenario's [methods.*] tables: SECTION.KEY=VALUE, e.g.
     /// saude.capability_weight_m=0 (repeatable; sections saude, dtap, dtas, dtag, interference;
     /// a wrong key lists the valid ones; docs/fidelity.md has them all).
+    /// [default: none: the scenario's [methods.*] tables]
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE", value_parser = agents::cli::parse_setting)]
     pub(crate) set: Vec<(String, String)>,
-    /// Output folder (default: a new folder under runs/).
+    /// Output folder. [default: runs/run-SECONDS-N, a new folder]
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
-    /// Trials run at the same time (default: 2 on machines with 2 or more cores).
+    /// Trials run at the same time.
+    /// [default: 2 on machines with 2 or more cores, else 1]
     #[arg(long)]
     pub(crate) jobs: Option<usize>,
-    /// No progress bar.
+    /// No progress line. [default: off: a progress line on stderr]
     #[arg(long)]
     pub(crate) quiet: bool,
 }
@@ -142,11 +154,17 @@ impl RunEnv<'static> {
 pub(crate) struct ScenarioInput {
     /// Where the world and agents will load the scenario from.
     pub(crate) file: PathBuf,
+    /// The file messages about the scenario name: the user's `--scenario`, else `file`.
+    pub(crate) named: PathBuf,
     /// The scenario file's text, for its `[experiment]` table.
     pub(crate) text: String,
     pub(crate) scenario: scenario::spec::Scenario,
     /// The preset to write into the run folder (at `file`) before the run starts.
     pub(crate) preset: Option<&'static presets::Preset>,
+    /// A `--scenario` run's files as read, to write into the run folder (path there, bytes).
+    pub(crate) copies: Vec<(PathBuf, Vec<u8>)>,
+    /// Why the copy cannot re-run on its own, if so (an absolute path in the scenario).
+    pub(crate) copy_warnings: Vec<String>,
 }
 
 /// A resolved `run`: its configuration, the preset files to write and the scenario check's
@@ -154,6 +172,8 @@ pub(crate) struct ScenarioInput {
 pub(crate) struct ResolvedRun {
     pub(crate) config: RunConfig,
     pub(crate) preset: Option<&'static presets::Preset>,
+    /// A `--scenario` run's files, written under the run folder's `scenario/`.
+    pub(crate) copies: Vec<(PathBuf, Vec<u8>)>,
     pub(crate) warnings: Vec<String>,
 }
 
@@ -183,17 +203,14 @@ fn check_out_is_new(out: &Path) -> Result<(), UsageError> {
 }
 
 /// Read the scenario `--scenario` names, or parse `--preset`'s (default: `default`) from the
-/// embedded files as if it were already written under `out/scenario`.
+/// embedded files as if it were already written under `out/scenario`. Either way the run loads
+/// its scenario from `out/scenario`, so the run folder holds the exact files it ran.
 pub(crate) fn read_scenario(a: &RunArgs, out: &Path) -> Result<ScenarioInput, UsageError> {
     if let Some(file) = &a.scenario {
-        let text = std::fs::read_to_string(file)
-            .map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
-        let scenario = scenario::spec::load(file).map_err(|e| usage(e.to_string()))?;
-        return Ok(ScenarioInput { file: file.clone(), text, scenario, preset: None });
+        return read_user_scenario(file, out);
     }
     let name = a.preset.as_deref().unwrap_or("default");
-    let p = presets::find(name)
-        .ok_or_else(|| usage(format!("--preset {name}: unknown preset (see `patrolbench presets`)")))?;
+    let p = presets::find(name).ok_or_else(|| usage(presets::unknown_preset("--preset", name)))?;
     let (embedded, text) =
         presets::preset_text(p).map_err(|e| usage(format!("--out {}: {e}", out.display())))?;
     let root = out.join("scenario");
@@ -201,7 +218,112 @@ pub(crate) fn read_scenario(a: &RunArgs, out: &Path) -> Result<ScenarioInput, Us
     let source =
         PresetSource { root: scenario::source::normalise(&root), toml: &file, text: &text, embedded };
     let scenario = scenario::spec::parse(&source, &text, &file).map_err(|e| usage(e.to_string()))?;
-    Ok(ScenarioInput { file, text, scenario, preset: Some(p) })
+    Ok(ScenarioInput {
+        named: file.clone(),
+        file,
+        text,
+        scenario,
+        preset: Some(p),
+        copies: Vec::new(),
+        copy_warnings: Vec::new(),
+    })
+}
+
+/// `--scenario FILE`: read it and every file it names from disk (recording each), then parse
+/// it again from those bytes as copies under `out/scenario/`, laid out as they are relative
+/// to the folder that holds them all, so `run --scenario OUT/scenario/...toml` re-runs it.
+fn read_user_scenario(file: &Path, out: &Path) -> Result<ScenarioInput, UsageError> {
+    let text =
+        std::fs::read_to_string(file).map_err(|e| usage(format!("--scenario {}: {e}", file.display())))?;
+    let recorder = Recorder::default();
+    scenario::spec::parse(&recorder, &text, file).map_err(|e| usage(e.to_string()))?;
+    let absolute = |p: &Path| scenario::source::normalise(&std::path::absolute(p).unwrap_or(p.to_path_buf()));
+    let toml = absolute(file);
+    let mut read: Vec<(PathBuf, Vec<u8>)> = vec![(toml.clone(), text.clone().into_bytes())];
+    for (p, bytes) in recorder.read.into_inner() {
+        let p = absolute(&p);
+        if !read.iter().any(|(q, _)| *q == p) {
+            read.push((p, bytes));
+        }
+    }
+    let root = common_folder(read.iter().map(|(p, _)| p.as_path()));
+    let copy_root = out.join("scenario");
+    let into_copy = |p: &Path| copy_root.join(p.strip_prefix(&root).unwrap_or(p));
+    let copies: Vec<(PathBuf, Vec<u8>)> = read.iter().map(|(p, b)| (into_copy(p), b.clone())).collect();
+    let copy_toml = into_copy(&toml);
+    let source = CopySource { files: &copies };
+    let scenario = scenario::spec::parse(&source, &text, &copy_toml).map_err(|e| usage(e.to_string()))?;
+    // A file named by an absolute path is read from there even by the copy: say so.
+    let copy_warnings = absolute_paths(&text)
+        .map(|p| {
+            format!(
+                "--scenario {}: names {p} by an absolute path; the run folder holds a copy, but re-running from it reads {p} again",
+                file.display()
+            )
+        })
+        .collect();
+    Ok(ScenarioInput {
+        file: copy_toml,
+        named: file.to_path_buf(),
+        text,
+        scenario,
+        preset: None,
+        copies,
+        copy_warnings,
+    })
+}
+
+/// Quoted absolute paths in a scenario's text (the fields that name files).
+fn absolute_paths(text: &str) -> impl Iterator<Item = String> + '_ {
+    text.lines().filter_map(|line| {
+        let line = line.split('#').next().unwrap_or("");
+        let (_, value) = line.split_once('=')?;
+        let v = value.trim().trim_matches(|c| c == '"' || c == '\'');
+        (v.starts_with('/') && Path::new(v).extension().is_some()).then(|| v.to_string())
+    })
+}
+
+/// The deepest folder that holds every path.
+fn common_folder<'a>(paths: impl Iterator<Item = &'a Path>) -> PathBuf {
+    let mut common: Option<PathBuf> = None;
+    for p in paths {
+        let folder = p.parent().unwrap_or(Path::new("/"));
+        common = Some(match common {
+            None => folder.to_path_buf(),
+            Some(c) => c.ancestors().find(|a| folder.starts_with(a)).unwrap_or(Path::new("/")).to_path_buf(),
+        });
+    }
+    common.unwrap_or_default()
+}
+
+/// The file system, remembering every file read and its bytes.
+#[derive(Default)]
+struct Recorder {
+    read: std::cell::RefCell<Vec<(PathBuf, Vec<u8>)>>,
+}
+
+impl scenario::source::FileSource for Recorder {
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        let bytes = std::fs::read(path)?;
+        self.read.borrow_mut().push((path.to_path_buf(), bytes.clone()));
+        Ok(bytes)
+    }
+}
+
+/// The copies a `--scenario` run will write, read from memory; anything else (a file named by
+/// an absolute path) from disk.
+struct CopySource<'a> {
+    files: &'a [(PathBuf, Vec<u8>)],
+}
+
+impl scenario::source::FileSource for CopySource<'_> {
+    fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        let path = scenario::source::normalise(path);
+        match self.files.iter().find(|(p, _)| scenario::source::normalise(p) == path) {
+            Some((_, b)) => Ok(b.clone()),
+            None => std::fs::read(&path),
+        }
+    }
 }
 
 /// A preset's files where [`presets::write_preset`] will put them: its scenario file with the
@@ -236,7 +358,7 @@ pub(crate) fn create_run_folder(run: &ResolvedRun) -> Result<(), UsageError> {
     let existed = out.exists();
     let written = std::fs::create_dir_all(out).map_err(|e| usage(format!("--out {}: {e}", out.display())));
     let written = written.and_then(|()| match run.preset {
-        None => Ok(()),
+        None => write_copies(&run.copies).map_err(|e| usage(format!("--out {}: {e}", out.display()))),
         Some(p) => presets::write_preset(p, &out.join("scenario"))
             .map(|path| debug_assert_eq!(path, run.config.scenario_file))
             .map_err(|e| usage(format!("--out {}: {e}", out.display()))),
@@ -247,6 +369,16 @@ pub(crate) fn create_run_folder(run: &ResolvedRun) -> Result<(), UsageError> {
     written
 }
 
+fn write_copies(copies: &[(PathBuf, Vec<u8>)]) -> std::io::Result<()> {
+    for (path, bytes) in copies {
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        std::fs::write(path, bytes)?;
+    }
+    Ok(())
+}
+
 /// Resolve `run`'s options against the scenario and its `[experiment]` table (options win):
 /// pure, every bad value named by its option or the file and field it came from.
 pub(crate) fn resolve(
@@ -255,8 +387,8 @@ pub(crate) fn resolve(
     out: PathBuf,
     env: &RunEnv,
 ) -> Result<ResolvedRun, UsageError> {
-    let ScenarioInput { file: scenario_file, text, scenario, preset } = input;
-    let file = scenario_file.display().to_string();
+    let ScenarioInput { file: scenario_file, named, text, scenario, preset, copies, copy_warnings } = input;
+    let file = named.display().to_string();
     let exp: Experiment = presets::experiment_of(&text, &file).map_err(usage)?;
     let methods = methods(a, &exp, &file)?;
     let team_sizes = team_sizes(a, &exp, &scenario, &file)?;
@@ -276,7 +408,8 @@ pub(crate) fn resolve(
     if jobs == 0 || jobs > 16 {
         return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
     }
-    let warnings = check_scenario(a, &exp, &scenario, &team_sizes, duration)?;
+    let mut warnings = check_scenario(a, &exp, &scenario, &team_sizes, duration)?;
+    warnings.extend(copy_warnings);
     let program = env.program.clone().map_err(usage)?;
     let seed = a.seed.unwrap_or(scenario.seed);
     let params = allocation::method_params::MethodParams::from_scenario(&scenario, &a.set)
@@ -301,7 +434,7 @@ pub(crate) fn resolve(
         method_overrides: a.set.clone(),
         params,
     };
-    Ok(ResolvedRun { config, preset, warnings })
+    Ok(ResolvedRun { config, preset, copies, warnings })
 }
 
 /// `--methods`, else `[experiment] methods`, else all four.

@@ -35,50 +35,86 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".to_string(), |x| format!("{x:.digits$}"))
 }
 
+/// Width the terminal table and its notes never exceed.
+pub const TABLE_COLUMNS: usize = 100;
+
 /// The terminal table (microseconds), the counters per team and the targets.
 pub fn table(rows: &[Row], m: &LatencyMeasurement) -> String {
+    let mut s = rows_table(rows);
+    let mut notes = String::new();
+    for t in &m.teams {
+        team_lines(&mut notes, t);
+    }
+    target_lines(&mut notes, rows);
+    for line in notes.lines() {
+        s.push_str(&wrap(line, TABLE_COLUMNS));
+    }
+    s
+}
+
+/// The rows as two tables of at most [`TABLE_COLUMNS`] columns with plain headings: the
+/// percentiles, then each metric beside the raw transport figure it compares with.
+pub fn rows_table(rows: &[Row]) -> String {
     let mut s = String::new();
+    let metric = rows.iter().map(|r| r.metric.len()).chain([6]).max().unwrap_or(6).min(31);
+    let cpus = rows.iter().map(|r| r.cpus.len()).chain([4]).max().unwrap_or(4).min(9);
+    let _ = writeln!(s, "Latency in microseconds (team = agents, cpus = the CPUs the processes ran on)");
     let _ = writeln!(
         s,
-        "{:<32} {:>3} {:>5} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>7}",
-        "metric (us)",
-        "N",
-        "cpus",
-        "count",
-        "p50",
-        "p90",
-        "p99",
-        "p99.9",
-        "max",
-        "raw p50",
-        "raw p99",
-        "x p50",
-        "x p99"
+        "{:<metric$} {:>4} {:<cpus$} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "metric", "team", "cpus", "count", "p50", "p90", "p99", "p99.9", "max"
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "{:<32} {:>3} {:>5} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>9} {:>7} {:>7}",
-            r.metric,
-            r.agents,
-            r.cpus,
-            r.count,
-            r.p50_us,
-            r.p90_us,
-            r.p99_us,
-            r.p999_us,
-            r.max_us,
-            opt(r.raw_p50_us, 1),
-            opt(r.raw_p99_us, 1),
-            opt(r.ratio_p50, 2),
-            opt(r.ratio_p99, 2)
+            "{:<metric$} {:>4} {:<cpus$} {:>7} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
+            r.metric, r.agents, r.cpus, r.count, r.p50_us, r.p90_us, r.p99_us, r.p999_us, r.max_us
         );
     }
-    for t in &m.teams {
-        team_lines(&mut s, t);
+    let compared: Vec<&Row> = rows.iter().filter(|r| r.raw_metric.is_some()).collect();
+    if !compared.is_empty() {
+        let _ = writeln!(s, "\nCompared with the raw transport (ratio = ours / raw)");
+        let _ = writeln!(
+            s,
+            "{:<metric$} {:>4} {:<12} {:>8} {:>8} {:>9} {:>9}",
+            "metric", "team", "raw metric", "raw p50", "raw p99", "p50 ratio", "p99 ratio"
+        );
+        for r in compared {
+            let _ = writeln!(
+                s,
+                "{:<metric$} {:>4} {:<12} {:>8} {:>8} {:>9} {:>9}",
+                r.metric,
+                r.agents,
+                r.raw_metric.as_deref().unwrap_or("-"),
+                opt(r.raw_p50_us, 1),
+                opt(r.raw_p99_us, 1),
+                opt(r.ratio_p50, 2),
+                opt(r.ratio_p99, 2)
+            );
+        }
     }
-    target_lines(&mut s, rows);
     s
+}
+
+/// One line wrapped at word boundaries to `width` columns, continuation lines indented.
+fn wrap(line: &str, width: usize) -> String {
+    let mut out = String::new();
+    let (mut current, mut fresh) = (String::new(), true);
+    for word in line.split(' ') {
+        if !fresh && current.chars().count() + 1 + word.chars().count() > width {
+            out.push_str(&current);
+            out.push('\n');
+            (current, fresh) = (String::from("   "), true);
+        }
+        if !fresh {
+            current.push(' ');
+        }
+        current.push_str(word);
+        fresh = false;
+    }
+    out.push_str(&current);
+    out.push('\n');
+    out
 }
 
 /// The counters of one team and, with several blocks, each block's ratios and p50s.
@@ -307,4 +343,61 @@ pub fn write_all(cfg: &LatencyConfig, m: &LatencyMeasurement, rows: &[Row]) -> R
     }
     let svg = figure::latency_vs_team(rows).map_err(|e| err(e.to_string()))?;
     write("latency.svg".into(), &svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(metric: &str, raw: Option<&str>) -> Row {
+        Row {
+            agents: 48,
+            metric: metric.into(),
+            cpus: "0,1".into(),
+            count: 1_234_567,
+            p50_us: 99_999.9,
+            p90_us: 99_999.9,
+            p99_us: 99_999.9,
+            p999_us: 99_999.9,
+            max_us: 99_999.9,
+            raw_metric: raw.map(String::from),
+            raw_p50_us: raw.map(|_| 99_999.9),
+            raw_p99_us: raw.map(|_| 99_999.9),
+            ratio_p50: raw.map(|_| 123.45),
+            ratio_p99: raw.map(|_| 123.45),
+        }
+    }
+
+    #[test]
+    fn the_latency_table_fits_100_columns_with_plain_headings() {
+        let rows = [
+            row("raw_pingpong", None),
+            row("announce_to_all_offers", Some("raw_fanout")),
+            row("bridged_announce_to_first_offer", Some("raw_pingpong")),
+        ];
+        let t = rows_table(&rows);
+        for line in t.lines() {
+            assert!(line.chars().count() <= TABLE_COLUMNS, "{} columns: {line}", line.chars().count());
+        }
+        let heads: Vec<&str> = t.lines().filter(|l| l.starts_with("metric")).collect();
+        assert_eq!(heads.len(), 2, "{t}");
+        assert!(
+            heads[0]
+                .split_whitespace()
+                .eq(["metric", "team", "cpus", "count", "p50", "p90", "p99", "p99.9", "max"])
+        );
+        assert!(heads[1].contains("raw p50") && heads[1].contains("p50 ratio"), "{}", heads[1]);
+        assert!(!t.contains("x p50") && !t.contains("(us)"), "{t}");
+        assert!(t.contains("bridged_announce_to_first_offer   48 0,1"), "{t}");
+    }
+
+    #[test]
+    fn long_notes_wrap_at_100_columns() {
+        let line = "N=2: ".to_string() + &"word ".repeat(60);
+        let wrapped = wrap(line.trim_end(), TABLE_COLUMNS);
+        assert!(wrapped.lines().count() >= 3, "{wrapped}");
+        assert!(wrapped.lines().all(|l| l.chars().count() <= TABLE_COLUMNS), "{wrapped}");
+        assert_eq!(wrapped.split_whitespace().count(), 61, "no word lost");
+        assert_eq!(wrap("short", 100), "short\n");
+    }
 }

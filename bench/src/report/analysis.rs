@@ -114,6 +114,8 @@ pub struct MethodResult {
     /// Not ok: the table is empty (NaN) and there are no samples.
     pub status: MethodStatus,
     pub table: Pooled,
+    /// Each trial's own statistics (empty unless ok), for error bars across trials.
+    pub per_trial: Vec<Pooled>,
     /// Every interval (waiting time), s, with its target id and visit time, all trials.
     pub samples: Vec<Sample>,
     /// The 3-minute global waiting-time samples (ANOVA observations).
@@ -144,6 +146,8 @@ pub struct TeamResult {
     /// The paper's Table 3 column values for this team, when the run is the Cumberland
     /// virtual experiment with 2, 4 or 6 robots.
     pub paper: Option<&'static PaperTeam>,
+    /// Wall moves, kills and partitions, marked on every time axis.
+    pub events: Vec<super::context::TimeEvent>,
 }
 
 /// The paper's Table 3 values for one team size (seconds).
@@ -195,9 +199,24 @@ pub fn is_cumberland(summary: &Summary) -> bool {
     })
 }
 
+/// True when the run is the paper's virtual experiment: Cumberland, 30 simulated minutes, and
+/// no fault of any kind seen in any trial (no message dropped, delayed, duplicated, reordered
+/// or cut off, no process killed). Only then are the paper's columns beside ours.
+pub fn is_paper_experiment(summary: &Summary) -> bool {
+    let clean = |t: &crate::results::TrialSummary| {
+        let f = &t.faults;
+        f.dropped + f.delayed + f.duplicated + f.reordered.unwrap_or(0) + f.partitioned.unwrap_or(0) == 0
+            && f.crashes.unwrap_or(0) == 0
+            && !t.processes.deaths.iter().any(|d| d.injected)
+    };
+    is_cumberland(summary)
+        && (summary.scenario.duration_seconds - 1800.0).abs() < 1e-6
+        && summary.trials.iter().all(clean)
+}
+
 /// The paper's Table 3 column for this run and team size, if it applies.
 pub fn paper_team(summary: &Summary, agents: u32) -> Option<&'static PaperTeam> {
-    if !is_cumberland(summary) {
+    if !is_paper_experiment(summary) {
         return None;
     }
     PAPER_TABLE3.iter().find(|p| p.agents == agents)
@@ -253,6 +272,7 @@ fn analyse_team(run: &RunData, agents: u32) -> TeamResult {
         tukey,
         left_out,
         paper: paper_team(summary, agents),
+        events: Vec::new(),
     }
 }
 
@@ -273,7 +293,13 @@ fn method_result(run: &RunData, agents: u32, method: String) -> MethodResult {
         .collect();
     let window_means =
         run.windows.iter().filter(|(k, _)| mine(k)).filter_map(|(_, w)| w.window_mean_s).collect();
-    MethodResult { method, trials, status, table, samples, window_means }
+    let per_trial = summary
+        .trials
+        .iter()
+        .filter(|t| status.is_ok() && t.agents == agents && t.method == method)
+        .map(|t| pool(&[&t.waiting]))
+        .collect();
+    MethodResult { method, trials, status, table, per_trial, samples, window_means }
 }
 
 /// Display name of a method: upper case, as in the paper.

@@ -1,10 +1,14 @@
-//! The self-contained `index.html` of a run: the Table-3 tables with the cyclic bound (and the
-//! paper's values for the Cumberland experiment), the ANOVA/Tukey tables, every figure (relative
-//! links to `figures/*.svg`), the reference tour, and the status, fault and process counters per
-//! trial. A method with a failed trial shows "failed" instead of figures and is left out of the
-//! ANOVA and Tukey tables, which say so. No scripts, no external resources.
+//! The self-contained `index.html` of a run: the experiment (scenario, map, team, faults and
+//! the events marked on time axes), the Table-3 tables with the cyclic bound (and the paper's
+//! values only for the paper's own experiment), the ANOVA/Tukey tables, every figure (relative
+//! links to `figures/*.svg`), the reference tour, the status, fault and process counters per
+//! trial, and a per-robot table (visits, distance, idle and stuck time). A method with a failed
+//! trial shows "failed" instead of figures and is left out of the ANOVA and Tukey tables, which
+//! say so. No scripts, no external resources.
 
+use super::RobotVisits;
 use super::analysis::{TeamResult, display_name};
+use super::context::RunContext;
 use super::table::{secs, team_label, trials_note};
 use crate::results::Summary;
 use std::fmt::Write;
@@ -50,7 +54,7 @@ th,td{border:1px solid #bbb;padding:3px 8px;text-align:right}\
 th{background:#eee}td.l,th.l{text-align:left}\
 img{max-width:100%;border:1px solid #ddd;margin:0.5em 0}\
 .paper{color:#555;font-style:italic}.bad{color:#b00;font-weight:bold}\
-code{background:#f4f4f4;padding:0 3px}";
+code{background:#f4f4f4;padding:0 3px}pre{margin:0;font-size:90%}";
 
 /// The figure file names of one team (relative to the run folder).
 pub fn figure_names(agents: u32) -> [(String, &'static str); 4] {
@@ -329,8 +333,99 @@ fn status_banner(out: &mut String, summary: &Summary) {
     }
 }
 
+/// What was run: the scenario, the map, the team of each size, the faults and kills, and
+/// whether the paper's columns are shown.
+fn experiment(out: &mut String, summary: &Summary, teams: &[TeamResult], context: &RunContext) {
+    out.push_str("<h2>Experiment</h2>\n<table>");
+    let row = |out: &mut String, what: &str, value: String| {
+        let _ = writeln!(out, "<tr><th class=\"l\">{what}</th><td class=\"l\">{value}</td></tr>");
+    };
+    row(
+        out,
+        "scenario",
+        format!(
+            "{} (<a href=\"{}\"><code>{}</code></a>, the exact files this run ran)",
+            esc(&summary.scenario.name),
+            esc(&summary.scenario.file),
+            esc(&summary.scenario.file)
+        ),
+    );
+    row(
+        out,
+        "map",
+        esc(context.map.as_deref().unwrap_or("not recorded (no scenario copy in the run folder)")),
+    );
+    for agents in summary.team_sizes() {
+        let team: Vec<String> = (0..agents as usize)
+            .map(|i| {
+                let robot = if context.robots.is_empty() {
+                    "?".to_string()
+                } else {
+                    context.robots[i % context.robots.len()].clone()
+                };
+                format!("{i}: {robot}")
+            })
+            .collect();
+        row(out, &esc(&team_label(agents)), esc(&team.join("; ")));
+    }
+    let methods: Vec<String> = teams
+        .iter()
+        .flat_map(|t| t.methods.iter().map(|m| display_name(&m.method)))
+        .fold(Vec::new(), |mut v, m| {
+            if !v.contains(&m) {
+                v.push(m);
+            }
+            v
+        });
+    row(out, "methods", esc(&methods.join(", ")));
+    let faults = if context.faults.is_empty() { "none".to_string() } else { esc(&context.faults.join("\n")) };
+    row(out, "faults", format!("<pre>{faults}</pre>"));
+    let events: Vec<String> =
+        context.events.iter().map(|e| format!("{} at {:.0} s", e.label, e.time_s)).collect();
+    if !events.is_empty() {
+        row(out, "marked on time axes", esc(&events.join("; ")));
+    }
+    let paper = teams.iter().any(|t| t.paper.is_some());
+    row(
+        out,
+        "paper's columns",
+        if paper {
+            "shown: this is the paper's virtual experiment (Cumberland, 30 min, no faults)".into()
+        } else {
+            "not shown: this is not the paper's experiment (the paper's Table 3 is Cumberland, 30 min, no faults)".into()
+        },
+    );
+    out.push_str("</table>\n");
+}
+
+/// Per trial, each robot's visits (goals reached), distance driven, idle and stuck time.
+fn robots_table(out: &mut String, summary: &Summary, visits: &RobotVisits) {
+    out.push_str("<h2>Robots per trial</h2>\n<table><tr><th class=\"l\">trial</th><th>robot</th><th>visits</th><th>distance (m)</th><th>idle (s)</th><th>stuck (s)</th><th class=\"l\">gave up</th></tr>\n");
+    for t in &summary.trials {
+        for r in &t.robots {
+            let _ = writeln!(
+                out,
+                "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+                esc(&format!("{} {} t{}", display_name(&t.method), team_label(t.agents), t.trial)),
+                r.agent,
+                visits.get(&(t.dir.clone(), r.agent)).copied().unwrap_or(0),
+                num(r.distance_m, 1),
+                num(r.idle_s, 1),
+                num(r.stuck_s, 1),
+                esc(r.gave_up.as_deref().unwrap_or(""))
+            );
+        }
+    }
+    out.push_str("</table>\n");
+}
+
 /// The whole page.
-pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
+pub fn index_html(
+    summary: &Summary,
+    teams: &[TeamResult],
+    context: &RunContext,
+    visits: &RobotVisits,
+) -> String {
     let mut out = String::new();
     let name = &summary.scenario.name;
     let _ = writeln!(
@@ -351,6 +446,7 @@ pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
         summary.schema_version
     );
     status_banner(&mut out, summary);
+    experiment(&mut out, summary, teams, context);
     if let Some(r) = &summary.reference {
         let order: Vec<String> = r.tour.order.iter().map(|v| v.to_string()).collect();
         let _ = writeln!(
@@ -376,6 +472,7 @@ pub fn index_html(summary: &Summary, teams: &[TeamResult]) -> String {
     }
     out.push_str("<h2>Trials: waiting time, faults, processes, protocol</h2>\n");
     trials_table(&mut out, summary);
+    robots_table(&mut out, summary, visits);
     latency_table(&mut out, summary);
     let _ = writeln!(
         out,

@@ -4,6 +4,7 @@
 //! terminal. Errors are [`ResultsError`]s: each names the file it concerns.
 
 pub mod analysis;
+pub mod context;
 pub mod figures;
 pub mod html;
 pub mod table;
@@ -51,7 +52,11 @@ pub fn build(run_dir: &Path, summary: &Summary) -> Result<Report, ResultsError> 
 }
 
 fn write_report(run: RunData) -> Result<Report, ResultsError> {
-    let teams = analyse(&run);
+    let context = context::run_context(&run.dir, &run.summary);
+    let mut teams = analyse(&run);
+    for team in &mut teams {
+        team.events.clone_from(&context.events);
+    }
     let fig_dir = run.dir.join("figures");
     std::fs::create_dir_all(&fig_dir).map_err(|e| ResultsError::io(&fig_dir, &e))?;
     let mut written = Vec::new();
@@ -66,6 +71,20 @@ fn write_report(run: RunData) -> Result<Report, ResultsError> {
         }
     }
     let index = run.dir.join("index.html");
-    write(&index, &html::index_html(&run.summary, &teams))?;
+    write(&index, &html::index_html(&run.summary, &teams, &context, &robot_visits(&run)))?;
     Ok(Report { summary: run.summary, index, figures: written, teams })
+}
+
+/// Visits per (trial folder, agent), the start positions left out.
+pub type RobotVisits = std::collections::BTreeMap<(String, u32), u64>;
+
+fn robot_visits(run: &RunData) -> RobotVisits {
+    let mut out = RobotVisits::new();
+    for (k, v) in run.visits.iter().filter(|(_, v)| v.kind != "start") {
+        if let Ok(agent) = v.robot.parse::<u32>() {
+            let dir = results::trial_dir(&k.method, k.agents, k.trial);
+            *out.entry((dir, agent)).or_default() += 1;
+        }
+    }
+    out
 }

@@ -61,6 +61,7 @@ fn with_experiment(list: &[&str], experiment: &str) -> Result<ResolvedRun, Usage
     let grid = read_scenario(&args(&["--preset", "grid-test"]), Path::new(OUT)).expect("grid-test");
     let input = ScenarioInput {
         file: PathBuf::from("my/scenario.toml"),
+        named: PathBuf::from("my/scenario.toml"),
         text: format!("[experiment]\n{experiment}\n"),
         preset: None,
         ..grid
@@ -396,4 +397,59 @@ fn a_run_folder_that_cannot_be_created_is_named() {
     let e = create_run_folder(&run).expect_err("refused").0;
     assert!(e.starts_with(&format!("--out {}:", out.display())), "{e}");
     std::fs::remove_file(&file).expect("clean up");
+}
+
+/// `--scenario FILE`: the run folder gets FILE and every file it names, byte for byte, laid
+/// out as they were, and the run loads its scenario from there (so it re-runs from the folder).
+#[test]
+fn a_scenario_file_run_copies_it_and_every_file_it_names_into_the_run_folder() {
+    let base = std::env::temp_dir().join(format!("term-scenario-copy-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let user = base.join("mine");
+    let toml = crate::presets::write_preset(crate::presets::find("grid-test").unwrap(), &user).unwrap();
+    let out = base.join("out");
+    let a = args(&["--scenario", toml.to_str().unwrap()]);
+    let input = read_scenario(&a, &out).unwrap_or_else(|e| panic!("{}", e.0));
+    let run = resolve(&a, input, out.clone(), &env(&fake_bridge)).unwrap_or_else(|e| panic!("{}", e.0));
+    assert!(!out.exists(), "resolution writes nothing");
+    create_run_folder(&run).unwrap_or_else(|e| panic!("{}", e.0));
+    let c = &run.config;
+    assert_eq!(c.scenario_file, out.join("scenario/scenarios/grid-test.toml"));
+    assert!(c.scenario.graph_file.starts_with(&out), "{}", c.scenario.graph_file.display());
+    for rel in
+        ["scenarios/grid-test.toml", "maps/grid/grid.yaml", "maps/grid/grid.pgm", "maps/grid/grid.graph"]
+    {
+        let (theirs, ours) =
+            (std::fs::read(user.join(rel)).unwrap(), std::fs::read(out.join("scenario").join(rel)));
+        assert_eq!(ours.unwrap_or_else(|e| panic!("{rel}: {e}")), theirs, "{rel} copied exactly");
+    }
+    assert!(out.join("scenario/robots").read_dir().unwrap().count() >= 1, "robot files copied");
+    assert!(!out.join("scenario/maps/SOURCES.md").exists(), "only the files the scenario names");
+    std::fs::remove_dir_all(&user).unwrap();
+    let again = scenario::spec::load(&c.scenario_file).expect("the copy loads with the original gone");
+    assert_eq!(format!("{again:?}"), format!("{:?}", c.scenario));
+    std::fs::remove_dir_all(&base).unwrap();
+}
+
+#[test]
+fn a_scenario_naming_a_file_by_an_absolute_path_warns_that_the_copy_reads_it_again() {
+    let found: Vec<String> =
+        absolute_paths("map = \"/srv/maps/x.yaml\"  # mine\ngraph = \"../g.graph\"\nname = \"/a\"\n")
+            .collect();
+    assert_eq!(found, vec!["/srv/maps/x.yaml".to_string()]);
+}
+
+#[test]
+fn run_help_shows_every_default() {
+    use clap::CommandFactory;
+    let cmd = Cmd::command();
+    let mut missing = Vec::new();
+    for arg in cmd.get_arguments() {
+        let id = arg.get_id().as_str();
+        let help = arg.get_long_help().or(arg.get_help()).map(|h| h.to_string()).unwrap_or_default();
+        if id != "help" && !help.contains("[default: ") && arg.get_default_values().is_empty() {
+            missing.push(id.to_string());
+        }
+    }
+    assert!(missing.is_empty(), "run options without a default in --help: {missing:?}");
 }
