@@ -413,10 +413,10 @@ mod tests {
 
     #[test]
     fn a_misspelt_subcommand_gets_a_suggestion() {
-        let e = Cli::try_parse_from(["patrolbench", "rnu"]).err().expect("refused").render().to_string();
-        assert!(e.contains("similar subcommand exists: 'run'"), "{e}");
-        let e = Cli::try_parse_from(["patrolbench", "preset"]).err().expect("refused").render().to_string();
-        assert!(e.contains("'presets'"), "{e}");
+        for (typed, meant) in [("reprot", "report"), ("presest", "presets")] {
+            let e = Cli::try_parse_from(["patrolbench", typed]).err().expect("refused").render().to_string();
+            assert!(e.contains(&format!("similar subcommand exists: '{meant}'")), "{typed}: {e}");
+        }
     }
 
     #[test]

@@ -549,7 +549,7 @@ mod tests {
         // 1200 sim s of 4800 done in 10 wall s: 120x; 3600 sim s left take 30 s.
         let l = line("saude-4r-t1", 754.0, 1800.0, 1200.0, 4800.0, 10.0);
         assert!(l.contains("1/8 saude-4r-t1 sim 12:34/30:00"), "{l}");
-        assert!(l.contains("| 120.0x real time |"), "{l}");
+        assert!(l.contains("| 120x real time |"), "{l}");
         assert!(l.contains("ETA 0:30"), "{l}");
         assert!(l.contains("[#####"), "a quarter of the bar is full: {l}");
         assert!(l.chars().count() <= PROGRESS_COLUMNS, "{} columns: {l}", l.chars().count());
@@ -569,6 +569,10 @@ mod tests {
             assert!(l.chars().count() <= PROGRESS_COLUMNS, "{} columns: {l}", l.chars().count());
             assert!(l.contains("saude-") && l.contains("x real time") && l.contains("ETA"), "{l}");
         }
+        // A label too long for the line gives way to the numbers.
+        let l = line(&"saude-".repeat(12), 5.0, 60.0, 5.0, 60.0, 1.0);
+        assert!(l.chars().count() <= PROGRESS_COLUMNS, "{} columns: {l}", l.chars().count());
+        assert!(l.ends_with("ETA 0:55"), "{l}");
         assert_eq!(clock(3725.0), "1:02:05");
         assert_eq!(clock(65.4), "1:05");
     }

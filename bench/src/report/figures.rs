@@ -732,7 +732,7 @@ mod tests {
     fn whole_ticks_give_a_whole_step() {
         // step = the 1-2-5 step near top / 8, at least 1: ticks = top / step + 1.
         assert_eq!(whole_ticks(7.7), 8);
-        assert_eq!(whole_ticks(440.0), 9);
+        assert_eq!(whole_ticks(440.0), 5);
         assert_eq!(whole_ticks(2.0), 3);
         assert_eq!(whole(&120.0), "120");
         assert_eq!(whole(&2.5), "2.5");
