@@ -52,15 +52,20 @@ struct Label {
     rect: [f64; 4],
 }
 
-/// Every non-empty `<text>` of `svg`, laid out by Chromium at the figure's natural width.
-fn layout(browser: &str, dir: &Path, name: &str, svg: &str) -> Vec<Label> {
-    let page = dir.join(format!("{name}.probe.html"));
-    let html = format!(
-        "<!DOCTYPE html><html><body style=\"margin:0\">{svg}<pre id=\"out\"></pre><script>\
-const r=[...document.querySelectorAll('svg text')].filter(t=>t.textContent.trim()!=='').map(t=>{{\
-const b=t.getBoundingClientRect();return {{text:t.textContent,fill:t.getAttribute('fill')||'',\
-size:parseFloat(getComputedStyle(t).fontSize),rect:[b.left,b.top,b.right,b.bottom]}}}});\
-document.getElementById('out').textContent=JSON.stringify(r);</script></body></html>"
+/// Every non-empty `<text>` of each figure, laid out by Chromium at the figure's natural width
+/// (one page holding them all, so one browser start), by figure name.
+fn layout(browser: &str, dir: &Path, figures: &[(String, String)]) -> BTreeMap<String, Vec<Label>> {
+    let page = dir.join("figures.probe.html");
+    let mut html = String::from("<!DOCTYPE html><html><body style=\"margin:0\">");
+    for (name, svg) in figures {
+        html.push_str(&format!("<div class=\"fig\" data-name=\"{name}\">{svg}</div>"));
+    }
+    html.push_str(
+        "<pre id=\"out\"></pre><script>const r={};for(const d of document.querySelectorAll('div.fig')){\
+r[d.dataset.name]=[...d.querySelectorAll('text')].filter(t=>t.textContent.trim()!=='').map(t=>{\
+const b=t.getBoundingClientRect();return {text:t.textContent.trim(),fill:t.getAttribute('fill')||'',\
+size:parseFloat(getComputedStyle(t).fontSize),rect:[b.left,b.top,b.right,b.bottom]}})}\
+document.getElementById('out').textContent=JSON.stringify(r);</script></body></html>",
     );
     std::fs::write(&page, html).unwrap();
     let o = browse(browser, &dir.join("profile-probe"), &page, &["--dump-dom".to_string()]);
@@ -71,16 +76,17 @@ document.getElementById('out').textContent=JSON.stringify(r);</script></body></h
         .replace("&lt;", "<")
         .replace("&gt;", ">")
         .replace("&amp;", "&");
-    let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{name}: {e}: {json}"));
-    v.as_array()
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}: {json}"));
+    let label = |l: &serde_json::Value| Label {
+        text: l["text"].as_str().unwrap().to_string(),
+        fill: l["fill"].as_str().unwrap().to_ascii_uppercase(),
+        size_px: l["size"].as_f64().unwrap(),
+        rect: [0, 1, 2, 3].map(|i| l["rect"][i].as_f64().unwrap()),
+    };
+    v.as_object()
         .unwrap()
         .iter()
-        .map(|l| Label {
-            text: l["text"].as_str().unwrap().to_string(),
-            fill: l["fill"].as_str().unwrap().to_ascii_uppercase(),
-            size_px: l["size"].as_f64().unwrap(),
-            rect: [0, 1, 2, 3].map(|i| l["rect"][i].as_f64().unwrap()),
-        })
+        .map(|(name, labels)| (name.clone(), labels.as_array().unwrap().iter().map(label).collect()))
         .collect()
 }
 
@@ -116,8 +122,8 @@ fn colours(svg: &str) -> BTreeSet<String> {
 fn run_the_report() -> (std::path::PathBuf, std::path::PathBuf) {
     let out = scratch("screenshot");
     let run = out.join("run");
-    // Two trials (error bars), grid-test's walls (60 s, 180 s), a kill with a restart and a
-    // partition: every kind of event on the time axis.
+    // Two trials (error bars), grid-test's wall (moved at 60 s and 180 s), a kill with a
+    // restart and a partition: every kind of event on the time axis.
     let o = run_patrolbench(&[
         "run",
         "--preset",
@@ -125,11 +131,11 @@ fn run_the_report() -> (std::path::PathBuf, std::path::PathBuf) {
         "--methods",
         "saude,dtag",
         "--duration",
-        "4m",
+        "6m",
         "--trials",
         "2",
         "--kill",
-        "1@90s:150s",
+        "1@200s:240s",
         "--partition",
         "0@100s-130s",
         "--quiet",
@@ -150,34 +156,35 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
         html.match_indices("figures/").map(|(i, _)| &html[i..i + html[i..].find('"').unwrap()]).collect();
     assert!(figures.len() >= 4, "index.html shows {} figures", figures.len());
 
+    let svgs: Vec<(String, String)> = figures
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read_to_string(run.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
+        .collect();
+    let laid_out = layout(&browser, &out, &svgs);
+
     // The method colours, from the critical-difference diagram's labels ("SAUDE #1 a (..%)").
     let cd_file = figures.iter().find(|f| f.contains("/cd-")).expect("a critical-difference diagram");
-    let cd_svg = std::fs::read_to_string(run.join(cd_file)).unwrap();
-    let cd = layout(&browser, &out, "cd", &cd_svg);
     let mut method_colour: BTreeMap<String, String> = BTreeMap::new();
-    for l in cd.iter().filter(|l| l.text.contains(" #")) {
+    for l in laid_out[*cd_file].iter().filter(|l| l.text.contains(" #")) {
         method_colour.insert(l.text.split(' ').next().unwrap().to_string(), l.fill.clone());
     }
-    assert_eq!(method_colour.keys().collect::<Vec<_>>(), ["DTAG", "SAUDE"], "{cd:?}");
+    assert_eq!(method_colour.keys().collect::<Vec<_>>(), ["DTAG", "SAUDE"], "{:?}", laid_out[*cd_file]);
     let palette: BTreeSet<String> = method_colour.values().cloned().collect();
     assert_eq!(palette.len(), 2, "one colour per method: {method_colour:?}");
 
-    for f in &figures {
-        let svg = std::fs::read_to_string(run.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+    for (f, svg) in &svgs {
         assert!(svg.contains("<svg") && svg.trim_end().ends_with("</svg>"), "{f} is not a complete SVG");
-        let name = Path::new(f).file_stem().unwrap().to_string_lossy().into_owned();
-        let own = (f != cd_file).then(|| layout(&browser, &out, &name, &svg));
-        let labels = own.as_ref().unwrap_or(&cd);
+        let labels = &laid_out[f];
         assert!(!labels.is_empty(), "{f}: no text");
         for l in labels {
             assert!(l.size_px >= 12.0, "{f}: '{}' is {} px", l.text, l.size_px);
         }
         let clashes = overlaps(labels);
         assert!(clashes.is_empty(), "{f}: overlapping labels:\n{}", clashes.join("\n"));
-        assert_eq!(colours(&svg), palette, "{f}: its colours are exactly the methods' ({method_colour:?})");
+        assert_eq!(colours(svg), palette, "{f}: its colours are exactly the methods' ({method_colour:?})");
         if f != cd_file {
             // Counts and seconds: every tick label that is a number is a whole one.
-            for l in labels.iter().filter(|l| l.text.trim().parse::<f64>().is_ok()) {
+            for l in labels.iter().filter(|l| l.text.parse::<f64>().is_ok()) {
                 assert!(!l.text.contains('.'), "{f}: tick label '{}' is not a whole number", l.text);
             }
         }
@@ -196,7 +203,8 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
 
     // The page states the experiment, has the per-robot table, and keeps the paper's columns
     // out (grid-test is not the paper's experiment).
-    for part in ["<h2>Experiment</h2>", "grid.yaml", "kill agent-1 at 90 s", "partitions", "Robots per trial"]
+    for part in
+        ["<h2>Experiment</h2>", "grid.yaml", "kill agent-1 at 200 s", "partitions", "Robots per trial"]
     {
         assert!(html.contains(part), "index.html lacks '{part}'");
     }

@@ -155,7 +155,7 @@ pub fn bar_chart(team: &TeamResult) -> Result<String, FigureError> {
         top = top.max(b.worst_idleness_s);
     }
     // Extra headroom keeps the legend clear of the tallest bar.
-    let top = axis_top(top) * 1.25;
+    let top = axis_top(top) * 1.45;
     let names: Vec<String> = team.methods.iter().map(legend_name).collect();
     render((WIDTH, HEIGHT), |root| {
         let mut chart = ChartBuilder::on(root)
