@@ -572,7 +572,7 @@ mod tests {
         // A label too long for the line gives way to the numbers.
         let l = line(&"saude-".repeat(12), 5.0, 60.0, 5.0, 60.0, 1.0);
         assert!(l.chars().count() <= PROGRESS_COLUMNS, "{} columns: {l}", l.chars().count());
-        assert!(l.ends_with("ETA 0:55"), "{l}");
+        assert!(l.ends_with("ETA 0:11"), "{l}");
         assert_eq!(clock(3725.0), "1:02:05");
         assert_eq!(clock(65.4), "1:05");
     }

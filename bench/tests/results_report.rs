@@ -239,6 +239,17 @@ fn table3_text_shows_methods_bound_and_pooled_stats() {
 
     let mut cumberland = summary.clone();
     cumberland.scenario.name = "cumberland".into();
+    cumberland.scenario.duration_seconds = 1800.0;
+    for t in &mut cumberland.trials {
+        t.faults = Default::default();
+    }
+    // The paper's columns only for the paper's experiment: not with a fault in any trial.
+    let mut faulty = cumberland.clone();
+    faulty.trials[0].faults.dropped = 1;
+    assert!(!table3_text(&faulty).contains("paper"), "a run with faults is not the paper's experiment");
+    let mut shorter = cumberland.clone();
+    shorter.scenario.duration_seconds = 600.0;
+    assert!(!table3_text(&shorter).contains("paper"), "10 minutes is not the paper's experiment");
     let text = table3_text(&cumberland);
     assert!(text.contains("paper, Table 3 (2 virtual robots, Cumberland)"), "{text}");
     assert!(text.contains("270.5") && text.contains("565.9"), "{text}");
