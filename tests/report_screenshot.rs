@@ -203,9 +203,13 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
 
     // The page states the experiment, has the per-robot table, and keeps the paper's columns
     // out (grid-test is not the paper's experiment).
-    for part in
-        ["<h2>Experiment</h2>", "grid.yaml", "kill agent-1 at 200 s", "partitions", "Robots per trial"]
-    {
+    for part in [
+        "<h2>Experiment</h2>",
+        "grid.yaml",
+        "kill agent-1 at 200 s",
+        "agents 0 cut off 100-130 s",
+        "Robots per trial",
+    ] {
         assert!(html.contains(part), "index.html lacks '{part}'");
     }
     assert!(!html.contains("class=\"paper\">paper "), "paper columns on a run that is not the paper's");

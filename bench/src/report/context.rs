@@ -97,8 +97,7 @@ fn faults_of(run_dir: &Path, c: &mut RunContext) {
         return;
     };
     for rule in &file.faults.rules {
-        let line = toml::to_string(rule).unwrap_or_default().lines().collect::<Vec<_>>().join("; ");
-        c.faults.push(line);
+        c.faults.push(fault_line(rule));
         for p in &rule.partitions {
             let agents = p.agents.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(",");
             for (at, what) in [(&p.from, "partition"), (&p.until, "partition ends")] {
@@ -126,4 +125,44 @@ fn kills_of(summary: &Summary, c: &mut RunContext) {
             }
         }
     }
+}
+
+/// One rule in a line: whom it concerns and what it does, zero effects left out, e.g.
+/// "kinds ack: loss {"bernoulli":{"p":0.5}}" or "partitions: agents 0 cut off 100-130 s".
+fn fault_line(rule: &scenario::faults::FaultRule) -> String {
+    let list = |v: &[u32]| v.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(",");
+    let mut who = Vec::new();
+    if let Some(k) = &rule.kinds {
+        who.push(format!("kinds {}", k.join(",")));
+    }
+    if let Some(s) = &rule.senders {
+        who.push(format!("senders {}", list(s)));
+    }
+    if let Some(r) = &rule.receivers {
+        who.push(format!("receivers {}", list(r)));
+    }
+    let mut what = Vec::new();
+    if let Some(l) = &rule.loss {
+        what.push(format!("loss {}", serde_json::to_string(l).unwrap_or_default()));
+    }
+    if let Some(l) = &rule.latency {
+        what.push(format!("latency {}", serde_json::to_string(l).unwrap_or_default()));
+    }
+    if rule.duplicate > 0.0 {
+        what.push(format!("duplicate {}", rule.duplicate));
+    }
+    if rule.reorder > 0.0 {
+        what.push(format!("reorder {}", rule.reorder));
+    }
+    for p in &rule.partitions {
+        let at = |d: &DurationSpec| seconds(d).map_or("?".to_string(), |s| format!("{s}"));
+        what.push(format!(
+            "partition: agents {} cut off {}-{} s",
+            list(&p.agents),
+            at(&p.from),
+            at(&p.until)
+        ));
+    }
+    let who = if who.is_empty() { "every message".to_string() } else { who.join(", ") };
+    format!("{who}: {}", what.join(", "))
 }
