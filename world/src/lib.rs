@@ -13,6 +13,7 @@ pub mod process;
 pub mod scan;
 pub mod scripted;
 pub mod sightlines;
+pub mod timing;
 pub mod validate;
 pub mod walls;
 pub mod world;

@@ -32,6 +32,7 @@ use bus::{BusNode, WaitOutcome};
 use scenario::spec::Scenario;
 
 use crate::clock::{Clock, ClockMode, Gate};
+use crate::timing::Phase;
 use crate::world::{VelocityCommand, World};
 
 /// While waiting for agents at a control tick, publish the tick again this often (wall time).
@@ -101,6 +102,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     let mut poses = Box::<RobotPoses>::default();
     let mut last_liveness_check = Instant::now();
 
+    world.timing_mut().start();
     while world.time() < end {
         let now = world.time();
         // scans due at this tick, straight into shared memory
@@ -123,6 +125,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 loan.send().map_err(err("send a scan"))?;
             }
         }
+        world.timing_mut().lap(Phase::Sensors);
         let control = clock.is_control_tick();
         let tick = ClockTick {
             tick: world.tick(),
@@ -144,6 +147,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 }
             }
         }
+        world.timing_mut().lap(Phase::Publishing);
         let mut last_publish = Instant::now();
         // wait until the tick may go on, collecting tick-done and commands meanwhile
         loop {
@@ -219,12 +223,16 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
                 WaitOutcome::Woken | WaitOutcome::Timeout => {}
             }
         }
+        world.timing_mut().lap(Phase::Waiting);
         if outcome.interrupted {
             break;
         }
         world.step_physics(&commands);
         clock.advance();
+        world.timing_mut().lap(Phase::Physics);
+        world.timing_mut().count_tick(control);
     }
+    world.timing_mut().stop();
     let now = world.time();
     let tick =
         ClockTick { tick: world.tick(), sim_time_us: now.micros(), is_control_tick: true, is_final: true };

@@ -101,6 +101,7 @@ pub fn run_in_process(
     duration: Option<scenario::time::SimDuration>,
 ) -> Result<World, crate::world::WorldError> {
     use crate::clock::{Clock, ClockMode};
+    use crate::timing::Phase;
     let mut world = World::new(scenario, team_size, seed)?;
     let mut driver = ScriptedDriver::new(&world, &scenario.graph, seed);
     let mut clock = Clock::new(
@@ -113,17 +114,24 @@ pub fn run_in_process(
     let mut commands = Vec::with_capacity(team_size);
     let max_beams = scenario.laser.beams.max(scenario.depth.beams) as usize;
     let mut buffer = vec![0.0f32; max_beams];
+    world.timing_mut().start();
     while world.time() < end {
-        if clock.is_control_tick() {
+        let control = clock.is_control_tick();
+        if control {
             driver.commands(&world, &mut commands);
         }
+        world.timing_mut().lap(Phase::Driver);
         world.step_physics(&commands);
         clock.advance();
+        world.timing_mut().lap(Phase::Physics);
         for r in 0..team_size {
             if world.scan_due(r) {
                 world.scan(r, &mut buffer);
             }
         }
+        world.timing_mut().lap(Phase::Sensors);
+        world.timing_mut().count_tick(control);
     }
+    world.timing_mut().stop();
     Ok(world)
 }

@@ -28,6 +28,7 @@ use crate::people::People;
 use crate::physics::Physics;
 use crate::scan::{self, BeamTable, Disc, DynamicScene, ScanScratch, StaticIndex};
 use crate::sightlines::straight_arcs;
+use crate::timing::PhaseTimers;
 use crate::walls::{Rect, merge_blocked_cells};
 
 /// Highest turn rate a robot may be commanded (rad/s): a Kobuki base turns at up to ~3 rad/s;
@@ -170,6 +171,8 @@ pub struct World {
     /// Where a dead robot stood before it was parked off the map (see `set_robot_alive`).
     parked_at: Vec<Option<[f64; 2]>>,
     people_changes: Vec<(usize, bool)>,
+    /// Where the driving loop spent its time (it laps the timers; `world.json` carries them).
+    timing: PhaseTimers,
 }
 
 impl World {
@@ -260,6 +263,7 @@ impl World {
             parked_at: vec![None; team_size],
             alive,
             people_changes: Vec::new(),
+            timing: PhaseTimers::default(),
         })
     }
 
@@ -299,6 +303,13 @@ impl World {
     }
     pub fn physics(&self) -> &Physics {
         &self.physics
+    }
+    /// The tick loop's phase timers.
+    pub fn timing(&self) -> &PhaseTimers {
+        &self.timing
+    }
+    pub fn timing_mut(&mut self) -> &mut PhaseTimers {
+        &mut self.timing
     }
     /// Number of static wall colliders (after rectangle merging).
     pub fn static_wall_count(&self) -> usize {
@@ -550,6 +561,7 @@ impl World {
         j["scenario"] = self.name.clone().into();
         j["seed"] = self.seed.into();
         j["team"] = self.robots.iter().map(|r| r.name.clone()).collect::<Vec<_>>().into();
+        j["timing"] = self.timing.to_json();
         let text = serde_json::to_string_pretty(&j).map_err(std::io::Error::other)?;
         std::fs::write(dir.join("world.json"), text + "\n")
     }
