@@ -46,6 +46,9 @@ enum Command {
     /// Negotiation and shortest-path update latency across real processes, beside the raw
     /// iceoryx2 ping-pong and fan-out measured in the same run.
     Latency(crate::latency::LatencyArgs),
+    /// The full lockstep run beside the world alone with scripted robots, per team size:
+    /// real-time factors, their ratio, agent memory and CPU, world time per tick (scale.json).
+    Scale(Box<crate::scale::ScaleArgs>),
     /// A latency-bench agent or raw transport peer (started by `latency`).
     #[command(hide = true, disable_help_flag = true)]
     LatencyAgent {
@@ -108,6 +111,7 @@ pub fn main() -> ExitCode {
             Ok(cfg) => crate::latency::command(&cfg),
         },
         Command::Join(args) => crate::join::command(&args),
+        Command::Scale(args) => crate::scale::command(&args),
         Command::Presets { write } => presets_command(write),
         Command::Report { dir } => report_command(&dir),
         Command::Run(args) if args.sweep.is_some() => sweep_command(&args),

@@ -2,8 +2,8 @@
 //! trial runner that starts and supervises the world and agent processes ([`trial`],
 //! [`supervise`]), whole runs ([`run`]), results files ([`results`]), statistics ([`stats`]),
 //! the reference bound ([`bound`]), reports ([`report`]), the other machine's half of a
-//! multi-host run ([`join`]), the bridge program's lookup ([`bridge`]) and the command line
-//! ([`cli`]).
+//! multi-host run ([`join`]), the bridge program's lookup ([`bridge`]), the scaling sweep
+//! ([`scale`]) and the command line ([`cli`]).
 
 pub mod bound;
 pub mod bridge;
@@ -17,6 +17,7 @@ pub mod report;
 pub mod results;
 pub mod run;
 mod run_args;
+pub mod scale;
 pub mod stats;
 pub mod status;
 pub mod supervise;

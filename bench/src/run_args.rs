@@ -172,7 +172,7 @@ pub(crate) fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
 }
 
 /// `--out` must be a new or empty folder.
-fn check_out_is_new(out: &Path) -> Result<(), UsageError> {
+pub(crate) fn check_out_is_new(out: &Path) -> Result<(), UsageError> {
     if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(usage(format!(
             "--out {}: the folder exists and is not empty (choose a new one)",

@@ -1,0 +1,216 @@
+//! `patrolbench scale`: how the bench scales with the team, and what the multi-process lockstep
+//! costs. For each team size, one after the other so both see the same machine load: the world
+//! alone with the built-in scripted robots (`patrolbench world --scripted`, same scenario, seed
+//! and duration), then the full lockstep run (the world and one agent process per robot, as
+//! `run` runs it). Writes `scale.json` and `scale.svg` into the output folder and prints a
+//! table; every measurement's own files stay in `world-<N>r/` and `run-<N>r/`.
+//!
+//! Exit codes as `run`'s: 0, 2 (bad input), 3 (a measurement failed: it shows no figures),
+//! 130 (interrupted: what finished is written), 1 (the harness itself failed).
+
+mod args;
+pub mod measure;
+pub mod output;
+
+use std::path::Path;
+use std::process::{Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+pub(crate) use args::ScaleArgs;
+use args::{ScaleConfig, resolve_scale, run_dir, world_dir};
+use measure::{FullFigures, Measured, WorldFigures};
+use output::{ScaleRow, ScaleSummary};
+
+use crate::cli::exit_code;
+use crate::run::{self, RunConfig};
+use crate::run_args::UsageError;
+use crate::status::{TrialStatus, last_error_line};
+use crate::supervise::{self, Supervisor};
+
+/// The `scale` subcommand.
+pub(crate) fn command(a: &ScaleArgs) -> ExitCode {
+    let cfg = match resolve_scale(a) {
+        Ok(c) => c,
+        Err(UsageError(msg)) => {
+            eprintln!("patrolbench scale: {msg}");
+            return ExitCode::from(exit_code::BAD_INPUT);
+        }
+    };
+    supervise::install_stop_handler();
+    let base = cfg.run.out.clone();
+    let mut rows = Vec::new();
+    for &n in &cfg.run.team_sizes {
+        if supervise::stop_requested() {
+            break;
+        }
+        match measure_team(&cfg, n) {
+            Ok(Some(row)) => rows.push(row),
+            Ok(None) => break,
+            Err(e) => {
+                eprintln!("patrolbench scale: {e}");
+                return ExitCode::from(exit_code::HARNESS_ERROR);
+            }
+        }
+    }
+    let summary = summary(&cfg, rows);
+    print!("{}", output::table(&summary));
+    for r in &summary.rows {
+        for (what, why) in [("full run", &r.full.failure), ("world alone", &r.world_alone.failure)] {
+            if let Some(why) = why {
+                println!("FAILED: {} agents, {what}: {why}", r.agents);
+            }
+        }
+    }
+    if let Err(e) = write(&base, &summary) {
+        eprintln!("patrolbench scale: {}: {e}", base.display());
+        return ExitCode::from(exit_code::HARNESS_ERROR);
+    }
+    println!("scale: {} and {}", base.join("scale.json").display(), base.join("scale.svg").display());
+    ExitCode::from(if summary.interrupted {
+        exit_code::INTERRUPTED
+    } else if summary.rows.iter().any(ScaleRow::failed) {
+        exit_code::TRIAL_FAILED
+    } else {
+        exit_code::OK
+    })
+}
+
+fn summary(cfg: &ScaleConfig, rows: Vec<ScaleRow>) -> ScaleSummary {
+    ScaleSummary {
+        schema_version: 1,
+        patrolbench_version: env!("CARGO_PKG_VERSION").into(),
+        created_by: cfg.run.created_by.clone(),
+        scenario: cfg.run.scenario.name.clone(),
+        method: cfg.run.methods[0].name().into(),
+        clock: cfg.run.clock.to_string(),
+        duration_seconds: cfg.run.duration.as_secs_f64(),
+        max_team: bus::wire::MAX_TEAM,
+        interrupted: supervise::stop_requested(),
+        rows,
+    }
+}
+
+fn write(base: &Path, s: &ScaleSummary) -> Result<(), String> {
+    let json = serde_json::to_string_pretty(s).map_err(|e| e.to_string())? + "\n";
+    std::fs::write(base.join("scale.json"), json).map_err(|e| e.to_string())?;
+    let svg = output::figure(s)?;
+    std::fs::write(base.join("scale.svg"), svg).map_err(|e| e.to_string())
+}
+
+/// Both measurements of one team size; None when the sweep was interrupted meanwhile.
+fn measure_team(cfg: &ScaleConfig, n: usize) -> Result<Option<ScaleRow>, String> {
+    let base = &cfg.run.out;
+    let seed = crate::plan::trial_seed(cfg.run.seed, n, 1);
+    let dir = world_dir(base, n);
+    eprintln!("patrolbench scale: {n} agents: the world alone, scripted robots -> {}", dir.display());
+    let world = world_alone(&cfg.run, n, seed, &dir)?;
+    if supervise::stop_requested() {
+        return Ok(None);
+    }
+    let mut run_cfg: RunConfig = cfg.run.clone();
+    run_cfg.team_sizes = vec![n];
+    run_cfg.out = run_dir(base, n);
+    eprintln!("patrolbench scale: {n} agents: the full run -> {}", run_cfg.out.display());
+    let full = full_run(&run_cfg, n, base)?;
+    if supervise::stop_requested() {
+        return Ok(None);
+    }
+    Ok(Some(ScaleRow::new(n, seed, full, world)))
+}
+
+/// Figures only for an ok measurement; an ok one whose files cannot be read has failed.
+fn measured<T>(
+    status: TrialStatus,
+    failure: Option<String>,
+    dir: String,
+    figures: impl FnOnce() -> Result<T, String>,
+) -> Measured<T> {
+    if status != TrialStatus::Ok {
+        return Measured { status, failure, dir, figures: None };
+    }
+    match figures() {
+        Ok(f) => Measured { status, failure, dir, figures: Some(f) },
+        Err(e) => Measured {
+            status: TrialStatus::Failed,
+            failure: Some(format!("its results cannot be read: {e}")),
+            dir,
+            figures: None,
+        },
+    }
+}
+
+fn relative(base: &Path, dir: &Path) -> String {
+    dir.strip_prefix(base).unwrap_or(dir).display().to_string()
+}
+
+/// The full run of `n` agents (`run`'s own trial, status and files).
+fn full_run(cfg: &RunConfig, n: usize, base: &Path) -> Result<Measured<FullFigures>, String> {
+    let result = run::run(cfg).map_err(|e| e.to_string())?;
+    let Some(o) = result.outcomes.first() else {
+        let dir = relative(base, &cfg.out);
+        return Ok(Measured { status: TrialStatus::Failed, failure: Some("interrupted".into()), dir, figures: None });
+    };
+    let failure = o.failure.as_ref().map(|f| f.line());
+    let dir = relative(base, &o.spec.dir);
+    Ok(measured(o.status, failure, dir, || measure::full_figures(&o.spec.dir, n, o.wall_seconds)))
+}
+
+/// The world alone: `patrolbench world --scripted` on the run's scenario, seed and duration,
+/// supervised as a trial's world is (a wall-clock limit, Ctrl-C, `wait4` usage).
+fn world_alone(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measured<WorldFigures>, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let log = |name: &str| {
+        std::fs::File::create(dir.join(name)).map(Stdio::from).map_err(|e| format!("{}: {e}", dir.display()))
+    };
+    let mut c = Command::new(&cfg.program);
+    c.env_remove(bus::hosts::HOST_ENV)
+        .arg("world")
+        .arg("--scenario")
+        .arg(&cfg.scenario_file)
+        .arg("--agents")
+        .arg(n.to_string())
+        .arg("--seed")
+        .arg(seed.to_string())
+        .arg("--duration")
+        .arg(format!("{}s", cfg.duration.as_secs_f64()))
+        .arg("--scripted")
+        .arg("--out")
+        .arg(dir)
+        .stdin(Stdio::null())
+        .stdout(log("world.log")?)
+        .stderr(log("world.err.log")?);
+    let mut sup = Supervisor::new();
+    sup.spawn("world", &mut c).map_err(|e| e.to_string())?;
+    // As generous as a trial's: the world alone is the faster of the two.
+    let limit = Duration::from_secs_f64(120.0 + cfg.duration.as_secs_f64() * 2.0);
+    let deadline = Instant::now() + limit;
+    let mut exit = None;
+    while exit.is_none() && Instant::now() < deadline && !supervise::stop_requested() {
+        exit = sup.next_exit(Duration::from_millis(200));
+    }
+    let rel = relative(&cfg.out, dir);
+    let Some(event) = exit else {
+        sup.shutdown(Duration::from_millis(700));
+        let why = if supervise::stop_requested() {
+            "interrupted".to_string()
+        } else {
+            format!("the world alone exceeded its wall-clock limit of {:.0} s and was stopped", limit.as_secs_f64())
+        };
+        return Ok(Measured { status: TrialStatus::Failed, failure: Some(why), dir: rel, figures: None });
+    };
+    if !event.exit.is_ok() {
+        let last = last_error_line(&dir.join("world.err.log")).map_or_else(String::new, |l| format!(": \"{l}\""));
+        let why = format!("the world {}{last} (see {rel}/world.err.log)", event.exit.describe());
+        return Ok(Measured { status: TrialStatus::Failed, failure: Some(why), dir: rel, figures: None });
+    }
+    let duration = cfg.duration.as_secs_f64();
+    let figures = || {
+        let w = measure::world_figures(&dir.join("world.json"), event.usage.cpu_seconds, event.usage.max_rss_kib)?;
+        // Half a millisecond of slack, as for a trial: the clock ends on the duration itself.
+        if w.sim_seconds + 5e-4 < duration {
+            return Err(format!("the world stopped at {:.1} s of {duration:.1} s", w.sim_seconds));
+        }
+        Ok(w)
+    };
+    Ok(measured(TrialStatus::Ok, None, rel, figures))
+}
