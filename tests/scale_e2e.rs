@@ -18,16 +18,16 @@ fn check_full(base: &Path, row: &Value, agents: usize) {
     assert_eq!(full["status"], "ok", "{full}");
     let f = &full["figures"];
     let trial = base.join(full["dir"].as_str().unwrap());
-    assert!(trial.ends_with(format!("run-{agents}r/trials/saude-{agents}r-t1")), "{}", trial.display());
-    let summary = read_json(&trial.parent().unwrap().parent().unwrap().join("summary.json"));
-    assert_eq!(summary["trials"][0]["status"], "ok", "the figures come from an ok trial");
-    assert_eq!(summary["trials"][0]["seed"], row["seed"]);
+    assert_eq!(full["dir"], format!("full-{agents}r"));
+    let harness = read_json(&trial.join("harness.json"));
+    assert_eq!(harness["status"], "ok", "the figures come from an ok trial");
     let world = read_json(&trial.join("world.json"));
+    assert_eq!(world["seed"], row["seed"]);
     assert_eq!(num(f, "sim_seconds"), 30.0);
     let rtf = num(&world, "sim_seconds") / num(&world["timing"], "loop_wall_seconds");
     assert!((num(f, "realtime_factor") - rtf).abs() < 1e-9 * rtf, "{f}");
     assert!(num(f, "realtime_factor_with_startup") < num(f, "realtime_factor"), "{f}");
-    let usage = read_json(&trial.join("harness.json"))["process_usage"].as_array().unwrap().clone();
+    let usage = harness["process_usage"].as_array().unwrap().clone();
     let agent_rss: Vec<f64> = usage
         .iter()
         .filter(|u| u["name"].as_str().unwrap().starts_with("agent-"))

@@ -36,7 +36,7 @@ pub(crate) struct ScaleArgs {
     /// Output folder (default: a new folder under runs/).
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
-    /// No progress bars.
+    /// No progress lines on stderr.
     #[arg(long)]
     pub(crate) quiet: bool,
 }
@@ -45,6 +45,8 @@ pub(crate) struct ScaleArgs {
 /// narrows it to one), the preset to write, the scenario check's warnings.
 pub(crate) struct ScaleConfig {
     pub(crate) run: RunConfig,
+    /// No progress lines.
+    pub(crate) quiet: bool,
     pub(crate) preset: Option<&'static Preset>,
     pub(crate) warnings: Vec<String>,
 }
@@ -105,7 +107,12 @@ pub(crate) fn resolve(
             h.spec
         )));
     }
-    Ok(ScaleConfig { run, preset: r.preset, warnings: r.warnings })
+    if !run.faults.rules.is_empty() {
+        return Err(UsageError(format!(
+            "{file}: fault rules ([faults], or [experiment] loss, latency, ...): scale measures undisturbed runs; use a scenario without them"
+        )));
+    }
+    Ok(ScaleConfig { run, quiet: a.quiet, preset: r.preset, warnings: r.warnings })
 }
 
 /// Resolve against this process's environment and create the output folder (with the preset's
@@ -129,7 +136,7 @@ pub(crate) fn resolve_scale(a: &ScaleArgs) -> Result<ScaleConfig, UsageError> {
 
 /// Where a team size's full run and its world-alone run write.
 pub(crate) fn run_dir(base: &Path, agents: usize) -> PathBuf {
-    base.join(format!("run-{agents}r"))
+    base.join(format!("full-{agents}r"))
 }
 
 pub(crate) fn world_dir(base: &Path, agents: usize) -> PathBuf {
@@ -215,8 +222,10 @@ mod tests {
     }
 
     #[test]
-    fn a_scenario_with_kills_is_refused_by_its_field() {
+    fn a_scenario_with_kills_or_faults_is_refused_by_its_field() {
         let e = error(&["--preset", "crash", "--duration", "30m"]);
         assert!(e.contains("[experiment] kill") && e.contains("undisturbed"), "{e}");
+        let e = error(&["--preset", "loss-30"]);
+        assert!(e.contains("[faults]") && e.contains("undisturbed"), "{e}");
     }
 }

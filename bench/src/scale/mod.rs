@@ -1,9 +1,9 @@
 //! `patrolbench scale`: how the bench scales with the team, and what the multi-process lockstep
 //! costs. For each team size, one after the other so both see the same machine load: the world
 //! alone with the built-in scripted robots (`patrolbench world --scripted`, same scenario, seed
-//! and duration), then the full lockstep run (the world and one agent process per robot, as
-//! `run` runs it). Writes `scale.json` and `scale.svg` into the output folder and prints a
-//! table; every measurement's own files stay in `world-<N>r/` and `run-<N>r/`.
+//! and duration), then the full lockstep run (the world and one agent process per robot, one
+//! trial as `run` runs it). Writes `scale.json` and `scale.svg` into the output folder and
+//! prints a table; every measurement's own files stay in `world-<N>r/` and `full-<N>r/`.
 //!
 //! Exit codes as `run`'s: 0, 2 (bad input), 3 (a measurement failed: it shows no figures),
 //! 130 (interrupted: what finished is written), 1 (the harness itself failed).
@@ -22,7 +22,9 @@ use measure::{FullFigures, Measured, WorldFigures};
 use output::{ScaleRow, ScaleSummary};
 
 use crate::cli::exit_code;
-use crate::run::{self, RunConfig};
+use crate::plan::TrialSpec;
+use crate::run::RunConfig;
+use crate::trial::{self, TrialEvent, TrialSetup};
 use crate::run_args::UsageError;
 use crate::status::{TrialStatus, last_error_line};
 use crate::supervise::{self, Supervisor};
@@ -37,6 +39,7 @@ pub(crate) fn command(a: &ScaleArgs) -> ExitCode {
         }
     };
     supervise::install_stop_handler();
+    supervise::clean_stale_runs("patrolbench scale");
     let base = cfg.run.out.clone();
     let mut rows = Vec::new();
     for &n in &cfg.run.team_sizes {
@@ -102,16 +105,18 @@ fn measure_team(cfg: &ScaleConfig, n: usize) -> Result<Option<ScaleRow>, String>
     let base = &cfg.run.out;
     let seed = crate::plan::trial_seed(cfg.run.seed, n, 1);
     let dir = world_dir(base, n);
-    eprintln!("patrolbench scale: {n} agents: the world alone, scripted robots -> {}", dir.display());
+    if !cfg.quiet {
+        eprintln!("patrolbench scale: {n} agents: the world alone, scripted robots -> {}", dir.display());
+    }
     let world = world_alone(&cfg.run, n, seed, &dir)?;
     if supervise::stop_requested() {
         return Ok(None);
     }
-    let mut run_cfg: RunConfig = cfg.run.clone();
-    run_cfg.team_sizes = vec![n];
-    run_cfg.out = run_dir(base, n);
-    eprintln!("patrolbench scale: {n} agents: the full run -> {}", run_cfg.out.display());
-    let full = full_run(&run_cfg, n, base)?;
+    let dir = run_dir(base, n);
+    if !cfg.quiet {
+        eprintln!("patrolbench scale: {n} agents: the full run -> {}", dir.display());
+    }
+    let full = full_run(&cfg.run, n, seed, &dir)?;
     if supervise::stop_requested() {
         return Ok(None);
     }
@@ -143,16 +148,39 @@ fn relative(base: &Path, dir: &Path) -> String {
     dir.strip_prefix(base).unwrap_or(dir).display().to_string()
 }
 
-/// The full run of `n` agents (`run`'s own trial, status and files).
-fn full_run(cfg: &RunConfig, n: usize, base: &Path) -> Result<Measured<FullFigures>, String> {
-    let result = run::run(cfg).map_err(|e| e.to_string())?;
-    let Some(o) = result.outcomes.first() else {
-        let dir = relative(base, &cfg.out);
-        return Ok(Measured { status: TrialStatus::Failed, failure: Some("interrupted".into()), dir, figures: None });
+/// The full run of `n` agents: one trial as `run` runs it (its processes, supervision, status
+/// and trial-folder files), without the run folder's summary and report around it.
+fn full_run(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measured<FullFigures>, String> {
+    let setup = TrialSetup {
+        program: cfg.program.clone(),
+        world_role: vec!["world".into()],
+        agent_role: vec!["agent".into()],
+        scenario_file: cfg.scenario_file.clone(),
+        duration: cfg.duration,
+        clock: cfg.clock,
+        faults_file: None,
+        kills: Vec::new(),
+        // `run`'s limit for a lockstep trial of this team.
+        wall_timeout: Duration::from_secs_f64(
+            120.0 + bus::services::startup_allowance(n).as_secs_f64() + cfg.duration.as_secs_f64() * 2.0,
+        ),
+        spin: false,
+        hosts: None,
+        method_overrides: cfg.method_overrides.clone(),
     };
+    let spec = TrialSpec { method: cfg.methods[0], agents: n, trial: 1, seed, dir: dir.to_path_buf() };
+    let o = trial::run_trial(&setup, &spec, |event| {
+        if let TrialEvent::Failed(f, now) = event {
+            eprintln!("FAILED: {} agents, full run at sim t = {:.1} s: {}", n, now.as_secs_f64(), f.line());
+        }
+    })
+    .map_err(|e| format!("{}: {e}", dir.display()))?;
+    let rel = relative(&cfg.out, dir);
+    if o.interrupted {
+        return Ok(Measured { status: TrialStatus::Failed, failure: Some("interrupted".into()), dir: rel, figures: None });
+    }
     let failure = o.failure.as_ref().map(|f| f.line());
-    let dir = relative(base, &o.spec.dir);
-    Ok(measured(o.status, failure, dir, || measure::full_figures(&o.spec.dir, n, o.wall_seconds)))
+    Ok(measured(o.status, failure, rel, || measure::full_figures(dir, n, o.wall_seconds)))
 }
 
 /// The world alone: `patrolbench world --scripted` on the run's scenario, seed and duration,
