@@ -59,10 +59,11 @@ fn run_args(a: &ScaleArgs, method: &str) -> Result<RunArgs, UsageError> {
         #[command(flatten)]
         run: RunArgs,
     }
-    let mut list: Vec<String> = ["run", "--methods", method, "--agents", a.agents.as_str(), "--duration", a.duration.as_str()]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut list: Vec<String> =
+        ["run", "--methods", method, "--agents", a.agents.as_str(), "--duration", a.duration.as_str()]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
     list.extend(["--trials", "1", "--jobs", "1", "--clock", "lockstep"].iter().map(|s| s.to_string()));
     if let Some(p) = &a.preset {
         list.extend(["--preset".into(), p.clone()]);

@@ -148,11 +148,7 @@ pub fn full_figures(trial_dir: &Path, team: usize, trial_wall_seconds: f64) -> R
     let world = world_figures(&trial_dir.join("world.json"), world.cpu_seconds, world.max_rss_kib)?;
     let agents: Vec<&ProcessUsage> = usage.iter().filter(|u| u.name.starts_with("agent-")).collect();
     if agents.len() != team {
-        return Err(format!(
-            "{}: process_usage has {} agents of {team}",
-            trial_dir.display(),
-            agents.len()
-        ));
+        return Err(format!("{}: process_usage has {} agents of {team}", trial_dir.display(), agents.len()));
     }
     let max_mean = |f: &dyn Fn(&ProcessUsage) -> f64| MaxMean {
         max: agents.iter().map(|u| f(u)).fold(0.0, f64::max),

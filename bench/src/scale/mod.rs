@@ -24,10 +24,10 @@ use output::{ScaleRow, ScaleSummary};
 use crate::cli::exit_code;
 use crate::plan::TrialSpec;
 use crate::run::RunConfig;
-use crate::trial::{self, TrialEvent, TrialSetup};
 use crate::run_args::UsageError;
 use crate::status::{TrialStatus, last_error_line};
 use crate::supervise::{self, Supervisor};
+use crate::trial::{self, TrialEvent, TrialSetup};
 
 /// The `scale` subcommand.
 pub(crate) fn command(a: &ScaleArgs) -> ExitCode {
@@ -177,7 +177,12 @@ fn full_run(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measured
     .map_err(|e| format!("{}: {e}", dir.display()))?;
     let rel = relative(&cfg.out, dir);
     if o.interrupted {
-        return Ok(Measured { status: TrialStatus::Failed, failure: Some("interrupted".into()), dir: rel, figures: None });
+        return Ok(Measured {
+            status: TrialStatus::Failed,
+            failure: Some("interrupted".into()),
+            dir: rel,
+            figures: None,
+        });
     }
     let failure = o.failure.as_ref().map(|f| f.line());
     Ok(measured(o.status, failure, rel, || measure::full_figures(dir, n, o.wall_seconds)))
@@ -222,18 +227,26 @@ fn world_alone(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measu
         let why = if supervise::stop_requested() {
             "interrupted".to_string()
         } else {
-            format!("the world alone exceeded its wall-clock limit of {:.0} s and was stopped", limit.as_secs_f64())
+            format!(
+                "the world alone exceeded its wall-clock limit of {:.0} s and was stopped",
+                limit.as_secs_f64()
+            )
         };
         return Ok(Measured { status: TrialStatus::Failed, failure: Some(why), dir: rel, figures: None });
     };
     if !event.exit.is_ok() {
-        let last = last_error_line(&dir.join("world.err.log")).map_or_else(String::new, |l| format!(": \"{l}\""));
+        let last =
+            last_error_line(&dir.join("world.err.log")).map_or_else(String::new, |l| format!(": \"{l}\""));
         let why = format!("the world {}{last} (see {rel}/world.err.log)", event.exit.describe());
         return Ok(Measured { status: TrialStatus::Failed, failure: Some(why), dir: rel, figures: None });
     }
     let duration = cfg.duration.as_secs_f64();
     let figures = || {
-        let w = measure::world_figures(&dir.join("world.json"), event.usage.cpu_seconds, event.usage.max_rss_kib)?;
+        let w = measure::world_figures(
+            &dir.join("world.json"),
+            event.usage.cpu_seconds,
+            event.usage.max_rss_kib,
+        )?;
         // Half a millisecond of slack, as for a trial: the clock ends on the duration itself.
         if w.sim_seconds + 5e-4 < duration {
             return Err(format!("the world stopped at {:.1} s of {duration:.1} s", w.sim_seconds));

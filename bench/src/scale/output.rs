@@ -126,10 +126,16 @@ type DrawResult = Result<(), DrawingAreaErrorKind<std::io::Error>>;
 
 fn speed_chart(s: &ScaleSummary, area: &Area<'_>) -> DrawResult {
     let x_max = s.rows.iter().map(|r| r.agents).max().unwrap_or(1) as f64 * 1.08;
-    let full: Vec<(f64, f64)> =
-        s.rows.iter().filter_map(|r| r.full.ok().map(|f| (r.agents as f64, f.world.realtime_factor))).collect();
-    let alone: Vec<(f64, f64)> =
-        s.rows.iter().filter_map(|r| r.world_alone.ok().map(|w| (r.agents as f64, w.realtime_factor))).collect();
+    let full: Vec<(f64, f64)> = s
+        .rows
+        .iter()
+        .filter_map(|r| r.full.ok().map(|f| (r.agents as f64, f.world.realtime_factor)))
+        .collect();
+    let alone: Vec<(f64, f64)> = s
+        .rows
+        .iter()
+        .filter_map(|r| r.world_alone.ok().map(|w| (r.agents as f64, w.realtime_factor)))
+        .collect();
     let ratio: Vec<(f64, f64)> =
         s.rows.iter().filter_map(|r| r.overhead_ratio.map(|x| (r.agents as f64, x))).collect();
     let y_max = full.iter().chain(&alone).map(|p| p.1).fold(1.0, f64::max) * 1.1;
@@ -164,7 +170,8 @@ fn speed_chart(s: &ScaleSummary, area: &Area<'_>) -> DrawResult {
 }
 
 fn phase_chart(s: &ScaleSummary, area: &Area<'_>) -> DrawResult {
-    let ok: Vec<(usize, &FullFigures)> = s.rows.iter().filter_map(|r| r.full.ok().map(|f| (r.agents, f))).collect();
+    let ok: Vec<(usize, &FullFigures)> =
+        s.rows.iter().filter_map(|r| r.full.ok().map(|f| (r.agents, f))).collect();
     let n = s.rows.len().max(1);
     let y_max = ok
         .iter()
@@ -259,7 +266,8 @@ mod tests {
 
     #[test]
     fn the_ratio_is_full_over_world_alone_and_a_failure_shows_no_number() {
-        let alone = |status| Measured { status, failure: None, dir: "world-6r".into(), figures: Some(world(80.0)) };
+        let alone =
+            |status| Measured { status, failure: None, dir: "world-6r".into(), figures: Some(world(80.0)) };
         let good = ScaleRow::new(6, 1, full(TrialStatus::Ok, 20.0), alone(TrialStatus::Ok));
         assert_eq!(good.overhead_ratio, Some(0.25));
         assert!(!good.failed());
