@@ -123,6 +123,8 @@ pub fn figure(s: &ScaleSummary) -> Result<String, String> {
 
 type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 type DrawResult = Result<(), DrawingAreaErrorKind<std::io::Error>>;
+/// One phase's milliseconds of a control tick.
+type PhaseValue = fn(&super::measure::PerControlTick) -> f64;
 
 fn speed_chart(s: &ScaleSummary, area: &Area<'_>) -> DrawResult {
     let x_max = s.rows.iter().map(|r| r.agents).max().unwrap_or(1) as f64 * 1.08;
@@ -196,7 +198,7 @@ fn phase_chart(s: &ScaleSummary, area: &Area<'_>) -> DrawResult {
         .x_desc("agents (a failed run has no bar)")
         .y_desc("ms")
         .draw()?;
-    let phases: [(&str, RGBColor, fn(&super::measure::PerControlTick) -> f64); 4] = [
+    let phases: [(&str, RGBColor, PhaseValue); 4] = [
         ("physics", RGBColor(70, 130, 180), |t| t.physics),
         ("sensors", RGBColor(255, 165, 0), |t| t.sensors),
         ("publishing", RGBColor(44, 160, 44), |t| t.publishing),
