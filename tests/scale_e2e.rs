@@ -24,7 +24,8 @@ fn check_full(base: &Path, row: &Value, agents: usize) {
     let world = read_json(&trial.join("world.json"));
     assert_eq!(world["seed"], row["seed"]);
     assert_eq!(num(f, "sim_seconds"), 30.0);
-    let rtf = num(&world, "sim_seconds") / num(&world["timing"], "loop_wall_seconds");
+    let timing = read_json(&trial.join("world-timing.json"));
+    let rtf = num(&world, "sim_seconds") / num(&timing, "loop_wall_seconds");
     assert!((num(f, "realtime_factor") - rtf).abs() < 1e-9 * rtf, "{f}");
     assert!(num(f, "realtime_factor_with_startup") < num(f, "realtime_factor"), "{f}");
     let usage = harness["process_usage"].as_array().unwrap().clone();

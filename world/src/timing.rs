@@ -1,7 +1,7 @@
 //! Where the world's tick loop spends its time: wall time per phase (physics, sensors,
 //! publishing, waiting for agents, the scripted driver), tick counts, and the CPU time of the
-//! loop's thread, written into `world.json` as `timing` (wall-clock dependent, like
-//! `harness.json`'s `process_usage`).
+//! loop's thread, written beside `world.json` as `world-timing.json` (wall-clock dependent, like
+//! `harness.json`'s `process_usage`, so kept out of `world.json`).
 //!
 //! Phases are wall time read from the monotonic clock (a vDSO call, tens of ns), not CPU time:
 //! the world forbids unsafe code, std has no per-thread CPU clock, and a CPU-clock syscall at
@@ -105,7 +105,7 @@ impl PhaseTimers {
         self.physics_ticks
     }
 
-    /// `world.json`'s `timing` object.
+    /// The `world-timing.json` object.
     pub fn to_json(&self) -> serde_json::Value {
         let mut phases = serde_json::Map::new();
         for p in PHASES {

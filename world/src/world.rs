@@ -171,7 +171,7 @@ pub struct World {
     /// Where a dead robot stood before it was parked off the map (see `set_robot_alive`).
     parked_at: Vec<Option<[f64; 2]>>,
     people_changes: Vec<(usize, bool)>,
-    /// Where the driving loop spent its time (it laps the timers; `world.json` carries them).
+    /// Where the driving loop spent its time (it laps the timers; `world-timing.json` has them).
     timing: PhaseTimers,
 }
 
@@ -552,7 +552,7 @@ impl World {
         }
     }
 
-    /// Write `visits.csv`, `timeseries.csv` and `world.json` into `dir`.
+    /// Write `visits.csv`, `timeseries.csv`, `world.json` and `world-timing.json` into `dir`.
     pub fn write_results(&self, dir: &Path) -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join("visits.csv"), self.monitor.visits_csv())?;
@@ -561,9 +561,11 @@ impl World {
         j["scenario"] = self.name.clone().into();
         j["seed"] = self.seed.into();
         j["team"] = self.robots.iter().map(|r| r.name.clone()).collect::<Vec<_>>().into();
-        j["timing"] = self.timing.to_json();
         let text = serde_json::to_string_pretty(&j).map_err(std::io::Error::other)?;
-        std::fs::write(dir.join("world.json"), text + "\n")
+        std::fs::write(dir.join("world.json"), text + "\n")?;
+        // Wall-clock dependent: kept out of world.json, which is byte-identical for a seed.
+        let timing = serde_json::to_string_pretty(&self.timing.to_json()).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("world-timing.json"), timing + "\n")
     }
 }
 

@@ -1,6 +1,6 @@
 //! The figures of one measurement, read from what its processes left: the world's `world.json`
-//! (sim time, targets, its tick loop's `timing`) and, for a full run, the harness's
-//! `harness.json` (`process_usage`: peak RSS and user+sys CPU of every child, from `wait4`).
+//! (sim time, targets) and `world-timing.json` (its tick loop's timing) and, for a full run,
+//! the harness's `harness.json` (`process_usage`: peak RSS and user+sys CPU of every child, from `wait4`).
 //! A measurement that did not end ok has no figures at all (`figures: null`).
 
 use std::path::Path;
@@ -100,7 +100,8 @@ const MIB: f64 = 1024.0;
 
 /// The world's figures from its `world.json` and its process's usage.
 pub fn world_figures(world_json: &Path, cpu_seconds: f64, max_rss_kib: u64) -> Result<WorldFigures, String> {
-    let v = read_json(world_json)?;
+    let mut v = read_json(world_json)?;
+    v["timing"] = read_json(&world_json.with_file_name("world-timing.json"))?;
     let field = |path: &[&str]| -> Result<f64, String> {
         path.iter()
             .fold(&v, |v, k| &v[*k])
@@ -168,19 +169,19 @@ mod tests {
     use super::*;
 
     fn world_json(never: &str) -> String {
-        format!(
-            r#"{{"sim_seconds": 30.0, "targets": 3, "targets_never_visited": {never},
-              "timing": {{"loop_wall_seconds": 2.0, "loop_cpu_seconds": 1.5, "physics_ticks": 1500,
-                "control_ticks": 300, "phase_wall_seconds": {{"physics": 0.3, "sensors": 0.6,
-                "publishing": 0.15, "waiting": 0.9, "driver": 0.0}}}}}}"#
-        )
+        format!(r#"{{"sim_seconds": 30.0, "targets": 3, "targets_never_visited": {never}}}"#)
     }
+
+    const TIMING: &str = r#"{"loop_wall_seconds": 2.0, "loop_cpu_seconds": 1.5, "physics_ticks": 1500,
+        "control_ticks": 300, "phase_wall_seconds": {"physics": 0.3, "sensors": 0.6,
+        "publishing": 0.15, "waiting": 0.9, "driver": 0.0}}"#;
 
     #[test]
     fn figures_come_from_the_world_and_harness_files() {
         let dir = std::env::temp_dir().join(format!("scale-measure-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("world.json"), world_json("[]")).unwrap();
+        std::fs::write(dir.join("world-timing.json"), TIMING).unwrap();
         std::fs::write(
             dir.join("harness.json"),
             r#"{"process_usage": [{"name": "world", "pid": 1, "max_rss_kib": 10240, "cpu_seconds": 1.8},
@@ -201,7 +202,7 @@ mod tests {
         std::fs::write(dir.join("world.json"), world_json("[2]")).unwrap();
         let w = world_figures(&dir.join("world.json"), 1.0, 1024).unwrap();
         assert_eq!((w.all_targets_visited, w.targets_never_visited), (false, vec![2]));
-        std::fs::write(dir.join("world.json"), r#"{"sim_seconds": 30.0}"#).unwrap();
+        std::fs::write(dir.join("world-timing.json"), r#"{"physics_ticks": 1}"#).unwrap();
         let e = world_figures(&dir.join("world.json"), 1.0, 1024).unwrap_err();
         assert!(e.contains("timing.loop_wall_seconds"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
