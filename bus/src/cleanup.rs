@@ -18,8 +18,8 @@ use iceoryx2::node::{DeadNodeView, Node, NodeCleanupFailure, NodeDetails, NodeSt
 use iceoryx2::prelude::{CallbackProgression, ipc};
 
 use crate::hosts::{MAIN_HOST, local_host, validate_host_name};
-use crate::services::{BusError, node_name, run_config, run_config_in, run_prefix_in};
-use crate::wire::ParticipantId;
+use crate::services::{BusError, node_name, node_name_prefix, run_config, run_config_in, run_prefix_in};
+use crate::wire::{AgentSet, ParticipantId};
 
 /// What one cleanup pass found.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -302,6 +302,26 @@ pub fn participant_alive(run_id: u64, who: ParticipantId) -> bool {
         {
             alive = true;
             return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// The agents among `0..team` of run `run_id` that have a live node, from ONE listing of the
+/// run's nodes (a listing reads a folder of one file per node and service: about 22,000 at 128
+/// agents, so it is not done once per agent).
+pub fn alive_agents(run_id: u64, team: usize) -> AgentSet {
+    let mut alive = AgentSet::EMPTY;
+    let Ok(config) = run_config(run_id) else { return alive };
+    let prefix = node_name_prefix(run_id);
+    let _ = Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(view) = &state
+            && let Some(details) = view.details().as_ref()
+            && let Some(who) = details.name().as_str().strip_prefix(&prefix).and_then(|n| n.parse::<u32>().ok())
+            && (who as usize) < team
+        {
+            alive.insert(who);
         }
         CallbackProgression::Continue
     });

@@ -127,7 +127,12 @@ pub fn run_prefix_in(run_id: u64, host: &str) -> String {
 
 /// The iceoryx2 node name of participant `who` in run `run_id`.
 pub fn node_name(run_id: u64, who: ParticipantId) -> String {
-    format!("patrolbench-{run_id}-{who}")
+    format!("{}{who}", node_name_prefix(run_id))
+}
+
+/// What every node name of run `run_id` starts with (the participant id follows).
+pub fn node_name_prefix(run_id: u64) -> String {
+    format!("patrolbench-{run_id}-")
 }
 
 /// The full service name of `name` in run `run_id`.

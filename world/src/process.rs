@@ -33,7 +33,11 @@ use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
 use scenario::spec::Scenario;
 
 use crate::clock::{Clock, ClockMode, Gate};
+use crate::timing::Phase;
 use crate::world::{VelocityCommand, World};
+
+/// While waiting for agents, look for exited ones this often at least (wall time).
+const LIVENESS_CHECK_EVERY: Duration = Duration::from_millis(250);
 
 /// While waiting for agents at a control tick, publish the tick again this often (wall time).
 const REPUBLISH_AFTER: Duration = Duration::from_millis(200);
@@ -73,16 +77,24 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     let world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
     let ports = Ports::open(opts)?;
     let mut run = Session::new(scenario, opts, world, ports);
+    run.world.timing_mut().start();
     while run.world.time() < run.end {
         run.publish_scans()?;
+        run.world.timing_mut().lap(Phase::Sensors);
+        let control = run.clock.is_control_tick();
         let tick = run.publish_control_tick()?;
+        run.world.timing_mut().lap(Phase::Publishing);
         run.wait_for_gate(&tick)?;
+        run.world.timing_mut().lap(Phase::Waiting);
         if run.outcome.interrupted {
             break;
         }
         run.world.step_physics(&run.commands);
         run.clock.advance();
+        run.world.timing_mut().lap(Phase::Physics);
+        run.world.timing_mut().count_tick(control);
     }
+    run.world.timing_mut().stop();
     run.finish()
 }
 
@@ -132,6 +144,8 @@ struct Session<'a> {
     outcome: RunOutcome,
     poses: Box<RobotPoses>,
     last_liveness_check: Instant,
+    /// How often to look for exited agents while waiting ([`LIVENESS_CHECK_EVERY`] or more).
+    liveness_every: Duration,
 }
 
 impl<'a> Session<'a> {
@@ -158,6 +172,7 @@ impl<'a> Session<'a> {
             outcome: RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new() },
             poses: Box::<RobotPoses>::default(),
             last_liveness_check: Instant::now(),
+            liveness_every: LIVENESS_CHECK_EVERY,
         }
     }
 
@@ -233,7 +248,7 @@ impl<'a> Session<'a> {
                 last_publish = wall;
                 self.republish(tick)?;
             }
-            if waiting && wall.duration_since(self.last_liveness_check) > Duration::from_millis(250) {
+            if waiting && wall.duration_since(self.last_liveness_check) > self.liveness_every {
                 self.last_liveness_check = wall;
                 self.find_exited();
             }
@@ -289,16 +304,17 @@ impl<'a> Session<'a> {
 
     /// An agent we heard from whose node is gone has exited.
     fn find_exited(&mut self) {
+        let started = Instant::now();
+        let alive = bus::cleanup::alive_agents(self.opts.run_id, self.opts.team);
         loop {
-            let gone = self
-                .clock
-                .missing_agents()
-                .find(|a| self.heard.contains(a) && !bus::cleanup::participant_alive(self.opts.run_id, *a));
+            let gone = self.clock.missing_agents().find(|a| self.heard.contains(a) && !alive.contains(*a));
             match gone {
                 Some(a) => self.clock.exited(a),
                 None => break,
             }
         }
+        // A listing's cost grows with the team: check at most 5 % of the time.
+        self.liveness_every = LIVENESS_CHECK_EVERY.max(started.elapsed() * 20);
     }
 
     /// The robots of agents the clock dropped stop and leave the floor.
@@ -357,7 +373,8 @@ impl<'a> Session<'a> {
                     waiting_for.remove(&d.agent);
                 }
             }
-            waiting_for.retain(|&a| bus::cleanup::participant_alive(self.opts.run_id, a));
+            let alive = bus::cleanup::alive_agents(self.opts.run_id, self.opts.team);
+            waiting_for.retain(|&a| alive.contains(a));
             if let WaitOutcome::Shutdown = p.waiter.wait(Duration::from_millis(50)).map_err(err("wait"))? {
                 break;
             }

@@ -28,6 +28,7 @@ use crate::people::People;
 use crate::physics::Physics;
 use crate::scan::{self, BeamTable, Disc, DynamicScene, ScanScratch, StaticIndex};
 use crate::sightlines::straight_arcs;
+use crate::timing::PhaseTimers;
 use crate::walls::{Rect, merge_blocked_cells};
 
 /// Highest turn rate a robot may be commanded (rad/s): a Kobuki base turns at up to ~3 rad/s;
@@ -170,6 +171,8 @@ pub struct World {
     /// Where a dead robot stood before it was parked off the map (see `set_robot_alive`).
     parked_at: Vec<Option<[f64; 2]>>,
     people_changes: Vec<(usize, bool)>,
+    /// Where the driving loop spent its time (it laps the timers; `world-timing.json` has them).
+    timing: PhaseTimers,
 }
 
 impl World {
@@ -260,6 +263,7 @@ impl World {
             parked_at: vec![None; team_size],
             alive,
             people_changes: Vec::new(),
+            timing: PhaseTimers::default(),
         })
     }
 
@@ -299,6 +303,13 @@ impl World {
     }
     pub fn physics(&self) -> &Physics {
         &self.physics
+    }
+    /// The tick loop's phase timers.
+    pub fn timing(&self) -> &PhaseTimers {
+        &self.timing
+    }
+    pub fn timing_mut(&mut self) -> &mut PhaseTimers {
+        &mut self.timing
     }
     /// Number of static wall colliders (after rectangle merging).
     pub fn static_wall_count(&self) -> usize {
@@ -537,7 +548,7 @@ impl World {
         }
     }
 
-    /// Write `visits.csv`, `timeseries.csv` and `world.json` into `dir`.
+    /// Write `visits.csv`, `timeseries.csv`, `world.json` and `world-timing.json` into `dir`.
     pub fn write_results(&self, dir: &Path) -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join("visits.csv"), self.monitor.visits_csv())?;
@@ -547,7 +558,10 @@ impl World {
         j["seed"] = self.seed.into();
         j["team"] = self.robots.iter().map(|r| r.name.clone()).collect::<Vec<_>>().into();
         let text = serde_json::to_string_pretty(&j).map_err(std::io::Error::other)?;
-        std::fs::write(dir.join("world.json"), text + "\n")
+        std::fs::write(dir.join("world.json"), text + "\n")?;
+        // Wall-clock dependent: kept out of world.json, which is byte-identical for a seed.
+        let timing = serde_json::to_string_pretty(&self.timing.to_json()).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("world-timing.json"), timing + "\n")
     }
 }
 

@@ -80,11 +80,9 @@ pub type RobotVisits = std::collections::BTreeMap<(String, u32), u64>;
 
 fn robot_visits(run: &RunData) -> RobotVisits {
     let mut out = RobotVisits::new();
-    for (k, v) in run.visits.iter().filter(|(_, v)| v.kind != "start") {
-        if let Ok(agent) = v.robot.parse::<u32>() {
-            let dir = results::trial_dir(&k.method, k.agents, k.trial);
-            *out.entry((dir, agent)).or_default() += 1;
-        }
+    for (k, v) in run.visits.iter().filter(|(_, v)| v.kind != scenario::visit::VisitKind::Start) {
+        let dir = results::trial_dir(&k.method, k.agents, k.trial);
+        *out.entry((dir, v.robot)).or_default() += 1;
     }
     out
 }
