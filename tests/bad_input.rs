@@ -510,8 +510,8 @@ fn cases() -> Vec<Case> {
         },
         Case {
             name: "run: --agents beyond the bus",
-            input: run(vec!["--agents", "65"]),
-            expect: vec!["--agents", "65"],
+            input: run(vec!["--agents", "129"]),
+            expect: vec!["--agents", "129"],
         },
         Case {
             name: "run: a robot faster than plausible",
@@ -609,12 +609,12 @@ fn cases() -> Vec<Case> {
                     "--scenario",
                     "{dir}/scenario.toml",
                     "--agents",
-                    "65",
+                    "129",
                     "--out",
                     "{dir}/out",
                 ],
             },
-            expect: vec!["--agents", "team of 65", "1 to 64"],
+            expect: vec!["--agents", "team of 129", "1 to 128"],
         },
         // report
         Case {

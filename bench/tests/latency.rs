@@ -191,7 +191,7 @@ fn bad_options_are_named_with_exit_code_2() {
     let o = out.display().to_string();
     assert_usage_error(&["latency", "--agents", "1", "--out", &o], "--agents");
     assert_usage_error(&["latency", "--agents", "2,x", "--out", &o], "--agents");
-    assert_usage_error(&["latency", "--agents", "65", "--out", &o], "--agents");
+    assert_usage_error(&["latency", "--agents", "129", "--out", &o], "--agents");
     assert_usage_error(&["latency", "--rounds", "0", "--out", &o], "--rounds");
     assert_usage_error(&["latency", "--blocks", "0", "--out", &o], "--blocks");
     assert_usage_error(&["latency", "--rounds", "3", "--blocks", "4", "--out", &o], "--blocks");

@@ -318,7 +318,8 @@ pub fn alive_agents(run_id: u64, team: usize) -> AgentSet {
     let _ = Node::<ipc::Service>::list(&config, |state| {
         if let NodeState::Alive(view) = &state
             && let Some(details) = view.details().as_ref()
-            && let Some(who) = details.name().as_str().strip_prefix(&prefix).and_then(|n| n.parse::<u32>().ok())
+            && let Some(who) =
+                details.name().as_str().strip_prefix(&prefix).and_then(|n| n.parse::<u32>().ok())
             && (who as usize) < team
         {
             alive.insert(who);

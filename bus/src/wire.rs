@@ -68,9 +68,8 @@ pub const fn agent_bit(agent: ParticipantId) -> AgentSet {
     AgentSet::one(agent)
 }
 
-/// Largest team a run may have: what has run end to end (every trial ok). The bus carries
-/// [`MAX_AGENTS`]; 128-agent runs on the loaded 2-core machine stalled at t = 0.1 s (see the
-/// team branch's report), so the user-facing bound stays at the verified 64 until they pass.
+/// Largest team a run may have: the capacity of [`AgentSet`] (128 agents on Cumberland run end to
+/// end: docs/performance.md "128 agents").
 pub const MAX_TEAM: usize = 128;
 
 /// Most robots in one [`RobotPoses`] sample.
