@@ -313,10 +313,16 @@ fn write_results(
 /// A generous wall-clock limit per trial, so a hung child never hangs the harness; the
 /// largest team's start-up allowance on top ([`bus::services::startup_allowance`]).
 fn wall_timeout(cfg: &RunConfig) -> Duration {
-    let sim = cfg.duration.as_secs_f64();
     let team = cfg.team_sizes.iter().copied().max().unwrap_or(1);
+    trial_wall_timeout(cfg.duration, cfg.clock, team)
+}
+
+/// The wall-clock limit of one trial of `team` agents lasting `duration` of sim time: the
+/// team's start-up allowance plus twice the trial's own wall time, and two minutes.
+pub(crate) fn trial_wall_timeout(duration: SimDuration, clock: ClockMode, team: usize) -> Duration {
+    let sim = duration.as_secs_f64();
     let start = bus::services::startup_allowance(team).as_secs_f64();
-    let secs = match cfg.clock {
+    let secs = match clock {
         ClockMode::Lockstep => 120.0 + start + sim * 2.0,
         ClockMode::Realtime(f) => 120.0 + start + sim / f * 2.0,
     };

@@ -211,25 +211,15 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
     Ok(total)
 }
 
-/// Remove every entry of run `run_id` in `host`'s domain by name, and the node folders of the
-/// iceoryx2 root that held only its files. Only once no node of the run is alive.
-fn remove_by_name(run_id: u64, host: &str) -> usize {
-    let mut removed = 0;
+/// Remove every entry of run `run_id` in `host`'s domain by name (its node files included: they
+/// carry the run's prefix too). Only once no node of the run is alive.
+fn remove_by_name(run_id: u64, host: &str) {
     for path in run_leftovers_in(run_id, host) {
-        let gone = match std::fs::symlink_metadata(&path) {
-            Ok(m) if m.is_dir() => std::fs::remove_dir_all(&path).is_ok(),
-            Ok(_) => std::fs::remove_file(&path).is_ok(),
-            Err(_) => false,
+        let _ = match std::fs::symlink_metadata(&path) {
+            Ok(m) if m.is_dir() => std::fs::remove_dir_all(&path),
+            _ => std::fs::remove_file(&path),
         };
-        removed += usize::from(gone);
-        // a node's folder (`nodes/<id>/`) holds only that node's files: drop it once empty
-        if let Some(parent) = path.parent()
-            && parent.parent().and_then(Path::file_name).is_some_and(|n| n == "nodes")
-        {
-            let _ = std::fs::remove_dir(parent);
-        }
     }
-    removed
 }
 
 /// Remove the entries of a run that a process left half-created (it died between creating a

@@ -160,10 +160,7 @@ fn full_run(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measured
         clock: cfg.clock,
         faults_file: None,
         kills: Vec::new(),
-        // `run`'s limit for a lockstep trial of this team.
-        wall_timeout: Duration::from_secs_f64(
-            120.0 + bus::services::startup_allowance(n).as_secs_f64() + cfg.duration.as_secs_f64() * 2.0,
-        ),
+        wall_timeout: crate::run::trial_wall_timeout(cfg.duration, cfg.clock, n),
         spin: false,
         hosts: None,
         method_overrides: cfg.method_overrides.clone(),
