@@ -154,6 +154,10 @@ struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Record each trial into trials/<trial>/run.mcap (Foxglove opens it): off, light (no range
+    /// scans) or full (with every robot's scans at 2 Hz).
+    #[arg(long, default_value = "light", value_parser = recorder::RecordMode::parse)]
+    record: recorder::RecordMode,
 }
 
 /// A command-line problem: one message naming the option, exit code 2.
@@ -690,6 +694,7 @@ fn resolve_run_into(a: &RunArgs, out: PathBuf) -> Result<RunConfig, UsageError> 
         program,
         method_overrides: a.set.clone(),
         params,
+        record: a.record,
     })
 }
 

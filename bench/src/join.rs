@@ -107,6 +107,8 @@ fn setup(a: &JoinArgs) -> Result<(HostPlan, TrialSetup, TrialSpec), String> {
         spin: false,
         hosts: None,
         method_overrides: a.set.clone(),
+        // the main host's harness records the trial
+        record: None,
     };
     let spec = TrialSpec { method, agents: a.agents, trial: 1, seed: a.seed, dir: a.out.clone() };
     Ok((plan, setup, spec))

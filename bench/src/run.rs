@@ -53,6 +53,8 @@ pub struct RunConfig {
     pub method_overrides: Vec<(String, String)>,
     /// The effective method parameters (scenario tables, then `--set`), for summary.json.
     pub params: MethodParams,
+    /// `--record`: what each trial records into `trials/<trial>/run.mcap`.
+    pub record: recorder::RecordMode,
 }
 
 /// Why a run could not complete.
@@ -125,6 +127,11 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
         spin: false,
         hosts: cfg.hosts.clone(),
         method_overrides: cfg.method_overrides.clone(),
+        record: (cfg.record != recorder::RecordMode::Off).then(|| trial::Record {
+            mode: cfg.record,
+            scenario: std::sync::Arc::new(cfg.scenario.clone()),
+            scan_hz: recorder::DEFAULT_SCAN_HZ,
+        }),
     };
 
     let outcomes = run_all(cfg, &trials, &setup, started)?;

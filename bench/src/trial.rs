@@ -112,6 +112,16 @@ pub struct TrialSetup {
     pub hosts: Option<Hosts>,
     /// `--set` method parameters for every agent.
     pub method_overrides: Vec<(String, String)>,
+    /// `--record light|full`: what each trial records into its `run.mcap`; `None`: no recording.
+    pub record: Option<Record>,
+}
+
+/// What the recorder of each trial needs besides the trial's own ids.
+#[derive(Clone, Debug)]
+pub struct Record {
+    pub mode: recorder::RecordMode,
+    pub scenario: std::sync::Arc<scenario::spec::Scenario>,
+    pub scan_hz: f64,
 }
 
 /// `--hosts`: where agents run, and the bridge program that connects the hosts.
@@ -220,6 +230,9 @@ fn world_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64) -> Command {
         .arg(setup.clock.to_string())
         .arg("--out")
         .arg(&spec.dir);
+    if setup.record.is_some() {
+        c.arg("--observer-feed");
+    }
     c
 }
 
@@ -351,6 +364,8 @@ struct Trial<'a> {
     sup: Supervisor,
     plan: Option<HostPlan>,
     watch: Option<ClockWatch>,
+    /// The trial's recorder (`--record`), subscribed before the world starts.
+    recording: Option<recorder::Recording>,
     deaths: Vec<Death>,
     /// Each process's current error log (a restarted agent writes a new one).
     logs: BTreeMap<String, String>,
@@ -387,6 +402,7 @@ impl<'a> Trial<'a> {
             sup: Supervisor::new(),
             plan,
             watch: None,
+            recording: None,
             deaths: Vec::new(),
             logs: BTreeMap::new(),
             // Only the world and bridges are killed by the harness; agents kill themselves
@@ -445,6 +461,17 @@ impl<'a> Trial<'a> {
         }
         // Subscribed before the world publishes: a short trial's final tick is not missed.
         self.watch = ClockWatch::open(run_id).ok();
+        if let Some(r) = &setup.record {
+            let record = recorder::RecordSetup {
+                run_id,
+                team: spec.agents,
+                mode: r.mode,
+                scenario: r.scenario.clone(),
+                dir: spec.dir.clone(),
+                scan_hz: r.scan_hz,
+            };
+            self.recording = recorder::start(record).map_err(std::io::Error::other)?;
+        }
         let mut world = world_command(setup, spec, run_id);
         world
             .stdin(Stdio::null())
@@ -692,6 +719,7 @@ impl<'a> Trial<'a> {
     fn finish(mut self, on_event: &mut impl FnMut(TrialEvent<'_>)) -> std::io::Result<TrialOutcome> {
         let sim_seconds = self.now().as_secs_f64();
         drop(self.watch.take());
+        self.finish_recording(sim_seconds);
         let leftovers = self.clean_shared_memory();
         let (status, failure) = self.status();
         if let Some(f) =
@@ -732,6 +760,33 @@ impl<'a> Trial<'a> {
             sim_seconds,
             leftovers,
         })
+    }
+
+    /// Close the recording (every process of the trial is gone) with the kills and deaths the
+    /// harness saw; a recording that failed or missed samples is reported, the trial goes on.
+    fn finish_recording(&mut self, sim_seconds: f64) {
+        let Some(recording) = self.recording.take() else { return };
+        let end = recorder::TrialEnd {
+            sim_seconds,
+            kills: self
+                .setup
+                .kills
+                .iter()
+                .map(|k| (k.process(), k.at.as_secs_f64(), k.restart_at.map(|r| r.as_secs_f64())))
+                .collect(),
+            deaths: self.deaths.iter().map(|d| (d.process.clone(), d.description.clone())).collect(),
+        };
+        let dir = self.spec.dir.display();
+        match recording.finish(&end) {
+            Ok(r) if r.missed.total() > 0 => {
+                eprintln!(
+                    "patrolbench: warning: {dir}/{}: the recorder missed samples: {:?}",
+                    r.file, r.missed
+                )
+            }
+            Ok(_) => {}
+            Err(e) => eprintln!("patrolbench: warning: {dir}: {e}"),
+        }
     }
 
     /// The trial's status from what the harness saw and what the world wrote.

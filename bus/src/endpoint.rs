@@ -22,7 +22,9 @@ use scenario::time::SimTime;
 use crate::presence::Presence;
 use crate::services::{self, BusError, Channel, EventService, PubSubService, PubSubSpec, run_config};
 use crate::waiter::Waiter;
-use crate::wire::{Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, WORLD};
+use crate::wire::{
+    Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, RobotPoses, WORLD,
+};
 
 /// Latched once a SIGINT/SIGTERM was seen by any part of the bus in this process.
 static SHUTDOWN: AtomicBool = AtomicBool::new(false);
@@ -84,7 +86,9 @@ impl BusNode {
         if me as usize >= MAX_PARTICIPANTS {
             return Err(BusError::new(
                 format!("participant id {me}"),
-                format!("must be below {MAX_PARTICIPANTS} (agents 0..{MAX_AGENTS}, world, harness)"),
+                format!(
+                    "must be below {MAX_PARTICIPANTS} (agents 0..{MAX_AGENTS}, world, harness, recorder)"
+                ),
             ));
         }
         let config = run_config(run_id)?;
@@ -173,6 +177,29 @@ impl BusNode {
     /// An agent's subscriber to its own laser scans.
     pub fn scan_subscriber(&self, agent: ParticipantId) -> Result<Subscriber<LaserScan>, BusError> {
         self.subscriber_on(&format!("scan/{agent}"), &LaserScan::SPEC)
+    }
+
+    /// The world's publisher of poses for observers ([`services::OBSERVER_POSES`]).
+    pub fn observer_poses_publisher(&self) -> Result<Publisher<RobotPoses>, BusError> {
+        self.publisher_on(services::OBSERVER_POSES.name, &services::OBSERVER_POSES)
+    }
+
+    /// An observer's subscriber to every control tick's poses ([`services::OBSERVER_POSES`]).
+    pub fn observer_poses_subscriber(&self) -> Result<Subscriber<RobotPoses>, BusError> {
+        self.subscriber_on(services::OBSERVER_POSES.name, &services::OBSERVER_POSES)
+    }
+
+    /// A plain subscriber to agent `agent`'s direct lane of `P` (`coordination-to/<agent>`), for
+    /// an observer that reads every agent's unicasts (the recorder); `None` for types without
+    /// direct lanes.
+    pub fn direct_subscriber<P: Channel>(
+        &self,
+        agent: ParticipantId,
+    ) -> Result<Option<Subscriber<P>>, BusError> {
+        match P::DIRECT {
+            Some(spec) => self.subscriber_on(&services::lane_name(&spec, agent), &spec).map(Some),
+            None => Ok(None),
+        }
     }
 
     /// An inbox for faulted messages of `P`, accepting samples addressed to this participant;

@@ -150,6 +150,15 @@ pub const TICK_DONE: PubSubSpec =
 /// Poses: world -> everyone; only the newest matters.
 pub const POSES: PubSubSpec =
     PubSubSpec { name: "poses", max_publishers: 2, max_subscribers: MAX_PARTICIPANTS, buffer_size: 2 };
+/// Poses for observers that do not take part in the lockstep (the trial recorder): the world
+/// publishes every control tick's poses here as well as on [`POSES`]. That service keeps the 2
+/// newest samples, which is all an agent needs, but a recorder that never holds the clock back
+/// falls behind by many ticks whenever it is descheduled (a lockstep world runs thousands of
+/// control ticks a second). This queue holds 2048 ticks (about 0.8 s of a 4-robot lockstep run)
+/// for its one subscriber: 7.5 MB of shared memory, created only when a recorder runs. The
+/// world never waits for it (safe overflow); the recorder counts any tick it missed.
+pub const OBSERVER_POSES: PubSubSpec =
+    PubSubSpec { name: "observer-poses", max_publishers: 2, max_subscribers: 1, buffer_size: 2048 };
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec =
     PubSubSpec { name: "commands", max_publishers: MAX_PARTICIPANTS, max_subscribers: 4, buffer_size: 256 };
@@ -165,11 +174,12 @@ pub const COORDINATION: PubSubSpec = PubSubSpec {
 };
 /// Direct coordination: one service per agent, `coordination-to/<agent>`: any agent -> that
 /// agent, for coordination samples with exactly one receiver (offers, acks, bids, "no offer"), so
-/// they reach one queue instead of every agent's. Two subscribers: the owner and a bridge.
+/// they reach one queue instead of every agent's. Three subscribers: the owner, a bridge and the
+/// trial recorder.
 pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
     name: "coordination-to",
     max_publishers: MAX_PARTICIPANTS,
-    max_subscribers: 2,
+    max_subscribers: 3,
     buffer_size: 256,
 };
 /// Agents' broadcast lanes: [`BROADCAST_LANES`] services, `coordination-lane/<k>`, agent `a`

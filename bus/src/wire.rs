@@ -35,7 +35,8 @@ use core::mem::offset_of;
 use iceoryx2::prelude::ZeroCopySend;
 use scenario::faults::MessageKind;
 
-/// A process's id on the bus: agents are `0..MAX_AGENTS`, then the world and the harness.
+/// A process's id on the bus: agents are `0..MAX_AGENTS`, then the world, the harness and the
+/// recorder.
 pub type ParticipantId = u32;
 
 /// Largest team the bus is sized for (the receiver mask is a `u64`).
@@ -44,8 +45,10 @@ pub const MAX_AGENTS: usize = 64;
 pub const WORLD: ParticipantId = MAX_AGENTS as u32;
 /// The harness's participant id.
 pub const HARNESS: ParticipantId = MAX_AGENTS as u32 + 1;
-/// Every participant that can exist in one run (agents + world + harness).
-pub const MAX_PARTICIPANTS: usize = MAX_AGENTS + 2;
+/// The trial recorder's participant id (it only subscribes).
+pub const RECORDER: ParticipantId = MAX_AGENTS as u32 + 2;
+/// Every participant that can exist in one run (agents + world + harness + recorder).
+pub const MAX_PARTICIPANTS: usize = MAX_AGENTS + 3;
 
 /// Receiver mask meaning "every agent".
 pub const ALL_AGENTS: u64 = u64::MAX;

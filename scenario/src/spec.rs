@@ -208,6 +208,26 @@ impl MovingWallSpec {
     pub fn centre_at_start(&self) -> [f64; 2] {
         if self.initially_closed { self.closed } else { self.open }
     }
+
+    /// Centre of the wall at sim time `t` and whether it is fully closed then (a pure function
+    /// of `t`: the world moves the wall by it, the recorder draws it by it).
+    pub fn state_at(&self, t: crate::SimTime) -> ([f64; 2], bool) {
+        let mut closed = self.initially_closed;
+        for &toggle in &self.toggle_at {
+            let start = crate::SimTime::ZERO + toggle;
+            if t < start {
+                break;
+            }
+            let end = start + self.move_time;
+            if t < end && self.move_time.micros() > 0 {
+                let (from, to) = if closed { (self.closed, self.open) } else { (self.open, self.closed) };
+                let f = (t - start).micros() as f64 / self.move_time.micros() as f64;
+                return ([from[0] + (to[0] - from[0]) * f, from[1] + (to[1] - from[1]) * f], false);
+            }
+            closed = !closed;
+        }
+        (if closed { self.closed } else { self.open }, closed)
+    }
 }
 
 /// Walking people (moving disc obstacles on seeded paths along the patrol graph).

@@ -60,6 +60,9 @@ struct Args {
     /// Drop an agent after this much wall time without a sign of life (e.g. 10s).
     #[arg(long, default_value = "10s", value_parser = parse_duration)]
     heartbeat_timeout: scenario::time::SimDuration,
+    /// Also publish every control tick's poses on the observer service (for the trial recorder).
+    #[arg(long)]
+    observer_feed: bool,
 }
 
 fn parse_clock(s: &str) -> Result<ClockMode, String> {
@@ -176,6 +179,7 @@ fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> 
         clock: args.clock,
         duration: args.duration,
         heartbeat_timeout: std::time::Duration::from_micros(args.heartbeat_timeout.micros()),
+        observer_feed: args.observer_feed,
     };
     let started = std::time::Instant::now();
     let (world, outcome) = crate::process::run_with_agents(scenario, &opts)?;

@@ -51,6 +51,9 @@ pub struct RunOptions {
     pub duration: Option<scenario::time::SimDuration>,
     /// Wall time without any sign of life after which an agent is dropped.
     pub heartbeat_timeout: Duration,
+    /// Also publish every control tick's poses for an observer (the trial recorder), see
+    /// [`bus::services::OBSERVER_POSES`].
+    pub observer_feed: bool,
 }
 
 /// How a bus-driven run ended.
@@ -73,6 +76,10 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     let bus = BusNode::open(opts.run_id, WORLD).map_err(err("open the world's bus node"))?;
     let mut clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
     let mut poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
+    let mut observer_pub = match opts.observer_feed {
+        true => Some(bus.observer_poses_publisher().map_err(err("observer poses publisher"))?),
+        false => None,
+    };
     let mut scan_pubs = (0..opts.team as u32)
         .map(|a| bus.scan_publisher(a))
         .collect::<Result<Vec<_>, _>>()
@@ -131,6 +138,9 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
         if control {
             fill_poses(&world, &mut poses);
             poses_pub.send(&poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+            if let Some(observer) = observer_pub.as_mut() {
+                observer.send(&poses, 0, now, now).map_err(err("send observer poses"))?;
+            }
             clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
             for a in 0..opts.team as u32 {
                 if clock.is_live(a) {

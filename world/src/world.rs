@@ -119,22 +119,7 @@ struct MovingWall {
 impl MovingWall {
     /// Centre of the wall at time `t` and whether it is fully closed then (pure function of t).
     fn state_at(&self, t: SimTime) -> ([f64; 2], bool) {
-        let s = &self.spec;
-        let mut closed = s.initially_closed;
-        for &toggle in &s.toggle_at {
-            let start = SimTime::ZERO + toggle;
-            if t < start {
-                break;
-            }
-            let end = start + s.move_time;
-            if t < end && s.move_time.micros() > 0 {
-                let (from, to) = if closed { (s.closed, s.open) } else { (s.open, s.closed) };
-                let f = (t - start).micros() as f64 / s.move_time.micros() as f64;
-                return ([from[0] + (to[0] - from[0]) * f, from[1] + (to[1] - from[1]) * f], false);
-            }
-            closed = !closed;
-        }
-        (if closed { s.closed } else { s.open }, closed)
+        self.spec.state_at(t)
     }
 }
 
