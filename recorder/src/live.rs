@@ -83,6 +83,13 @@ impl Lanes {
     }
 }
 
+/// One sample for `/coordination`.
+enum Heard {
+    Coordination(Envelope<Coordination>),
+    /// An idleness table: receivers, vertices in it, the sender's next vertex.
+    Idleness(u64, u32, u32),
+}
+
 /// What the recorder tracks between polls (allocated once).
 struct State {
     missed: Missed,
@@ -96,8 +103,9 @@ struct State {
     transforms: foxglove::messages::FrameTransforms,
     coordination_lanes: Vec<Lanes>,
     idleness_lanes: Lanes,
-    /// Coordination samples of one poll, written in (sent time, sender, seq) order.
-    batch: Vec<(u64, u32, u64, Envelope<Coordination>)>,
+    /// Coordination and idleness samples of one poll, written in (sent time, sender, seq)
+    /// order: the queues are read one after the other, the topic is one.
+    batch: Vec<(u64, u32, u64, Heard)>,
     /// Sim time (us) from which each robot's next scan is recorded; the scan period (us).
     next_scan: Vec<u64>,
     scan_period_us: u64,
@@ -191,28 +199,30 @@ fn drain(ears: &mut Ears, w: &mut Writer, st: &mut State, setup: &RecordSetup) -
         while let Some(s) = sub.receive()? {
             let env = s.payload();
             st.missed.coordination += lanes.missed_before(&env.header);
-            st.batch.push((env.header.sent_at_us, env.header.sender, env.header.seq, *env));
+            let h = &env.header;
+            st.batch.push((h.sent_at_us, h.sender, h.seq, Heard::Coordination(*env)));
         }
-    }
-    st.batch.sort_unstable_by_key(|(t, sender, seq, _)| (*t, *sender, *seq));
-    for (t, _, _, env) in &st.batch {
-        let text = convert::coordination_text(env.header.sender, env.header.receivers, &env.payload);
-        let name = format!("agent-{}", env.header.sender);
-        w.coordination.log(&convert::log(SimTime(*t), Level::Info, &name, text), *t * 1000);
     }
     while let Some(s) = ears.idleness.receive()? {
         let env = s.payload();
-        st.missed.idleness += st.idleness_lanes.missed_before(&env.header);
-        let text = format!(
-            "agent {} -> {} agents: idleness of {} vertices, next vertex {}",
-            env.header.sender,
-            env.header.receivers.count_ones(),
-            env.payload.count,
-            env.payload.next
-        );
-        let name = format!("agent-{}", env.header.sender);
-        let t = env.header.sent_at_us;
-        w.coordination.log(&convert::log(SimTime(t), Level::Info, &name, text), t * 1000);
+        let h = &env.header;
+        st.missed.idleness += st.idleness_lanes.missed_before(h);
+        let heard = Heard::Idleness(h.receivers, env.payload.count, env.payload.next);
+        st.batch.push((h.sent_at_us, h.sender, h.seq, heard));
+    }
+    st.batch.sort_unstable_by_key(|(t, sender, seq, _)| (*t, *sender, *seq));
+    for (t, sender, _, heard) in &st.batch {
+        let text = match heard {
+            Heard::Coordination(env) => {
+                convert::coordination_text(*sender, env.header.receivers, &env.payload)
+            }
+            Heard::Idleness(receivers, count, next) => format!(
+                "agent {sender} -> {} agents: idleness of {count} vertices, next vertex {next}",
+                receivers.count_ones()
+            ),
+        };
+        let name = format!("agent-{sender}");
+        w.coordination.log(&convert::log(SimTime(*t), Level::Info, &name, text), *t * 1000);
     }
     for (k, sub) in ears.scans.iter_mut().enumerate() {
         while let Some(s) = sub.receive()? {
