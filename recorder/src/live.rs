@@ -84,6 +84,8 @@ impl Lanes {
 }
 
 /// One sample for `/coordination`.
+// Entries of a batch reused poll after poll: same-size values, no box (no allocation) per sample.
+#[allow(clippy::large_enum_variant)]
 enum Heard {
     Coordination(Envelope<Coordination>),
     /// An idleness table: receivers, vertices in it, the sender's next vertex.
