@@ -2,7 +2,7 @@
 //! trial runner that starts and supervises the world and agent processes ([`trial`],
 //! [`supervise`]), whole runs ([`run`]), results files ([`results`]), statistics ([`stats`]),
 //! the reference bound ([`bound`]), reports ([`report`]), the other machine's half of a
-//! multi-host run ([`join`]), the bridge program's lookup ([`bridge`]), the scaling sweep
+//! multi-host run ([`join`]), the bridge program's lookup ([`bridge`]), trial recordings ([`recording`]), the scaling sweep
 //! ([`scale`]) and the command line ([`cli`]).
 
 pub mod bound;
@@ -13,6 +13,7 @@ pub mod join;
 pub mod latency;
 pub mod plan;
 pub mod presets;
+pub mod recording;
 pub mod report;
 pub mod results;
 pub mod run;

@@ -110,6 +110,10 @@ pub(crate) struct RunArgs {
     /// No progress line. [default: off: a progress line on stderr]
     #[arg(long)]
     pub(crate) quiet: bool,
+    /// Record each trial into trials/<trial>/run.mcap (Foxglove and Lichtblick open it): off,
+    /// light (everything but range scans) or full (with every robot's scans at 2 Hz).
+    #[arg(long, default_value = "light", value_parser = recorder::RecordMode::parse)]
+    pub(crate) record: recorder::RecordMode,
 }
 
 /// A command-line problem: one message naming the option, exit code 2.
@@ -433,6 +437,7 @@ pub(crate) fn resolve(
         program,
         method_overrides: a.set.clone(),
         params,
+        record: a.record,
     };
     Ok(ResolvedRun { config, preset, copies, warnings })
 }

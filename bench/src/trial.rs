@@ -113,6 +113,8 @@ pub struct TrialSetup {
     pub hosts: Option<Hosts>,
     /// `--set` method parameters for every agent.
     pub method_overrides: Vec<(String, String)>,
+    /// `--record light|full`: what each trial records into its `run.mcap`; `None`: no recording.
+    pub record: Option<crate::recording::Record>,
 }
 
 /// `--hosts`: where agents run, and the bridge program that connects the hosts.
@@ -198,6 +200,9 @@ fn world_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64) -> Command {
         .arg(setup.clock.to_string())
         .arg("--out")
         .arg(&spec.dir);
+    if setup.record.is_some() {
+        c.arg("--observer-feed");
+    }
     c
 }
 
@@ -334,6 +339,8 @@ struct Trial<'a> {
     sup: Supervisor,
     plan: Option<HostPlan>,
     watch: Option<ClockWatch>,
+    /// The trial's recorder (`--record`), subscribed before the world starts.
+    recording: Option<recorder::Recording>,
     deaths: Vec<Death>,
     /// Each process's current error log (a restarted agent writes a new one).
     logs: BTreeMap<String, String>,
@@ -370,6 +377,7 @@ impl<'a> Trial<'a> {
             sup: Supervisor::new(),
             plan,
             watch: None,
+            recording: None,
             deaths: Vec::new(),
             logs: BTreeMap::new(),
             // Only the world and bridges are killed by the harness; agents kill themselves
@@ -429,6 +437,9 @@ impl<'a> Trial<'a> {
         // Subscribed before the world publishes: a short trial's final tick is not missed. The
         // run's services are created with it, before the world and the agents open them.
         self.watch = ClockWatch::open(run_id, spec.agents).ok();
+        if let Some(record) = &setup.record {
+            self.recording = crate::recording::start(record, run_id, spec.agents, &spec.dir)?;
+        }
         let mut world = world_command(setup, spec, run_id);
         world
             .stdin(Stdio::null())
@@ -676,6 +687,9 @@ impl<'a> Trial<'a> {
     fn finish(mut self, on_event: &mut impl FnMut(TrialEvent<'_>)) -> std::io::Result<TrialOutcome> {
         let sim_seconds = self.now().as_secs_f64();
         drop(self.watch.take());
+        if let Some(recording) = self.recording.take() {
+            crate::recording::finish(recording, &self.trial_end(sim_seconds), &self.spec.dir);
+        }
         let leftovers = self.clean_shared_memory();
         let (status, failure) = self.status();
         if let Some(f) =
@@ -716,6 +730,17 @@ impl<'a> Trial<'a> {
             sim_seconds,
             leftovers,
         })
+    }
+
+    /// The kills and deaths of the trial, for its recording.
+    fn trial_end(&self, sim_seconds: f64) -> recorder::TrialEnd {
+        recorder::TrialEnd {
+            sim_seconds,
+            kills: (self.setup.kills.iter())
+                .map(|k| (k.process(), k.at.as_secs_f64(), k.restart_at.map(|r| r.as_secs_f64())))
+                .collect(),
+            deaths: self.deaths.iter().map(|d| (d.process.clone(), d.description.clone())).collect(),
+        }
     }
 
     /// The trial's status from what the harness saw and what the world wrote.

@@ -157,9 +157,10 @@ pub enum Limit {
 /// cleanup tool. A bridged host's remote agents reach its services through its one bridge.
 pub const SPARE_PORTS: usize = 2;
 
-/// The participants of a run with `team` agents: the agents, the world and the harness.
+/// The participants of a run with `team` agents: the agents, the world, the harness and the
+/// trial recorder.
 pub const fn participants(team: usize) -> usize {
-    team + 2
+    team + 3
 }
 
 impl Limit {
@@ -226,6 +227,17 @@ pub const POSES: PubSubSpec = PubSubSpec {
     subscribers: Limit::Participants,
     buffer_size: 2,
 };
+/// Poses for observers that do not take part in the lockstep (the trial recorder): the world
+/// publishes every control tick's poses here as well as on [`POSES`], which keeps only the 2
+/// newest. A recorder that never holds the clock back falls behind by many ticks whenever it is
+/// descheduled (a lockstep world runs thousands of control ticks a second), so this queue holds
+/// 2048 ticks for its one subscriber; the service exists only when a recorder runs.
+pub const OBSERVER_POSES: PubSubSpec = PubSubSpec {
+    name: "observer-poses",
+    publishers: Limit::Fixed(2),
+    subscribers: Limit::Fixed(1),
+    buffer_size: 2048,
+};
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec = PubSubSpec {
     name: "commands",
@@ -245,11 +257,12 @@ pub const COORDINATION: PubSubSpec = PubSubSpec {
 };
 /// Direct coordination: one service per agent, `coordination-to/<agent>`: any agent -> that
 /// agent, for coordination samples with exactly one receiver (offers, acks, bids, "no offer"), so
-/// they reach one queue instead of every agent's. Two subscribers: the owner and a bridge.
+/// they reach one queue instead of every agent's. Three subscribers: the owner, a bridge and the
+/// trial recorder.
 pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
     name: "coordination-to",
     publishers: Limit::Participants,
-    subscribers: Limit::Fixed(2),
+    subscribers: Limit::Fixed(3),
     buffer_size: 256,
 };
 /// Agents' broadcast lanes: [`BROADCAST_LANES`] services, `coordination-lane/<k>`, agent `a`

@@ -43,7 +43,8 @@ use scenario::faults::MessageKind;
 
 pub use crate::agent_set::AgentSet;
 
-/// A process's id on the bus: agents are `0..MAX_AGENTS`, then the world and the harness.
+/// A process's id on the bus: agents are `0..MAX_AGENTS`, then the world, the harness and the
+/// trial recorder.
 pub type ParticipantId = u32;
 
 /// Largest team the bus carries: the capacity of the receiver mask ([`AgentSet`]). A run's
@@ -53,8 +54,10 @@ pub const MAX_AGENTS: usize = crate::agent_set::AGENT_SET_CAPACITY;
 pub const WORLD: ParticipantId = MAX_AGENTS as u32;
 /// The harness's participant id.
 pub const HARNESS: ParticipantId = MAX_AGENTS as u32 + 1;
-/// Every participant id that can exist in one run (agents + world + harness).
-pub const MAX_PARTICIPANTS: usize = MAX_AGENTS + 2;
+/// The trial recorder's participant id (it only subscribes).
+pub const RECORDER: ParticipantId = MAX_AGENTS as u32 + 2;
+/// Every participant id that can exist in one run (agents + world + harness + recorder).
+pub const MAX_PARTICIPANTS: usize = MAX_AGENTS + 3;
 
 /// Receiver mask meaning "every agent".
 pub const ALL_AGENTS: AgentSet = AgentSet::FULL;

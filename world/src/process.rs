@@ -56,6 +56,9 @@ pub struct RunOptions {
     pub duration: Option<scenario::time::SimDuration>,
     /// Wall time without any sign of life after which an agent is dropped.
     pub heartbeat_timeout: Duration,
+    /// Also publish every control tick's poses for an observer (the trial recorder), see
+    /// [`bus::services::OBSERVER_POSES`].
+    pub observer_feed: bool,
 }
 
 /// How a bus-driven run ended.
@@ -108,6 +111,8 @@ struct Ports {
     /// One per agent, index = agent id.
     scan_pubs: Vec<Publisher<LaserScan>>,
     poses_pub: Publisher<RobotPoses>,
+    /// Every control tick's poses for the trial recorder (`--observer-feed`).
+    observer_pub: Option<Publisher<RobotPoses>>,
     clock_pub: Publisher<ClockTick>,
     bus: BusNode,
 }
@@ -118,6 +123,10 @@ impl Ports {
             BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
         let clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
         let poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
+        let observer_pub = match opts.observer_feed {
+            true => Some(bus.observer_poses_publisher().map_err(err("observer poses publisher"))?),
+            false => None,
+        };
         let scan_pubs = (0..opts.team as u32)
             .map(|a| bus.scan_publisher(a))
             .collect::<Result<Vec<_>, _>>()
@@ -126,7 +135,7 @@ impl Ports {
         let cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
         let waiter = bus.waiter(false).map_err(err("waiter"))?;
         let wakers = bus.wakers();
-        Ok(Ports { wakers, waiter, cmd_sub, done_sub, scan_pubs, poses_pub, clock_pub, bus })
+        Ok(Ports { wakers, waiter, cmd_sub, done_sub, scan_pubs, poses_pub, observer_pub, clock_pub, bus })
     }
 }
 
@@ -217,6 +226,9 @@ impl<'a> Session<'a> {
             let p = &mut self.ports;
             fill_poses(&self.world, &mut self.poses);
             p.poses_pub.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
+            if let Some(observer) = p.observer_pub.as_mut() {
+                observer.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send observer poses"))?;
+            }
             p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
             for a in 0..self.opts.team as u32 {
                 if self.clock.is_live(a) {

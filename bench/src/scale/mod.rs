@@ -164,6 +164,8 @@ fn full_run(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measured
         spin: false,
         hosts: None,
         method_overrides: cfg.method_overrides.clone(),
+        // the full run is measured as `run --record off` runs it
+        record: None,
     };
     let spec = TrialSpec { method: cfg.methods[0], agents: n, trial: 1, seed, dir: dir.to_path_buf() };
     let o = trial::run_trial(&setup, &spec, |event| {
