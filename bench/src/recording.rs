@@ -13,13 +13,9 @@ pub struct Record {
     pub scan_hz: f64,
 }
 
-/// Start recording the trial `run_id` (team `team`) into `dir`.
-pub(crate) fn start(
-    record: &Record,
-    run_id: u64,
-    team: usize,
-    dir: &Path,
-) -> std::io::Result<Option<recorder::Recording>> {
+/// Start recording the trial `run_id` (team `team`) into `dir`. A recorder that cannot start is
+/// reported on stderr and the trial runs unrecorded: its results do not depend on it.
+pub(crate) fn start(record: &Record, run_id: u64, team: usize, dir: &Path) -> Option<recorder::Recording> {
     let setup = recorder::RecordSetup {
         run_id,
         team,
@@ -28,7 +24,10 @@ pub(crate) fn start(
         dir: dir.to_path_buf(),
         scan_hz: record.scan_hz,
     };
-    recorder::start(setup).map_err(std::io::Error::other)
+    recorder::start(setup)
+        .inspect_err(|e| eprintln!("patrolbench: warning: {}: no recording: {e}", dir.display()))
+        .ok()
+        .flatten()
 }
 
 /// Close the recording with what the harness saw (`end`); a recording that failed or missed

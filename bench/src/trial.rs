@@ -438,7 +438,7 @@ impl<'a> Trial<'a> {
         // run's services are created with it, before the world and the agents open them.
         self.watch = ClockWatch::open(run_id, spec.agents).ok();
         if let Some(record) = &setup.record {
-            self.recording = crate::recording::start(record, run_id, spec.agents, &spec.dir)?;
+            self.recording = crate::recording::start(record, run_id, spec.agents, &spec.dir);
         }
         let mut world = world_command(setup, spec, run_id);
         world

@@ -23,8 +23,8 @@ use crate::presence::Presence;
 use crate::services::{self, BusError, Channel, EventService, PubSubService, PubSubSpec, run_config};
 use crate::waiter::Waiter;
 use crate::wire::{
-    AgentSet, Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, RobotPoses,
-    WORLD,
+    AgentSet, ClockTick, Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload,
+    RobotPoses, WORLD,
 };
 
 /// Latched once a SIGINT/SIGTERM was seen by any part of the bus in this process.
@@ -216,6 +216,16 @@ impl BusNode {
     /// An observer's subscriber to every control tick's poses ([`services::OBSERVER_POSES`]).
     pub fn observer_poses_subscriber(&self) -> Result<Subscriber<RobotPoses>, BusError> {
         self.subscriber_on(services::OBSERVER_POSES.name, &services::OBSERVER_POSES)
+    }
+
+    /// The recorder's publisher of its progress on the observer poses ([`services::OBSERVER_ACK`]).
+    pub fn observer_ack_publisher(&self) -> Result<Publisher<ClockTick>, BusError> {
+        self.publisher_on(services::OBSERVER_ACK.name, &services::OBSERVER_ACK)
+    }
+
+    /// The world's subscriber to the recorder's progress ([`services::OBSERVER_ACK`]).
+    pub fn observer_ack_subscriber(&self) -> Result<Subscriber<ClockTick>, BusError> {
+        self.subscriber_on(services::OBSERVER_ACK.name, &services::OBSERVER_ACK)
     }
 
     /// A plain subscriber to agent `agent`'s direct lane of `P` (`coordination-to/<agent>`), for

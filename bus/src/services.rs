@@ -231,12 +231,22 @@ pub const POSES: PubSubSpec = PubSubSpec {
 /// publishes every control tick's poses here as well as on [`POSES`], which keeps only the 2
 /// newest. A recorder that never holds the clock back falls behind by many ticks whenever it is
 /// descheduled (a lockstep world runs thousands of control ticks a second), so this queue holds
-/// 2048 ticks for its one subscriber; the service exists only when a recorder runs.
+/// 2048 ticks for its one subscriber, and the world waits while it is that far ahead
+/// ([`OBSERVER_ACK`]); the service exists only when a recorder runs.
 pub const OBSERVER_POSES: PubSubSpec = PubSubSpec {
     name: "observer-poses",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Fixed(1),
     buffer_size: 2048,
+};
+/// The recorder's progress on [`OBSERVER_POSES`], recorder -> world: the last control tick it
+/// has read (a [`crate::wire::ClockTick`]). The world never gets a whole observer queue ahead of
+/// it, so no pose is lost while the recorder is descheduled; only the newest matters.
+pub const OBSERVER_ACK: PubSubSpec = PubSubSpec {
+    name: "observer-ack",
+    publishers: Limit::Fixed(1),
+    subscribers: Limit::Fixed(2),
+    buffer_size: 1,
 };
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec = PubSubSpec {
@@ -519,7 +529,7 @@ mod tests {
             assert!(max_nodes(team) >= team + 2 + 2);
         }
         // A small team's services are small: the limits of 4 agents, not of the largest team.
-        assert_eq!(COORDINATION.max_publishers(4), 8);
+        assert_eq!(COORDINATION.max_publishers(4), 9, "4 agents, world, harness, recorder, 2 spares");
         assert_eq!(COORDINATION_LANE.max_publishers(4), 3);
         assert!(COORDINATION.max_subscribers(4) < COORDINATION.max_subscribers(MAX_AGENTS) / 10);
         assert_eq!(CLOCK.max_publishers(4), CLOCK.max_publishers(MAX_AGENTS));

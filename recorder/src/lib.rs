@@ -208,6 +208,8 @@ pub struct RecordReport {
     /// Messages per topic.
     pub channels: BTreeMap<String, u64>,
     pub missed: Missed,
+    /// Whether the agents' direct lanes (unicasts) were recorded ([`live::reads_direct_lanes`]).
+    pub direct_lanes: bool,
 }
 
 /// A recorder running on its own thread for one trial.
@@ -259,8 +261,14 @@ impl Recording {
         writer.close()?;
         let path = self.setup.dir.join(FILE);
         let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-        let report =
-            RecordReport { file: FILE.into(), mode: self.setup.mode.name(), bytes, channels, missed };
+        let report = RecordReport {
+            file: FILE.into(),
+            mode: self.setup.mode.name(),
+            bytes,
+            channels,
+            missed,
+            direct_lanes: live::reads_direct_lanes(self.setup.team),
+        };
         let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())? + "\n";
         let json = self.setup.dir.join("recording.json");
         std::fs::write(&json, text).map_err(|e| format!("{}: {e}", json.display()))?;

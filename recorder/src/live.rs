@@ -1,22 +1,23 @@
 //! The recorder's bus side: one node (participant [`bus::wire::RECORDER`]) that subscribes to
 //! the trial's streams and writes them as they come.
 //!
-//! It never takes part in the lockstep: the world does not wait for it, it sends nothing, and
-//! it wakes on its own every [`POLL`] to drain its queues. What keeps it lossless is queue
-//! depth, not the clock: poses come from the world's observer queue (2048 control ticks deep,
-//! [`bus::services::OBSERVER_POSES`]), coordination queues hold 256 samples per sender and lane,
-//! and every sample a full queue dropped shows as a gap in tick numbers or per-lane sequence
-//! numbers and is counted ([`crate::Missed`]).
+//! It never takes part in the lockstep: the world's clock does not wait for it, and it wakes
+//! on its own every [`POLL`] to drain its queues. Poses come from the world's observer queue
+//! (2048 control ticks deep, [`bus::services::OBSERVER_POSES`]); the one thing it sends is how
+//! many of them it has read ([`bus::services::OBSERVER_ACK`]), so that the world never gets a
+//! whole queue ahead of it and no pose is lost. Coordination queues hold 256 samples per
+//! receiver; every sample a full queue dropped shows as a gap in tick numbers or per-lane
+//! sequence numbers and is counted ([`crate::Missed`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
 use std::time::Duration;
 
 use bus::wire::{
-    ClockTick, Coordination, Envelope, Header, IdlenessBroadcast, LaserScan, MAX_PARTICIPANTS, RECORDER,
-    RobotPoses,
+    ALL_AGENTS, ClockTick, Coordination, Envelope, Header, IdlenessBroadcast, LaserScan, MAX_PARTICIPANTS,
+    RECORDER, RobotPoses,
 };
-use bus::{BusError, BusNode, Subscriber};
+use bus::{BusError, BusNode, Publisher, Subscriber};
 use foxglove::messages::log::Level;
 use scenario::SimTime;
 
@@ -27,10 +28,25 @@ use crate::{Missed, RecordMode, RecordSetup, Writer};
 /// (about 2600 control ticks a second here) that is ~5 ticks a poll, against a 2048-tick queue.
 pub const POLL: Duration = Duration::from_millis(2);
 
+/// Largest team whose direct lanes (the unicast offers, awards and bids) the recorder reads.
+/// Each lane connects the recorder to every team mate's publisher on it, one open file per
+/// connection: team^2 files in the harness (16,384 at 128 agents, over a 20,000-file limit with
+/// everything else a run opens). Above it only the broadcasts are recorded, and the recording
+/// says so (`recording.json` `direct_lanes`, a line on `/events`).
+pub const DIRECT_LANES_UP_TO: usize = 64;
+
+/// Whether a recorder of a team of `team` reads the agents' direct lanes.
+pub fn reads_direct_lanes(team: usize) -> bool {
+    team <= DIRECT_LANES_UP_TO
+}
+
 /// The bus side of a recorder.
 struct Ears {
     _node: BusNode,
     poses: Subscriber<RobotPoses>,
+    /// How many observer samples it has read, told to the world ([`bus::services::OBSERVER_ACK`]).
+    progress: Publisher<ClockTick>,
+    poses_read: u64,
     clock: Subscriber<ClockTick>,
     /// The shared coordination service, then each agent's direct lane.
     coordination: Vec<Subscriber<Coordination>>,
@@ -43,8 +59,10 @@ impl Ears {
         // The harness handles SIGINT/SIGTERM itself; this node leaves them alone.
         let node = BusNode::open_with_own_signals(setup.run_id, setup.team, RECORDER)?;
         let mut coordination = vec![node.subscriber::<Coordination>()?];
-        for a in 0..setup.team as u32 {
-            coordination.extend(node.direct_subscriber::<Coordination>(a)?);
+        if reads_direct_lanes(setup.team) {
+            for a in 0..setup.team as u32 {
+                coordination.extend(node.direct_subscriber::<Coordination>(a)?);
+            }
         }
         let scans = match setup.mode {
             RecordMode::Full => {
@@ -54,6 +72,8 @@ impl Ears {
         };
         Ok(Ears {
             poses: node.observer_poses_subscriber()?,
+            progress: node.observer_ack_publisher()?,
+            poses_read: 0,
             clock: node.subscriber()?,
             coordination,
             idleness: node.subscriber()?,
@@ -187,11 +207,23 @@ fn write_static(w: &mut Writer, setup: &RecordSetup) {
         setup.run_id
     );
     w.events.log(&convert::log(SimTime::ZERO, Level::Info, "recorder", text), zero);
+    if !reads_direct_lanes(setup.team) {
+        let text = format!(
+            "a team above {DIRECT_LANES_UP_TO}: only broadcast coordination is recorded (no offers, awards or bids)"
+        );
+        w.events.log(&convert::log(SimTime::ZERO, Level::Warning, "recorder", text), zero);
+    }
 }
 
 fn drain(ears: &mut Ears, w: &mut Writer, st: &mut State, setup: &RecordSetup) -> Result<(), BusError> {
+    let read_before = ears.poses_read;
     while let Some(s) = ears.poses.receive()? {
         on_poses(w, st, setup, &s.payload().payload);
+        ears.poses_read += 1;
+    }
+    if ears.poses_read != read_before {
+        let progress = ClockTick { tick: ears.poses_read, ..ClockTick::default() };
+        ears.progress.send(&progress, ALL_AGENTS, SimTime::ZERO, SimTime::ZERO)?;
     }
     while let Some(s) = ears.clock.receive()? {
         st.final_seen |= s.payload().payload.is_final;

@@ -7,6 +7,7 @@
 pub mod cli;
 pub mod clock;
 pub mod monitor;
+pub mod observer;
 pub mod people;
 pub mod physics;
 pub mod process;

@@ -33,6 +33,7 @@ use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
 use scenario::spec::Scenario;
 
 use crate::clock::{Clock, ClockMode, Gate};
+use crate::observer::ObserverFeed;
 use crate::timing::Phase;
 use crate::world::{VelocityCommand, World};
 
@@ -112,7 +113,7 @@ struct Ports {
     scan_pubs: Vec<Publisher<LaserScan>>,
     poses_pub: Publisher<RobotPoses>,
     /// Every control tick's poses for the trial recorder (`--observer-feed`).
-    observer_pub: Option<Publisher<RobotPoses>>,
+    observer: Option<ObserverFeed>,
     clock_pub: Publisher<ClockTick>,
     bus: BusNode,
 }
@@ -123,8 +124,8 @@ impl Ports {
             BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
         let clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
         let poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
-        let observer_pub = match opts.observer_feed {
-            true => Some(bus.observer_poses_publisher().map_err(err("observer poses publisher"))?),
+        let observer = match opts.observer_feed {
+            true => Some(ObserverFeed::open(&bus).map_err(err("observer feed"))?),
             false => None,
         };
         let scan_pubs = (0..opts.team as u32)
@@ -135,7 +136,7 @@ impl Ports {
         let cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
         let waiter = bus.waiter(false).map_err(err("waiter"))?;
         let wakers = bus.wakers();
-        Ok(Ports { wakers, waiter, cmd_sub, done_sub, scan_pubs, poses_pub, observer_pub, clock_pub, bus })
+        Ok(Ports { wakers, waiter, cmd_sub, done_sub, scan_pubs, poses_pub, observer, clock_pub, bus })
     }
 }
 
@@ -226,8 +227,8 @@ impl<'a> Session<'a> {
             let p = &mut self.ports;
             fill_poses(&self.world, &mut self.poses);
             p.poses_pub.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
-            if let Some(observer) = p.observer_pub.as_mut() {
-                observer.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send observer poses"))?;
+            if let Some(observer) = p.observer.as_mut() {
+                observer.send(&self.poses, now).map_err(err("send observer poses"))?;
             }
             p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
             for a in 0..self.opts.team as u32 {
