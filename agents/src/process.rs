@@ -31,7 +31,7 @@ use bus::wire::{
     self, AgentSet, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
     VelocityCommand,
 };
-use bus::{BusError, BusNode, Inbox, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
+use bus::{BusError, BusNode, Inbox, Publisher, Subscriber, WaitOutcome, Waiter, WakeHint, Wakers};
 use glam::DVec2;
 use scenario::spec::Scenario;
 use scenario::time::{SimDuration, SimTime};
@@ -231,10 +231,10 @@ impl Endpoints {
             // This loop polls every queue on every tick: one shared broadcast service is one
             // poll, the broadcast lanes the latency agents use would be one per team mate
             // (measured at 48 agents: +19% agent CPU, +10% wall time).
-            coord_out: bus.shared_publisher()?,
-            coord_in: bus.inbox(AgentSet::EMPTY)?,
+            coord_out: bus.publisher()?,
+            coord_in: bus.inbox()?,
             idle_out: bus.publisher()?,
-            idle_in: bus.inbox(team_mask)?,
+            idle_in: bus.inbox()?,
             waiter: bus.waiter(opts.spin)?,
             wakers: bus.wakers(),
             encoder: wire_map::Encoder::new(),
@@ -267,8 +267,8 @@ impl Endpoints {
     fn drain(&mut self, now: SimTime, buf: &mut Vec<Message>) -> Result<(), AgentError> {
         buf.clear();
         let decoder = &mut self.decoder;
-        self.coord_in.drain_ready(now, |env| buf.extend(decoder.coordination(env)))?;
-        self.idle_in.drain_ready(now, |env| buf.extend(decoder.idleness(env)))?;
+        self.coord_in.drain_ready(now, WakeHint::EVERYTHING, |env| buf.extend(decoder.coordination(env)))?;
+        self.idle_in.drain_ready(now, WakeHint::EVERYTHING, |env| buf.extend(decoder.idleness(env)))?;
         Ok(())
     }
 
@@ -295,7 +295,7 @@ impl Endpoints {
                 }
             }?;
             if self.realtime {
-                self.wakers.wake_mask(&self.bus, report.delivered_to)?;
+                self.wakers.wake_agents(&self.bus, report.delivered_to, WakeHint::EVERYTHING)?;
             }
         }
         self.commands.send(&velocity_command(self.me, output), AgentSet::EMPTY, now, now)?;
@@ -514,12 +514,12 @@ impl<'a> Shell<'a> {
         let mut in_flight = KindTally::default();
         let end_of_time = SimTime(u64::MAX);
         let decoder = &mut ep.decoder;
-        let _ = ep.coord_in.drain_ready(end_of_time, |env| {
+        let _ = ep.coord_in.drain_ready(end_of_time, WakeHint::EVERYTHING, |env| {
             if let Some(msg) = decoder.coordination(env) {
                 in_flight.add(msg.body.kind());
             }
         });
-        let _ = ep.idle_in.drain_ready(end_of_time, |env| {
+        let _ = ep.idle_in.drain_ready(end_of_time, WakeHint::EVERYTHING, |env| {
             if decoder.idleness(env).is_some() {
                 in_flight.add(bus::faults::MessageKind::Idleness);
             }

@@ -21,7 +21,7 @@ pub enum Route {
     Scan = 7,
     /// Not a service: the wake-ups local senders gave participants of other hosts, as
     /// (participant, event id) byte pairs (the event id carries the sender's
-    /// [`bus::endpoint::WakeHint`]), sent after the samples they announce.
+    /// [`bus::WakeHint`]), sent after the samples they announce.
     Wake = 8,
     /// `coordination-to/<agent>`: an agent's direct lane (single-receiver coordination).
     CoordinationTo = 9,

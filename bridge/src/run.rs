@@ -33,7 +33,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use bus::endpoint::WakeHint;
+use bus::WakeHint;
 use bus::hosts::HostPlan;
 use bus::services::{self, run_config};
 use bus::wire::{HARNESS, MAX_AGENTS, ParticipantId, WORLD};

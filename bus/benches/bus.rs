@@ -5,7 +5,7 @@
 
 use std::hint::black_box;
 
-use bus::BusNode;
+use bus::{BusNode, WakeHint};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel, MessageKind};
 use bus::wire::{ALL_AGENTS, AgentSet, Coordination, agent_bit};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -28,10 +28,10 @@ fn fault_plan(c: &mut Criterion) {
 fn broadcast(c: &mut Criterion) {
     let run = (u64::from(std::process::id()) << 12) | 0xb0;
     let sender = BusNode::open(run, 0).expect("node");
-    let mut out = sender.publisher::<Coordination>().expect("publisher");
+    let mut out = sender.lane_publisher::<Coordination>().expect("publisher");
     let receivers: Vec<BusNode> = (1..=8).map(|me| BusNode::open(run, me).expect("node")).collect();
     let mut inboxes: Vec<_> =
-        receivers.iter().map(|r| r.inbox::<Coordination>(agent_bit(0)).expect("inbox")).collect();
+        receivers.iter().map(|r| r.lane_inbox::<Coordination>(agent_bit(0)).expect("inbox")).collect();
     let mask = (1..=8).fold(AgentSet::EMPTY, |m, a| m | agent_bit(a)) & ALL_AGENTS;
     let msg = Coordination::Announce { task: 3, attempt: 1, offer: 2.5 };
     let mut t = 0u64;
@@ -43,7 +43,7 @@ fn broadcast(c: &mut Criterion) {
         let mut n = 0;
         for inbox in inboxes.iter_mut() {
             n += inbox
-                .drain_ready(next + SimDuration::from_secs(1), |m| {
+                .drain_ready(next + SimDuration::from_secs(1), WakeHint::EVERYTHING, |m| {
                     black_box(m);
                 })
                 .expect("drain");

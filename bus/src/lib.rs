@@ -5,23 +5,50 @@
 //! - [`services`]: service names (`patrolbench/<run_id>/<name>`), the one place that builds
 //!   services with explicit limits sized from the run's team, and the overflow policy.
 //! - [`agent_set`]: [`wire::AgentSet`], the fixed-width agent set of receiver and team masks.
-//! - [`endpoint`]: one [`BusNode`] per process; typed [`Publisher`]s (headers stamped, faults
-//!   injected by `send_with_faults`, single-receiver coordination samples on the receiver's
-//!   direct lane), [`Subscriber`]s and [`Inbox`]es (hold messages until their delivery time,
-//!   release them in a deterministic order); [`Wakers`] with a [`WakeHint`] naming the lanes.
+//! - The ports, named after iceoryx2's: [`node`] (one [`BusNode`] per process, which opens
+//!   everything below), [`publisher`] ([`Publisher`]: headers stamped, faults injected by
+//!   `send_with_faults`, single-receiver coordination samples on the receiver's direct lane;
+//!   [`Loan`]), [`subscriber`] ([`Subscriber`] for streams read directly), [`inbox`]
+//!   ([`Inbox`]: holds messages until their delivery time and releases them in a deterministic
+//!   order; [`Batch`]), [`wakeup`] ([`Wakers`], the notify side) and [`waiter`] ([`Waiter`],
+//!   the listening side: block on wake-ups with a timeout; SIGINT/SIGTERM become a clean
+//!   `Shutdown`, latched once per process). [`hint`]: the [`WakeHint`] a wake-up carries (which
+//!   lanes to poll); [`presence`]: the run's table of who is awake (optional, below).
 //! - [`fragment`]: a task completion or idleness table too big for one sample travels as
 //!   consecutive fragments (`Publisher::send_parts_with_faults`, one fault plan for all of
 //!   them) and is joined again per sender by the receiver's [`fragment::Joiner`].
-//! - [`waiter`]: block on wake-ups with a timeout; SIGINT/SIGTERM become a clean `Shutdown`.
 //! - [`hosts`]: which participants run on which host; each host is its own iceoryx2 domain.
 //! - [`cleanup`]: remove what dead processes left behind; list a run's leftovers.
 //! - [`raw`]: plain iceoryx2 ping-pong and fan-out, the transport baseline.
 //! - The fault model itself is pure and lives in [`scenario::faults`] (re-exported as
 //!   [`faults`]), so in-process simulations use the very same code.
 //!
-//! # How a process uses it
+//! Module dependencies run one way, from the ports down to the node: `node` imports no port,
+//! `presence` and `hint` import neither the waiter nor the wake-up side; the `BusNode` method
+//! that opens a port lives beside the port. `tests/module_graph.rs` keeps it so.
+//!
+//! # How to publish, wait and drain (the default path)
+//! The world, the simulation agents, the harness and the latency agents all do this:
+//! - publish: [`BusNode::publisher`], then [`Publisher::send`] (no faults: clock, tick-done,
+//!   commands, poses), [`Publisher::send_with_faults`] / [`Publisher::send_parts_with_faults`]
+//!   (coordination and idleness: returns a [`SendReport`]), or [`Publisher::loan`] to fill a
+//!   sample in place (scans); open the direct lanes once at start-up
+//!   ([`Publisher::open_direct`]);
+//! - wake the receivers once per batch: [`Wakers::wake`] (one participant, poll everything) or
+//!   [`Wakers::wake_agents`] (the `delivered_to` and `hint` of a [`SendReport`]);
+//! - wait: [`Waiter::wait`] with a timeout; it returns [`WaitOutcome`];
+//! - drain: [`Subscriber::receive`] / [`Subscriber::latest`] for streams, and
+//!   [`Inbox::drain_ready`] for faulted messages (hint [`WakeHint::EVERYTHING`] to poll every
+//!   queue, or [`Waiter::hint`] to poll only what the wake-ups named).
+//!
+//! Three opt-ins exist because docs/latency.md's figures are measured with them, and only the
+//! latency agents use them (each one's doc says which figure): broadcast lanes
+//! ([`BusNode::lane_publisher`] with [`BusNode::lane_inbox`]), the presence table
+//! ([`BusNode::presence`], [`Waiter::take_part`], [`Wakers::use_presence`]) and coarse waits
+//! ([`Waiter::wait_coarse`]).
+//!
 //! ```no_run
-//! use bus::{BusNode, WaitOutcome, wire::*, faults::*};
+//! use bus::{BusNode, WaitOutcome, WakeHint, wire::*, faults::*};
 //! use scenario::time::{SimTime, SimDuration};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let (run_id, team, me, seed) = (42, 4, 3, 7);
@@ -32,7 +59,7 @@
 //! let mut coord_out = bus.publisher::<Coordination>()?;
 //! let peers = AgentSet::first(team);                   // agents 0..4
 //! coord_out.open_direct(&bus, peers.without(agent_bit(me)))?; // unicasts to them go direct
-//! let mut coord_in = bus.inbox::<Coordination>(peers)?; // their broadcasts to `me`
+//! let mut coord_in = bus.inbox::<Coordination>()?;     // what is sent to `me`
 //! let mut waiter = bus.waiter(false)?;                 // blocks; `true` = spin (latency runs)
 //! let mut wakers = bus.wakers();
 //! let model = FaultConfig::from_options(None, Some(0.3), None)?.validate()?;
@@ -46,7 +73,7 @@
 //!     while let Some(tick) = clock.receive()? {
 //!         let now = SimTime(tick.payload().payload.sim_time_us);
 //!         let next_tick = now + SimDuration::from_millis(100);
-//!         coord_in.drain_ready(now, |msg| { let _ = (msg.header.sender, msg.payload); })?;
+//!         coord_in.drain_ready(now, WakeHint::EVERYTHING, |msg| { let _ = (msg.header.sender, msg.payload); })?;
 //!         let offer = Coordination::Offer { task: 5, to: 0, round: 1, offer: 12.5 };
 //!         // Delivered at the next tick plus injected latency, never in the same tick.
 //!         let sent = coord_out.send_with_faults(&mut faults, &offer, agent_bit(0), now, next_tick)?;
@@ -64,7 +91,6 @@
 //! agent once), read `TickDone`/`VelocityCommand` with subscribers, publish `RobotPoses`, and
 //! fill laser scans in place: `bus.scan_publisher(agent)?.loan(agent_bit(agent), now, now)?`,
 //! write into `loan.payload_mut().ranges`, then `loan.send()`.
-
 //!
 //! # Shutdown, crashes and cleanup
 //! - `BusNode::open` installs iceoryx2's SIGINT/SIGTERM handler at once, so a signal never
@@ -91,18 +117,27 @@
 
 pub mod agent_set;
 pub mod cleanup;
-pub mod endpoint;
 pub mod fragment;
+pub mod hint;
 pub mod hosts;
+pub mod inbox;
+pub mod node;
 pub mod presence;
+pub mod publisher;
 pub mod raw;
 pub mod services;
+mod shutdown;
+pub mod subscriber;
 pub mod waiter;
+pub mod wakeup;
 pub mod wire;
 
-pub use endpoint::{
-    Batch, BusCounters, BusNode, Inbox, Loan, Publisher, Received, SendReport, Subscriber, WakeHint, Wakers,
-};
+pub use hint::WakeHint;
+pub use inbox::{Batch, Inbox};
+pub use node::{BusCounters, BusNode};
+pub use publisher::{Loan, Publisher, SendReport};
 pub use scenario::faults;
 pub use services::BusError;
+pub use subscriber::{Received, Subscriber};
 pub use waiter::{COARSE_PERIOD, WaitOutcome, Waiter};
+pub use wakeup::Wakers;

@@ -18,8 +18,6 @@
 //!   not sleep) it takes `pending` and stores `awake = 1` ([`Presence::woke`]). An awake
 //!   receiver may also take `pending` at any time ([`Presence::take_posted`]: a wait's first
 //!   look, before any system call).
-//! - A receiver that does not take part may still read its posts, hints only
-//!   ([`Presence::take`]: senders then notify it every time; `--notify-always`).
 //!
 //! All four accesses are sequentially consistent, so either the sleeper's take sees a post or
 //! the poster sees `awake == 0` and notifies: no wake-up is lost. `senders` is set before
@@ -33,9 +31,11 @@
 
 use core::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::ffi::CString;
+use std::sync::Arc;
 
 use crate::agent_set::AGENT_SET_WORDS;
-use crate::endpoint::WakeHint;
+use crate::hint::WakeHint;
+use crate::node::BusNode;
 use crate::services::{BusError, run_prefix_in};
 use crate::wire::{AgentSet, MAX_PARTICIPANTS, ParticipantId};
 
@@ -59,6 +59,13 @@ const SIZE: usize = MAX_PARTICIPANTS * core::mem::size_of::<Entry>();
 /// The shared-memory name of run `run_id`'s table in `host`'s domain (the file under /dev/shm).
 pub fn presence_name(run_id: u64, host: &str) -> String {
     format!("{}presence", run_prefix_in(run_id, host))
+}
+
+impl BusNode {
+    /// The run's presence table on this host (opened once per call; share it with an `Arc`).
+    pub fn presence(&self) -> Result<Arc<Presence>, BusError> {
+        Presence::open(self.run_id()).map(Arc::new)
+    }
 }
 
 /// A mapping of a run's presence table.
@@ -174,16 +181,6 @@ impl Presence {
         }
     }
 
-    /// `me`, not taking part, takes what was posted since it last looked (hints only: `awake`
-    /// stays 0, so every sender notifies it anyway).
-    pub fn take(&self, me: ParticipantId) -> WakeHint {
-        let e = self.entry(me);
-        match e.pending.swap(0, Ordering::SeqCst) {
-            0 => WakeHint::NONE,
-            posted => Self::hint_taken(e, posted),
-        }
-    }
-
     /// `me` is awake and will look at its queues: senders may skip notifying it until it next
     /// goes to sleep. Returns what was posted since it last looked.
     pub fn woke(&self, me: ParticipantId) -> WakeHint {
@@ -268,13 +265,6 @@ mod tests {
             Some(AgentSet::EMPTY),
             "the senders went with their posts"
         );
-        // Hints only (not taking part): the same posts, awake untouched.
-        sleeper.leave(3);
-        assert!(sender.post(3, WakeHint::from_agent(7)), "not awake: notified");
-        assert_eq!(sleeper.take(3).senders(), AgentSet::one(7));
-        assert_eq!(sleeper.take(3), WakeHint::NONE);
-        assert!(sender.post(3, WakeHint::DIRECT), "still not awake");
-        assert_eq!(sleeper.woke(3), WakeHint::DIRECT);
         sleeper.leave(3);
         assert!(sender.post(3, WakeHint::DIRECT), "left: notified again");
         drop((sleeper, sender));

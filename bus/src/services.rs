@@ -235,7 +235,7 @@ pub const COMMANDS: PubSubSpec = PubSubSpec {
 };
 /// Shared coordination broadcasts: of participants that are not agents (tools, tests), and of
 /// agents of teams that poll every queue each tick (the lockstep simulation agents,
-/// [`crate::BusNode::shared_publisher`]). Every agent reads it. Event-driven agents (the latency
+/// [`crate::BusNode::publisher`]). Every agent reads it. Event-driven agents (the latency
 /// agents) broadcast on broadcast lanes instead ([`COORDINATION_LANE`]).
 pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",

@@ -15,7 +15,7 @@
 //!   trip). ppoll's timeout is a high-resolution timer.
 //!
 //! Senders publish all samples of a batch first and then notify each receiver once
-//! ([`crate::endpoint::Wakers`]): `notify()` costs about 6 us per listener here, so one event
+//! ([`crate::Wakers`]): `notify()` costs about 6 us per listener here, so one event
 //! per message would not scale to a team. Every wake-up drains the listener (`try_wait`),
 //! otherwise ppoll would find the socket readable at once and spin.
 //!
@@ -48,9 +48,11 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{EventActivation, FileDescriptorBased, ipc};
 use iceoryx2_bb_posix::signal::SignalHandler;
 
-use crate::endpoint::{BusNode, WakeHint, latch_shutdown, shutdown_latched};
+use crate::hint::WakeHint;
+use crate::node::BusNode;
 use crate::presence::Presence;
 use crate::services::{self, BusError, EventService};
+use crate::shutdown::{latch_shutdown, shutdown_latched};
 use crate::wire::ParticipantId;
 
 /// The longest single wait (a larger timeout is cut to this; callers loop anyway).
@@ -78,15 +80,21 @@ pub struct Waiter {
     hint: WakeHint,
     /// Coarse waits' epoll set (the listener and a periodic timerfd), made by the first one.
     coarse: Option<Coarse>,
-    /// The run's presence table, if this participant reads its posts: taking part (see
-    /// [`Waiter::take_part`]) or hints only ([`Waiter::read_posts`]).
+    /// The run's presence table, if this participant takes part in it (see
+    /// [`Waiter::take_part`]).
     presence: Option<(Arc<Presence>, ParticipantId)>,
-    /// Whether this participant takes part (counts as awake between waits).
-    takes_part: bool,
+}
+
+impl BusNode {
+    /// This process's waiter: blocks until some participant wakes it, a timeout passes, or a
+    /// termination signal arrives. `spin` polls instead of blocking (latency runs only).
+    pub fn waiter(&self, spin: bool) -> Result<Waiter, BusError> {
+        Waiter::new(self, spin)
+    }
 }
 
 impl Waiter {
-    pub(crate) fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
+    fn new(bus: &BusNode, spin: bool) -> Result<Waiter, BusError> {
         let service = services::open_wake_service(bus.node(), bus.run_id(), bus.team(), bus.me())?;
         let listener = services::listener(&service, "own wake-up service")?;
         Ok(Waiter {
@@ -96,25 +104,17 @@ impl Waiter {
             hint: WakeHint::EVERYTHING,
             coarse: None,
             presence: None,
-            takes_part: false,
         })
     }
 
     /// Take part in the run's presence table ([`crate::presence`]): between waits this
     /// participant counts as awake, and senders whose [`crate::Wakers`] use the table skip its
     /// wake-ups, posting to the table instead; every wait looks at the table before sleeping.
-    /// So the caller must look at all of its queues after every wait (it does anyway).
+    /// So the caller must look at all of its queues after every wait (it does anyway). The
+    /// latency agents take part: docs/latency.md's N = 2 round trip (section "Presence table")
+    /// depends on it. A waiter that does not take part is notified for every wake-up.
     pub fn take_part(&mut self, presence: Arc<Presence>, me: ParticipantId) {
         self.presence = Some((presence, me));
-        self.takes_part = true;
-    }
-
-    /// Read the posts of the run's presence table without taking part: senders notify this
-    /// participant every time, and each wake-up's hint also names the agents whose broadcast
-    /// lanes were posted (which the event id cannot carry). For `--notify-always`.
-    pub fn read_posts(&mut self, presence: Arc<Presence>, me: ParticipantId) {
-        self.presence = Some((presence, me));
-        self.takes_part = false;
     }
 
     /// What the notifications of the last [`Waiter::wait`] announced: the union of their hints,
@@ -136,7 +136,9 @@ impl Waiter {
 
     /// [`Waiter::wait`] for a timeout that is only a safety net: it may come up to
     /// [`COARSE_PERIOD`] late, and in exchange the sleep arms no timer of its own (see the
-    /// module doc). A wake-up or a signal ends it as promptly as [`Waiter::wait`].
+    /// module doc). A wake-up or a signal ends it as promptly as [`Waiter::wait`]. The latency
+    /// agents' safety-net waits use it: docs/latency.md's N = 2 round trip (section "Coarse
+    /// waits", about 0.3 us of it) depends on it; everyone else waits with [`Waiter::wait`].
     pub fn wait_coarse(&mut self, timeout: Duration) -> Result<WaitOutcome, BusError> {
         if self.coarse.is_none() && !self.spin {
             // SAFETY: `native_handle` asks that the descriptor is not closed by us and not used
@@ -231,15 +233,14 @@ impl Waiter {
 
     /// The presence table and this participant's id, if it takes part.
     fn taking_part(&self) -> Option<(&Presence, ParticipantId)> {
-        self.presence.as_ref().filter(|_| self.takes_part).map(|(presence, me)| (&**presence, *me))
+        self.presence.as_ref().map(|(presence, me)| (&**presence, *me))
     }
 
     /// Back from a sleep (or not sleeping): awake in the presence table again; what senders
     /// posted meanwhile.
     fn woke(&self) -> WakeHint {
         match &self.presence {
-            Some((presence, me)) if self.takes_part => presence.woke(*me),
-            Some((presence, me)) => presence.take(*me),
+            Some((presence, me)) => presence.woke(*me),
             None => WakeHint::NONE,
         }
     }

@@ -422,9 +422,9 @@ fn duplicates_are_second_samples_and_release_order_is_deterministic() {
     let run = unique_run();
     let a = BusNode::open(run, 0).expect("a");
     let b = BusNode::open(run, 1).expect("b");
-    let mut out_a = a.publisher::<Coordination>().expect("out a");
-    let mut out_b = b.publisher::<Coordination>().expect("out b");
-    let mut inbox = b.inbox::<Coordination>(agent_bit(0) | agent_bit(1)).expect("inbox b");
+    let mut out_a = a.lane_publisher::<Coordination>().expect("out a");
+    let mut out_b = b.lane_publisher::<Coordination>().expect("out b");
+    let mut inbox = b.lane_inbox::<Coordination>(agent_bit(0) | agent_bit(1)).expect("inbox b");
     let dup: FaultConfig = toml::from_str("[[rules]]\nduplicate = 1.0\n").expect("toml");
     let mut inj_a = FaultInjector::new(&model(dup), 1, 0);
     let mut inj_b = FaultInjector::new(&FaultModel::none(), 1, 1);
@@ -442,7 +442,7 @@ fn duplicates_are_second_samples_and_release_order_is_deterministic() {
         .unwrap();
     let mut order = Vec::new();
     inbox
-        .drain_ready(t1, |m| {
+        .drain_ready(t1, WakeHint::EVERYTHING, |m| {
             if let Coordination::Bid { task, .. } = m.payload {
                 order.push((m.header.sender, task, m.header.copy));
             }
@@ -482,8 +482,8 @@ fn nothing_of_a_finished_run_is_left_in_shared_memory() {
     let run = unique_run();
     {
         let a = BusNode::open(run, 0).expect("node");
-        let _p = a.publisher::<Coordination>().expect("pub");
-        let _i = a.inbox::<Coordination>(agent_bit(1)).expect("inbox");
+        let _p = a.lane_publisher::<Coordination>().expect("pub");
+        let _i = a.lane_inbox::<Coordination>(agent_bit(1)).expect("inbox");
         let _w = a.waiter(false).expect("waiter");
         assert!(!run_leftovers(run).is_empty(), "a live run has entries under its prefix");
     }
@@ -770,20 +770,20 @@ fn an_inbox_counts_samples_lost_to_queue_overflow() {
         let run = unique_run();
         let a = BusNode::open(run, 0).expect("a");
         let b = BusNode::open(run, 1).expect("b");
-        let mut out = a.publisher::<Coordination>().expect("out");
+        let mut out = a.lane_publisher::<Coordination>().expect("out");
         if direct {
             out.open_direct(&a, agent_bit(1)).expect("direct lane");
         }
-        let mut inbox = b.inbox::<Coordination>(agent_bit(0)).expect("inbox");
+        let mut inbox = b.lane_inbox::<Coordination>(agent_bit(0)).expect("inbox");
         let t = SimTime(0);
         out.send(&Coordination::Heartbeat { tick: 0 }, agent_bit(1), t, t).unwrap();
-        assert_eq!(inbox.poll().unwrap(), 1);
+        assert_eq!(inbox.poll(WakeHint::EVERYTHING).unwrap(), 1);
         let spec = if direct { bus::services::COORDINATION_TO } else { bus::services::COORDINATION_LANE };
         let queue = spec.buffer_size as u64;
         for i in 0..queue + 44 {
             out.send(&Coordination::Heartbeat { tick: i }, agent_bit(1), t, t).unwrap();
         }
-        assert_eq!(inbox.poll().unwrap() as u64, queue);
+        assert_eq!(inbox.poll(WakeHint::EVERYTHING).unwrap() as u64, queue);
         assert_eq!(
             inbox.overflowed(),
             44,
@@ -807,10 +807,10 @@ struct Trio {
 impl Trio {
     fn open(run: u64) -> Trio {
         let nodes = [0, 1, 2].map(|me| BusNode::open(run, me).expect("node"));
-        let mut out = nodes[0].publisher::<Coordination>().expect("out");
+        let mut out = nodes[0].lane_publisher::<Coordination>().expect("out");
         out.open_direct(&nodes[0], agent_bit(1) | agent_bit(2)).expect("direct lanes");
-        let inbox_b = nodes[1].inbox::<Coordination>(agent_bit(0)).expect("inbox b");
-        let inbox_c = nodes[2].inbox::<Coordination>(agent_bit(0)).expect("inbox c");
+        let inbox_b = nodes[1].lane_inbox::<Coordination>(agent_bit(0)).expect("inbox b");
+        let inbox_c = nodes[2].lane_inbox::<Coordination>(agent_bit(0)).expect("inbox c");
         let injector = FaultInjector::new(&FaultModel::none(), 1, 0);
         Trio { out, inbox_b, inbox_c, injector, nodes }
     }
@@ -828,13 +828,13 @@ fn a_unicast_goes_on_the_receivers_direct_lane_only_and_keeps_the_delivery_order
     let sent = out.send_with_faults(&mut injector, &ack, agent_bit(1), t0, t1).unwrap();
     assert_eq!((sent.hint, sent.delivered_to), (WakeHint::DIRECT, agent_bit(1)));
     // A poll limited to the broadcast queue leaves the unicast queued on the direct lane.
-    assert_eq!(inbox_b.poll_hinted(WakeHint::from_agent(0)).unwrap(), 1);
-    assert_eq!(inbox_b.poll_hinted(WakeHint::DIRECT).unwrap(), 1);
+    assert_eq!(inbox_b.poll(WakeHint::from_agent(0)).unwrap(), 1);
+    assert_eq!(inbox_b.poll(WakeHint::DIRECT).unwrap(), 1);
     let mut order = Vec::new();
-    inbox_b.drain_ready(t1, |m| order.push((m.header.seq, m.payload))).unwrap();
+    inbox_b.drain_ready(t1, WakeHint::EVERYTHING, |m| order.push((m.header.seq, m.payload))).unwrap();
     assert_eq!(order, vec![(1, announce), (2, ack)], "one sequence number across both lanes");
     // The other receiver never even sees the unicast: only the announce reaches its queues.
-    assert_eq!(inbox_c.poll().unwrap(), 1);
+    assert_eq!(inbox_c.poll(WakeHint::EVERYTHING).unwrap(), 1);
     assert_eq!(inbox_c.counters().received(MessageKind::Ack), 0);
     assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
     drop((out, inbox_b, inbox_c, nodes));
@@ -865,7 +865,7 @@ fn messages_of_every_size_arrive_intact_in_reused_shared_memory_and_batches() {
             out.send_with_faults(&mut injector, m, to, t, t).unwrap();
         }
         batch.clear();
-        inbox_b.drain_ready(t, |env| batch.push(env)).unwrap();
+        inbox_b.drain_ready(t, WakeHint::EVERYTHING, |env| batch.push(env)).unwrap();
         let got: Vec<Coordination> = batch.as_slice().iter().map(|e| e.payload).collect();
         assert_eq!(got, messages, "round {round}");
         for env in batch.as_slice() {
@@ -906,10 +906,10 @@ fn an_armed_lane_carries_the_next_message_intact_and_an_idle_arm_leaves_nothing_
             out.arm(agent_bit(1)).unwrap();
         }
         let mut got_b = Vec::new();
-        inbox_b.drain_ready(t1, |m| got_b.push((m.header.sender, m.payload))).unwrap();
+        inbox_b.drain_ready(t1, WakeHint::EVERYTHING, |m| got_b.push((m.header.sender, m.payload))).unwrap();
         assert_eq!(got_b, vec![(0, announce), (0, ack)], "round {round}: b gets both, intact, in order");
         let mut got_c = Vec::new();
-        inbox_c.drain_ready(t1, |m| got_c.push(m.payload)).unwrap();
+        inbox_c.drain_ready(t1, WakeHint::EVERYTHING, |m| got_c.push(m.payload)).unwrap();
         assert_eq!(got_c, vec![announce], "round {round}: c gets the announce only");
     }
     assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
@@ -954,11 +954,11 @@ fn an_agents_broadcast_goes_on_its_lane_and_a_hinted_poll_reads_only_the_named_s
     // Agent `sharer` is on a's lane.
     let sharer = bus::services::BROADCAST_LANES;
     let nodes = [0, 1, 2, sharer].map(|me| BusNode::open(run, me).expect("node"));
-    let mut out_a = nodes[0].publisher::<Coordination>().expect("out a");
-    let mut out_b = nodes[1].publisher::<Coordination>().expect("out b");
-    let mut out_i = nodes[3].publisher::<Coordination>().expect("out i");
-    let mut inbox = nodes[2].inbox::<Coordination>(agent_bit(0) | agent_bit(1)).expect("inbox");
-    let mut deaf_to_b = nodes[2].inbox::<Coordination>(agent_bit(0)).expect("inbox for a only");
+    let mut out_a = nodes[0].lane_publisher::<Coordination>().expect("out a");
+    let mut out_b = nodes[1].lane_publisher::<Coordination>().expect("out b");
+    let mut out_i = nodes[3].lane_publisher::<Coordination>().expect("out i");
+    let mut inbox = nodes[2].lane_inbox::<Coordination>(agent_bit(0) | agent_bit(1)).expect("inbox");
+    let mut deaf_to_b = nodes[2].lane_inbox::<Coordination>(agent_bit(0)).expect("inbox for a only");
     let mut injector = FaultInjector::new(&FaultModel::none(), 1, 0);
     let (t0, t1) = (SimTime(0), SimTime(TICK_US));
     let everyone = agent_bit(0) | agent_bit(1) | agent_bit(2) | agent_bit(sharer);
@@ -969,23 +969,23 @@ fn an_agents_broadcast_goes_on_its_lane_and_a_hinted_poll_reads_only_the_named_s
     assert_eq!(sent.hint.senders(), agent_bit(1));
     out_a.send_with_faults(&mut injector, &from_a, everyone & !agent_bit(0), t0, t1).unwrap();
     // Neither the shared service nor the direct lane holds them; each sender's lane holds its own.
-    assert_eq!(inbox.poll_hinted(WakeHint::BROADCAST.union(WakeHint::DIRECT)).unwrap(), 0);
-    assert_eq!(inbox.poll_hinted(WakeHint::from_agent(0)).unwrap(), 1, "a's lane: a's announce only");
-    assert_eq!(inbox.poll_hinted(WakeHint::from_agent(0)).unwrap(), 0);
-    assert_eq!(inbox.poll_hinted(WakeHint::from_agent(1)).unwrap(), 1, "b's lane");
+    assert_eq!(inbox.poll(WakeHint::BROADCAST.union(WakeHint::DIRECT)).unwrap(), 0);
+    assert_eq!(inbox.poll(WakeHint::from_agent(0)).unwrap(), 1, "a's lane: a's announce only");
+    assert_eq!(inbox.poll(WakeHint::from_agent(0)).unwrap(), 0);
+    assert_eq!(inbox.poll(WakeHint::from_agent(1)).unwrap(), 1, "b's lane");
     let mut order = Vec::new();
-    inbox.drain_ready(t1, |m| order.push(m.payload)).unwrap();
+    inbox.drain_ready(t1, WakeHint::EVERYTHING, |m| order.push(m.payload)).unwrap();
     assert_eq!(order, vec![from_a, from_b], "released by (time, sender), not by poll order");
-    assert_eq!(deaf_to_b.poll().unwrap(), 1, "an inbox opened for a alone hears a's lane alone");
+    assert_eq!(deaf_to_b.poll(WakeHint::EVERYTHING).unwrap(), 1, "an inbox opened for a alone hears a's lane alone");
     assert_eq!(deaf_to_b.counters().received(MessageKind::TaskRequest), 1);
     // The sharer is heard on a's lane, by a poll for either sender.
     let from_i = Coordination::Announce { task: 3, attempt: 1, offer: 3.0 };
     out_i.send_with_faults(&mut injector, &from_i, everyone & !agent_bit(sharer), t0, t1).unwrap();
     out_a.send_with_faults(&mut injector, &from_a, everyone & !agent_bit(0), t1, t1).unwrap();
-    assert_eq!(inbox.poll_hinted(WakeHint::from_agent(1)).unwrap(), 0, "b's lane is empty");
-    assert_eq!(inbox.poll_hinted(WakeHint::from_agent(sharer)).unwrap(), 2, "one lane, both senders");
+    assert_eq!(inbox.poll(WakeHint::from_agent(1)).unwrap(), 0, "b's lane is empty");
+    assert_eq!(inbox.poll(WakeHint::from_agent(sharer)).unwrap(), 2, "one lane, both senders");
     let mut order = Vec::new();
-    inbox.drain_ready(t1, |m| order.push((m.header.sender, m.payload))).unwrap();
+    inbox.drain_ready(t1, WakeHint::EVERYTHING, |m| order.push((m.header.sender, m.payload))).unwrap();
     assert_eq!(order, vec![(0, from_a), (sharer, from_i)]);
     assert_eq!((inbox.overflowed(), deaf_to_b.overflowed()), (0, 0));
     drop((out_a, out_b, out_i, inbox, deaf_to_b, nodes));
@@ -993,9 +993,8 @@ fn an_agents_broadcast_goes_on_its_lane_and_a_hinted_poll_reads_only_the_named_s
 }
 
 /// Which agents' broadcast lanes a wake-up names travels in the presence table (an event id
-/// cannot hold 64 bits): a waiter reading the table gets exactly the senders, whether it takes
-/// part (posts while awake) or only reads its posts (notified every time); without the table
-/// the wake-up says "everything".
+/// cannot hold 64 bits): a waiter taking part gets exactly the senders; without the table the
+/// wake-up says "everything".
 #[test]
 fn a_wake_up_names_the_agents_whose_broadcast_lanes_were_posted() {
     let run = unique_run();
@@ -1006,35 +1005,25 @@ fn a_wake_up_names_the_agents_whose_broadcast_lanes_were_posted() {
         assert_eq!(waiter.wait(Duration::from_secs(5)).expect("wait"), WaitOutcome::Woken);
         waiter.hint()
     };
-    for takes_part in [true, false] {
+    {
         let mut waiter = sleeper.waiter(false).expect("waiter");
         let mut wakers: Vec<Wakers> = senders.iter().map(|n| n.wakers()).collect();
         for w in &mut wakers {
-            if takes_part {
-                w.use_presence(presence.clone());
-            } else {
-                w.post_and_notify(presence.clone());
-            }
+            w.use_presence(presence.clone());
         }
-        if takes_part {
-            waiter.take_part(presence.clone(), 3);
-        } else {
-            waiter.read_posts(presence.clone(), 3);
-        }
+        waiter.take_part(presence.clone(), 3);
         for (i, (w, node)) in wakers.iter_mut().zip(&senders).enumerate().take(2) {
             w.wake_agents(node, agent_bit(3), WakeHint::from_agent(4 + i as u32)).expect("wake");
         }
         let hint = wait(&mut waiter);
-        assert_eq!(hint.senders(), agent_bit(4) | agent_bit(5), "takes part {takes_part}: {hint:?}");
+        assert_eq!(hint.senders(), agent_bit(4) | agent_bit(5), "{hint:?}");
         assert!(!hint.everything() && !hint.broadcast() && !hint.direct());
         // Taken once: the next wake-up names only its own sender.
         wakers[2].wake_agents(&senders[2], agent_bit(3), WakeHint::from_agent(6)).expect("wake");
         assert_eq!(wait(&mut waiter).senders(), agent_bit(6));
-        if takes_part {
-            // It took the posts before draining its listener: the notifications they answered
-            // wake it once more, naming no sender.
-            assert_eq!(wait(&mut waiter).senders(), AgentSet::EMPTY);
-        }
+        // It took the posts before draining its listener: the notifications they answered
+        // wake it once more, naming no sender.
+        assert_eq!(wait(&mut waiter).senders(), AgentSet::EMPTY);
         assert_eq!(waiter.wait(Duration::from_millis(10)).expect("wait"), WaitOutcome::Timeout);
     }
     // Neither side on the table: the event id cannot name the senders, so it asks for everything.
@@ -1123,7 +1112,7 @@ fn a_fragmented_message_meets_one_fault_plan_and_arrives_whole_or_not_at_all() {
             [(&mut inbox_b, &mut joiner_b), (&mut inbox_c, &mut joiner_c)].into_iter().enumerate()
         {
             inbox
-                .drain_ready(later, |env| {
+                .drain_ready(later, WakeHint::EVERYTHING, |env| {
                     if let Joined::Completion(c) = joiner.push(env)
                         && c.arcs.len() == 100
                     {

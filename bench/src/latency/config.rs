@@ -40,10 +40,6 @@ pub struct LatencyArgs {
     /// Busy-poll instead of blocking on events (burns a core per process).
     #[arg(long)]
     pub spin: bool,
-    /// Notify every receiving agent, awake or not. By default agents post to the run's presence
-    /// table instead of notifying an agent that is awake (see docs/latency.md).
-    #[arg(long)]
-    pub notify_always: bool,
     /// Every agent replies: the announcer's own offer is made the worst.
     #[arg(long)]
     pub all_reply: bool,
@@ -82,7 +78,6 @@ pub struct LatencyConfig {
     /// Largest injected delay (fixed + jitter), for the answer fallback.
     pub max_delay: Duration,
     pub spin: bool,
-    pub notify_always: bool,
     pub all_reply: bool,
     pub announcers: Announcers,
     pub cpus: placement::CpuPolicy,
@@ -173,7 +168,6 @@ pub fn resolve(a: &LatencyArgs, default_out: impl FnOnce() -> PathBuf) -> Result
         latency: a.latency.clone(),
         max_delay,
         spin: a.spin,
-        notify_always: a.notify_always,
         all_reply: a.all_reply,
         announcers: a.announcers,
         cpus,

@@ -59,9 +59,6 @@ fn agent_args(cfg: &LatencyConfig, run_id: u64, n: u32, i: u32, folder: &str) ->
     if cfg.spin {
         a.push("--spin".into());
     }
-    if cfg.notify_always {
-        a.push("--notify-always".into());
-    }
     if cfg.all_reply {
         a.push("--all-reply".into());
     }
@@ -97,7 +94,7 @@ impl Harness {
         let now = SimTime(monotonic_ns() / 1000);
         let t = ClockTick { tick, sim_time_us: now.micros(), is_control_tick: true, is_final };
         self.clock.send(&t, AgentSet::EMPTY, now, now).map_err(|e| err(e.to_string()))?;
-        self.wakers.wake_mask(&self.bus, wake).map_err(|e| err(e.to_string()))
+        self.wakers.wake_agents(&self.bus, wake, bus::WakeHint::EVERYTHING).map_err(|e| err(e.to_string()))
     }
 
     fn tick(&mut self, tick: u64, is_final: bool) -> Result<(), LatencyError> {

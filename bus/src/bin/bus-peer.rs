@@ -108,15 +108,15 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
     };
     let mut clock = bus.subscriber::<ClockTick>()?;
     let mut done = bus.publisher::<TickDone>()?;
-    let mut coord_out = bus.publisher::<Coordination>()?;
+    let mut coord_out = bus.lane_publisher::<Coordination>()?;
     let mut poses = bus.subscriber::<RobotPoses>()?;
     let mut scan = bus.scan_subscriber(me)?;
     let _commands = bus.publisher::<VelocityCommand>()?;
     let _idleness_out = bus.publisher::<IdlenessBroadcast>()?;
     let mut injector = FaultInjector::new(&FaultModel::none(), 1, me);
     let team_mask = if team == 0 { AgentSet::first(MAX_AGENTS) } else { AgentSet::first(team as usize) };
-    let mut inbox = bus.inbox::<Coordination>(team_mask)?;
-    let _idleness_in = bus.inbox::<IdlenessBroadcast>(team_mask)?;
+    let mut inbox = bus.lane_inbox::<Coordination>(team_mask)?;
+    let _idleness_in = bus.inbox::<IdlenessBroadcast>()?;
     let others = if team == 0 { AgentSet::EMPTY } else { team_mask.without(agent_bit(me)) };
     coord_out.open_direct(&bus, others)?;
     let mut waiter = bus.waiter(false)?;
@@ -142,7 +142,7 @@ fn agent(run: u64, me: u32, team: u32) -> Result<(), BusError> {
         while let Some(sample) = clock.receive()? {
             let tick = sample.payload().payload;
             let now = SimTime(tick.sim_time_us);
-            inbox.drain_ready(now, |m| {
+            inbox.drain_ready(now, WakeHint::EVERYTHING, |m| {
                 stats.received += 1;
                 stats.per_kind[m.payload.kind().index()] += 1;
                 let h = &m.header;

@@ -48,7 +48,4 @@ pub struct LatencyAgentArgs {
     /// Decide after this long without every answer (wall clock, ms).
     #[arg(long, default_value_t = 50)]
     pub fallback_ms: u64,
-    /// Notify every receiver, awake or not (no presence table; see `bus::presence`).
-    #[arg(long)]
-    pub notify_always: bool,
 }

@@ -120,23 +120,16 @@ impl Agent {
         let bus = BusNode::open_in_team(args.run_id, args.agents as usize, me).map_err(|e| e.to_string())?;
         let clock = bus.subscriber::<ClockTick>().map_err(|e| e.to_string())?;
         let done_out = bus.publisher::<TickDone>().map_err(|e| e.to_string())?;
-        let mut coord_out = bus.publisher::<Coordination>().map_err(|e| e.to_string())?;
+        let mut coord_out = bus.lane_publisher::<Coordination>().map_err(|e| e.to_string())?;
         // Agents never send to themselves here: their own broadcast lane is not read.
-        let coord_in = bus.inbox::<Coordination>(others).map_err(|e| e.to_string())?;
+        let coord_in = bus.lane_inbox::<Coordination>(others).map_err(|e| e.to_string())?;
         let mut waiter = bus.waiter(args.spin).map_err(|e| e.to_string())?;
         let mut wakers = bus.wakers();
         if !args.spin {
+            // Agents of the team skip wake-ups of each other while awake (the harness notifies).
             let presence = bus.presence().map_err(|e| e.to_string())?;
-            if args.notify_always {
-                // Every receiver notified; the table only carries the hints' senders.
-                waiter.read_posts(presence.clone(), me);
-                wakers.post_and_notify(presence);
-            } else {
-                // Agents of the team skip wake-ups of each other while awake (the harness
-                // notifies).
-                waiter.take_part(presence.clone(), me);
-                wakers.use_presence(presence);
-            }
+            waiter.take_part(presence.clone(), me);
+            wakers.use_presence(presence);
         }
         wakers.prepare(&bus, HARNESS).map_err(|e| e.to_string())?;
         for j in (0..args.agents).filter(|&j| j != me) {
@@ -264,7 +257,7 @@ impl Agent {
         let received_ns = monotonic_ns();
         let batch = &mut self.batch;
         self.coord_in
-            .drain_ready_hinted(SimTime(received_ns / 1000), hint, |env| batch.push(env))
+            .drain_ready(SimTime(received_ns / 1000), hint, |env| batch.push(env))
             .map_err(|e| e.to_string())?;
         let Some(r) = self.round.as_mut() else {
             if !self.batch.is_empty() {

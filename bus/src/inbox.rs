@@ -1,0 +1,309 @@
+//! Receiving faulted messages: an [`Inbox`] takes the samples addressed to its participant
+//! from its queues (the type's shared service, its direct lane, the broadcast lanes it was
+//! opened for), holds them in a slab until their delivery time and releases them in a
+//! deterministic order; a [`Batch`] keeps released envelopes to handle after a drain. The
+//! `BusNode` methods that open inboxes live here too.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use iceoryx2::port::subscriber::Subscriber as RawSubscriber;
+use iceoryx2::prelude::ipc;
+use scenario::time::SimTime;
+
+use crate::hint::WakeHint;
+use crate::node::{BusCounters, BusNode};
+use crate::services::{self, BusError, Channel};
+use crate::subscriber::Subscriber;
+use crate::wire::{AgentSet, Envelope, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload};
+
+impl BusNode {
+    /// An inbox for faulted messages of `P`, accepting samples addressed to this participant
+    /// on the type's shared service and, for an agent, on its own direct lane of `P` if the
+    /// type has them: what receives everything [`BusNode::publisher`]s send.
+    pub fn inbox<P: Channel>(&self) -> Result<Inbox<P>, BusError> {
+        self.inbox_with(AgentSet::EMPTY)
+    }
+
+    /// [`BusNode::inbox`] also reading the broadcast lanes of the agents in `peers`, for a type
+    /// with them ([`Channel::LANES`]; other types ignore `peers`): what receives the broadcasts
+    /// of [`BusNode::lane_publisher`]s. Broadcasts of an agent on none of those lanes are not
+    /// heard. The latency agents use it (see [`BusNode::lane_publisher`] for the figure).
+    pub fn lane_inbox<P: Channel>(&self, peers: AgentSet) -> Result<Inbox<P>, BusError> {
+        self.inbox_with(peers)
+    }
+
+    fn inbox_with<P: Channel>(&self, peers: AgentSet) -> Result<Inbox<P>, BusError> {
+        let me = self.me();
+        let mut inbox = Inbox::new(self.subscriber::<P>()?, me);
+        if let Some(spec) = P::DIRECT
+            && (me as usize) < MAX_AGENTS
+        {
+            inbox.direct = Some(self.subscriber_on(&services::lane_name(&spec, me), &spec)?);
+        }
+        if let Some(spec) = P::LANES {
+            inbox.lanes = (0..services::BROADCAST_LANES).map(|_| None).collect();
+            inbox.lanes_open = services::broadcast_lanes_of(peers);
+            let mut lanes = inbox.lanes_open;
+            while lanes != 0 {
+                let lane = lanes.trailing_zeros();
+                lanes &= lanes - 1;
+                inbox.lanes[lane as usize] =
+                    Some(self.subscriber_on(&services::lane_name(&spec, lane), &spec)?);
+            }
+        }
+        Ok(inbox)
+    }
+}
+
+/// Where a held message sits in an inbox's slab, ordered by (deliver_at, sender, seq, copy).
+/// The heap orders these small keys; the envelopes (up to 1.3 KiB) stay where they were copied
+/// out of shared memory, so a heap operation never moves a whole envelope.
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct Held {
+    key: (u64, u32, u64, u8),
+    slot: u32,
+}
+
+impl Held {
+    fn of<P: Payload>(envelope: &Envelope<P>, slot: u32) -> Held {
+        let h = &envelope.header;
+        Held { key: (h.deliver_at_us, h.sender, h.seq, h.copy), slot }
+    }
+}
+impl PartialOrd for Held {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Held {
+    // Reversed: BinaryHeap is a max-heap and we want the earliest first.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.key.cmp(&self.key).then(other.slot.cmp(&self.slot))
+    }
+}
+
+/// The envelopes an inbox holds, in reusable slots (allocation-free once warm).
+struct Slab<P: Payload> {
+    slots: Vec<Envelope<P>>,
+    free: Vec<u32>,
+}
+
+impl<P: Payload> Slab<P> {
+    fn with_capacity(n: usize) -> Self {
+        Slab { slots: Vec::with_capacity(n), free: Vec::with_capacity(n) }
+    }
+
+    /// Copy `envelope` (its used bytes, into a slot used before) into a free slot; its index.
+    fn insert(&mut self, envelope: &Envelope<P>) -> u32 {
+        match self.free.pop() {
+            Some(slot) => {
+                envelope.copy_to(&mut self.slots[slot as usize]);
+                slot
+            }
+            None => {
+                self.slots.push(*envelope);
+                (self.slots.len() - 1) as u32
+            }
+        }
+    }
+}
+
+/// Envelopes copied out of an inbox's drain to be handled after it, in slots kept across
+/// batches: a push copies only the envelope's used bytes ([`Envelope::copy_to`]) once the slot
+/// exists, so a batch of offers costs ~60 bytes each, not 1.3 KiB.
+pub struct Batch<P: Payload> {
+    slots: Vec<Envelope<P>>,
+    len: usize,
+}
+
+impl<P: Payload> Batch<P> {
+    pub fn with_capacity(n: usize) -> Self {
+        Batch { slots: Vec::with_capacity(n), len: 0 }
+    }
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+    pub fn push(&mut self, envelope: &Envelope<P>) {
+        match self.slots.get_mut(self.len) {
+            Some(slot) => envelope.copy_to(slot),
+            None => self.slots.push(*envelope),
+        }
+        self.len += 1;
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn as_slice(&self) -> &[Envelope<P>] {
+        &self.slots[..self.len]
+    }
+}
+
+/// Receives messages addressed to one participant and releases them at their delivery time in
+/// a deterministic order (delivery time, then sender, then sequence number).
+pub struct Inbox<P: Payload> {
+    subscriber: Subscriber<P>,
+    /// This agent's direct lane of `P`, if the type has them.
+    direct: Option<Subscriber<P>>,
+    /// The broadcast lanes of `P` (empty for types without them; `None` if no peer is on it).
+    lanes: Vec<Option<Subscriber<P>>>,
+    /// The lanes open in `lanes` (bit k = lane k).
+    lanes_open: u64,
+    me: ParticipantId,
+    heap: BinaryHeap<Held>,
+    slab: Slab<P>,
+    /// Last lane sequence number seen per sender, broadcast (shared or the sender's lane) and
+    /// direct lane (0 = none yet).
+    last_seq: Vec<u64>,
+    last_direct_seq: Vec<u64>,
+    overflowed: u64,
+}
+
+impl<P: Payload> Inbox<P> {
+    fn new(subscriber: Subscriber<P>, me: ParticipantId) -> Self {
+        Inbox {
+            subscriber,
+            direct: None,
+            lanes: Vec::new(),
+            lanes_open: 0,
+            me,
+            heap: BinaryHeap::with_capacity(1024),
+            slab: Slab::with_capacity(1024),
+            last_seq: vec![0; MAX_PARTICIPANTS],
+            last_direct_seq: vec![0; MAX_PARTICIPANTS],
+            overflowed: 0,
+        }
+    }
+
+    /// Move every arrived sample addressed to us on the lanes `hint` names from shared memory
+    /// into the inbox: the header is checked in place and only accepted samples are copied (the
+    /// shared-memory queue is free again either way). Returns how many were accepted.
+    /// [`WakeHint::EVERYTHING`] polls every queue (a receiver that polls every tick); the
+    /// waiter's hint ([`crate::Waiter::hint`]) polls only what the wake-ups named: each lane's
+    /// poll scans every publisher of its service, so skipping an idle one saves that scan.
+    /// Samples on a lane that is not polled stay queued for a later poll.
+    pub fn poll(&mut self, hint: WakeHint) -> Result<usize, BusError> {
+        let Inbox {
+            subscriber,
+            direct,
+            lanes,
+            lanes_open,
+            me,
+            heap,
+            slab,
+            last_seq,
+            last_direct_seq,
+            overflowed,
+        } = self;
+        let run_id = subscriber.run_id;
+        let counters = &mut subscriber.counters;
+        let mut held = Holder { heap, slab, counters };
+        let mut accepted = 0;
+        if let Some(direct) = direct
+            && hint.direct()
+        {
+            accepted += poll_lane(&direct.port, run_id, *me, last_direct_seq, overflowed, &mut held)?;
+        }
+        // A type without direct lanes has everything on its broadcast service.
+        if hint.broadcast() || direct.is_none() {
+            accepted += poll_lane(&subscriber.port, run_id, *me, last_seq, overflowed, &mut held)?;
+        }
+        let mut polled = services::broadcast_lanes_of(hint.senders()) & *lanes_open;
+        while polled != 0 {
+            let index = polled.trailing_zeros() as usize;
+            polled &= polled - 1;
+            if let Some(lane) = &lanes[index] {
+                accepted += poll_lane(&lane.port, run_id, *me, last_seq, overflowed, &mut held)?;
+            }
+        }
+        Ok(accepted)
+    }
+
+    /// Poll the lanes of `hint` ([`Inbox::poll`]), then hand every message with
+    /// `deliver_at <= now` to `f`, earliest first; returns how many were released.
+    pub fn drain_ready(
+        &mut self,
+        now: SimTime,
+        hint: WakeHint,
+        mut f: impl FnMut(&Envelope<P>),
+    ) -> Result<usize, BusError> {
+        self.poll(hint)?;
+        let mut released = 0;
+        while self.heap.peek().is_some_and(|h| h.key.0 <= now.micros()) {
+            if let Some(h) = self.heap.pop() {
+                f(&self.slab.slots[h.slot as usize]);
+                self.slab.free.push(h.slot);
+                released += 1;
+            }
+        }
+        Ok(released)
+    }
+
+    /// The delivery time of the earliest held message.
+    pub fn next_delivery(&self) -> Option<SimTime> {
+        self.heap.peek().map(|h| SimTime(h.key.0))
+    }
+
+    /// Samples lost because this inbox's shared-memory queues overflowed before they were polled
+    /// (counted from gaps in each sender's lane sequence numbers; includes samples not addressed
+    /// to us). Zero in a healthy run: poll at least once per tick.
+    pub fn overflowed(&self) -> u64 {
+        self.overflowed
+    }
+
+    /// Messages held back (accepted, not yet released).
+    pub fn pending(&self) -> usize {
+        self.heap.len()
+    }
+
+    pub fn counters(&self) -> &BusCounters {
+        &self.subscriber.counters
+    }
+}
+
+/// Where [`poll_lane`] puts accepted messages.
+struct Holder<'a, P: Payload> {
+    heap: &'a mut BinaryHeap<Held>,
+    slab: &'a mut Slab<P>,
+    counters: &'a mut BusCounters,
+}
+
+/// Drain one lane's queue into the inbox; see [`Inbox::poll`].
+fn poll_lane<P: Payload>(
+    port: &RawSubscriber<ipc::Service, Envelope<P>, ()>,
+    run_id: u64,
+    me: ParticipantId,
+    last_seq: &mut [u64],
+    overflowed: &mut u64,
+    held: &mut Holder<'_, P>,
+) -> Result<usize, BusError> {
+    let mut accepted = 0;
+    while let Some(sample) = port.receive().map_err(|e| BusError::new("receive", e))? {
+        let header = &sample.payload().header;
+        if header.run_id != run_id {
+            continue;
+        }
+        // Every subscriber of a lane sees every sample a sender publishes on it (the receiver
+        // mask is applied here), so a gap in a sender's lane numbers is a sample the full queue
+        // dropped.
+        if let Some(last) = last_seq.get_mut(header.sender as usize) {
+            if *last != 0 && header.lane_seq > *last + 1 {
+                *overflowed += header.lane_seq - *last - 1;
+            }
+            *last = header.lane_seq;
+        }
+        if !header.is_for(me) {
+            continue;
+        }
+        // The one copy out of shared memory, straight into the inbox's slab.
+        let envelope = sample.payload();
+        held.counters.received[envelope.payload.kind().index()] += 1;
+        let slot = held.slab.insert(envelope);
+        held.heap.push(Held::of(envelope, slot));
+        accepted += 1;
+    }
+    Ok(accepted)
+}
