@@ -5,9 +5,9 @@
 
 use std::hint::black_box;
 
-use bus::{BusNode, WakeHint};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel, MessageKind};
 use bus::wire::{ALL_AGENTS, AgentSet, Coordination, agent_bit};
+use bus::{BusNode, WakeHint};
 use criterion::{Criterion, criterion_group, criterion_main};
 use scenario::time::{SimDuration, SimTime};
 

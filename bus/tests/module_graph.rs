@@ -61,7 +61,8 @@ fn crate_modules(code: &str) -> BTreeSet<String> {
     let ident = |s: &str| s.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect::<String>();
     let mut found = BTreeSet::new();
     for (at, _) in code.match_indices("crate::") {
-        let preceded_by_ident = code[..at].chars().next_back().is_some_and(|c| c.is_alphanumeric() || c == '_');
+        let preceded_by_ident =
+            code[..at].chars().next_back().is_some_and(|c| c.is_alphanumeric() || c == '_');
         if preceded_by_ident {
             continue;
         }
@@ -155,7 +156,10 @@ fn the_bus_modules_depend_on_each_other_without_a_cycle() {
         panic!("module cycle in bus: {}", cycle.join(" -> "));
     }
     // The ports depend on the node, never the reverse.
-    assert!(graph["node"].is_disjoint(&["publisher", "subscriber", "inbox", "wakeup", "waiter"].map(String::from).into()));
+    assert!(
+        graph["node"]
+            .is_disjoint(&["publisher", "subscriber", "inbox", "wakeup", "waiter"].map(String::from).into())
+    );
 }
 
 #[test]
@@ -164,15 +168,11 @@ fn the_graph_reader_sees_grouped_imports_and_ignores_comments_and_cycles_are_fou
         "use crate::{a::X, b, c::{d, e}};\nlet q = '\"'; // use crate::f;\n/// [`crate::g`]\n/* crate::h */ let s = \"x\"; crate::i::j();\nmy_crate::k();",
     );
     assert_eq!(crate_modules(&code), ["a", "b", "c", "i"].map(String::from).into());
-    let graph: BTreeMap<String, BTreeSet<String>> = [
-        ("a", vec!["b"]),
-        ("b", vec!["c"]),
-        ("c", vec!["a"]),
-        ("d", vec![]),
-    ]
-    .into_iter()
-    .map(|(m, deps)| (m.to_string(), deps.into_iter().map(String::from).collect()))
-    .collect();
+    let graph: BTreeMap<String, BTreeSet<String>> =
+        [("a", vec!["b"]), ("b", vec!["c"]), ("c", vec!["a"]), ("d", vec![])]
+            .into_iter()
+            .map(|(m, deps)| (m.to_string(), deps.into_iter().map(String::from).collect()))
+            .collect();
     assert_eq!(find_cycle(&graph), Some(["a", "b", "c", "a"].map(String::from).to_vec()));
     let mut acyclic = graph;
     acyclic.get_mut("c").unwrap().clear();

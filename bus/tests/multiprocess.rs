@@ -976,7 +976,11 @@ fn an_agents_broadcast_goes_on_its_lane_and_a_hinted_poll_reads_only_the_named_s
     let mut order = Vec::new();
     inbox.drain_ready(t1, WakeHint::EVERYTHING, |m| order.push(m.payload)).unwrap();
     assert_eq!(order, vec![from_a, from_b], "released by (time, sender), not by poll order");
-    assert_eq!(deaf_to_b.poll(WakeHint::EVERYTHING).unwrap(), 1, "an inbox opened for a alone hears a's lane alone");
+    assert_eq!(
+        deaf_to_b.poll(WakeHint::EVERYTHING).unwrap(),
+        1,
+        "an inbox opened for a alone hears a's lane alone"
+    );
     assert_eq!(deaf_to_b.counters().received(MessageKind::TaskRequest), 1);
     // The sharer is heard on a's lane, by a poll for either sender.
     let from_i = Coordination::Announce { task: 3, attempt: 1, offer: 3.0 };
