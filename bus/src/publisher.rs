@@ -96,7 +96,7 @@ pub struct SendReport {
     pub samples: usize,
     /// Agents that will receive at least one copy (wake these).
     pub delivered_to: AgentSet,
-    /// The lanes the samples went on (pass it to [`Wakers::wake_agents`]).
+    /// The lanes the samples went on (pass it to [`crate::Wakers::wake_agents`]).
     pub hint: WakeHint,
 }
 
