@@ -55,6 +55,8 @@ pub struct RunConfig {
     pub params: MethodParams,
     /// `--record`: what each trial records into `trials/<trial>/run.mcap`.
     pub record: recorder::RecordMode,
+    /// `--live`: the run served over the Foxglove WebSocket protocol, one trial at a time.
+    pub live: Option<crate::recording::Live>,
 }
 
 /// Why a run could not complete.
@@ -131,11 +133,21 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
             mode: cfg.record,
             scenario: std::sync::Arc::new(cfg.scenario.clone()),
             scan_hz: recorder::DEFAULT_SCAN_HZ,
+            live: live_server(cfg).cloned(),
         }),
     };
 
     let outcomes = run_all(cfg, &trials, &setup, started)?;
-    write_results(cfg, &trials, outcomes, started)
+    let result = write_results(cfg, &trials, outcomes, started);
+    // The run is over: viewers are disconnected rather than left on a silent server.
+    if let Some(server) = live_server(cfg) {
+        server.stop();
+    }
+    result
+}
+
+fn live_server(cfg: &RunConfig) -> Option<&std::sync::Arc<recorder::serve::LiveServer>> {
+    cfg.live.as_ref().and_then(|l| l.server.as_ref())
 }
 
 /// The progress bar on stderr (hidden with `--quiet`).
@@ -249,13 +261,19 @@ fn run_all(
 
     std::thread::scope(|scope| {
         for slot in 0..cfg.jobs.max(1) {
-            let (update, tell) = (&update, &tell);
+            let (update, tell, bar) = (&update, &tell, &bar);
             let (next, outcomes, errors, finished, done_us, in_flight) =
                 (&next, &outcomes, &errors, &finished, &done_us, &in_flight);
             scope.spawn(move || {
                 while !supervise::stop_requested() {
                     let Some(spec) = trials.get(next.fetch_add(1, Ordering::SeqCst)) else { return };
                     let label = TrialSpec::folder_name(spec.method, spec.agents, spec.trial);
+                    if let Some(server) = live_server(cfg) {
+                        let n = finished.load(Ordering::SeqCst) + 1;
+                        bar.suspend(|| {
+                            eprintln!("patrolbench: live: trial {n}/{} {label} on {}", trials.len(), server.url())
+                        });
+                    }
                     let on_event = |event: TrialEvent<'_>| match event {
                         TrialEvent::Progress(now) => update(slot, now.micros(), &label),
                         TrialEvent::Failed(f, now) => tell(spec, f, now),
@@ -311,6 +329,10 @@ fn write_results(
         wall_clock: results::model::RunWallClock { wall_seconds: started.elapsed().as_secs_f64() },
         interrupted,
         unfinished_trials: if interrupted { unfinished } else { Vec::new() },
+        live: cfg.live.as_ref().map(|l| results::model::LiveRun {
+            url: live_server(cfg).map_or_else(|| format!("ws://{}", l.addr), |s| s.url()),
+            throttled: l.throttled,
+        }),
     };
     let summary = results::write_run(&cfg.out, &info, &records).map_err(RunError::Results)?;
     crate::report::build(&cfg.out, &summary).map_err(RunError::Results)?;

@@ -1,6 +1,7 @@
 //! `patrolbench run`'s options as parsed (`RunArgs`) and their resolution into a run's
 //! configuration.
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
@@ -114,6 +115,15 @@ pub(crate) struct RunArgs {
     /// light (everything but range scans) or full (with every robot's scans at 2 Hz).
     #[arg(long, default_value = "light", value_parser = recorder::RecordMode::parse)]
     pub(crate) record: recorder::RecordMode,
+    /// Serve the run live over the Foxglove WebSocket protocol (subprotocol foxglove.sdk.v1) at
+    /// ADDR: PORT, IP:PORT or localhost:PORT (no host names; a non-loopback IP is served with a
+    /// warning). No TLS, no authentication: anyone who reaches the address can watch. The same
+    /// channels as the recording, trials one at a time; a lockstep clock becomes realtime:4
+    /// (an explicit --clock wins). Open it in Foxglove (Open connection -> Foxglove WebSocket ->
+    /// ws://ADDR) or Lichtblick. [default: off; ADDR: 127.0.0.1:8765]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765",
+          conflicts_with = "sweep", value_parser = recorder::serve::parse_addr)]
+    pub(crate) live: Option<SocketAddr>,
 }
 
 /// A command-line problem: one message naming the option, exit code 2.
@@ -187,9 +197,13 @@ pub(crate) fn resolve_run(a: &RunArgs) -> Result<RunConfig, UsageError> {
     let out = a.out.clone().unwrap_or_else(default_out);
     check_out_is_new(&out)?;
     let input = read_scenario(a, &out)?;
-    let run = resolve(a, input, out, &RunEnv::current())?;
+    let mut run = resolve(a, input, out, &RunEnv::current())?;
     for w in &run.warnings {
         eprintln!("patrolbench run: warning: {w}");
+    }
+    // Listening before the folder exists: a port in use leaves nothing behind.
+    if let Some(live) = &mut run.config.live {
+        crate::recording::start_live(live).map_err(|e| usage(format!("--live {e}")))?;
     }
     create_run_folder(&run)?;
     Ok(run.config)
@@ -403,17 +417,22 @@ pub(crate) fn resolve(
     let duration = duration(a, &exp, &scenario, &file)?;
     let clock_text = a.clock.clone().or(exp.clock.clone()).unwrap_or_else(|| "lockstep".into());
     let clock = ClockMode::parse(&clock_text).map_err(|e| usage(format!("--clock: {e}")))?;
+    let (clock, live, live_warning) = live_view(a, clock)?;
     let faults = faults(a, &exp, &scenario)?;
     let kills = kills(a, &exp, &team_sizes, duration)?;
     let hosts = hosts(a, &exp, &team_sizes, methods.len() * team_sizes.len() > 1 || trials > 1, &kills, env)?;
     check_bridge_kills(&kills, hosts.as_ref(), &team_sizes)?;
     check_partitions(&faults, &team_sizes)?;
-    let jobs = a.jobs.unwrap_or(if env.cores >= 2 { 2 } else { 1 });
+    let jobs = match live {
+        Some(_) => 1,
+        None => a.jobs.unwrap_or(if env.cores >= 2 { 2 } else { 1 }),
+    };
     if jobs == 0 || jobs > 16 {
         return Err(usage(format!("--jobs {jobs}: must be between 1 and 16")));
     }
     let mut warnings = check_scenario(a, &exp, &scenario, &team_sizes, duration)?;
     warnings.extend(copy_warnings);
+    warnings.extend(live_warning);
     let program = env.program.clone().map_err(usage)?;
     let seed = a.seed.unwrap_or(scenario.seed);
     let params = allocation::method_params::MethodParams::from_scenario(&scenario, &a.set)
@@ -438,8 +457,42 @@ pub(crate) fn resolve(
         method_overrides: a.set.clone(),
         params,
         record: a.record,
+        live,
     };
     Ok(ResolvedRun { config, preset, copies, warnings })
+}
+
+/// `--live`: the clock it runs at, its part of the run (the server is started later, by
+/// [`resolve_run`]) and a warning. A lockstep clock from the scenario or the default becomes
+/// [`crate::recording::LIVE_FACTOR`] times real time; an explicit `--clock` wins, and
+/// `--clock lockstep` is kept with a warning (it is a deliberate choice: the stream then goes as
+/// fast as the machine runs). The viewer sees one trial at a time, so trials run one at a time.
+#[allow(clippy::type_complexity)]
+fn live_view(
+    a: &RunArgs,
+    clock: ClockMode,
+) -> Result<(ClockMode, Option<crate::recording::Live>, Option<String>), UsageError> {
+    let Some(addr) = a.live else { return Ok((clock, None, None)) };
+    if a.record == recorder::RecordMode::Off {
+        return Err(usage("--live serves what the trials record: it cannot run with --record off"));
+    }
+    if let Some(n) = a.jobs.filter(|&n| n > 1) {
+        return Err(usage(format!("--jobs {n}: with --live trials run one at a time (one view)")));
+    }
+    let (clock, throttled, warning) = match (clock, a.clock.is_some()) {
+        (ClockMode::Lockstep, false) => (ClockMode::Realtime(crate::recording::LIVE_FACTOR), true, None),
+        (ClockMode::Lockstep, true) => (
+            clock,
+            false,
+            Some(
+                "--clock lockstep with --live: the run goes as fast as the machine allows \
+                 (hundreds of times real time); for a watchable run give --clock realtime:FACTOR"
+                    .to_string(),
+            ),
+        ),
+        (realtime, _) => (realtime, false, None),
+    };
+    Ok((clock, Some(crate::recording::Live { addr, throttled, server: None }), warning))
 }
 
 /// `--methods`, else `[experiment] methods`, else all four.

@@ -12,12 +12,15 @@
 //! - [`after`]: what the world and agents write at the end (visits, goal logs, fault counters)
 //!   and what the harness knows (kills, deaths), added when the trial is over; then the file is
 //!   closed and `recording.json` written (per-topic message counts, samples missed).
+//! - [`serve`]: the live view (`run --live`), a Foxglove WebSocket server whose context the
+//!   trial's channels are created on, so the server is a second sink beside the file.
 //!
 //! The channel list (topic, schema, rate) is in docs/results-format.md.
 
 pub mod after;
 pub mod convert;
 pub mod live;
+pub mod serve;
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -80,6 +83,8 @@ pub struct RecordSetup {
     /// result files are read from there at the end).
     pub dir: PathBuf,
     pub scan_hz: f64,
+    /// The run's live server (`run --live`), or none; the trial is named to viewers by `name`.
+    pub live: Option<(Arc<serve::LiveServer>, String)>,
 }
 
 /// One topic: its channel and how many messages went on it (the MCAP statistics say the same;
@@ -87,14 +92,26 @@ pub struct RecordSetup {
 pub(crate) struct Topic<T: Encode> {
     channel: Channel<T>,
     pub(crate) messages: u64,
+    /// Live runs, topics written once or rarely: where its newest message is kept for viewers
+    /// that subscribe later.
+    latch: Option<Arc<serve::Latch>>,
 }
 
 impl<T: Encode> Topic<T> {
     fn new(ctx: &Arc<Context>, topic: &str) -> Self {
-        Topic { channel: ctx.channel_builder(topic).build::<T>(), messages: 0 }
+        Topic { channel: ctx.channel_builder(topic).build::<T>(), messages: 0, latch: None }
+    }
+
+    /// A topic whose newest message a late viewer gets on subscribing (live runs only).
+    fn latched(ctx: &Arc<Context>, topic: &str, live: Option<&serve::LiveTrial>) -> Self {
+        Topic { latch: live.map(|l| l.latch.clone()), ..Topic::new(ctx, topic) }
     }
 
     pub(crate) fn log(&mut self, msg: &T, log_time_ns: u64) {
+        // Kept before it is sent: a viewer subscribing in between gets it twice, never not at all.
+        if let Some(latch) = &self.latch {
+            latch.keep(self.channel.id(), msg, log_time_ns);
+        }
         self.channel.log_with_time(msg, log_time_ns);
         self.messages += 1;
     }
@@ -120,13 +137,18 @@ pub(crate) struct Writer {
     pub(crate) idleness: Topic<SceneUpdate>,
     /// One per robot in `full` mode, none otherwise.
     pub(crate) scans: Vec<Topic<LaserScan>>,
+    /// Live runs: the trial's hold on the server, dropped after `handle` (its channels are
+    /// unadvertised once the file is complete).
+    _live: Option<serve::LiveTrial>,
 }
 
 impl Writer {
     fn create(setup: &RecordSetup) -> Result<Writer, String> {
         let path = setup.dir.join(FILE);
         let _ = std::fs::remove_file(&path);
-        let ctx = Context::new();
+        // Live: the channels go on the server's context, so the server sinks them as the file does.
+        let mut live = setup.live.as_ref().map(|(server, name)| server.begin_trial(name));
+        let ctx = live.as_ref().map_or_else(Context::new, |l| l.context().clone());
         let options = McapWriteOptions::new().compression(Some(McapCompression::Lz4));
         let handle = McapWriter::with_options(options)
             .context(&ctx)
@@ -138,11 +160,12 @@ impl Writer {
             }
             _ => Vec::new(),
         };
-        Ok(Writer {
-            map: Topic::new(&ctx, "/map"),
-            graph: Topic::new(&ctx, "/graph"),
-            robots: Topic::new(&ctx, "/robots"),
-            walls: Topic::new(&ctx, "/walls"),
+        let l = live.as_ref();
+        let mut writer = Writer {
+            map: Topic::latched(&ctx, "/map", l),
+            graph: Topic::latched(&ctx, "/graph", l),
+            robots: Topic::latched(&ctx, "/robots", l),
+            walls: Topic::latched(&ctx, "/walls", l),
             tf: Topic::new(&ctx, "/tf"),
             coordination: Topic::new(&ctx, "/coordination"),
             events: Topic::new(&ctx, "/events"),
@@ -152,7 +175,13 @@ impl Writer {
             scans,
             _ctx: ctx,
             handle,
-        })
+            _live: None,
+        };
+        if let Some(l) = &mut live {
+            l.topics = writer.counts().into_keys().collect();
+        }
+        writer._live = live;
+        Ok(writer)
     }
 
     /// Per-topic message counts.

@@ -42,6 +42,8 @@ pub struct RunInfo<'a> {
     pub interrupted: bool,
     /// Trial folders (relative to the run folder) the interrupt stopped or kept from starting.
     pub unfinished_trials: Vec<String>,
+    /// `run --live`.
+    pub live: Option<model::LiveRun>,
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ResultsError> {
@@ -159,6 +161,7 @@ pub fn write_run(run_dir: &Path, info: &RunInfo, records: &[TrialRecord]) -> Res
         interrupted: info.interrupted,
         unfinished_trials: info.unfinished_trials.clone(),
         wall_clock: info.wall_clock.clone(),
+        live: info.live.clone(),
     };
     write_file(&run_dir.join("visits.csv"), &visits_out)?;
     write_file(&run_dir.join("timeseries.csv"), &series_out)?;

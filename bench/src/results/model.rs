@@ -388,6 +388,18 @@ pub struct Summary {
     pub unfinished_trials: Vec<String>,
     #[serde(default)]
     pub wall_clock: RunWallClock,
+    /// The run was served live (`run --live`); its clock is `scenario.clock`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveRun>,
+}
+
+/// A run watched live over the Foxglove WebSocket protocol.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LiveRun {
+    /// The address it was served at, e.g. `ws://127.0.0.1:8765`.
+    pub url: String,
+    /// The clock would have been lockstep: `--live` made it real time (`scenario.clock`).
+    pub throttled: bool,
 }
 
 impl Summary {

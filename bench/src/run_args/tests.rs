@@ -453,3 +453,38 @@ fn run_help_shows_every_default() {
     }
     assert!(missing.is_empty(), "run options without a default in --help: {missing:?}");
 }
+
+#[test]
+fn live_throttles_a_lockstep_clock_unless_the_command_line_chose_it() {
+    let live = |list: &[&str]| {
+        let run = try_resolve(list).unwrap_or_else(|e| panic!("{list:?}: {}", e.0));
+        let l = run.config.live.clone().expect("a live run");
+        (run.config.clock, l.throttled, l.addr.to_string(), run.config.jobs, run.warnings)
+    };
+    let factor = crate::recording::LIVE_FACTOR;
+    let (clock, throttled, addr, jobs, warnings) = live(&["--live"]);
+    assert_eq!((clock, throttled, addr.as_str(), jobs), (ClockMode::Realtime(factor), true, "127.0.0.1:8765", 1));
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let (clock, throttled, addr, ..) = live(&["--live", "9001", "--clock", "realtime:2"]);
+    assert_eq!((clock, throttled, addr.as_str()), (ClockMode::Realtime(2.0), false, "127.0.0.1:9001"));
+    let (clock, throttled, .., warnings) = live(&["--live", "--clock", "lockstep"]);
+    assert_eq!((clock, throttled), (ClockMode::Lockstep, false), "an explicit lockstep is kept");
+    assert!(warnings.iter().any(|w| w.contains("--clock lockstep with --live")), "{warnings:?}");
+    // A lockstep clock from the scenario's [experiment] table is throttled like the default.
+    let c = with_experiment(&["--live"], "clock = \"lockstep\"").unwrap_or_else(|e| panic!("{}", e.0)).config;
+    assert_eq!((c.clock, c.live.map(|l| l.throttled)), (ClockMode::Realtime(factor), Some(true)));
+    assert!(ok(&[]).live.is_none(), "no --live, no server");
+}
+
+#[test]
+fn live_refuses_what_it_cannot_serve() {
+    assert!(error(&["--live", "--record", "off"]).contains("--live serves what the trials record"));
+    assert!(error(&["--live", "--jobs", "2"]).contains("--jobs 2: with --live trials run one at a time"));
+    let clap = |list: &[&str]| {
+        Cmd::try_parse_from(std::iter::once("run").chain(list.iter().copied())).err().map(|e| e.to_string())
+    };
+    let e = clap(&["--live", "robot.lan:8765"]).expect("a host name is refused");
+    assert!(e.contains("--live") && e.contains("not a host name"), "{e}");
+    let e = clap(&["--live", "--sweep", "loss=0,0.1"]).expect("--live with --sweep is refused");
+    assert!(e.contains("--sweep"), "{e}");
+}
