@@ -98,7 +98,8 @@ fn listen(socket: &mut WebSocket<TcpStream>) -> Heard {
                 let log_time = u64::from_le_bytes(data[5..13].try_into().unwrap());
                 match subscription {
                     1 => {
-                        let tf = foxglove::messages::FrameTransforms::decode(&data[13..]).expect("FrameTransforms");
+                        let tf = foxglove::messages::FrameTransforms::decode(&data[13..])
+                            .expect("FrameTransforms");
                         heard.tf.push((log_time, tf));
                     }
                     2 => {
@@ -130,17 +131,18 @@ fn wait_with_timeout(child: &mut Child, limit: Duration) -> std::process::ExitSt
 }
 
 fn nanos(t: &foxglove::messages::Timestamp) -> u64 {
-    t.sec as u64 * 1_000_000_000 + t.nsec as u64
+    t.sec() as u64 * 1_000_000_000 + t.nsec() as u64
 }
 
 #[test]
 fn a_live_run_serves_robot_poses_that_advance_in_sim_time() {
     let out = scratch("live").join("run");
-    let run = Run::default_scenario()
-        .methods("saude")
-        .agents(2)
-        .duration("20s")
-        .args(["--clock", "realtime:4", "--live", "127.0.0.1:0"]);
+    let run = Run::default_scenario().methods("saude").agents(2).duration("20s").args([
+        "--clock",
+        "realtime:4",
+        "--live",
+        "127.0.0.1:0",
+    ]);
     let mut child = run.command(&out).stderr(Stdio::piped()).stdout(Stdio::null()).spawn().expect("spawn");
     let (tx, lines) = mpsc::channel();
     let stderr = child.stderr.take().expect("stderr");
@@ -194,7 +196,8 @@ fn a_port_already_taken_is_bad_input_and_leaves_nothing() {
     let taken = TcpListener::bind("127.0.0.1:0").expect("a free port");
     let addr = taken.local_addr().expect("its address");
     let out = scratch("live-taken").join("run");
-    let run = Run::default_scenario().methods("saude").agents(2).duration("5s").args(["--live", &addr.to_string()]);
+    let run =
+        Run::default_scenario().methods("saude").agents(2).duration("5s").args(["--live", &addr.to_string()]);
     let output = run.output(&out);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(2), "{stderr}");

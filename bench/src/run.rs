@@ -271,7 +271,11 @@ fn run_all(
                     if let Some(server) = live_server(cfg) {
                         let n = finished.load(Ordering::SeqCst) + 1;
                         bar.suspend(|| {
-                            eprintln!("patrolbench: live: trial {n}/{} {label} on {}", trials.len(), server.url())
+                            eprintln!(
+                                "patrolbench: live: trial {n}/{} {label} on {}",
+                                trials.len(),
+                                server.url()
+                            )
                         });
                     }
                     let on_event = |event: TrialEvent<'_>| match event {

@@ -463,7 +463,10 @@ fn live_throttles_a_lockstep_clock_unless_the_command_line_chose_it() {
     };
     let factor = crate::recording::LIVE_FACTOR;
     let (clock, throttled, addr, jobs, warnings) = live(&["--live"]);
-    assert_eq!((clock, throttled, addr.as_str(), jobs), (ClockMode::Realtime(factor), true, "127.0.0.1:8765", 1));
+    assert_eq!(
+        (clock, throttled, addr.as_str(), jobs),
+        (ClockMode::Realtime(factor), true, "127.0.0.1:8765", 1)
+    );
     assert!(warnings.is_empty(), "{warnings:?}");
     let (clock, throttled, addr, ..) = live(&["--live", "9001", "--clock", "realtime:2"]);
     assert_eq!((clock, throttled, addr.as_str()), (ClockMode::Realtime(2.0), false, "127.0.0.1:9001"));
