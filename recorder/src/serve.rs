@@ -17,6 +17,9 @@ use std::sync::{Arc, Mutex, Weak};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{ChannelId, Context, Encode, PartialMetadata, WebSocketServer, WebSocketServerHandle};
 
+/// How long stopping waits for the viewers' connections to close.
+pub const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// `--live` without an address.
 pub const DEFAULT_ADDR: SocketAddr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 8765);
 
@@ -177,10 +180,19 @@ impl LiveServer {
         LiveTrial { ctx: self.ctx.clone(), latch: self.latch.clone(), topics: Vec::new() }
     }
 
-    /// Disconnect every viewer and stop listening (also on drop).
+    /// Disconnect every viewer and stop listening (also on drop). Waits at most [`STOP_WAIT`]
+    /// for the client tasks to end: a viewer that stopped reading must not hang the harness.
     pub fn stop(&self) {
         if let Some(h) = self.handle.lock().unwrap_or_else(|p| p.into_inner()).take() {
-            h.stop().wait_blocking();
+            let shutdown = h.stop();
+            let (done, finished) = std::sync::mpsc::channel();
+            let waiter = std::thread::Builder::new().name("live-stop".into()).spawn(move || {
+                shutdown.wait_blocking();
+                let _ = done.send(());
+            });
+            if waiter.is_ok() {
+                let _ = finished.recv_timeout(STOP_WAIT);
+            }
         }
     }
 }
