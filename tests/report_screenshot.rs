@@ -168,6 +168,12 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
         }
         let clashes = overlaps(labels);
         assert!(clashes.is_empty(), "{f}: overlapping labels:\n{}", clashes.join("\n"));
+        if f.contains("/map-") {
+            // The map figure colours robots and waiting times too; its titles are the methods'.
+            let titles: BTreeSet<String> = labels.iter().filter(|l| l.text.ends_with(": mean")).map(|l| l.fill.clone()).collect();
+            assert_eq!(titles, palette, "{f}: a column per method, titled in its colour");
+            continue;
+        }
         assert_eq!(colours(svg), palette, "{f}: its colours are exactly the methods' ({method_colour:?})");
         if f != cd_file {
             // Counts and seconds: every tick label that is a number is a whole one.
@@ -183,6 +189,23 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
     let scatter = std::fs::read_to_string(run.join(scatter_file)).unwrap();
     for mark in ["wall", "kill agent-1", "partition 0", "partition ends 0"] {
         assert!(scatter.contains(mark), "{scatter_file} does not mark '{mark}'");
+    }
+    // The map figure: every method side by side (a mean and a max panel each), both robots'
+    // trajectories in their colours, a colour scale; each trial has its own map and a replay.
+    let map_file = figures.iter().find(|f| f.contains("/map-2r")).expect("index.html shows the map figure");
+    let map = std::fs::read_to_string(run.join(map_file)).unwrap();
+    for part in ["SAUDE: mean", "SAUDE: max", "DTAG: mean", "DTAG: max", "waiting time (s)", "robot 0", "robot 1"] {
+        assert!(map.contains(part), "{map_file} lacks '{part}'");
+    }
+    for robot in ["#E31A1C", "#387DB8"] {
+        assert!(map.to_ascii_uppercase().contains(&format!("STROKE=\"{robot}\"")), "{map_file}: no trajectory in {robot}");
+    }
+    for trial in ["saude-2r-t1", "saude-2r-t2", "dtag-2r-t1", "dtag-2r-t2"] {
+        for page in ["replay.html", "map.svg"] {
+            let link = format!("href=\"trials/{trial}/{page}\"");
+            assert!(html.contains(&link), "index.html lacks {link}");
+            assert!(run.join("trials").join(trial).join(page).is_file(), "{trial}/{page} not written");
+        }
     }
     let bars =
         std::fs::read_to_string(run.join(figures.iter().find(|f| f.contains("/bars-")).unwrap())).unwrap();
@@ -207,11 +230,11 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
         &browser,
         &out.join("chromium-profile"),
         &run.join("index.html"),
-        &["--window-size=1200,3000".to_string(), format!("--screenshot={}", shot.display())],
+        &["--window-size=1200,4400".to_string(), format!("--screenshot={}", shot.display())],
     );
     assert!(o.status.success(), "{}", describe(&o));
     let png = std::fs::read(&shot).expect("screenshot written");
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-    // A blank 1200 x 3000 page compresses to a few KiB; tables and four charts to far more.
+    // A blank 1200 x 4400 page compresses to a few KiB; tables and four charts to far more.
     assert!(png.len() > 60_000, "screenshot is only {} bytes: the page looks blank", png.len());
 }

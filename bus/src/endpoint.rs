@@ -23,8 +23,8 @@ use crate::presence::Presence;
 use crate::services::{self, BusError, Channel, EventService, PubSubService, PubSubSpec, run_config};
 use crate::waiter::Waiter;
 use crate::wire::{
-    AgentSet, Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, RobotPoses,
-    WORLD,
+    AgentSet, Envelope, Header, LaserScan, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload, PeoplePoses,
+    RobotPoses, WORLD,
 };
 
 /// Latched once a SIGINT/SIGTERM was seen by any part of the bus in this process.
@@ -216,6 +216,16 @@ impl BusNode {
     /// An observer's subscriber to every control tick's poses ([`services::OBSERVER_POSES`]).
     pub fn observer_poses_subscriber(&self) -> Result<Subscriber<RobotPoses>, BusError> {
         self.subscriber_on(services::OBSERVER_POSES.name, &services::OBSERVER_POSES)
+    }
+
+    /// The world's publisher of people for observers ([`services::OBSERVER_PEOPLE`]).
+    pub fn observer_people_publisher(&self) -> Result<Publisher<PeoplePoses>, BusError> {
+        self.publisher_on(services::OBSERVER_PEOPLE.name, &services::OBSERVER_PEOPLE)
+    }
+
+    /// An observer's subscriber to every control tick's people ([`services::OBSERVER_PEOPLE`]).
+    pub fn observer_people_subscriber(&self) -> Result<Subscriber<PeoplePoses>, BusError> {
+        self.subscriber_on(services::OBSERVER_PEOPLE.name, &services::OBSERVER_PEOPLE)
     }
 
     /// A plain subscriber to agent `agent`'s direct lane of `P` (`coordination-to/<agent>`), for

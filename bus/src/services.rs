@@ -238,6 +238,15 @@ pub const OBSERVER_POSES: PubSubSpec = PubSubSpec {
     subscribers: Limit::Fixed(1),
     buffer_size: 2048,
 };
+/// People for observers, beside [`OBSERVER_POSES`] and as deep: every control tick's
+/// [`crate::wire::PeoplePoses`]; the world publishes it only with the observer feed on and people
+/// in the scenario.
+pub const OBSERVER_PEOPLE: PubSubSpec = PubSubSpec {
+    name: "observer-people",
+    publishers: Limit::Fixed(2),
+    subscribers: Limit::Fixed(1),
+    buffer_size: 2048,
+};
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec = PubSubSpec {
     name: "commands",

@@ -277,6 +277,43 @@ impl RobotPoses {
     }
 }
 
+/// Most people in one [`PeoplePoses`] sample: a scenario may have up to 1000, but an observer
+/// sample per control tick for that many would take megabytes of queue; the first
+/// `MAX_PEOPLE` are published (the recorder says so when there are more).
+pub const MAX_PEOPLE: usize = 64;
+
+/// One walking person as an observer sees it (index = the world's person number).
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct PersonPose {
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+    /// In the building; a resting person is out of the physics and of every sensor.
+    pub walking: bool,
+}
+
+/// Every person's position at one control tick, for observers only (world -> recorder).
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[repr(C)]
+pub struct PeoplePoses {
+    pub tick: u64,
+    pub count: u32,
+    pub people: [PersonPose; MAX_PEOPLE],
+}
+
+impl Default for PeoplePoses {
+    fn default() -> Self {
+        PeoplePoses { tick: 0, count: 0, people: [PersonPose::default(); MAX_PEOPLE] }
+    }
+}
+
+impl PeoplePoses {
+    pub fn as_slice(&self) -> &[PersonPose] {
+        &self.people[..(self.count as usize).min(MAX_PEOPLE)]
+    }
+}
+
 /// A 2D laser scan of one robot, written by the world straight into shared memory.
 #[derive(Clone, Copy, Debug, ZeroCopySend)]
 #[repr(C)]
@@ -548,6 +585,18 @@ unsafe impl Payload for RobotPoses {
     fn used_len(&self) -> usize {
         let n = (self.count as usize).min(MAX_ROBOTS);
         self.poses.as_ptr() as usize + n * size_of::<RobotPose>() - self as *const Self as usize
+    }
+}
+
+// SAFETY: repr(C), plain numbers, all-zero valid; `used_len` ends at the `count`th person
+// (people past `count` are never read: `as_slice()`).
+unsafe impl Payload for PeoplePoses {
+    fn kind(&self) -> MessageKind {
+        MessageKind::Pose
+    }
+    fn used_len(&self) -> usize {
+        let n = (self.count as usize).min(MAX_PEOPLE);
+        self.people.as_ptr() as usize + n * size_of::<PersonPose>() - self as *const Self as usize
     }
 }
 

@@ -209,6 +209,50 @@ pub fn robots_scene(robots: &[(String, f64)]) -> SceneUpdate {
     SceneUpdate { deletions: Vec::new(), entities }
 }
 
+/// The colour of a walking person (a resting one is drawn fully transparent).
+const PERSON: Color = Color { r: 0.95, g: 0.75, b: 0.1, a: 0.9 };
+
+/// A reusable people scene of `count` persons: one entity `person-<k>` each, a cylinder of the
+/// person's radius and a `walking` metadata entry; [`set_people`] refills it in place every
+/// control tick. A resting person (out of the building) stays in the scene, hidden (alpha 0,
+/// `walking` false), so the per-tick path allocates nothing.
+pub fn people_scene(count: usize) -> SceneUpdate {
+    let entities = (0..count)
+        .map(|k| SceneEntity {
+            timestamp: Some(timestamp(SimTime::ZERO)),
+            frame_id: MAP_FRAME.into(),
+            id: format!("person-{k}"),
+            metadata: vec![KeyValuePair { key: "walking".into(), value: String::with_capacity(5) }],
+            cylinders: vec![CylinderPrimitive {
+                pose: Some(pose_2d(0.0, 0.0, 0.0).with_z(0.85)),
+                size: Some(Vector3 { x: 0.5, y: 0.5, z: 1.7 }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: Some(PERSON),
+            }],
+            ..Default::default()
+        })
+        .collect();
+    SceneUpdate { deletions: Vec::new(), entities }
+}
+
+/// Write one tick's people into `msg` (from [`people_scene`]); persons past `people` keep their
+/// last state.
+pub fn set_people(msg: &mut SceneUpdate, t: SimTime, people: &[bus::wire::PersonPose]) {
+    for (e, p) in msg.entities.iter_mut().zip(people) {
+        e.timestamp = Some(timestamp(t));
+        if let Some(kv) = e.metadata.first_mut() {
+            kv.value.clear();
+            kv.value.push_str(if p.walking { "true" } else { "false" });
+        }
+        if let Some(c) = e.cylinders.first_mut() {
+            c.pose = Some(pose_2d(p.x, p.y, 0.0).with_z(0.85));
+            c.size = Some(Vector3 { x: 2.0 * p.radius, y: 2.0 * p.radius, z: 1.7 });
+            c.color = Some(Color { a: if p.walking { PERSON.a } else { 0.0 }, ..PERSON });
+        }
+    }
+}
+
 /// A distinct colour per robot (a fixed palette, repeated).
 pub fn robot_colour(k: usize) -> Color {
     const PALETTE: [[f64; 3]; 8] = [
@@ -269,6 +313,27 @@ pub fn laser_scan(scan: &bus::wire::LaserScan, t: SimTime) -> LaserScan {
         ranges,
         intensities: Vec::new(),
     }
+}
+
+/// The `/events` line of robot `k` dropped by the world (`alive` false) or back.
+pub fn liveness_text(k: usize, alive: bool) -> String {
+    match alive {
+        false => {
+            format!("robot {k} stops and leaves the floor: the world dropped agent {k} (its process is gone)")
+        }
+        true => format!("robot {k} moves again: agent {k} is back"),
+    }
+}
+
+/// The robot and its state of a [`liveness_text`] line; `None` for any other line.
+pub fn parse_liveness(text: &str) -> Option<(usize, bool)> {
+    let rest = text.strip_prefix("robot ")?;
+    let (k, rest) = rest.split_once(' ')?;
+    let k: usize = k.parse().ok()?;
+    [false, true]
+        .into_iter()
+        .find(|&alive| liveness_text(k, alive) == format!("robot {k} {rest}"))
+        .map(|a| (k, a))
 }
 
 /// A log line on a topic: `name` says who it is about (`agent-2`, `world`, `harness`).
@@ -431,6 +496,31 @@ mod tests {
         assert_eq!(at(12), (2.0, "true".into()));
         assert!(!walls_changed(&w, SimTime(1_000_000), SimTime(9_000_000)));
         assert!(walls_changed(&w, SimTime(9_900_000), SimTime(10_500_000)));
+    }
+
+    #[test]
+    fn liveness_lines_read_back() {
+        assert_eq!(parse_liveness(&liveness_text(3, false)), Some((3, false)));
+        assert_eq!(parse_liveness(&liveness_text(12, true)), Some((12, true)));
+        assert_eq!(parse_liveness("robot 3 visits target 4"), None);
+    }
+
+    #[test]
+    fn people_are_refilled_in_place_and_hidden_while_resting() {
+        let mut msg = people_scene(2);
+        let people = [
+            bus::wire::PersonPose { x: 1.0, y: 2.0, radius: 0.25, walking: true },
+            bus::wire::PersonPose { x: 3.0, y: 4.0, radius: 0.25, walking: false },
+        ];
+        set_people(&mut msg, SimTime(300_000), &people);
+        let (a, b) = (&msg.entities[0], &msg.entities[1]);
+        assert_eq!((a.id.as_str(), a.metadata[0].value.as_str()), ("person-0", "true"));
+        assert_eq!(b.metadata[0].value, "false");
+        let c = &a.cylinders[0];
+        assert_eq!(c.pose.unwrap().position.unwrap().x, 1.0);
+        assert_eq!(c.size.unwrap().x, 0.5);
+        assert!(c.color.unwrap().a > 0.5 && b.cylinders[0].color.unwrap().a == 0.0);
+        assert_eq!(a.timestamp.unwrap().nsec(), 300_000_000);
     }
 
     #[test]

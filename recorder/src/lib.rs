@@ -7,8 +7,11 @@
 //! - [`live`]: the bus side, run on its own thread by [`start`]: poses at every control tick
 //!   (from the world's observer queue, [`bus::services::OBSERVER_POSES`]), every coordination
 //!   and idleness sample (shared services and every agent's direct lane), scans in `full` mode;
-//!   robots the world drops or takes back become events. It never holds the lockstep clock: it
+//!   robots the world drops or takes back become events; people at every control tick (from
+//!   [`bus::services::OBSERVER_PEOPLE`]) when the scenario has any. It never holds the lockstep clock: it
 //!   drains its queues every [`live::POLL`] and counts every sample a full queue lost.
+//! - [`read`]: a finished `run.mcap` read back into plain data (trajectories, walls, people,
+//!   events, idleness) for the report's map figure and replay page.
 //! - [`after`]: what the world and agents write at the end (visits, goal logs, fault counters)
 //!   and what the harness knows (kills, deaths), added when the trial is over; then the file is
 //!   closed and `recording.json` written (per-topic message counts, samples missed).
@@ -18,6 +21,7 @@
 pub mod after;
 pub mod convert;
 pub mod live;
+pub mod read;
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -112,6 +116,7 @@ pub(crate) struct Writer {
     pub(crate) graph: Topic<SceneUpdate>,
     pub(crate) robots: Topic<SceneUpdate>,
     pub(crate) walls: Topic<SceneUpdate>,
+    pub(crate) people: Topic<SceneUpdate>,
     pub(crate) tf: Topic<FrameTransforms>,
     pub(crate) coordination: Topic<Log>,
     pub(crate) events: Topic<Log>,
@@ -143,6 +148,7 @@ impl Writer {
             graph: Topic::new(&ctx, "/graph"),
             robots: Topic::new(&ctx, "/robots"),
             walls: Topic::new(&ctx, "/walls"),
+            people: Topic::new(&ctx, "/people"),
             tf: Topic::new(&ctx, "/tf"),
             coordination: Topic::new(&ctx, "/coordination"),
             events: Topic::new(&ctx, "/events"),
@@ -165,6 +171,7 @@ impl Writer {
         put(self.graph.topic(), self.graph.messages);
         put(self.robots.topic(), self.robots.messages);
         put(self.walls.topic(), self.walls.messages);
+        put(self.people.topic(), self.people.messages);
         put(self.tf.topic(), self.tf.messages);
         put(self.coordination.topic(), self.coordination.messages);
         put(self.events.topic(), self.events.messages);
@@ -189,13 +196,15 @@ pub struct Missed {
     pub poses: u64,
     pub coordination: u64,
     pub idleness: u64,
+    /// Control ticks whose people it never saw (scenarios with people).
+    pub people: u64,
     /// Scan periods of a robot with no scan recorded (`full` only).
     pub scans: u64,
 }
 
 impl Missed {
     pub fn total(&self) -> u64 {
-        self.poses + self.coordination + self.idleness + self.scans
+        self.poses + self.coordination + self.idleness + self.people + self.scans
     }
 }
 

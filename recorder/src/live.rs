@@ -13,8 +13,8 @@ use std::sync::mpsc::Sender;
 use std::time::Duration;
 
 use bus::wire::{
-    ClockTick, Coordination, Envelope, Header, IdlenessBroadcast, LaserScan, MAX_PARTICIPANTS, RECORDER,
-    RobotPoses,
+    ClockTick, Coordination, Envelope, Header, IdlenessBroadcast, LaserScan, MAX_PARTICIPANTS, MAX_PEOPLE,
+    PeoplePoses, RECORDER, RobotPoses,
 };
 use bus::{BusError, BusNode, Subscriber};
 use foxglove::messages::log::Level;
@@ -31,6 +31,8 @@ pub const POLL: Duration = Duration::from_millis(2);
 struct Ears {
     _node: BusNode,
     poses: Subscriber<RobotPoses>,
+    /// Only for a scenario with people.
+    people: Option<Subscriber<PeoplePoses>>,
     clock: Subscriber<ClockTick>,
     /// The shared coordination service, then each agent's direct lane.
     coordination: Vec<Subscriber<Coordination>>,
@@ -52,8 +54,13 @@ impl Ears {
             }
             _ => Vec::new(),
         };
+        let people = match setup.scenario.people.count {
+            0 => None,
+            _ => Some(node.observer_people_subscriber()?),
+        };
         Ok(Ears {
             poses: node.observer_poses_subscriber()?,
+            people,
             clock: node.subscriber()?,
             coordination,
             idleness: node.subscriber()?,
@@ -97,6 +104,9 @@ struct State {
     missed: Missed,
     /// Next control tick expected on the poses queue.
     next_tick: Option<u64>,
+    /// Next control tick expected on the people queue.
+    next_people_tick: Option<u64>,
+    people: foxglove::messages::SceneUpdate,
     ticks_per_control: u64,
     dt_us: u64,
     alive: Vec<bool>,
@@ -140,6 +150,8 @@ pub(crate) fn run(
     let mut st = State {
         missed: Missed::default(),
         next_tick: None,
+        next_people_tick: None,
+        people: convert::people_scene((sc.people.count as usize).min(MAX_PEOPLE)),
         ticks_per_control: (sc.rates.control_period().micros() / dt_us).max(1),
         dt_us,
         alive: vec![true; setup.team],
@@ -187,11 +199,22 @@ fn write_static(w: &mut Writer, setup: &RecordSetup) {
         setup.run_id
     );
     w.events.log(&convert::log(SimTime::ZERO, Level::Info, "recorder", text), zero);
+    let people = sc.people.count as usize;
+    if people > MAX_PEOPLE {
+        let text =
+            format!("people: the first {MAX_PEOPLE} of {people} are recorded (the observer feed's limit)");
+        w.events.log(&convert::log(SimTime::ZERO, Level::Warning, "recorder", text), zero);
+    }
 }
 
 fn drain(ears: &mut Ears, w: &mut Writer, st: &mut State, setup: &RecordSetup) -> Result<(), BusError> {
     while let Some(s) = ears.poses.receive()? {
         on_poses(w, st, setup, &s.payload().payload);
+    }
+    if let Some(sub) = ears.people.as_mut() {
+        while let Some(s) = sub.receive()? {
+            on_people(w, st, &s.payload().payload);
+        }
     }
     while let Some(s) = ears.clock.receive()? {
         st.final_seen |= s.payload().payload.is_final;
@@ -257,16 +280,24 @@ fn on_poses(w: &mut Writer, st: &mut State, setup: &RecordSetup, poses: &RobotPo
             && *was != p.alive
         {
             *was = p.alive;
-            let text = match p.alive {
-                false => format!(
-                    "robot {k} stops and leaves the floor: the world dropped agent {k} (its process is gone)"
-                ),
-                true => format!("robot {k} moves again: agent {k} is back"),
-            };
+            let text = convert::liveness_text(k, p.alive);
             let level = if p.alive { Level::Info } else { Level::Warning };
             w.events.log(&convert::log(t, level, "world", text), ns);
         }
     }
+}
+
+/// One control tick's people, as a scene of every person (resting ones hidden).
+fn on_people(w: &mut Writer, st: &mut State, people: &PeoplePoses) {
+    let expected = st.next_people_tick.unwrap_or(0);
+    if people.tick < expected {
+        return; // republished while the world waits for a late agent
+    }
+    st.missed.people += (people.tick - expected) / st.ticks_per_control;
+    st.next_people_tick = Some(people.tick + st.ticks_per_control);
+    let t = SimTime(people.tick * st.dt_us);
+    convert::set_people(&mut st.people, t, people.as_slice());
+    w.people.log(&st.people, convert::log_time(t));
 }
 
 /// A range scan of robot `k`, kept if it is the first at or after the robot's next recording

@@ -26,8 +26,8 @@ use std::time::{Duration, Instant};
 
 use bus::wire::LaserScan;
 use bus::wire::{
-    ALL_AGENTS, ClockTick, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, RobotPose, RobotPoses, TickDone,
-    VelocityCommand as WireCommand, WORLD, agent_bit,
+    ALL_AGENTS, ClockTick, MAX_PEOPLE, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, PeoplePoses, PersonPose,
+    RobotPose, RobotPoses, TickDone, VelocityCommand as WireCommand, WORLD, agent_bit,
 };
 use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
 use scenario::spec::Scenario;
@@ -78,7 +78,7 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
         return Err(format!("--agents {}: the bus carries at most {MAX_ROBOTS} robots", opts.team));
     }
     let world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
-    let ports = Ports::open(opts)?;
+    let ports = Ports::open(opts, scenario.people.count > 0)?;
     let mut run = Session::new(scenario, opts, world, ports);
     run.world.timing_mut().start();
     while run.world.time() < run.end {
@@ -113,18 +113,24 @@ struct Ports {
     poses_pub: Publisher<RobotPoses>,
     /// Every control tick's poses for the trial recorder (`--observer-feed`).
     observer_pub: Option<Publisher<RobotPoses>>,
+    /// Every control tick's people for the trial recorder (observer feed and people).
+    people_pub: Option<Publisher<PeoplePoses>>,
     clock_pub: Publisher<ClockTick>,
     bus: BusNode,
 }
 
 impl Ports {
-    fn open(opts: &RunOptions) -> Result<Ports, String> {
+    fn open(opts: &RunOptions, people: bool) -> Result<Ports, String> {
         let bus =
             BusNode::open_in_team(opts.run_id, opts.team, WORLD).map_err(err("open the world's bus node"))?;
         let clock_pub = bus.publisher::<ClockTick>().map_err(err("clock publisher"))?;
         let poses_pub = bus.publisher::<RobotPoses>().map_err(err("poses publisher"))?;
         let observer_pub = match opts.observer_feed {
             true => Some(bus.observer_poses_publisher().map_err(err("observer poses publisher"))?),
+            false => None,
+        };
+        let people_pub = match opts.observer_feed && people {
+            true => Some(bus.observer_people_publisher().map_err(err("observer people publisher"))?),
             false => None,
         };
         let scan_pubs = (0..opts.team as u32)
@@ -135,7 +141,18 @@ impl Ports {
         let cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
         let waiter = bus.waiter(false).map_err(err("waiter"))?;
         let wakers = bus.wakers();
-        Ok(Ports { wakers, waiter, cmd_sub, done_sub, scan_pubs, poses_pub, observer_pub, clock_pub, bus })
+        Ok(Ports {
+            wakers,
+            waiter,
+            cmd_sub,
+            done_sub,
+            scan_pubs,
+            poses_pub,
+            observer_pub,
+            people_pub,
+            clock_pub,
+            bus,
+        })
     }
 }
 
@@ -152,6 +169,8 @@ struct Session<'a> {
     heard: BTreeSet<u32>,
     outcome: RunOutcome,
     poses: Box<RobotPoses>,
+    /// Refilled at every control tick when the recorder hears people.
+    people: Box<PeoplePoses>,
     last_liveness_check: Instant,
     /// How often to look for exited agents while waiting ([`LIVENESS_CHECK_EVERY`] or more).
     liveness_every: Duration,
@@ -180,6 +199,7 @@ impl<'a> Session<'a> {
             heard: BTreeSet::new(),
             outcome: RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new() },
             poses: Box::<RobotPoses>::default(),
+            people: Box::<PeoplePoses>::default(),
             last_liveness_check: Instant::now(),
             liveness_every: LIVENESS_CHECK_EVERY,
         }
@@ -228,6 +248,10 @@ impl<'a> Session<'a> {
             p.poses_pub.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
             if let Some(observer) = p.observer_pub.as_mut() {
                 observer.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send observer poses"))?;
+            }
+            if let Some(people) = p.people_pub.as_mut() {
+                fill_people(&self.world, &mut self.people);
+                people.send(&self.people, ALL_AGENTS, now, now).map_err(err("send observer people"))?;
             }
             p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
             for a in 0..self.opts.team as u32 {
@@ -400,6 +424,16 @@ impl<'a> Session<'a> {
 /// Turn a bus error into a message saying what the world was doing.
 fn err(what: &'static str) -> impl Fn(bus::BusError) -> String {
     move |e| format!("{what}: {e}")
+}
+
+fn fill_people(world: &World, people: &mut PeoplePoses) {
+    let persons = world.persons();
+    let n = persons.len().min(MAX_PEOPLE);
+    people.tick = world.tick();
+    people.count = n as u32;
+    for (slot, p) in people.people.iter_mut().zip(persons) {
+        *slot = PersonPose { x: p.position[0], y: p.position[1], radius: p.radius, walking: p.walking };
+    }
 }
 
 fn fill_poses(world: &World, poses: &mut RobotPoses) {

@@ -340,6 +340,11 @@ impl World {
         self.walls[i].state_at(self.time())
     }
 
+    /// Every person, walking or resting (index = person number).
+    pub fn persons(&self) -> &[crate::people::Person] {
+        &self.people.persons
+    }
+
     /// Positions of the people currently in the building.
     pub fn people_positions(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
         self.people.persons.iter().filter(|p| p.walking).map(|p| p.position)

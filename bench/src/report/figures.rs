@@ -35,14 +35,14 @@ impl std::fmt::Display for FigureError {
 
 impl std::error::Error for FigureError {}
 
-fn fe<E: std::fmt::Display>(e: E) -> FigureError {
+pub(super) fn fe<E: std::fmt::Display>(e: E) -> FigureError {
     FigureError(e.to_string())
 }
 
 /// A bar of the bar graph: its legend name and how to read it from a method's result.
 type Metric = (&'static str, fn(&MethodResult) -> f64);
 
-const WIDTH: u32 = 900;
+pub(super) const WIDTH: u32 = 900;
 const HEIGHT: u32 = 520;
 /// Most scatter points drawn per method (keeps SVGs of long runs to a few MB).
 pub const MAX_SCATTER_POINTS: usize = 5000;
@@ -75,9 +75,9 @@ fn legend_name(m: &MethodResult) -> String {
 
 /// Font sizes as plotters takes them: its SVG backend writes `font-size` at 1 / 1.24 of the
 /// size asked for, so 16 is 12.9 px, above the 12 px a printed figure needs at 900 px wide.
-const TEXT: u32 = 16;
-const CAPTION: u32 = 24;
-const SUBCAPTION: u32 = 20;
+pub(super) const TEXT: u32 = 16;
+pub(super) const CAPTION: u32 = 24;
+pub(super) const SUBCAPTION: u32 = 20;
 
 /// Tick labels, axis descriptions and legends of every chart, at [`TEXT`].
 fn mesh_font() -> TextStyle<'static> {
@@ -86,7 +86,7 @@ fn mesh_font() -> TextStyle<'static> {
 
 /// A tick label that is a whole number ("120"), else the number as it is: the axes of counts
 /// and seconds get whole-number steps from [`whole_ticks`], so only those show.
-fn whole(v: &f64) -> String {
+pub(super) fn whole(v: &f64) -> String {
     if (v - v.round()).abs() < 1e-9 { format!("{:.0}", v.round()) } else { format!("{v}") }
 }
 
@@ -102,7 +102,7 @@ pub fn whole_ticks(top: f64) -> usize {
 /// figure is a method's ([`method_colour`]).
 const GREY: RGBColor = RGBColor(110, 110, 110);
 
-fn render(
+pub(super) fn render(
     size: (u32, u32),
     draw: impl FnOnce(&DrawingArea<SVGBackend, Shift>) -> Result<(), FigureError>,
 ) -> Result<String, FigureError> {

@@ -4,11 +4,13 @@
 //! links to `figures/*.svg`), the reference tour, the status, fault and process counters per
 //! trial, and a per-robot table (visits, distance, idle and stuck time). A method with a failed
 //! trial shows "failed" instead of figures and is left out of the ANOVA and Tukey tables, which
-//! say so. No scripts, no external resources.
+//! say so; per team size the map figure, and per trial links to its replay page and map. No
+//! scripts, no external resources.
 
 use super::RobotVisits;
 use super::analysis::{TeamResult, display_name};
 use super::context::RunContext;
+use super::pages::TrialPages;
 use super::table::{secs, team_label, trials_note};
 use crate::results::Summary;
 use std::fmt::Write;
@@ -217,8 +219,8 @@ fn tukey_tables(out: &mut String, team: &TeamResult) {
     out.push_str("</table>\n");
 }
 
-fn trials_table(out: &mut String, summary: &Summary) {
-    out.push_str("<table><tr><th class=\"l\">method</th><th>robots</th><th>trial</th><th class=\"l\">status</th><th>seed</th><th>sim s</th><th>wall s</th>\
+fn trials_table(out: &mut String, summary: &Summary, pages: &TrialPages) {
+    out.push_str("<table><tr><th class=\"l\">view</th><th class=\"l\">method</th><th>robots</th><th>trial</th><th class=\"l\">status</th><th>seed</th><th>sim s</th><th>wall s</th>\
 <th>mean</th><th>std</th><th>max</th><th>intervals</th><th class=\"l\">never visited</th>\
 <th>sent</th><th>dropped</th><th>delayed</th><th>duplicated</th>\
 <th>started</th><th>exited ok</th><th>died</th><th class=\"l\">deaths</th>\
@@ -239,9 +241,17 @@ fn trials_table(out: &mut String, summary: &Summary) {
             Some(f) => format!("<td class=\"l bad\">{}: {}</td>", t.status.name(), esc(&f.line())),
             None => format!("<td class=\"l\">{}</td>", t.status.name()),
         };
+        let mut view = Vec::new();
+        if pages.replays.contains(&t.dir) {
+            view.push(format!("<a href=\"{}/replay.html\">replay</a>", esc(&t.dir)));
+        }
+        if pages.maps.contains(&t.dir) {
+            view.push(format!("<a href=\"{}/map.svg\">map</a>", esc(&t.dir)));
+        }
+        let _ = write!(out, "<tr><td class=\"l\">{}</td>", view.join(" "));
         let _ = writeln!(
             out,
-            "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td>{status}<td>{}</td><td>{}</td><td>{}</td>\
+            "<td class=\"l\">{}</td><td>{}</td><td>{}</td>{status}<td>{}</td><td>{}</td><td>{}</td>\
 <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td>\
 <td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
 <td>{}</td><td>{}</td><td{}>{}</td><td class=\"l\">{}</td>\
@@ -425,6 +435,7 @@ pub fn index_html(
     teams: &[TeamResult],
     context: &RunContext,
     visits: &RobotVisits,
+    pages: &TrialPages,
 ) -> String {
     let mut out = String::new();
     let name = &summary.scenario.name;
@@ -469,9 +480,17 @@ pub fn index_html(
                 esc(alt)
             );
         }
+        if pages.team_maps.contains(&team.agents) {
+            let alt = "waiting time per vertex (mean, max) and trajectories, methods side by side";
+            let _ = writeln!(
+                out,
+                "<figure><img src=\"{}\" alt=\"{alt}\"><figcaption>{alt}; each trial's own map and replay are linked in the trials table</figcaption></figure>",
+                esc(&super::pages::team_map_name(team.agents))
+            );
+        }
     }
     out.push_str("<h2>Trials: waiting time, faults, processes, protocol</h2>\n");
-    trials_table(&mut out, summary);
+    trials_table(&mut out, summary, pages);
     robots_table(&mut out, summary, visits);
     latency_table(&mut out, summary);
     let _ = writeln!(

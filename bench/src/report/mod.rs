@@ -1,12 +1,16 @@
 //! Paper-style reports of a run: [`build_report`] reads a run folder's `summary.json`,
 //! `visits.csv` and `timeseries.csv` and writes `figures/*.svg` and `index.html` ([`build`] does
-//! the same with a summary already in hand); [`table3_text`] is the Table-3-shaped table for the
+//! the same with a summary already in hand), and from each trial's recording its map figure and
+//! replay page ([`pages`]); [`table3_text`] is the Table-3-shaped table for the
 //! terminal. Errors are [`ResultsError`]s: each names the file it concerns.
 
 pub mod analysis;
 pub mod context;
 pub mod figures;
 pub mod html;
+pub mod map;
+pub mod pages;
+pub mod replay;
 pub mod table;
 
 pub use analysis::{TeamResult, analyse};
@@ -70,8 +74,11 @@ fn write_report(run: RunData) -> Result<Report, ResultsError> {
             written.push(path);
         }
     }
+    let scenario = scenario::spec::load(&run.dir.join(&run.summary.scenario.file)).ok();
+    let pages = pages::write_pages(&run, scenario.as_ref(), &teams)?;
+    written.extend(pages.files.iter().cloned());
     let index = run.dir.join("index.html");
-    write(&index, &html::index_html(&run.summary, &teams, &context, &robot_visits(&run)))?;
+    write(&index, &html::index_html(&run.summary, &teams, &context, &robot_visits(&run), &pages))?;
     Ok(Report { summary: run.summary, index, figures: written, teams })
 }
 
