@@ -10,14 +10,15 @@ use integration_tests::{describe, read_json, run_patrolbench, scratch};
 use prost::Message as _;
 
 /// (topic, schema) of every channel of a light recording.
-const LIGHT: [(&str, &str); 11] = [
+/// (`/people` too in a scenario with people: a channel appears with its first message, and
+/// Cumberland has none; tests/replay_page.rs reads it on grid-test.)
+const LIGHT: [(&str, &str); 10] = [
     ("/coordination", "foxglove.Log"),
     ("/events", "foxglove.Log"),
     ("/goals", "foxglove.Log"),
     ("/graph", "foxglove.SceneUpdate"),
     ("/idleness", "foxglove.SceneUpdate"),
     ("/map", "foxglove.Grid"),
-    ("/people", "foxglove.SceneUpdate"),
     ("/robots", "foxglove.SceneUpdate"),
     ("/tf", "foxglove.FrameTransforms"),
     ("/visits", "foxglove.Log"),
@@ -69,7 +70,6 @@ fn check_trial(dir: &Path, trial: &serde_json::Value, agents: usize) -> BTreeMap
     assert_eq!(n("/coordination"), sent, "every coordination message the agents sent (no faults)");
     assert_eq!(n("/idleness"), sim.floor() as u64 + 1, "vertex idleness every second, 0 included");
     assert_eq!((n("/map"), n("/graph"), n("/robots")), (1, 1, 1));
-    assert_eq!(n("/people"), 0, "Cumberland has no people");
     assert!(n("/walls") >= 2, "the walls move at 10 min: {}", n("/walls"));
     assert_eq!(n("/events"), 1, "the recording's own line only: no death, no kill, no fault");
 

@@ -100,7 +100,13 @@ impl Image {
                     4 => {
                         let p = a + b - c;
                         let (pa, pb, pc) = ((p - a).abs(), (p - b).abs(), (p - c).abs());
-                        if pa <= pb && pa <= pc { a } else if pb <= pc { b } else { c }
+                        if pa <= pb && pa <= pc {
+                            a
+                        } else if pb <= pc {
+                            b
+                        } else {
+                            c
+                        }
                     }
                     f => panic!("PNG filter {f}"),
                 };
@@ -226,7 +232,10 @@ fn check_reader(trial: &Path, robots: &Poses, people: &Poses) {
         assert_eq!(&read, walking, "people at {t} s");
     }
     assert!(rec.people.iter().any(|(_, p)| p.iter().any(|p| p.walking)), "someone walks");
-    assert!(rec.people.iter().any(|(_, p)| p.iter().any(|p| !p.walking)), "someone rests (walk 60 s, rest 30 s)");
+    assert!(
+        rec.people.iter().any(|(_, p)| p.iter().any(|p| !p.walking)),
+        "someone rests (walk 60 s, rest 30 s)"
+    );
     // grid-test's wall closes at 60 s over 2 s: a scene at t = 0, then one per control tick of the move.
     assert!(rec.walls.len() >= 20, "{} wall scenes", rec.walls.len());
     assert!(rec.walls.iter().any(|(_, w)| w[0].closed) && !rec.walls[0].1[0].closed);
@@ -275,7 +284,11 @@ fn the_replay_page_draws_the_recorded_poses_offline_and_moves_with_the_slider() 
 
     let shot = |t: f64, name: &str| {
         let file = dir.join(name);
-        let o = browse(&dir.join(format!("profile-{name}")), &url(t), &[format!("--screenshot={}", file.display())]);
+        let o = browse(
+            &dir.join(format!("profile-{name}")),
+            &url(t),
+            &[format!("--screenshot={}", file.display())],
+        );
         assert!(o.status.success(), "{}", describe(&o));
         Image::decode(&std::fs::read(&file).expect("a screenshot"))
     };
@@ -293,8 +306,16 @@ fn the_replay_page_draws_the_recorded_poses_offline_and_moves_with_the_slider() 
         let (p1, p2) = (at_time(&robots, t1)[k], at_time(&robots, t2)[k]);
         let (x1, y1) = tr.pixel(p1);
         let (x2, y2) = tr.pixel(p2);
-        assert!(close(a.at(x1, y1), *colour), "robot {k} at {t1} s is not drawn at {p1:?} ({x1:.0}, {y1:.0}): {:?}", a.at(x1, y1));
-        assert!(close(b.at(x2, y2), *colour), "robot {k} at {t2} s is not drawn at {p2:?}: {:?}", b.at(x2, y2));
+        assert!(
+            close(a.at(x1, y1), *colour),
+            "robot {k} at {t1} s is not drawn at {p1:?} ({x1:.0}, {y1:.0}): {:?}",
+            a.at(x1, y1)
+        );
+        assert!(
+            close(b.at(x2, y2), *colour),
+            "robot {k} at {t2} s is not drawn at {p2:?}: {:?}",
+            b.at(x2, y2)
+        );
         if apart(p1, p2) > 1.0 {
             // Where it was, it is gone; where it is, it was not.
             assert!(!close(b.at(x1, y1), *colour), "robot {k} still drawn at its {t1} s place at {t2} s");

@@ -170,7 +170,8 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
         assert!(clashes.is_empty(), "{f}: overlapping labels:\n{}", clashes.join("\n"));
         if f.contains("/map-") {
             // The map figure colours robots and waiting times too; its titles are the methods'.
-            let titles: BTreeSet<String> = labels.iter().filter(|l| l.text.ends_with(": mean")).map(|l| l.fill.clone()).collect();
+            let titles: BTreeSet<String> =
+                labels.iter().filter(|l| l.text.ends_with(": mean")).map(|l| l.fill.clone()).collect();
             assert_eq!(titles, palette, "{f}: a column per method, titled in its colour");
             continue;
         }
@@ -194,11 +195,16 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
     // trajectories in their colours, a colour scale; each trial has its own map and a replay.
     let map_file = figures.iter().find(|f| f.contains("/map-2r")).expect("index.html shows the map figure");
     let map = std::fs::read_to_string(run.join(map_file)).unwrap();
-    for part in ["SAUDE: mean", "SAUDE: max", "DTAG: mean", "DTAG: max", "waiting time (s)", "robot 0", "robot 1"] {
+    for part in
+        ["SAUDE: mean", "SAUDE: max", "DTAG: mean", "DTAG: max", "waiting time (s)", "robot 0", "robot 1"]
+    {
         assert!(map.contains(part), "{map_file} lacks '{part}'");
     }
     for robot in ["#E31A1C", "#387DB8"] {
-        assert!(map.to_ascii_uppercase().contains(&format!("STROKE=\"{robot}\"")), "{map_file}: no trajectory in {robot}");
+        assert!(
+            map.to_ascii_uppercase().contains(&format!("STROKE=\"{robot}\"")),
+            "{map_file}: no trajectory in {robot}"
+        );
     }
     for trial in ["saude-2r-t1", "saude-2r-t2", "dtag-2r-t1", "dtag-2r-t2"] {
         for page in ["replay.html", "map.svg"] {

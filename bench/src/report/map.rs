@@ -365,7 +365,8 @@ mod tests {
         assert_eq!(t.first(), Some(&[0.0, 0.0]));
         assert_eq!(t.last(), Some(&[1.0, 0.0]));
         assert!(t.len() <= 7, "{} points", t.len());
-        assert!(t.windows(2).all(|w| w[1][0] - w[0][0] <= TRACK_STEP_M + 1e-9));
+        // A kept step is at least TRACK_STEP_M and at most one sample (0.01 m) more.
+        assert!(t.windows(2).all(|w| w[1][0] - w[0][0] <= TRACK_STEP_M + 0.01 + 1e-9));
     }
 
     #[test]

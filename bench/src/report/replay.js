@@ -24,7 +24,8 @@
   for (let i = 0; i < m.runs.length; i += 3) {
     const r = m.runs[i], a = m.runs[i + 1], b = m.runs[i + 2];
     const x0 = px(m.x0 + a * m.res), y1 = py(m.y0 + (r + 1) * m.res);
-    f.fillRect(x0, y1, Math.max((b - a) * m.res * scale, 1), Math.max(m.res * scale, 1));
+    // 0.6 px of overlap: rows at fractional pixels would otherwise leave anti-aliased seams.
+    f.fillRect(x0, y1, Math.max((b - a) * m.res * scale, 1) + 0.6, Math.max(m.res * scale, 1) + 0.6);
   }
   f.strokeStyle = '#c8c8c8'; f.lineWidth = 2;
   const vx = (i) => R.vertices[2 * i] / 100, vy = (i) => R.vertices[2 * i + 1] / 100;
