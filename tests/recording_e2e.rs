@@ -10,6 +10,8 @@ use integration_tests::{describe, read_json, run_patrolbench, scratch};
 use prost::Message as _;
 
 /// (topic, schema) of every channel of a light recording.
+/// (`/people` too in a scenario with people: a channel appears with its first message, and
+/// Cumberland has none; tests/replay_page.rs reads it on grid-test.)
 const LIGHT: [(&str, &str); 10] = [
     ("/coordination", "foxglove.Log"),
     ("/events", "foxglove.Log"),
@@ -90,7 +92,7 @@ fn check_trial(dir: &Path, trial: &serde_json::Value, agents: usize) -> BTreeMap
         }
     }
     let recording = read_json(&dir.join("recording.json"));
-    for missed in ["poses", "coordination", "idleness", "scans"] {
+    for missed in ["poses", "coordination", "idleness", "people", "scans"] {
         assert_eq!(recording["missed"][missed], 0, "{}: missed {missed}", dir.display());
     }
     counts.into_iter().map(|(t, (_, n))| (t, n)).collect()

@@ -14,7 +14,8 @@ use crate::hint::WakeHint;
 use crate::node::{BusCounters, BusNode};
 use crate::services::{self, BusError, Channel, PubSubService, PubSubSpec};
 use crate::wire::{
-    AgentSet, ClockTick, Envelope, Header, LaserScan, MAX_AGENTS, ParticipantId, Payload, RobotPoses,
+    AgentSet, ClockTick, Envelope, Header, LaserScan, MAX_AGENTS, ParticipantId, Payload, PeoplePoses,
+    RobotPoses,
 };
 
 impl BusNode {
@@ -64,6 +65,11 @@ impl BusNode {
     /// The world's publisher of poses for observers ([`services::OBSERVER_POSES`]).
     pub fn observer_poses_publisher(&self) -> Result<Publisher<RobotPoses>, BusError> {
         self.publisher_on(services::OBSERVER_POSES.name, &services::OBSERVER_POSES)
+    }
+
+    /// The world's publisher of people for observers ([`services::OBSERVER_PEOPLE`]).
+    pub fn observer_people_publisher(&self) -> Result<Publisher<PeoplePoses>, BusError> {
+        self.publisher_on(services::OBSERVER_PEOPLE.name, &services::OBSERVER_PEOPLE)
     }
 
     /// The recorder's publisher of its progress on the observer poses ([`services::OBSERVER_ACK`]).

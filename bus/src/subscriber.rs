@@ -8,7 +8,7 @@ use iceoryx2::sample::Sample;
 
 use crate::node::{BusCounters, BusNode};
 use crate::services::{self, BusError, Channel, PubSubService, PubSubSpec};
-use crate::wire::{ClockTick, Envelope, LaserScan, ParticipantId, Payload, RobotPoses};
+use crate::wire::{ClockTick, Envelope, LaserScan, ParticipantId, Payload, PeoplePoses, RobotPoses};
 
 impl BusNode {
     /// A subscriber on the service of `P`.
@@ -24,6 +24,11 @@ impl BusNode {
     /// An observer's subscriber to every control tick's poses ([`services::OBSERVER_POSES`]).
     pub fn observer_poses_subscriber(&self) -> Result<Subscriber<RobotPoses>, BusError> {
         self.subscriber_on(services::OBSERVER_POSES.name, &services::OBSERVER_POSES)
+    }
+
+    /// An observer's subscriber to every control tick's people ([`services::OBSERVER_PEOPLE`]).
+    pub fn observer_people_subscriber(&self) -> Result<Subscriber<PeoplePoses>, BusError> {
+        self.subscriber_on(services::OBSERVER_PEOPLE.name, &services::OBSERVER_PEOPLE)
     }
 
     /// The world's subscriber to the recorder's progress ([`services::OBSERVER_ACK`]).

@@ -7,8 +7,11 @@
 //! - [`live`]: the bus side, run on its own thread by [`start`]: poses at every control tick
 //!   (from the world's observer queue, [`bus::services::OBSERVER_POSES`]), every coordination
 //!   and idleness sample (shared services and every agent's direct lane), scans in `full` mode;
-//!   robots the world drops or takes back become events. It never holds the lockstep clock: it
+//!   robots the world drops or takes back become events; people at every control tick (from
+//!   [`bus::services::OBSERVER_PEOPLE`]) when the scenario has any. It never holds the lockstep clock: it
 //!   drains its queues every [`live::POLL`] and counts every sample a full queue lost.
+//! - [`read`]: a finished `run.mcap` read back into plain data (trajectories, walls, people,
+//!   events, idleness) for the report's map figure and replay page.
 //! - [`after`]: what the world and agents write at the end (visits, goal logs, fault counters)
 //!   and what the harness knows (kills, deaths), added when the trial is over; then the file is
 //!   closed and `recording.json` written (per-topic message counts, samples missed).
@@ -20,6 +23,7 @@
 pub mod after;
 pub mod convert;
 pub mod live;
+pub mod read;
 pub mod serve;
 
 use std::collections::BTreeMap;
@@ -129,6 +133,7 @@ pub(crate) struct Writer {
     pub(crate) graph: Topic<SceneUpdate>,
     pub(crate) robots: Topic<SceneUpdate>,
     pub(crate) walls: Topic<SceneUpdate>,
+    pub(crate) people: Topic<SceneUpdate>,
     pub(crate) tf: Topic<FrameTransforms>,
     pub(crate) coordination: Topic<Log>,
     pub(crate) events: Topic<Log>,
@@ -166,6 +171,7 @@ impl Writer {
             graph: Topic::latched(&ctx, "/graph", l),
             robots: Topic::latched(&ctx, "/robots", l),
             walls: Topic::latched(&ctx, "/walls", l),
+            people: Topic::new(&ctx, "/people"),
             tf: Topic::new(&ctx, "/tf"),
             coordination: Topic::new(&ctx, "/coordination"),
             events: Topic::new(&ctx, "/events"),
@@ -194,6 +200,7 @@ impl Writer {
         put(self.graph.topic(), self.graph.messages);
         put(self.robots.topic(), self.robots.messages);
         put(self.walls.topic(), self.walls.messages);
+        put(self.people.topic(), self.people.messages);
         put(self.tf.topic(), self.tf.messages);
         put(self.coordination.topic(), self.coordination.messages);
         put(self.events.topic(), self.events.messages);
@@ -218,13 +225,15 @@ pub struct Missed {
     pub poses: u64,
     pub coordination: u64,
     pub idleness: u64,
+    /// Control ticks whose people it never saw (scenarios with people).
+    pub people: u64,
     /// Scan periods of a robot with no scan recorded (`full` only).
     pub scans: u64,
 }
 
 impl Missed {
     pub fn total(&self) -> u64 {
-        self.poses + self.coordination + self.idleness + self.scans
+        self.poses + self.coordination + self.idleness + self.people + self.scans
     }
 }
 
