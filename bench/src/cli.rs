@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use scenario::time::SimDuration;
 
+use crate::exit_code;
 use crate::presets;
 use crate::run::{self, RunConfig};
 use crate::run_args::{RunArgs, UsageError, default_out, resolve_run};
@@ -245,17 +246,6 @@ fn report_command(dir: &Path) -> ExitCode {
             ExitCode::from(if bad_input { exit_code::BAD_INPUT } else { exit_code::HARNESS_ERROR })
         }
     }
-}
-
-/// Exit codes of `patrolbench run` (and `run --sweep`): every trial ended ok or has no results
-/// by design (0), bad input (2), a trial failed (3), Ctrl-C or SIGTERM (130, before 3), and the
-/// harness itself could not go on, e.g. could not write the run folder (1).
-pub mod exit_code {
-    pub const OK: u8 = 0;
-    pub const HARNESS_ERROR: u8 = 1;
-    pub const BAD_INPUT: u8 = 2;
-    pub const TRIAL_FAILED: u8 = 3;
-    pub const INTERRUPTED: u8 = 130;
 }
 
 fn run_command(cfg: &RunConfig) -> ExitCode {

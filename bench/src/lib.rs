@@ -8,6 +8,7 @@
 pub mod bound;
 pub mod bridge;
 pub mod cli;
+pub mod exit_code;
 pub mod health;
 pub mod join;
 pub mod latency;

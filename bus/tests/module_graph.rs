@@ -94,19 +94,38 @@ fn crate_modules(code: &str) -> BTreeSet<String> {
     found
 }
 
-/// Module -> the modules it names, for every `src/<module>.rs` of the crate at `manifest_dir`
-/// (lib.rs, the crate root, is left out: it declares and re-exports, it is not a module).
+/// Every `.rs` file under `dir`, as one text.
+fn sources_under(dir: &Path) -> String {
+    let mut text = String::new();
+    for entry in std::fs::read_dir(dir).expect("read a module folder") {
+        let path = entry.expect("dir entry").path();
+        if path.is_dir() {
+            text += &sources_under(&path);
+        } else if path.extension().and_then(|e| e.to_str()) == Some("rs") {
+            text += &std::fs::read_to_string(&path).expect("read module");
+            text.push('\n');
+        }
+    }
+    text
+}
+
+/// Module -> the modules it names, for every top-level module of the crate at `manifest_dir`
+/// (`src/<module>.rs`, or `src/<module>/` with its submodules taken as one; lib.rs and main.rs,
+/// the crate roots, are left out: they declare and re-export, they are not modules).
 fn module_graph(manifest_dir: &Path) -> BTreeMap<String, BTreeSet<String>> {
     let src = manifest_dir.join("src");
     let mut graph = BTreeMap::new();
     for entry in std::fs::read_dir(&src).expect("read src/") {
         let path = entry.expect("dir entry").path();
         let Some(stem) = path.file_stem().and_then(|s| s.to_str()) else { continue };
-        if path.extension().and_then(|e| e.to_str()) != Some("rs") || stem == "lib" {
+        let source = if path.is_dir() {
+            sources_under(&path)
+        } else if path.extension().and_then(|e| e.to_str()) == Some("rs") && stem != "lib" && stem != "main" {
+            std::fs::read_to_string(&path).expect("read module")
+        } else {
             continue;
-        }
-        let source = std::fs::read_to_string(&path).expect("read module");
-        graph.insert(stem.to_string(), crate_modules(&code_of(&source)));
+        };
+        graph.entry(stem.to_string()).or_insert_with(BTreeSet::new).extend(crate_modules(&code_of(&source)));
     }
     // Only edges between the crate's own modules (re-exports at the root resolve elsewhere).
     let modules: BTreeSet<String> = graph.keys().cloned().collect();
@@ -160,6 +179,20 @@ fn the_bus_modules_depend_on_each_other_without_a_cycle() {
         graph["node"]
             .is_disjoint(&["publisher", "subscriber", "inbox", "wakeup", "waiter"].map(String::from).into())
     );
+}
+
+/// The other crates the issue names keep their modules acyclic too (a module and its folder of
+/// submodules count as one).
+#[test]
+fn the_harness_agent_world_and_recorder_modules_have_no_cycle() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for krate in ["bench", "agents", "world", "recorder"] {
+        let graph = module_graph(&root.join(krate));
+        assert!(graph.len() > 2, "{krate}: the modules are read: {graph:?}");
+        if let Some(cycle) = find_cycle(&graph) {
+            panic!("module cycle in {krate}: {}", cycle.join(" -> "));
+        }
+    }
 }
 
 #[test]

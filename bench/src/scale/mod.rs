@@ -21,7 +21,7 @@ use args::{ScaleConfig, resolve_scale, run_dir, world_dir};
 use measure::{FullFigures, Measured, WorldFigures};
 use output::{ScaleRow, ScaleSummary};
 
-use crate::cli::exit_code;
+use crate::exit_code;
 use crate::plan::TrialSpec;
 use crate::run::RunConfig;
 use crate::run_args::UsageError;
