@@ -26,7 +26,7 @@ pub struct Live {
     pub addr: SocketAddr,
     /// The clock was lockstep and `--live` made it [`LIVE_FACTOR`] times real time.
     pub throttled: bool,
-    /// Started by [`start_live`], just before the run folder is made.
+    /// Started by `start_live`, just before the run folder is made.
     pub server: Option<Arc<recorder::serve::LiveServer>>,
 }
 
