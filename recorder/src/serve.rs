@@ -8,7 +8,7 @@
 //!
 //! A viewer that connects mid-trial would never see the topics written once at the start (map,
 //! graph, robot bodies) nor the walls until they next move: their newest message is kept and sent
-//! to each client that subscribes to them ([`Latch`]). No TLS and no authentication: the server is
+//! to each client that subscribes to them (`Latch`). No TLS and no authentication: the server is
 //! meant for the loopback interface.
 
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
