@@ -239,3 +239,35 @@ pub fn assert_no_shared_memory_left(trial_dir: &Path) {
         assert!(left.is_empty(), "shared memory of the run left behind: {left:?}");
     }
 }
+
+/// Debian's Chromium (`./scripts/test` installs it when missing).
+pub fn chromium() -> String {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .iter()
+        .find(|p| Path::new(p).is_file())
+        .map(|p| p.to_string())
+        .expect("chromium is not installed: run ./scripts/test, which installs Debian's chromium")
+}
+
+/// Headless Chromium on one page (`url`), with its own `profile` and the flags this machine's
+/// closed network needs (no background networking, sync or component updates); `extra` go
+/// before the page.
+pub fn headless_chromium(profile: &Path, url: &str, extra: &[String]) -> Output {
+    Command::new(chromium())
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--hide-scrollbars",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(extra)
+        .arg(url)
+        .output()
+        .expect("start chromium")
+}

@@ -9,43 +9,24 @@
 
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-use integration_tests::{Run, describe, scratch};
+use integration_tests::{Run, describe, headless_chromium, scratch};
 use prost::Message as _;
 
-fn chromium() -> String {
-    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
-        .iter()
-        .find(|p| Path::new(p).is_file())
-        .map(|p| p.to_string())
-        .expect("chromium is not installed: run ./scripts/test, which installs Debian's chromium")
-}
-
-/// Headless Chromium with no network at all, a fresh profile, one page.
+/// Headless Chromium with no network at all (any request goes to a closed port, any name fails
+/// to resolve), at one device pixel per CSS pixel, on one page.
 fn browse(profile: &Path, url: &str, extra: &[String]) -> Output {
-    Command::new(chromium())
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--hide-scrollbars",
-            "--force-device-scale-factor=1",
-            "--window-size=1500,900",
-            // No network: any request goes to a closed port, any name fails to resolve.
-            "--proxy-server=127.0.0.1:9",
-            "--host-resolver-rules=MAP * ~NOTFOUND",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .args(extra)
-        .arg(url)
-        .output()
-        .expect("start chromium")
+    let mut args: Vec<String> = [
+        "--force-device-scale-factor=1",
+        "--window-size=1500,900",
+        "--proxy-server=127.0.0.1:9",
+        "--host-resolver-rules=MAP * ~NOTFOUND",
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend_from_slice(extra);
+    headless_chromium(profile, url, &args)
 }
 
 /// An RGB(A) 8-bit PNG as rows of RGB pixels (what Chromium's screenshots are).

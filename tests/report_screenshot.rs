@@ -11,36 +11,13 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-use integration_tests::{Run, describe, scratch};
+use integration_tests::{Run, describe, headless_chromium, scratch};
 
-fn chromium() -> Option<String> {
-    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
-        .iter()
-        .find(|p| Path::new(p).is_file())
-        .map(|p| p.to_string())
-}
-
-/// Headless Chromium with no network, no sync and its own profile, on one `file://` page.
-fn browse(browser: &str, profile: &Path, page: &Path, extra: &[String]) -> Output {
-    Command::new(browser)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--hide-scrollbars",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .args(extra)
-        .arg(format!("file://{}", page.display()))
-        .output()
-        .expect("start chromium")
+/// Headless Chromium on one `file://` page.
+fn browse(profile: &Path, page: &Path, extra: &[String]) -> Output {
+    headless_chromium(profile, &format!("file://{}", page.display()), extra)
 }
 
 /// One `<text>` of a figure as the browser laid it out.
@@ -54,7 +31,7 @@ struct Label {
 
 /// Every non-empty `<text>` of each figure, laid out by Chromium at the figure's natural width
 /// (one page holding them all, so one browser start), by figure name.
-fn layout(browser: &str, dir: &Path, figures: &[(String, String)]) -> BTreeMap<String, Vec<Label>> {
+fn layout(dir: &Path, figures: &[(String, String)]) -> BTreeMap<String, Vec<Label>> {
     let page = dir.join("figures.probe.html");
     let mut html = String::from("<!DOCTYPE html><html><body style=\"margin:0\">");
     for (name, svg) in figures {
@@ -68,7 +45,7 @@ size:parseFloat(getComputedStyle(t).fontSize),rect:[b.left,b.top,b.right,b.botto
 document.getElementById('out').textContent=JSON.stringify(r);</script></body></html>",
     );
     std::fs::write(&page, html).unwrap();
-    let o = browse(browser, &dir.join("profile-probe"), &page, &["--dump-dom".to_string()]);
+    let o = browse(&dir.join("profile-probe"), &page, &["--dump-dom".to_string()]);
     assert!(o.status.success(), "{}", describe(&o));
     let dom = String::from_utf8_lossy(&o.stdout);
     let start = dom.find("<pre id=\"out\">").expect("probe output") + "<pre id=\"out\">".len();
@@ -135,8 +112,6 @@ fn run_the_report() -> (std::path::PathBuf, std::path::PathBuf) {
 
 #[test]
 fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
-    let browser =
-        chromium().expect("chromium is not installed: run ./scripts/test, which installs Debian's chromium");
     let (out, run) = run_the_report();
     let html = std::fs::read_to_string(run.join("index.html")).unwrap();
     let figures: Vec<&str> =
@@ -147,7 +122,7 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
         .iter()
         .map(|f| (f.to_string(), std::fs::read_to_string(run.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
         .collect();
-    let laid_out = layout(&browser, &out, &svgs);
+    let laid_out = layout(&out, &svgs);
 
     // The method colours, from the critical-difference diagram's labels ("SAUDE #1 a (..%)").
     let cd_file = figures.iter().find(|f| f.contains("/cd-")).expect("a critical-difference diagram");
@@ -233,7 +208,6 @@ fn index_html_renders_with_figures_a_paper_can_use_in_headless_chromium() {
 
     let shot = out.join("index.png");
     let o = browse(
-        &browser,
         &out.join("chromium-profile"),
         &run.join("index.html"),
         &["--window-size=1200,4400".to_string(), format!("--screenshot={}", shot.display())],
