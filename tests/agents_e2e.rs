@@ -63,6 +63,17 @@ fn four_agents_on_cumberland_visit_every_target_with_every_method() {
             {
                 *arrived.entry(kind).or_default() += n as i64;
             }
+            // Lockstep without latency faults: a message is read at the tick it is due, so what
+            // is left in flight at the end is at most the last tick's (every receiver polls the
+            // queues its senders posted to, and nothing else).
+            let in_flight: u64 = counts(&r["messages_in_flight_at_exit"]).values().sum();
+            let received: u64 = counts(&r["messages_received"]).values().sum();
+            assert!(
+                in_flight <= 4 * 4 && received > 10 * in_flight,
+                "{}: agent {} left {in_flight} messages unread ({received} read)",
+                trial.display(),
+                r["agent"]
+            );
             // the bus counted what the agent sent, kind by kind
             for (kind, n) in counts(&r["messages_sent"]) {
                 assert!(n > 0 && r["faults"]["per_kind"][&kind]["sent"].as_u64().unwrap() >= n, "{kind}");

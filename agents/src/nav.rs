@@ -157,6 +157,10 @@ pub struct Navigator {
     /// This step's scan hits in the robot frame (reused buffer), and whether there is a scan.
     hits: Vec<DVec2>,
     scanned: bool,
+    /// Unit vector of each beam of the sensor last seen, and that sensor's (angle_min,
+    /// angle_increment, beams): computed once instead of one sin and cos per beam per step.
+    beam_dirs: Vec<DVec2>,
+    beam_dirs_of: (u32, u32, usize),
 }
 
 impl Navigator {
@@ -174,6 +178,8 @@ impl Navigator {
             recovery: Recovery::None,
             recovered_at: None,
             hits: Vec::with_capacity(1024),
+            beam_dirs: Vec::with_capacity(1024),
+            beam_dirs_of: (0, 0, 0),
             scanned: false,
         }
     }
@@ -414,10 +420,15 @@ impl Navigator {
         self.hits.clear();
         self.scanned = scan.is_some();
         if let Some(s) = scan {
-            for (i, &r) in s.ranges.iter().enumerate() {
+            let sensor = (s.angle_min.to_bits(), s.angle_increment.to_bits(), s.ranges.len());
+            if sensor != self.beam_dirs_of {
+                self.beam_dirs_of = sensor;
+                self.beam_dirs.clear();
+                self.beam_dirs.extend((0..s.ranges.len()).map(|i| beam_direction(&s, i)));
+            }
+            for (&r, &dir) in s.ranges.iter().zip(&self.beam_dirs) {
                 if r.is_finite() && r < s.range_max {
-                    let a = s.angle_min as f64 + i as f64 * s.angle_increment as f64;
-                    self.hits.push(DVec2::new(a.cos(), a.sin()) * r as f64);
+                    self.hits.push(dir * r as f64);
                 }
             }
         }
@@ -512,13 +523,19 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// what lies head-on counts (within `HEAD_ON_FRACTION` of the radius of its line): a
 /// corridor's side walls beside the robot are not in its way, even in a corridor one robot wide.
 pub fn swept_clearance(scan: ScanView<'_>, direction: f64, radius: f64) -> f64 {
-    let hits = scan.ranges.iter().enumerate().filter(|(_, r)| r.is_finite() && **r < scan.range_max).map(
-        |(i, &r)| {
-            let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
-            DVec2::new(a.cos(), a.sin()) * r as f64
-        },
-    );
+    let hits = scan
+        .ranges
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.is_finite() && **r < scan.range_max)
+        .map(|(i, &r)| beam_direction(&scan, i) * r as f64);
     swept_through(hits, direction, radius)
+}
+
+/// The unit vector of beam `i` of `scan`, in the robot frame.
+fn beam_direction(scan: &ScanView<'_>, i: usize) -> DVec2 {
+    let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+    DVec2::new(a.cos(), a.sin())
 }
 
 /// [`swept_clearance`] over scan hits given in the robot frame.

@@ -27,6 +27,7 @@ use allocation::graph::CsrGraph;
 use allocation::method_params::MethodParams;
 use allocation::{AgentSetup, Message, Method};
 use bus::faults::{FaultConfig, FaultInjector, FaultModel};
+use bus::presence::Presence;
 use bus::wire::{
     self, AgentSet, ClockTick, Coordination, IdlenessBroadcast, LaserScan, RobotPose, RobotPoses, TickDone,
     VelocityCommand,
@@ -206,6 +207,11 @@ struct Endpoints {
     coord_in: Inbox<Coordination>,
     idle_out: Publisher<IdlenessBroadcast>,
     idle_in: Inbox<IdlenessBroadcast>,
+    /// The run's presence table: senders post there which lanes they published to whom, and
+    /// each tick polls only what was posted to it ([`Endpoints::drain`]).
+    presence: Presence,
+    /// Nothing taken from the table yet: the first drain polls every queue.
+    first_drain: bool,
     waiter: Waiter,
     wakers: Wakers,
     /// Core messages into samples (fragments when too big for one) and back.
@@ -228,13 +234,14 @@ impl Endpoints {
             scans: bus.scan_subscriber(opts.agent)?,
             commands: bus.publisher()?,
             done: bus.publisher()?,
-            // This loop polls every queue on every tick: one shared broadcast service is one
-            // poll, the broadcast lanes the latency agents use would be one per team mate
-            // (measured at 48 agents: +19% agent CPU, +10% wall time).
-            coord_out: bus.publisher()?,
-            coord_in: bus.inbox()?,
+            // Broadcasts go on the sender's broadcast lane, so a receiver polls the lanes of the
+            // agents that posted to it, not every team mate's queue on one shared service.
+            coord_out: bus.lane_publisher()?,
+            coord_in: bus.lane_inbox(others_mask)?,
             idle_out: bus.publisher()?,
             idle_in: bus.inbox()?,
+            presence: bus::presence::Presence::open(opts.run_id)?,
+            first_drain: true,
             waiter: bus.waiter(opts.spin)?,
             wakers: bus.wakers(),
             encoder: wire_map::Encoder::new(),
@@ -263,12 +270,25 @@ impl Endpoints {
         Ok(())
     }
 
-    /// The coordination messages due by `now`, in delivery order, into `buf`.
+    /// The coordination messages due by `now`, in delivery order, into `buf`. Only the queues
+    /// senders posted to since the last drain are polled: every sender posts after publishing
+    /// (agents in [`Endpoints::send`], the bridge for samples from other hosts), so nothing
+    /// published is left unread, and in lockstep everything sent in a tick is posted before the
+    /// next tick starts. An empty queue's poll still costs a look at each of its publishers.
     fn drain(&mut self, now: SimTime, buf: &mut Vec<Message>) -> Result<(), AgentError> {
         buf.clear();
+        let posted = match std::mem::replace(&mut self.first_drain, false) {
+            true => WakeHint::EVERYTHING,
+            false => self.presence.take_posted(self.me).unwrap_or(WakeHint::NONE),
+        };
         let decoder = &mut self.decoder;
-        self.coord_in.drain_ready(now, WakeHint::EVERYTHING, |env| buf.extend(decoder.coordination(env)))?;
-        self.idle_in.drain_ready(now, WakeHint::EVERYTHING, |env| buf.extend(decoder.idleness(env)))?;
+        self.coord_in.drain_ready(now, posted, |env| buf.extend(decoder.coordination(env)))?;
+        // Idleness has one shared service, posted as the broadcast lane.
+        let idle = |env: &_| buf.extend(decoder.idleness(env));
+        match posted.broadcast() {
+            true => self.idle_in.drain_ready(now, WakeHint::EVERYTHING, idle)?,
+            false => self.idle_in.release_ready(now, idle),
+        };
         Ok(())
     }
 
@@ -294,6 +314,13 @@ impl Endpoints {
                     self.idle_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)
                 }
             }?;
+            // Post to every agent whose queues now hold the samples: a unicast's receiver, or for
+            // a broadcast every subscriber of the lane (the sender too when it shares its lane,
+            // and receivers a fault left out), so that no queue keeps samples it never polls.
+            if report.samples > 0 {
+                let subscribers = if report.hint == WakeHint::DIRECT { receivers } else { self.team_mask };
+                self.presence.post_all(subscribers, report.hint);
+            }
             if self.realtime {
                 self.wakers.wake_agents(&self.bus, report.delivered_to, WakeHint::EVERYTHING)?;
             }

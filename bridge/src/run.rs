@@ -35,6 +35,7 @@ use std::time::{Duration, Instant};
 
 use bus::WakeHint;
 use bus::hosts::HostPlan;
+use bus::presence::Presence;
 use bus::services::{self, run_config};
 use bus::wire::{HARNESS, MAX_AGENTS, ParticipantId, WORLD};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
@@ -543,6 +544,17 @@ impl LocalPresence {
 
 /// Whether a clock sample's bytes are the run's final tick (its `is_final` byte, read as a
 /// byte: no unsafe view of foreign bytes as a `bool`).
+/// The lane a republished sample of `route` is posted as to its receivers (coordination and
+/// idleness only: the other routes are read every tick).
+fn posted_lane(route: Route, sender: ParticipantId) -> Option<WakeHint> {
+    match route {
+        Route::Coordination | Route::Idleness => Some(WakeHint::BROADCAST),
+        Route::CoordinationTo => Some(WakeHint::DIRECT),
+        Route::CoordinationLane => Some(WakeHint::from_agent(sender)),
+        _ => None,
+    }
+}
+
 fn is_final_tick(bytes: &[u8]) -> bool {
     use bus::wire::{ClockTick, Envelope};
     let at = core::mem::offset_of!(Envelope<ClockTick>, payload) + core::mem::offset_of!(ClockTick, is_final);
@@ -608,6 +620,9 @@ struct Inbound<'a> {
     ready_written: bool,
     /// Wake-ups of the batch per local participant id: the union of the senders' hints.
     wake: Vec<Option<WakeHint>>,
+    /// This host's presence table (the domain of its nodes): coordination republished here is
+    /// posted to its receivers as a local sender would (simulation agents poll only that).
+    presence: Presence,
 }
 
 impl<'a> Inbound<'a> {
@@ -646,6 +661,7 @@ impl<'a> Inbound<'a> {
             partitions: Vec::new(),
             ready_written: false,
             wake: vec![None; bus::wire::MAX_PARTICIPANTS],
+            presence: Presence::open(opts.run_id).map_err(|e| e.to_string())?,
         })
     }
 
@@ -704,6 +720,14 @@ impl<'a> Inbound<'a> {
             run_over.store(true, Ordering::SeqCst);
         }
         self.inlets[i].publish(f.bytes).map_err(|e| e.to_string())?;
+        if let Some(hint) = posted_lane(f.route, header.sender) {
+            // Every subscriber of a broadcast queue gets the sample, addressed to it or not.
+            let subscribers = match f.route {
+                Route::CoordinationTo => header.receivers,
+                _ => bus::wire::AgentSet::first(self.opts.plan.agents()),
+            };
+            self.presence.post_all(subscribers, hint);
+        }
         self.received.add(f.route);
         Ok(())
     }

@@ -228,9 +228,15 @@ impl<P: Payload> Inbox<P> {
         &mut self,
         now: SimTime,
         hint: WakeHint,
-        mut f: impl FnMut(&Envelope<P>),
+        f: impl FnMut(&Envelope<P>),
     ) -> Result<usize, BusError> {
         self.poll(hint)?;
+        Ok(self.release_ready(now, f))
+    }
+
+    /// Hand every held message with `deliver_at <= now` to `f`, earliest first, without
+    /// polling any queue (a receiver that knows nothing new arrived); returns how many.
+    pub fn release_ready(&mut self, now: SimTime, mut f: impl FnMut(&Envelope<P>)) -> usize {
         let mut released = 0;
         while self.heap.peek().is_some_and(|h| h.key.0 <= now.micros()) {
             if let Some(h) = self.heap.pop() {
@@ -239,7 +245,7 @@ impl<P: Payload> Inbox<P> {
                 released += 1;
             }
         }
-        Ok(released)
+        released
     }
 
     /// The delivery time of the earliest held message.

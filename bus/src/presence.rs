@@ -139,6 +139,14 @@ impl Presence {
         e.awake.load(Ordering::SeqCst) == 0
     }
 
+    /// [`Presence::post`] to every participant of `to` (what a sender that never skips a
+    /// notification does after a send: it tells the receivers which lanes to poll).
+    pub fn post_all(&self, to: AgentSet, hint: WakeHint) {
+        for who in to {
+            self.post(who, hint);
+        }
+    }
+
     /// The hint of `posted` (a non-zero `pending` word just taken from `e`), with the senders
     /// of its posts taken too if it names agents' broadcast lanes.
     fn hint_taken(e: &Entry, posted: u32) -> WakeHint {
