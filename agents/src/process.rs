@@ -158,6 +158,9 @@ pub fn build_brain(
     Ok(Brain { strategy, graph, limits, planner, router })
 }
 
+/// Longest sleep on the clock bell before looking for a stop signal again.
+const BELL_WAIT: Duration = Duration::from_millis(100);
+
 /// The exit reason of an agent that gave up because its robot was stuck.
 pub const EXIT_REASON_STUCK: &str = "stuck";
 
@@ -212,6 +215,8 @@ struct Endpoints {
     presence: Presence,
     /// Nothing taken from the table yet: the first drain polls every queue.
     first_drain: bool,
+    /// Lockstep on the world's host: wait on the run's clock bell instead of the listener.
+    on_the_bell: bool,
     waiter: Waiter,
     wakers: Wakers,
     /// Core messages into samples (fragments when too big for one) and back.
@@ -242,6 +247,9 @@ impl Endpoints {
             idle_in: bus.inbox()?,
             presence: bus::presence::Presence::open(opts.run_id)?,
             first_drain: true,
+            on_the_bell: !opts.spin
+                && matches!(opts.clock, ClockMode::Lockstep)
+                && bus::hosts::local_host() == bus::hosts::MAIN_HOST,
             waiter: bus.waiter(opts.spin)?,
             wakers: bus.wakers(),
             encoder: wire_map::Encoder::new(),
@@ -255,12 +263,30 @@ impl Endpoints {
         // SIGKILL could leave a dead node iceoryx2 cannot remove.
         ep.wakers.prepare(&ep.bus, wire::WORLD)?;
         ep.coord_out.open_direct(&ep.bus, others_mask)?;
+        ep.presence.listen_to_bell(ep.me, ep.on_the_bell);
         if ep.realtime {
             for j in (0..opts.team_size).filter(|&j| j != opts.agent) {
                 ep.wakers.prepare(&ep.bus, j)?;
             }
         }
         Ok(ep)
+    }
+
+    /// The clock bell's generation to wait past, read before looking at the clock queue (None
+    /// when this agent waits on its listener).
+    fn bell_seen(&self) -> Option<u32> {
+        self.on_the_bell.then(|| self.presence.bell())
+    }
+
+    /// Sleep until the world rings the bell past `rung` (or notifies this agent when it does
+    /// not wait on the bell), at most `timeout`.
+    fn wait(&mut self, rung: Option<u32>, timeout: Duration) -> Result<WaitOutcome, AgentError> {
+        let Some(seen) = rung else {
+            return Ok(self.waiter.wait(timeout)?);
+        };
+        // A short sleep: a stop signal is noticed right after it.
+        self.presence.wait_for_bell(seen, timeout.min(BELL_WAIT));
+        Ok(if self.bus.shutdown_requested() { WaitOutcome::Shutdown } else { WaitOutcome::Woken })
     }
 
     /// Report "tick done" to the world.
@@ -396,10 +422,13 @@ impl<'a> Shell<'a> {
     /// Wait for clock ticks and answer them until the run ends; returns why it ended.
     fn run_loop(&mut self, ep: &mut Endpoints) -> Result<&'static str, AgentError> {
         let timeout = if ep.realtime { Duration::from_millis(50) } else { Duration::from_secs(1) };
+        // A generation already past: the first look at the clock does not wait for a ring.
+        let mut rung = ep.bell_seen().map(|g| g.wrapping_sub(1));
         loop {
-            if let WaitOutcome::Shutdown = ep.waiter.wait(timeout)? {
+            if let WaitOutcome::Shutdown = ep.wait(rung, timeout)? {
                 return Ok("shutdown signal");
             }
+            rung = ep.bell_seen();
             let mut got_tick = false;
             while let Some(tick) = ep.clock.receive()?.map(|s| s.payload().payload) {
                 got_tick = true;

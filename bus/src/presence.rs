@@ -26,12 +26,22 @@
 //! participant that never takes part (the world, the harness) is always notified, and a waker
 //! that does not use the table (the harness) simply always notifies.
 //!
+//! The clock bell (lockstep): one generation counter after the entries. The world rings it
+//! once per control tick ([`Presence::ring`]: one futex wake for every agent waiting on it)
+//! instead of notifying each agent's listener: 48 notifications cost the world about 2 ms of
+//! each tick, mostly waiting for its CPU back from the agents it had already woken. An agent
+//! that waits on the bell says so in its entry ([`Presence::listen_to_bell`]); the world still
+//! notifies every agent that does not (agents on another host, behind a bridge). A waiter reads
+//! the generation before it looks at the clock queue and sleeps only while it is unchanged, and
+//! the world publishes the tick before it rings: no ring is missed.
+//!
 //! The table is one file per run and host domain, `/dev/shm/<run prefix>presence`, removed
 //! with the run's other resources by [`crate::cleanup::remove_run`].
 
 use core::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::ffi::CString;
 use std::sync::Arc;
+use std::time::Duration;
 
 use crate::agent_set::AGENT_SET_WORDS;
 use crate::hint::WakeHint;
@@ -47,14 +57,23 @@ struct Entry {
     /// An [`AgentSet`], word by word: a post ORs in the words its senders are in, a take swaps
     /// every word (each word follows the protocol on its own; see the module doc).
     senders: [AtomicU64; AGENT_SET_WORDS],
+    /// 1 = this participant waits on the clock bell, not on its wake-up listener.
+    bell_listener: AtomicU32,
 }
 
 const _: () = assert!(core::mem::size_of::<Entry>() == 64, "one cache line per participant");
 
+/// The clock bell, alone on the cache line after the entries.
+#[repr(C, align(64))]
+struct Bell {
+    generation: AtomicU32,
+}
+
 /// Marks a post in `pending` whatever its hint.
 const POSTED: u32 = 0x100;
 
-const SIZE: usize = MAX_PARTICIPANTS * core::mem::size_of::<Entry>();
+const ENTRIES_SIZE: usize = MAX_PARTICIPANTS * core::mem::size_of::<Entry>();
+const SIZE: usize = ENTRIES_SIZE + core::mem::size_of::<Bell>();
 
 /// The shared-memory name of run `run_id`'s table in `host`'s domain (the file under /dev/shm).
 pub fn presence_name(run_id: u64, host: &str) -> String {
@@ -198,6 +217,68 @@ impl Presence {
         if posted == 0 { WakeHint::NONE } else { Self::hint_taken(e, posted) }
     }
 
+    fn bell_word(&self) -> &AtomicU32 {
+        // SAFETY: the bell is the 64 bytes after the entries, inside the SIZE bytes mapped by
+        // `open`, 64-byte aligned, living as long as `self`; any bit pattern is a valid atomic.
+        unsafe { &(*self.entries.add(MAX_PARTICIPANTS).cast::<Bell>()).generation }
+    }
+
+    /// Ring the clock bell: every participant waiting in [`Presence::wait_for_bell`] wakes (one
+    /// system call however many wait). Publish what they should find before ringing.
+    pub fn ring(&self) {
+        let word = self.bell_word();
+        word.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: FUTEX_WAKE on an aligned u32 of a live shared mapping (not FUTEX_PRIVATE: the
+        // waiters are other processes); it only reads the address.
+        unsafe {
+            libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, i32::MAX, 0usize, 0usize, 0u32);
+        }
+    }
+
+    /// The bell's generation: read it before looking for what a ring announces, then pass it to
+    /// [`Presence::wait_for_bell`].
+    pub fn bell(&self) -> u32 {
+        self.bell_word().load(Ordering::SeqCst)
+    }
+
+    /// Sleep until the bell's generation is no longer `seen` or `timeout` has passed (or a signal
+    /// arrived); returns at once if it already changed.
+    pub fn wait_for_bell(&self, seen: u32, timeout: Duration) {
+        let word = self.bell_word();
+        if word.load(Ordering::SeqCst) != seen {
+            return;
+        }
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: FUTEX_WAIT on an aligned u32 of a live shared mapping with a valid relative
+        // timespec; the kernel returns at once if the word is no longer `seen` (EAGAIN), on a
+        // wake, a timeout or a signal (EINTR). Every outcome is handled by the caller looking
+        // again.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                word.as_ptr(),
+                libc::FUTEX_WAIT,
+                seen,
+                &ts as *const libc::timespec,
+                0usize,
+                0u32,
+            );
+        }
+    }
+
+    /// Whether `who` waits on the bell (set by [`Presence::listen_to_bell`]).
+    pub fn listens_to_bell(&self, who: ParticipantId) -> bool {
+        self.entry(who).bell_listener.load(Ordering::SeqCst) == 1
+    }
+
+    /// `me` waits on the bell from now on (`true`) or on its listener again (`false`).
+    pub fn listen_to_bell(&self, me: ParticipantId, yes: bool) {
+        self.entry(me).bell_listener.store(yes as u32, Ordering::SeqCst);
+    }
+
     /// `me` stops taking part (senders notify it again), e.g. before it exits.
     pub fn leave(&self, me: ParticipantId) {
         self.entry(me).awake.store(0, Ordering::SeqCst);
@@ -233,6 +314,43 @@ mod tests {
 
     fn run() -> u64 {
         (std::process::id() as u64) << 20 | 0x5a5
+    }
+
+    #[test]
+    fn a_ring_wakes_a_waiter_in_another_mapping_and_a_stale_generation_does_not_sleep() {
+        let id = run() + 1;
+        let (world, agent) = (Presence::open(id).unwrap(), Arc::new(Presence::open(id).unwrap()));
+        assert!(!world.listens_to_bell(2));
+        agent.listen_to_bell(2, true);
+        assert!(world.listens_to_bell(2) && !world.listens_to_bell(3));
+        let seen = agent.bell();
+        // A generation that moved on: no sleep at all.
+        world.ring();
+        let t = std::time::Instant::now();
+        agent.wait_for_bell(seen, Duration::from_secs(5));
+        assert!(t.elapsed() < Duration::from_secs(1), "returned at once");
+        // Nothing rung: the timeout ends the wait.
+        let t = std::time::Instant::now();
+        agent.wait_for_bell(agent.bell(), Duration::from_millis(50));
+        assert!(t.elapsed() >= Duration::from_millis(45));
+        // A waiter asleep on the current generation wakes on a ring, long before its timeout.
+        let seen = agent.bell();
+        let sleeper = {
+            let agent = Arc::clone(&agent);
+            std::thread::spawn(move || {
+                let t = std::time::Instant::now();
+                agent.wait_for_bell(seen, Duration::from_secs(20));
+                (t.elapsed(), agent.bell())
+            })
+        };
+        std::thread::sleep(Duration::from_millis(100));
+        world.ring();
+        let (slept, now) = sleeper.join().unwrap();
+        assert!(slept < Duration::from_secs(10) && now != seen, "woken by the ring after {slept:?}");
+        agent.listen_to_bell(2, false);
+        assert!(!world.listens_to_bell(2));
+        drop((world, agent));
+        remove(id, crate::hosts::local_host()).unwrap();
     }
 
     #[test]

@@ -6,7 +6,8 @@
 //!   straight into loaned shared memory on `scan/<agent>`;
 //! - at every control tick the world publishes [`RobotPoses`] (true poses and twists: the
 //!   agents' localisation) and a [`ClockTick`] with `is_control_tick = true`, then wakes every
-//!   live agent once;
+//!   live agent once: it rings the run's clock bell (one system call for the agents that wait on
+//!   it, [`bus::presence`]) and notifies the others (agents behind a bridge);
 //! - lockstep: the world waits until every live agent has sent [`TickDone`] with that tick
 //!   number (agents wake the world after sending it), then applies the newest
 //!   [`VelocityCommand`] of each agent to the following physics ticks; realtime: it paces ticks
@@ -24,7 +25,9 @@
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
+use bus::presence::Presence;
 use bus::wire::LaserScan;
+use bus::wire::ParticipantId;
 use bus::wire::{
     ALL_AGENTS, ClockTick, MAX_PEOPLE, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, PeoplePoses, PersonPose,
     RobotPose, RobotPoses, TickDone, VelocityCommand as WireCommand, WORLD, agent_bit,
@@ -118,6 +121,8 @@ struct Ports {
     /// right after the observer poses: the recorder's progress on those bounds this queue too.
     people_pub: Option<Publisher<PeoplePoses>>,
     clock_pub: Publisher<ClockTick>,
+    /// The run's presence table, for its clock bell.
+    presence: Presence,
     bus: BusNode,
 }
 
@@ -143,7 +148,9 @@ impl Ports {
         let cmd_sub = bus.subscriber::<WireCommand>().map_err(err("command subscriber"))?;
         let waiter = bus.waiter(false).map_err(err("waiter"))?;
         let wakers = bus.wakers();
+        let presence = Presence::open(opts.run_id).map_err(err("presence table"))?;
         Ok(Ports {
+            presence,
             wakers,
             waiter,
             cmd_sub,
@@ -155,6 +162,17 @@ impl Ports {
             clock_pub,
             bus,
         })
+    }
+}
+
+impl Ports {
+    /// Wake `agent` for a clock tick just published and rung: only an agent that does not wait
+    /// on the bell needs its listener notified.
+    fn notify_unless_on_the_bell(&mut self, agent: ParticipantId) -> Result<(), bus::BusError> {
+        match self.presence.listens_to_bell(agent) {
+            true => Ok(()),
+            false => self.wakers.wake(&self.bus, agent),
+        }
     }
 }
 
@@ -256,15 +274,16 @@ impl<'a> Session<'a> {
                 people.send(&self.people, ALL_AGENTS, now, now).map_err(err("send observer people"))?;
             }
             p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+            p.presence.ring();
             for a in 0..self.opts.team as u32 {
                 if self.clock.is_live(a) {
-                    p.wakers.wake(&p.bus, a).map_err(err("wake an agent"))?;
+                    p.notify_unless_on_the_bell(a).map_err(err("wake an agent"))?;
                 } else if (self.world.tick() / self.clock.ticks_per_control())
                     .is_multiple_of(DROPPED_WAKE_EVERY)
                 {
                     // a dropped agent may have been restarted: let it hear the clock now and
                     // then (notifying a dead process's listener is slow: not every tick)
-                    let _ = p.wakers.wake(&p.bus, a);
+                    let _ = p.notify_unless_on_the_bell(a);
                 }
             }
         }
@@ -334,8 +353,9 @@ impl<'a> Session<'a> {
         let p = &mut self.ports;
         p.poses_pub.send(&self.poses, ALL_AGENTS, now, now).map_err(err("send poses"))?;
         p.clock_pub.send(tick, ALL_AGENTS, now, now).map_err(err("send clock tick"))?;
+        p.presence.ring();
         for a in self.clock.missing_agents() {
-            p.wakers.wake(&p.bus, a).map_err(err("wake an agent"))?;
+            p.notify_unless_on_the_bell(a).map_err(err("wake an agent"))?;
         }
         Ok(())
     }
@@ -400,8 +420,9 @@ impl<'a> Session<'a> {
         let p = &mut self.ports;
         p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
         let mut waiting_for: BTreeSet<u32> = self.clock.live_agents().collect();
+        p.presence.ring();
         for &a in &waiting_for {
-            let _ = p.wakers.wake(&p.bus, a);
+            let _ = p.notify_unless_on_the_bell(a);
         }
         let deadline = Instant::now() + FINAL_TICK_GRACE;
         while !waiting_for.is_empty() && Instant::now() < deadline && !self.outcome.interrupted {
