@@ -239,10 +239,11 @@ impl Endpoints {
             scans: bus.scan_subscriber(opts.agent)?,
             commands: bus.publisher()?,
             done: bus.publisher()?,
-            // Broadcasts go on the sender's broadcast lane, so a receiver polls the lanes of the
-            // agents that posted to it, not every team mate's queue on one shared service.
-            coord_out: bus.lane_publisher()?,
-            coord_in: bus.lane_inbox(others_mask)?,
+            // Broadcasts on the one shared service, not on per-sender lanes: receivers poll only
+            // what was posted to them either way, and 32 lane services cost every agent 2.5 MiB
+            // of resident memory for no measurable gain (48 and 128 agents, alternating runs).
+            coord_out: bus.publisher()?,
+            coord_in: bus.inbox()?,
             idle_out: bus.publisher()?,
             idle_in: bus.inbox()?,
             presence: bus::presence::Presence::open(opts.run_id)?,
@@ -341,8 +342,8 @@ impl Endpoints {
                 }
             }?;
             // Post to every agent whose queues now hold the samples: a unicast's receiver, or for
-            // a broadcast every subscriber of the lane (the sender too when it shares its lane,
-            // and receivers a fault left out), so that no queue keeps samples it never polls.
+            // a broadcast every subscriber of the shared service (the sender too, and receivers a
+            // fault left out), so that no queue keeps samples it never polls.
             if report.samples > 0 {
                 let subscribers = if report.hint == WakeHint::DIRECT { receivers } else { self.team_mask };
                 self.presence.post_all(subscribers, report.hint);

@@ -41,6 +41,12 @@
 //!   [`Inbox::drain_ready`] for faulted messages (hint [`WakeHint::EVERYTHING`] to poll every
 //!   queue, or [`Waiter::hint`] to poll only what the wake-ups named).
 //!
+//! The lockstep simulation agents poll less: a sender posts what it published to whom in the
+//! run's presence table ([`presence::Presence::post_all`]) and a receiver polls only the queues
+//! posted to it ([`presence::Presence::take_posted`] as the drain's hint); they wait on the
+//! run's clock bell, which the world rings once per control tick for all of them
+//! ([`presence::Presence::ring`]), instead of their listener.
+//!
 //! Three opt-ins exist because docs/latency.md's figures are measured with them, and only the
 //! latency agents use them (each one's doc says which figure): broadcast lanes
 //! ([`BusNode::lane_publisher`] with [`BusNode::lane_inbox`]), the presence table

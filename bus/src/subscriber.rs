@@ -49,19 +49,6 @@ impl BusNode {
         }
     }
 
-    /// A subscriber on broadcast lane `lane` of `P` (`coordination-lane/<lane>`, see
-    /// [`services::COORDINATION_LANE`]), if the type has lanes: what an observer reads to hear
-    /// the broadcasts of the agents on that lane.
-    pub fn broadcast_lane_subscriber<P: Channel>(
-        &self,
-        lane: u32,
-    ) -> Result<Option<Subscriber<P>>, BusError> {
-        match P::LANES {
-            Some(spec) => self.subscriber_on(&services::lane_name(&spec, lane), &spec).map(Some),
-            None => Ok(None),
-        }
-    }
-
     /// A subscriber on the service `name` with `spec`'s limits.
     pub(crate) fn subscriber_on<P: Payload>(
         &self,

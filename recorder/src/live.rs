@@ -50,8 +50,7 @@ struct Ears {
     /// Only for a scenario with people.
     people: Option<Subscriber<PeoplePoses>>,
     clock: Subscriber<ClockTick>,
-    /// The shared coordination service, the agents' broadcast lanes, then each agent's direct
-    /// lane.
+    /// The shared coordination service, then each agent's direct lane.
     coordination: Vec<Subscriber<Coordination>>,
     idleness: Subscriber<IdlenessBroadcast>,
     scans: Vec<Subscriber<LaserScan>>,
@@ -62,12 +61,6 @@ impl Ears {
         // The harness handles SIGINT/SIGTERM itself; this node leaves them alone.
         let node = BusNode::open_with_own_signals(setup.run_id, setup.team, RECORDER)?;
         let mut coordination = vec![node.subscriber::<Coordination>()?];
-        let mut lanes = bus::services::broadcast_lanes_of(bus::wire::AgentSet::first(setup.team));
-        while lanes != 0 {
-            let lane = lanes.trailing_zeros();
-            lanes &= lanes - 1;
-            coordination.extend(node.broadcast_lane_subscriber::<Coordination>(lane)?);
-        }
         if reads_direct_lanes(setup.team) {
             for a in 0..setup.team as u32 {
                 coordination.extend(node.direct_subscriber::<Coordination>(a)?);
