@@ -21,9 +21,13 @@
 //! them every wake-up, never overflow in normal use:
 //! - latest-value streams (poses, scans, clock) keep a short queue: only the newest matters;
 //! - one-per-agent-per-tick streams (tick-done, commands) hold several ticks of a full team;
-//! - coordination holds 256 samples per receiver: a negotiation round of a whole team puts at
-//!   most one announce, one offer and one award per agent in a receiver's queue per tick; the
-//!   same holds for each agent's direct lane (`coordination-to/<agent>`).
+//! - coordination holds 64 samples per sender and receiver (iceoryx2 gives every publisher-
+//!   subscriber pair its own queue of the buffer size): one sender puts a few messages per tick
+//!   in a receiver's queue (an announce, an offer, an award, a task completion of up to 32
+//!   arcs per sample), and a receiver polls it by the next tick; the same holds for each agent's
+//!   direct lane (`coordination-to/<agent>`). Each queue is mapped by both ends, so its depth
+//!   is resident memory paid team x team times: at 128 agents 256-deep queues took 15 MiB of
+//!   each agent's 42 (docs/performance.md, "Agent memory").
 
 use core::fmt;
 
@@ -272,7 +276,7 @@ pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",
     publishers: Limit::Participants,
     subscribers: Limit::Participants,
-    buffer_size: 256,
+    buffer_size: 64,
 };
 /// Direct coordination: one service per agent, `coordination-to/<agent>`: any agent -> that
 /// agent, for coordination samples with exactly one receiver (offers, acks, bids, "no offer"), so
@@ -282,7 +286,7 @@ pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
     name: "coordination-to",
     publishers: Limit::Participants,
     subscribers: Limit::Fixed(3),
-    buffer_size: 256,
+    buffer_size: 64,
 };
 /// Agents' broadcast lanes: [`BROADCAST_LANES`] services, `coordination-lane/<k>`, agent `a`
 /// broadcasting on lane `a % BROADCAST_LANES` (announces, awards, task-completes: samples with

@@ -191,9 +191,10 @@ fn ten_thousand_messages_with_30_percent_loss_arrive_exactly_as_counted() {
     world.step(&[1], false);
     let mut injector =
         FaultInjector::new(&model(FaultConfig::from_options(Some(0.3), None, None).unwrap()), 11, WORLD);
-    for batch in 0..100u32 {
-        for i in 0..100u32 {
-            let offer = Coordination::Offer { task: batch * 100 + i, to: 1, round: 0, offer: f64::from(i) };
+    // 50 a tick from one sender: within its queue to the receiver (64 deep).
+    for batch in 0..200u32 {
+        for i in 0..50u32 {
+            let offer = Coordination::Offer { task: batch * 50 + i, to: 1, round: 0, offer: f64::from(i) };
             world.send(&mut injector, &offer, agent_bit(1));
         }
         world.step(&[1], false);
@@ -261,9 +262,10 @@ fn ack_only_loss_drops_acknowledgements_and_nothing_else() {
         Coordination::NotYou { task: 1, winner: 0, round: 0, winner_offer: 2.0 },
         Coordination::complete(1, 5, 12.0, &[WireArc { arc: 4, a: 1, b: 2, last: 2, phi: 2 }]),
     ];
-    for _ in 0..10 {
+    // 50 samples a tick from one sender: within one queue (a sender-receiver pair's, 64 deep).
+    for _ in 0..20 {
         for m in &messages {
-            for _ in 0..20 {
+            for _ in 0..10 {
                 world.send(&mut injector, m, agent_bit(3));
             }
         }
