@@ -6,6 +6,14 @@
 //! tested only against the beams inside its angular span as seen from the sensor. Spans come from
 //! a cheap polynomial atan2, padded so no beam is ever missed; the intersection itself is exact
 //! (slab test for boxes, quadratic for discs). Nothing allocates after the first scan.
+//!
+//! Occlusion: the beams are also grouped into [`BINS`] direction bins (by a division-only
+//! pseudo-angle), each holding the longest range among its beams. A wall rectangle whose
+//! distance is at least the longest range of every bin its directions fall in cannot shorten
+//! any beam, so it is skipped before its span is computed; inside a span, a beam already shorter
+//! than the rectangle's distance is not tested. Both skips only leave out tests that could not
+//! change the result: the ranges are bit for bit those of the plain scan (kept in test builds as
+//! `reference`, which the tests compare against).
 
 use crate::walls::Rect;
 
@@ -64,6 +72,12 @@ impl BeamTable {
     /// Direction of beam `i` for a robot facing `heading`.
     pub fn direction(&self, i: usize, heading: f32) -> [f32; 2] {
         let (s, c) = heading.sin_cos();
+        self.rotated(i, s, c)
+    }
+
+    /// Beam `i` turned by the angle whose sine and cosine are `s`, `c` (the same operations as
+    /// [`BeamTable::direction`], with the heading's sine and cosine taken once per scan).
+    fn rotated(&self, i: usize, s: f32, c: f32) -> [f32; 2] {
         let [x, y] = self.rel[i];
         [c * x - s * y, s * x + c * y]
     }
@@ -144,6 +158,112 @@ pub struct ScanScratch {
     epoch: u32,
     dirs: Vec<[f32; 2]>,
     inv: Vec<[f32; 2]>,
+    bins: Bins,
+}
+
+/// Number of direction bins of the occlusion test (at most 128: the dirty set is a `u128`).
+pub const BINS: usize = 64;
+const _: () = assert!(BINS <= 128 && BINS.is_power_of_two());
+/// Bins per pseudo-angle unit (the pseudo-angle runs over [0, 4)).
+const BIN_SCALE: f32 = BINS as f32 / 4.0;
+/// Pseudo-angle padding of a rectangle's bin range. A beam the plain scan tests lies within
+/// `SPAN_PAD` plus the atan2 error (1e-5) and rounding of the rectangle's angular extent, and the
+/// pseudo-angle changes at most as fast as the angle, so twice `SPAN_PAD` covers it.
+const BIN_PAD: f32 = 2.0 * SPAN_PAD;
+/// A slab-test hit lies no nearer than the rectangle's distance times (1 - 11 float epsilons):
+/// rounding of the differences, the reciprocal, the product and of the beam direction's length
+/// (1 +- 5 epsilons). The occlusion tests use a margin 100 times wider.
+const NEAR_MARGIN: f32 = 1e-4;
+
+/// The beams grouped by direction: bin of each beam, the beams of each bin (CSR), the longest
+/// range of each bin, and which bins' longest range is stale.
+struct Bins {
+    of_beam: Vec<u8>,
+    order: Vec<u16>,
+    starts: [u16; BINS + 1],
+    longest: [f32; BINS],
+    dirty: u128,
+}
+
+impl Default for Bins {
+    fn default() -> Bins {
+        Bins { of_beam: Vec::new(), order: Vec::new(), starts: [0; BINS + 1], longest: [0.0; BINS], dirty: 0 }
+    }
+}
+
+impl Bins {
+    /// Sort the beams `dirs` into their bins.
+    fn assign(&mut self, dirs: &[[f32; 2]]) {
+        self.of_beam.clear();
+        self.of_beam.extend(dirs.iter().map(|d| bin_of(pseudo_angle(d[0], d[1]))));
+        let mut counts = [0u16; BINS];
+        for &b in &self.of_beam {
+            counts[b as usize] += 1;
+        }
+        let mut sum = 0u16;
+        for (b, c) in counts.iter().enumerate() {
+            self.starts[b] = sum;
+            sum += c;
+        }
+        self.starts[BINS] = sum;
+        let mut next = self.starts;
+        self.order.clear();
+        self.order.resize(dirs.len(), 0);
+        for (i, &b) in self.of_beam.iter().enumerate() {
+            self.order[next[b as usize] as usize] = i as u16;
+            next[b as usize] += 1;
+        }
+    }
+
+    /// Recompute the longest range of every bin from `out`.
+    fn refresh_all(&mut self, out: &[f32]) {
+        self.dirty = u128::MAX;
+        for b in 0..BINS {
+            self.refresh(b, out);
+        }
+    }
+
+    /// The longest range of bin `b`, recomputed from `out` if stale.
+    fn refresh(&mut self, b: usize, out: &[f32]) -> f32 {
+        if self.dirty & (1 << b) != 0 {
+            let beams = &self.order[self.starts[b] as usize..self.starts[b + 1] as usize];
+            self.longest[b] = beams.iter().fold(0.0f32, |m, &i| m.max(out[i as usize]));
+            self.dirty &= !(1 << b);
+        }
+        self.longest[b]
+    }
+
+    /// The longest range over all beams (the same value as folding `out` with `max`).
+    fn longest_of_all(&mut self, out: &[f32]) -> f32 {
+        (0..BINS).fold(0.0f32, |m, b| m.max(self.refresh(b, out)))
+    }
+
+    /// The longest range over the bins `lo..=hi` (bin numbers taken modulo [`BINS`]).
+    fn longest_in(&mut self, lo: i32, hi: i32, out: &[f32]) -> f32 {
+        let (lo, hi) = if hi - lo + 1 >= BINS as i32 { (0, BINS as i32 - 1) } else { (lo, hi) };
+        (lo..=hi).fold(0.0f32, |m, b| m.max(self.refresh((b & (BINS as i32 - 1)) as usize, out)))
+    }
+
+    fn mark(&mut self, beam: usize) {
+        self.dirty |= 1 << self.of_beam[beam];
+    }
+}
+
+/// A monotone stand-in for the direction angle of (x, y), in [0, 4) counter-clockwise from +x
+/// (one division, no trigonometry); opposite directions differ by exactly 2. NaN for (0, 0).
+fn pseudo_angle(x: f32, y: f32) -> f32 {
+    let r = y / (x.abs() + y.abs());
+    if x >= 0.0 { if y >= 0.0 { r } else { 4.0 + r } } else { 2.0 - r }
+}
+
+fn bin_of(pseudo: f32) -> u8 {
+    (floor_i32(pseudo * BIN_SCALE).clamp(0, BINS as i32 - 1)) as u8
+}
+
+/// `x.floor()` as an integer for |x| < 2^31 (the library floorf is a call on baseline x86-64).
+fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t - i32::from((t as f32) > x)
 }
 
 /// Where a scan is taken from: the sensor's position and heading, and the disc of the robot
@@ -174,33 +294,41 @@ pub fn scan(
     let Viewpoint { origin, heading, own_disc: skip_disc } = from;
     let n = beams.beams.min(out.len());
     let range = beams.range;
-    out[..n].fill(range);
-    scratch.dirs.clear();
-    scratch.inv.clear();
+    let out = &mut out[..n];
+    out.fill(range);
+    let ScanScratch { stamp, epoch, dirs, inv: invs, bins } = scratch;
+    dirs.clear();
+    invs.clear();
+    let (s, c) = heading.sin_cos();
     for i in 0..n {
-        let d = beams.direction(i, heading);
-        scratch.dirs.push(d);
-        scratch.inv.push([inv(d[0]), inv(d[1])]);
+        let d = beams.rotated(i, s, c);
+        dirs.push(d);
+        invs.push([inv(d[0]), inv(d[1])]);
     }
-    if scratch.stamp.len() < index.rects.len() {
-        scratch.stamp.resize(index.rects.len(), 0);
+    bins.assign(dirs);
+    if stamp.len() < index.rects.len() {
+        stamp.resize(index.rects.len(), 0);
     }
-    scratch.epoch = scratch.epoch.wrapping_add(1);
-    if scratch.epoch == 0 {
-        scratch.stamp.fill(0);
-        scratch.epoch = 1;
+    *epoch = epoch.wrapping_add(1);
+    if *epoch == 0 {
+        stamp.fill(0);
+        *epoch = 1;
     }
-    let epoch = scratch.epoch;
+    let epoch = *epoch;
     let ctx = Ctx { origin, heading, beams, n };
     // dynamic obstacles first (few), so the static rings below can stop early
     for r in dynamic.rects {
-        rect_beams(&ctx, r, &scratch.inv, out);
+        let dist = r.distance(origin);
+        if dist < range {
+            rect_beams(&ctx, r, dist, invs, bins, out);
+        }
     }
     for (k, d) in dynamic.discs.iter().enumerate() {
         if Some(k) != skip_disc {
-            disc_beams(&ctx, d, &scratch.dirs, out);
+            disc_beams(&ctx, d, dirs, out);
         }
     }
+    bins.refresh_all(out);
     // static walls: buckets in rings of growing Chebyshev distance around the sensor's bucket;
     // stop once the ring is farther than the longest beam so far (everything beyond is hidden)
     let (x0, y0) = index.bucket_of([origin[0] - range, origin[1] - range]);
@@ -215,8 +343,7 @@ pub fn scan(
             let hi_y = index.origin[1] + (cy + k) as f32 * index.cell;
             let ring_distance =
                 (origin[0] - lo_x).min(hi_x - origin[0]).min(origin[1] - lo_y).min(hi_y - origin[1]);
-            let longest = out[..n].iter().copied().fold(0.0f32, f32::max);
-            if ring_distance >= longest {
+            if ring_distance >= bins.longest_of_all(out) {
                 break;
             }
         }
@@ -226,12 +353,12 @@ pub fn scan(
             let mut visit = |bx: usize| {
                 let b = by * index.nx + bx;
                 for &id in &index.items[index.starts[b] as usize..index.starts[b + 1] as usize] {
-                    let slot = &mut scratch.stamp[id as usize];
+                    let slot = &mut stamp[id as usize];
                     if *slot == epoch {
                         continue;
                     }
                     *slot = epoch;
-                    rect_beams(&ctx, &index.rects[id as usize], &scratch.inv, out);
+                    static_rect(&ctx, &index.rects[id as usize], invs, bins, out);
                 }
             };
             // an edge row of the ring is all of it; the other rows only its two end columns
@@ -247,6 +374,47 @@ pub fn scan(
             }
         }
     }
+}
+
+/// A static wall rectangle: out of range, hidden (see [`occluded`]) or [`rect_beams`].
+fn static_rect(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], bins: &mut Bins, out: &mut [f32]) {
+    let dist = r.distance(ctx.origin);
+    if dist >= ctx.beams.range {
+        return;
+    }
+    if dist > 0.0 && occluded(ctx.origin, r, dist * (1.0 - NEAR_MARGIN), bins, out) {
+        return;
+    }
+    rect_beams(ctx, r, dist, inv, bins, out);
+}
+
+/// Is every beam that could meet `r` (seen from `p`) already no longer than `near` (a lower
+/// bound of any hit's distance)? Then testing `r` could not shorten a beam. `r` must not
+/// contain `p`.
+fn occluded(p: [f32; 2], r: &Rect, near: f32, bins: &mut Bins, out: &[f32]) -> bool {
+    let xs = [r.min[0] - p[0], r.max[0] - p[0]];
+    let ys = [r.min[1] - p[1], r.max[1] - p[1]];
+    let first = pseudo_angle(xs[0], ys[0]);
+    let (mut lo, mut hi) = (0.0f32, 0.0f32);
+    for (x, y) in [(xs[1], ys[0]), (xs[0], ys[1]), (xs[1], ys[1])] {
+        // corners are less than half a turn apart (the box lies on one side of a line
+        // through p), so the difference wraps into (-2, 2)
+        let mut d = pseudo_angle(x, y) - first;
+        if d > 2.0 {
+            d -= 4.0;
+        } else if d < -2.0 {
+            d += 4.0;
+        }
+        lo = lo.min(d);
+        hi = hi.max(d);
+    }
+    // near half a turn the wrap above is ambiguous (the sensor is right at a long face): test it
+    let width = hi - lo;
+    if width.is_nan() || width >= 1.9 {
+        return false;
+    }
+    let (lo, hi) = (first + lo - BIN_PAD, first + hi + BIN_PAD);
+    bins.longest_in(floor_i32(lo * BIN_SCALE), floor_i32(hi * BIN_SCALE), out) <= near
 }
 
 struct Ctx<'a> {
@@ -275,7 +443,7 @@ fn for_beams_in_span(ctx: &Ctx<'_>, lo: f32, hi: f32, mut f: impl FnMut(usize)) 
         }
         return;
     }
-    let t_lo = (lo - ctx.heading - b.start).rem_euclid(TAU);
+    let t_lo = rem_tau(lo - ctx.heading - b.start);
     let span = hi - lo;
     for shift in [0.0, -TAU] {
         let a = t_lo + shift;
@@ -283,12 +451,9 @@ fn for_beams_in_span(ctx: &Ctx<'_>, lo: f32, hi: f32, mut f: impl FnMut(usize)) 
         if z < 0.0 {
             continue;
         }
-        let i0 = (a / b.step).ceil().max(0.0) as usize;
-        let i1f = (z / b.step).floor();
-        if i1f < 0.0 {
-            continue;
-        }
-        let i1 = (i1f as usize).min(ctx.n.saturating_sub(1));
+        let i0 = ceil_index(a / b.step);
+        // z >= 0 (or NaN) here, so floor(z / step) is never negative and the cast truncates it
+        let i1 = ((z / b.step) as usize).min(ctx.n.saturating_sub(1));
         for i in i0..=i1 {
             if i < ctx.n {
                 f(i);
@@ -297,17 +462,17 @@ fn for_beams_in_span(ctx: &Ctx<'_>, lo: f32, hi: f32, mut f: impl FnMut(usize)) 
     }
 }
 
-fn rect_beams(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], out: &mut [f32]) {
+/// Shorten the beams that meet `r`, at distance `dist` (< range) from the sensor.
+fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dist: f32, inv: &[[f32; 2]], bins: &mut Bins, out: &mut [f32]) {
     let p = ctx.origin;
-    let dist = r.distance(p);
-    if dist >= ctx.beams.range {
-        return;
-    }
     if dist == 0.0 {
         // the sensor is inside this box: every beam reads 0
         out[..ctx.n].fill(0.0);
+        bins.dirty = u128::MAX;
         return;
     }
+    // no hit is nearer than this: a beam already as short is left untested
+    let near = dist * (1.0 - NEAR_MARGIN);
     let c = r.centre();
     let psi = fast_atan2(c[1] - p[1], c[0] - p[0]);
     let (s, co) = psi.sin_cos();
@@ -321,6 +486,9 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], out: &mut [f32]) {
         hi = hi.max(a);
     }
     for_beams_in_span(ctx, psi + lo - SPAN_PAD, psi + hi + SPAN_PAD, |i| {
+        if out[i] <= near {
+            return;
+        }
         let [ix, iy] = inv[i];
         let tx1 = (r.min[0] - p[0]) * ix;
         let tx2 = (r.max[0] - p[0]) * ix;
@@ -332,6 +500,7 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], out: &mut [f32]) {
             let t = t_in.max(0.0);
             if t < out[i] {
                 out[i] = t;
+                bins.mark(i);
             }
         }
     });
@@ -370,6 +539,33 @@ fn wrap_pi(a: f32) -> f32 {
     (a + PI).rem_euclid(TAU) - PI
 }
 
+/// `x.rem_euclid(TAU)`, bit for bit, without the library fmodf call for |x| < 2 tau: there fmod
+/// is `x` or `x - TAU`, and `x - TAU` is exact for x in [tau, 2 tau] (Sterbenz).
+fn rem_tau(x: f32) -> f32 {
+    use std::f32::consts::TAU;
+    if (0.0..TAU).contains(&x) {
+        x
+    } else if x < 0.0 && x > -TAU {
+        x + TAU
+    } else if (TAU..2.0 * TAU).contains(&x) {
+        x - TAU
+    } else {
+        x.rem_euclid(TAU)
+    }
+}
+
+/// `x.ceil().max(0.0) as usize`, bit for bit, without the library ceilf call.
+fn ceil_index(x: f32) -> usize {
+    if x.is_nan() || x <= 0.0 {
+        return 0; // also NaN, as `NaN.max(0.0)` is 0
+    }
+    if x >= 8_388_608.0 {
+        return x as usize; // 2^23 and above every f32 is an integer
+    }
+    let t = x as usize;
+    if (t as f32) < x { t + 1 } else { t }
+}
+
 /// atan2 with a max error of about 1e-5 rad (a minimax polynomial on [0, 1]).
 pub fn fast_atan2(y: f32, x: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
@@ -392,8 +588,13 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
 }
 
 #[cfg(test)]
+mod reference;
+
+#[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     #[test]
     fn fast_atan2_is_close() {
@@ -425,5 +626,129 @@ mod tests {
         for (got, want) in out.iter().zip([2.0, 0.5, 2.0, 0.5]) {
             assert!((got - want).abs() < 1e-5, "{out:?}");
         }
+    }
+
+    /// Values around every boundary of the fast paths, and a spread of ordinary ones.
+    fn awkward_floats() -> Vec<f32> {
+        use std::f32::consts::TAU;
+        let mut v = vec![0.0, -0.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE, 1e-40];
+        for edge in [TAU, 2.0 * TAU, 3.0 * TAU, 8_388_608.0, 1.0, 2.0, 359.0, 360.0] {
+            for e in [edge, -edge] {
+                let up = f32::from_bits(e.to_bits() + 1);
+                let down = f32::from_bits(e.to_bits() - 1);
+                v.extend([e, up, down]);
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        v.extend((0..200_000).map(|_| rng.random_range(-30.0f32..30.0)));
+        v.extend((0..1000).map(|_| rng.random_range(-400.0f32..400.0)));
+        v
+    }
+
+    #[test]
+    fn rem_tau_and_ceil_index_equal_the_library_bit_for_bit() {
+        for x in awkward_floats() {
+            let want = x.rem_euclid(std::f32::consts::TAU);
+            assert_eq!(
+                rem_tau(x).to_bits(),
+                want.to_bits(),
+                "rem_tau({x:e}) = {:e}, want {want:e}",
+                rem_tau(x)
+            );
+            assert_eq!(ceil_index(x), x.ceil().max(0.0) as usize, "ceil_index({x:e})");
+            if x.is_nan() || x >= 0.0 {
+                // the truncating cast that replaced floor() where the value is not negative
+                assert_eq!(x as usize, x.floor() as usize, "floor({x:e})");
+            }
+        }
+    }
+
+    #[test]
+    fn pseudo_angle_is_monotone_over_the_turn() {
+        let mut last = -1.0;
+        for i in 0..100_000 {
+            let a = i as f64 / 100_000.0 * std::f64::consts::TAU;
+            let pa = pseudo_angle(a.cos() as f32, a.sin() as f32);
+            assert!((0.0..=4.0).contains(&pa) && pa >= last, "angle {a}: {pa} after {last}");
+            last = pa;
+        }
+    }
+
+    /// Many viewpoints on Cumberland (in free space, right at wall faces and corners, inside
+    /// walls, among discs and moving boxes, any heading), three beam tables and three bucket
+    /// sizes: the fast scan's ranges are the plain scan's, bit for bit.
+    #[test]
+    fn fast_scan_equals_the_plain_scan_bit_for_bit() {
+        let s = scenario::embedded::find("cumberland").unwrap().load().unwrap();
+        let walls = crate::walls::merge_blocked_cells(&s.map);
+        let tau = std::f32::consts::TAU;
+        let tables =
+            [BeamTable::new(360, tau, 10.0), BeamTable::new(64, 1.0, 3.5), BeamTable::new(1, 0.0, 6.0)];
+        let mut rng = ChaCha8Rng::seed_from_u64(25);
+        let (w, h) =
+            (s.map.width as f32 * s.map.resolution as f32, s.map.height as f32 * s.map.resolution as f32);
+        let o = [s.map.origin[0] as f32, s.map.origin[1] as f32];
+        let (mut fast, mut plain) = (ScanScratch::default(), ScanScratch::default());
+        let (mut a, mut b) = (vec![0.0f32; 360], vec![0.0f32; 360]);
+        let (mut compared, mut differing) = (0usize, Vec::new());
+        for cell in [1.0, 0.5, 2.5] {
+            let index = StaticIndex::new(walls.clone(), cell);
+            for k in 0..4000 {
+                let origin = match k % 4 {
+                    // a wall face or corner, exactly or a hair off it
+                    0 | 1 => {
+                        let r = walls[rng.random_range(0..walls.len())];
+                        let x = [r.min[0], r.max[0], rng.random_range(r.min[0]..=r.max[0])]
+                            [rng.random_range(0..3)];
+                        let y = [r.min[1], r.max[1], rng.random_range(r.min[1]..=r.max[1])]
+                            [rng.random_range(0..3)];
+                        let off = [0.0, 1e-6, -1e-6, 1e-3, 0.2][rng.random_range(0..5)];
+                        [x + off * rng.random_range(-1.0f32..1.0), y + off * rng.random_range(-1.0f32..1.0)]
+                    }
+                    _ => [o[0] + rng.random_range(0.0..w), o[1] + rng.random_range(0.0..h)],
+                };
+                let heading = if k % 8 == 0 {
+                    rng.random_range(-20.0f32..20.0)
+                } else {
+                    rng.random_range(-3.2f32..3.2)
+                };
+                let discs: Vec<Disc> = (0..rng.random_range(0..12))
+                    .map(|_| Disc {
+                        centre: [
+                            origin[0] + rng.random_range(-4.0f32..4.0),
+                            origin[1] + rng.random_range(-4.0f32..4.0),
+                        ],
+                        radius: rng.random_range(0.05f32..0.4),
+                    })
+                    .collect();
+                let boxes: Vec<Rect> = (0..rng.random_range(0..3))
+                    .map(|_| {
+                        let c = [
+                            origin[0] as f64 + rng.random_range(-6.0..6.0),
+                            origin[1] as f64 + rng.random_range(-6.0..6.0),
+                        ];
+                        Rect::from_centre(c, [rng.random_range(0.1..3.0), rng.random_range(0.1..3.0)])
+                    })
+                    .collect();
+                let scene = DynamicScene { rects: &boxes, discs: &discs };
+                let own = (!discs.is_empty()).then(|| rng.random_range(0..discs.len()));
+                let from = Viewpoint { origin, heading, own_disc: own };
+                for t in &tables {
+                    scan(&index, &scene, from, t, &mut fast, &mut a);
+                    reference::scan(&index, &scene, from, t, &mut plain, &mut b);
+                    compared += 1;
+                    let n = t.beams;
+                    if a[..n].iter().zip(&b[..n]).any(|(x, y)| x.to_bits() != y.to_bits()) {
+                        differing.push((cell, origin, heading, n));
+                    }
+                }
+            }
+        }
+        assert!(
+            differing.is_empty(),
+            "{} of {compared} scans differ, e.g. {:?}",
+            differing.len(),
+            &differing[..differing.len().min(5)]
+        );
     }
 }
