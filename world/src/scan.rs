@@ -34,6 +34,7 @@ pub struct BeamTable {
     pub beams: usize,
     pub range: f32,
     rel: Vec<[f32; 2]>,
+    groups: BeamGroups,
 }
 
 impl BeamTable {
@@ -55,13 +56,14 @@ impl BeamTable {
         } else {
             -fov / 2.0
         };
-        let rel = (0..beams)
+        let rel: Vec<[f32; 2]> = (0..beams)
             .map(|i| {
                 let a = start + i as f32 * step;
                 [a.cos(), a.sin()]
             })
             .collect();
-        BeamTable { start, step, beams, range, rel }
+        let groups = BeamGroups::new(&rel);
+        BeamTable { start, step, beams, range, rel, groups }
     }
 
     /// Angle of beam `i` relative to the heading.
@@ -156,14 +158,16 @@ impl StaticIndex {
 pub struct ScanScratch {
     stamp: Vec<u32>,
     epoch: u32,
+    /// Rectangles of the current ring not seen before in this scan.
+    fresh: Vec<u32>,
     dirs: Vec<[f32; 2]>,
     inv: Vec<[f32; 2]>,
     bins: Bins,
 }
 
-/// Number of direction bins of the occlusion test (at most 128: the dirty set is a `u128`).
+/// Number of direction bins of the occlusion test (at most 64: the stale set is a `u64`).
 pub const BINS: usize = 64;
-const _: () = assert!(BINS <= 128 && BINS.is_power_of_two());
+const _: () = assert!(BINS <= 64 && BINS.is_power_of_two());
 /// Bins per pseudo-angle unit (the pseudo-angle runs over [0, 4)).
 const BIN_SCALE: f32 = BINS as f32 / 4.0;
 /// Pseudo-angle padding of a rectangle's bin range. A beam the plain scan tests lies within
@@ -175,77 +179,99 @@ const BIN_PAD: f32 = 2.0 * SPAN_PAD;
 /// (1 +- 5 epsilons). The occlusion tests use a margin 100 times wider.
 const NEAR_MARGIN: f32 = 1e-4;
 
-/// The beams grouped by direction: bin of each beam, the beams of each bin (CSR), the longest
-/// range of each bin, and which bins' longest range is stale.
-struct Bins {
+/// The beams of a table grouped by direction relative to the heading: bin of each beam and the
+/// beams of each bin (CSR).
+#[derive(Clone, Debug)]
+struct BeamGroups {
     of_beam: Vec<u8>,
     order: Vec<u16>,
     starts: [u16; BINS + 1],
+}
+
+impl BeamGroups {
+    fn new(rel: &[[f32; 2]]) -> BeamGroups {
+        let of_beam: Vec<u8> = rel.iter().map(|d| bin_of(pseudo_angle(d[0], d[1]))).collect();
+        let mut starts = [0u16; BINS + 1];
+        for &b in &of_beam {
+            starts[b as usize + 1] += 1;
+        }
+        for b in 0..BINS {
+            starts[b + 1] += starts[b];
+        }
+        let mut next = starts;
+        let mut order = vec![0u16; rel.len()];
+        for (i, &b) in of_beam.iter().enumerate() {
+            order[next[b as usize] as usize] = i as u16;
+            next[b as usize] += 1;
+        }
+        BeamGroups { of_beam, order, starts }
+    }
+}
+
+/// The longest range of each direction bin during a scan, and which of them are stale.
+struct Bins {
     longest: [f32; BINS],
-    dirty: u128,
+    dirty: u64,
 }
 
 impl Default for Bins {
     fn default() -> Bins {
-        Bins { of_beam: Vec::new(), order: Vec::new(), starts: [0; BINS + 1], longest: [0.0; BINS], dirty: 0 }
+        Bins { longest: [0.0; BINS], dirty: 0 }
     }
 }
 
 impl Bins {
-    /// Sort the beams `dirs` into their bins.
-    fn assign(&mut self, dirs: &[[f32; 2]]) {
-        self.of_beam.clear();
-        self.of_beam.extend(dirs.iter().map(|d| bin_of(pseudo_angle(d[0], d[1]))));
-        let mut counts = [0u16; BINS];
-        for &b in &self.of_beam {
-            counts[b as usize] += 1;
-        }
-        let mut sum = 0u16;
-        for (b, c) in counts.iter().enumerate() {
-            self.starts[b] = sum;
-            sum += c;
-        }
-        self.starts[BINS] = sum;
-        let mut next = self.starts;
-        self.order.clear();
-        self.order.resize(dirs.len(), 0);
-        for (i, &b) in self.of_beam.iter().enumerate() {
-            self.order[next[b as usize] as usize] = i as u16;
-            next[b as usize] += 1;
-        }
-    }
-
     /// Recompute the longest range of every bin from `out`.
-    fn refresh_all(&mut self, out: &[f32]) {
-        self.dirty = u128::MAX;
+    fn refresh_all(&mut self, g: &BeamGroups, out: &[f32]) {
+        self.dirty = u64::MAX;
         for b in 0..BINS {
-            self.refresh(b, out);
+            self.refresh(g, b, out);
         }
     }
 
     /// The longest range of bin `b`, recomputed from `out` if stale.
-    fn refresh(&mut self, b: usize, out: &[f32]) -> f32 {
+    fn refresh(&mut self, g: &BeamGroups, b: usize, out: &[f32]) -> f32 {
         if self.dirty & (1 << b) != 0 {
-            let beams = &self.order[self.starts[b] as usize..self.starts[b + 1] as usize];
-            self.longest[b] = beams.iter().fold(0.0f32, |m, &i| m.max(out[i as usize]));
-            self.dirty &= !(1 << b);
+            self.recompute(g, b, out);
         }
         self.longest[b]
     }
 
-    /// The longest range over all beams (the same value as folding `out` with `max`).
-    fn longest_of_all(&mut self, out: &[f32]) -> f32 {
-        (0..BINS).fold(0.0f32, |m, b| m.max(self.refresh(b, out)))
+    /// Beams past the end of `out` (a caller's buffer shorter than the table) are not scanned
+    /// and count as 0.
+    fn recompute(&mut self, g: &BeamGroups, b: usize, out: &[f32]) {
+        let beams = &g.order[g.starts[b] as usize..g.starts[b + 1] as usize];
+        self.longest[b] =
+            beams.iter().fold(0.0f32, |m, &i| m.max(out.get(i as usize).copied().unwrap_or(0.0)));
+        self.dirty &= !(1 << b);
+    }
+
+    /// The longest range over all beams (the same value as folding `out` with `max`, up to the
+    /// sign of a zero).
+    fn longest_of_all(&mut self, g: &BeamGroups, out: &[f32]) -> f32 {
+        let mut stale = self.dirty & (u64::MAX >> (64 - BINS));
+        while stale != 0 {
+            self.recompute(g, stale.trailing_zeros() as usize, out);
+            stale &= stale - 1;
+        }
+        // four running maxima, so the maxss chain is not one long dependency
+        let mut m = [0.0f32; 4];
+        for c in self.longest.chunks_exact(4) {
+            for k in 0..4 {
+                m[k] = m[k].max(c[k]);
+            }
+        }
+        m[0].max(m[1]).max(m[2].max(m[3]))
     }
 
     /// The longest range over the bins `lo..=hi` (bin numbers taken modulo [`BINS`]).
-    fn longest_in(&mut self, lo: i32, hi: i32, out: &[f32]) -> f32 {
+    fn longest_in(&mut self, g: &BeamGroups, lo: i32, hi: i32, out: &[f32]) -> f32 {
         let (lo, hi) = if hi - lo + 1 >= BINS as i32 { (0, BINS as i32 - 1) } else { (lo, hi) };
-        (lo..=hi).fold(0.0f32, |m, b| m.max(self.refresh((b & (BINS as i32 - 1)) as usize, out)))
+        (lo..=hi).fold(0.0f32, |m, b| m.max(self.refresh(g, (b & (BINS as i32 - 1)) as usize, out)))
     }
 
-    fn mark(&mut self, beam: usize) {
-        self.dirty |= 1 << self.of_beam[beam];
+    fn mark(&mut self, g: &BeamGroups, beam: usize) {
+        self.dirty |= 1 << g.of_beam[beam];
     }
 }
 
@@ -296,16 +322,18 @@ pub fn scan(
     let range = beams.range;
     let out = &mut out[..n];
     out.fill(range);
-    let ScanScratch { stamp, epoch, dirs, inv: invs, bins } = scratch;
-    dirs.clear();
-    invs.clear();
+    let ScanScratch { stamp, epoch, fresh, dirs, inv: invs, bins } = scratch;
     let (s, c) = heading.sin_cos();
-    for i in 0..n {
-        let d = beams.rotated(i, s, c);
-        dirs.push(d);
-        invs.push([inv(d[0]), inv(d[1])]);
+    dirs.resize(n, [0.0; 2]);
+    invs.resize(n, [0.0; 2]);
+    for (i, d) in dirs.iter_mut().enumerate() {
+        *d = beams.rotated(i, s, c);
     }
-    bins.assign(dirs);
+    let mut finite = origin[0].is_finite() && origin[1].is_finite();
+    for (v, d) in invs.iter_mut().zip(dirs.iter()) {
+        *v = [inv(d[0]), inv(d[1])];
+        finite &= v[0].is_finite() & v[1].is_finite();
+    }
     if stamp.len() < index.rects.len() {
         stamp.resize(index.rects.len(), 0);
     }
@@ -315,7 +343,8 @@ pub fn scan(
         *epoch = 1;
     }
     let epoch = *epoch;
-    let ctx = Ctx { origin, heading, beams, n };
+    let ctx = Ctx { origin, heading, sin_cos: (s, c), finite, beams, n };
+    let groups = &beams.groups;
     // dynamic obstacles first (few), so the static rings below can stop early
     for r in dynamic.rects {
         let dist = r.distance(origin);
@@ -328,7 +357,7 @@ pub fn scan(
             disc_beams(&ctx, d, dirs, out);
         }
     }
-    bins.refresh_all(out);
+    bins.refresh_all(groups, out);
     // static walls: buckets in rings of growing Chebyshev distance around the sensor's bucket;
     // stop once the ring is farther than the longest beam so far (everything beyond is hidden)
     let (x0, y0) = index.bucket_of([origin[0] - range, origin[1] - range]);
@@ -343,22 +372,23 @@ pub fn scan(
             let hi_y = index.origin[1] + (cy + k) as f32 * index.cell;
             let ring_distance =
                 (origin[0] - lo_x).min(hi_x - origin[0]).min(origin[1] - lo_y).min(hi_y - origin[1]);
-            if ring_distance >= bins.longest_of_all(out) {
+            if ring_distance >= bins.longest_of_all(groups, out) {
                 break;
             }
         }
         let (rx0, rx1) = (cx.saturating_sub(k).max(x0), (cx + k).min(x1));
         let (ry0, ry1) = (cy.saturating_sub(k).max(y0), (cy + k).min(y1));
+        // the ring's rectangles not met yet, in the order the buckets list them
+        fresh.clear();
         for by in ry0..=ry1 {
             let mut visit = |bx: usize| {
                 let b = by * index.nx + bx;
                 for &id in &index.items[index.starts[b] as usize..index.starts[b + 1] as usize] {
                     let slot = &mut stamp[id as usize];
-                    if *slot == epoch {
-                        continue;
+                    if *slot != epoch {
+                        *slot = epoch;
+                        fresh.push(id);
                     }
-                    *slot = epoch;
-                    static_rect(&ctx, &index.rects[id as usize], invs, bins, out);
                 }
             };
             // an edge row of the ring is all of it; the other rows only its two end columns
@@ -373,6 +403,9 @@ pub fn scan(
                 }
             }
         }
+        for &id in fresh.iter() {
+            static_rect(&ctx, &index.rects[id as usize], invs, bins, out);
+        }
     }
 }
 
@@ -382,21 +415,24 @@ fn static_rect(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], bins: &mut Bins, out: 
     if dist >= ctx.beams.range {
         return;
     }
-    if dist > 0.0 && occluded(ctx.origin, r, dist * (1.0 - NEAR_MARGIN), bins, out) {
+    if dist > 0.0 && occluded(ctx, r, dist * (1.0 - NEAR_MARGIN), bins, out) {
         return;
     }
     rect_beams(ctx, r, dist, inv, bins, out);
 }
 
-/// Is every beam that could meet `r` (seen from `p`) already no longer than `near` (a lower
-/// bound of any hit's distance)? Then testing `r` could not shorten a beam. `r` must not
-/// contain `p`.
-fn occluded(p: [f32; 2], r: &Rect, near: f32, bins: &mut Bins, out: &[f32]) -> bool {
-    let xs = [r.min[0] - p[0], r.max[0] - p[0]];
-    let ys = [r.min[1] - p[1], r.max[1] - p[1]];
-    let first = pseudo_angle(xs[0], ys[0]);
+/// Is every beam that could meet `r` (seen from the sensor) already no longer than `near` (a
+/// lower bound of any hit's distance)? Then testing `r` could not shorten a beam. `r` must not
+/// contain the sensor. Corners are turned into the robot's frame, where the beams' bins are
+/// fixed.
+fn occluded(ctx: &Ctx<'_>, r: &Rect, near: f32, bins: &mut Bins, out: &[f32]) -> bool {
+    let (p, (s, c)) = (ctx.origin, ctx.sin_cos);
+    let turn = |x: f32, y: f32| (c * x + s * y, c * y - s * x);
+    let (x0, x1, y0, y1) = (r.min[0] - p[0], r.max[0] - p[0], r.min[1] - p[1], r.max[1] - p[1]);
+    let (fx, fy) = turn(x0, y0);
+    let first = pseudo_angle(fx, fy);
     let (mut lo, mut hi) = (0.0f32, 0.0f32);
-    for (x, y) in [(xs[1], ys[0]), (xs[0], ys[1]), (xs[1], ys[1])] {
+    for (x, y) in [turn(x1, y0), turn(x0, y1), turn(x1, y1)] {
         // corners are less than half a turn apart (the box lies on one side of a line
         // through p), so the difference wraps into (-2, 2)
         let mut d = pseudo_angle(x, y) - first;
@@ -414,12 +450,16 @@ fn occluded(p: [f32; 2], r: &Rect, near: f32, bins: &mut Bins, out: &[f32]) -> b
         return false;
     }
     let (lo, hi) = (first + lo - BIN_PAD, first + hi + BIN_PAD);
-    bins.longest_in(floor_i32(lo * BIN_SCALE), floor_i32(hi * BIN_SCALE), out) <= near
+    bins.longest_in(&ctx.beams.groups, floor_i32(lo * BIN_SCALE), floor_i32(hi * BIN_SCALE), out) <= near
 }
 
 struct Ctx<'a> {
     origin: [f32; 2],
     heading: f32,
+    /// The heading's sine and cosine.
+    sin_cos: (f32, f32),
+    /// The sensor's position and every beam's reciprocal direction are finite.
+    finite: bool,
     beams: &'a BeamTable,
     n: usize,
 }
@@ -468,7 +508,7 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dist: f32, inv: &[[f32; 2]], bins: &mut B
     if dist == 0.0 {
         // the sensor is inside this box: every beam reads 0
         out[..ctx.n].fill(0.0);
-        bins.dirty = u128::MAX;
+        bins.dirty = u64::MAX;
         return;
     }
     // no hit is nearer than this: a beam already as short is left untested
@@ -485,25 +525,52 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dist: f32, inv: &[[f32; 2]], bins: &mut B
         lo = lo.min(a);
         hi = hi.max(a);
     }
-    for_beams_in_span(ctx, psi + lo - SPAN_PAD, psi + hi + SPAN_PAD, |i| {
-        if out[i] <= near {
-            return;
-        }
-        let [ix, iy] = inv[i];
-        let tx1 = (r.min[0] - p[0]) * ix;
-        let tx2 = (r.max[0] - p[0]) * ix;
-        let ty1 = (r.min[1] - p[1]) * iy;
-        let ty2 = (r.max[1] - p[1]) * iy;
-        let t_in = tx1.min(tx2).max(ty1.min(ty2));
-        let t_out = tx1.max(tx2).min(ty1.max(ty2));
-        if t_out >= t_in && t_out >= 0.0 && !t_in.is_nan() {
-            let t = t_in.max(0.0);
-            if t < out[i] {
-                out[i] = t;
-                bins.mark(i);
-            }
-        }
-    });
+    let (lo, hi) = (psi + lo - SPAN_PAD, psi + hi + SPAN_PAD);
+    let q = [r.min[0] - p[0], r.max[0] - p[0], r.min[1] - p[1], r.max[1] - p[1]];
+    let g = &ctx.beams.groups;
+    if ctx.finite {
+        for_beams_in_span(ctx, lo, hi, |i| rect_beam::<true>(i, q, inv[i], near, g, bins, out));
+    } else {
+        for_beams_in_span(ctx, lo, hi, |i| rect_beam::<false>(i, q, inv[i], near, g, bins, out));
+    }
+}
+
+/// Beam `i` against a box (see [`slab`]), unless it is already no longer than `near`.
+#[inline(always)]
+fn rect_beam<const FINITE: bool>(
+    i: usize,
+    q: [f32; 4],
+    inv: [f32; 2],
+    near: f32,
+    g: &BeamGroups,
+    bins: &mut Bins,
+    out: &mut [f32],
+) {
+    if out[i] > near
+        && let Some(t) = slab::<FINITE>(q, inv)
+        && t < out[i]
+    {
+        out[i] = t;
+        bins.mark(g, i);
+    }
+}
+
+/// Slab test of one beam (reciprocal direction `inv`) against a box whose faces are `q` =
+/// [min x, max x, min y, max y] relative to the sensor: the entry distance, if the beam meets it.
+///
+/// `FINITE`: every input is finite and the sensor is outside the box. Then no comparison below
+/// sees a NaN, nor a +0 against a -0 (two zeros would put the sensor on a corner, and a hit's
+/// entry is positive), so plain `<` / `>` selects give exactly what `min` / `max` give, in one
+/// instruction instead of five. Otherwise the NaN-ignoring `min` / `max` are used.
+#[inline(always)]
+fn slab<const FINITE: bool>(q: [f32; 4], inv: [f32; 2]) -> Option<f32> {
+    let min = |a: f32, b: f32| if FINITE { if a < b { a } else { b } } else { a.min(b) };
+    let max = |a: f32, b: f32| if FINITE { if a > b { a } else { b } } else { a.max(b) };
+    let [ix, iy] = inv;
+    let (tx1, tx2, ty1, ty2) = (q[0] * ix, q[1] * ix, q[2] * iy, q[3] * iy);
+    let t_in = max(min(tx1, tx2), min(ty1, ty2));
+    let t_out = min(max(tx1, tx2), max(ty1, ty2));
+    (t_out >= t_in && t_out >= 0.0 && !t_in.is_nan()).then(|| max(t_in, 0.0))
 }
 
 fn disc_beams(ctx: &Ctx<'_>, d: &Disc, dirs: &[[f32; 2]], out: &mut [f32]) {
@@ -674,6 +741,33 @@ mod tests {
         }
     }
 
+    /// The select-based slab test equals the `min` / `max` one for finite inputs with the sensor
+    /// outside the box, sensor on a face's line (a zero offset) included.
+    #[test]
+    fn finite_slab_test_equals_the_nan_safe_one() {
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let pick = |rng: &mut ChaCha8Rng| match rng.random_range(0..6) {
+            0 => 0.0,
+            1 => rng.random_range(-1e-6f32..1e-6),
+            _ => rng.random_range(-12.0f32..12.0),
+        };
+        let mut hits = 0;
+        for _ in 0..400_000 {
+            let (a, b, c, d) = (pick(&mut rng), pick(&mut rng), pick(&mut rng), pick(&mut rng));
+            let q = [a.min(b), a.max(b), c.min(d), c.max(d)];
+            let inside_or_on = q[0] <= 0.0 && q[1] >= 0.0 && q[2] <= 0.0 && q[3] >= 0.0;
+            if inside_or_on || q[0] == q[1] || q[2] == q[3] {
+                continue; // the scan fills 0 for these before any slab test
+            }
+            let angle = rng.random_range(-4.0f32..4.0);
+            let inv = [inv(angle.cos()), inv(angle.sin())];
+            let (fast, safe) = (slab::<true>(q, inv), slab::<false>(q, inv));
+            assert_eq!(fast.map(f32::to_bits), safe.map(f32::to_bits), "q {q:?}, inv {inv:?}");
+            hits += usize::from(safe.is_some());
+        }
+        assert!(hits > 10_000, "{hits} hits");
+    }
+
     /// Many viewpoints on Cumberland (in free space, right at wall faces and corners, inside
     /// walls, among discs and moving boxes, any heading), three beam tables and three bucket
     /// sizes: the fast scan's ranges are the plain scan's, bit for bit.
@@ -682,8 +776,12 @@ mod tests {
         let s = scenario::embedded::find("cumberland").unwrap().load().unwrap();
         let walls = crate::walls::merge_blocked_cells(&s.map);
         let tau = std::f32::consts::TAU;
-        let tables =
-            [BeamTable::new(360, tau, 10.0), BeamTable::new(64, 1.0, 3.5), BeamTable::new(1, 0.0, 6.0)];
+        let tables = [
+            BeamTable::new(360, tau, 10.0),
+            BeamTable::new(64, 1.0, 3.5),
+            BeamTable::new(1, 0.0, 6.0),
+            BeamTable::new(4, tau, 10.0),
+        ];
         let mut rng = ChaCha8Rng::seed_from_u64(25);
         let (w, h) =
             (s.map.width as f32 * s.map.resolution as f32, s.map.height as f32 * s.map.resolution as f32);
@@ -707,10 +805,11 @@ mod tests {
                     }
                     _ => [o[0] + rng.random_range(0.0..w), o[1] + rng.random_range(0.0..h)],
                 };
-                let heading = if k % 8 == 0 {
-                    rng.random_range(-20.0f32..20.0)
-                } else {
-                    rng.random_range(-3.2f32..3.2)
+                // heading 0 puts beams on the axes (infinite reciprocals: the NaN-safe slab test)
+                let heading = match k % 8 {
+                    0 => 0.0,
+                    4 => rng.random_range(-20.0f32..20.0),
+                    _ => rng.random_range(-3.2f32..3.2),
                 };
                 let discs: Vec<Disc> = (0..rng.random_range(0..12))
                     .map(|_| Disc {
