@@ -178,14 +178,22 @@ const BIN_PAD: f32 = 2.0 * SPAN_PAD;
 /// rounding of the differences, the reciprocal, the product and of the beam direction's length
 /// (1 +- 5 epsilons). The occlusion tests use a margin 100 times wider.
 const NEAR_MARGIN: f32 = 1e-4;
+/// From this distance on (m), a rectangle's beams are chosen by pseudo-angle (cheaper than the
+/// atan2 span). The two choices differ only in beams at least `SPAN_PAD` (less the atan2 error)
+/// outside the rectangle's true angular span: at this distance such a beam passes the box by
+/// 0.1 mm or more, 30 times the rounding error of a slab test at 50 m, so it misses both ways.
+/// Nearer, the atan2 span is used.
+const PSEUDO_SPAN_MIN_DIST: f32 = 0.05;
 
-/// The beams of a table grouped by direction relative to the heading: bin of each beam and the
-/// beams of each bin (CSR).
+/// The beams of a table grouped by direction relative to the heading: bin of each beam, the
+/// beams of each bin (CSR), and the beams sorted by pseudo-angle.
 #[derive(Clone, Debug)]
 struct BeamGroups {
     of_beam: Vec<u8>,
     order: Vec<u16>,
     starts: [u16; BINS + 1],
+    by_pseudo: Vec<u16>,
+    pseudo: Vec<f32>,
 }
 
 impl BeamGroups {
@@ -204,7 +212,29 @@ impl BeamGroups {
             order[next[b as usize] as usize] = i as u16;
             next[b as usize] += 1;
         }
-        BeamGroups { of_beam, order, starts }
+        let mut by_pseudo: Vec<u16> = (0..rel.len() as u16).collect();
+        let pa = |i: &u16| pseudo_angle(rel[*i as usize][0], rel[*i as usize][1]);
+        by_pseudo.sort_by(|a, b| pa(a).total_cmp(&pa(b)));
+        let pseudo = by_pseudo.iter().map(pa).collect();
+        BeamGroups { of_beam, order, starts, by_pseudo, pseudo }
+    }
+
+    /// Call `f(i)` for every beam whose pseudo-angle lies in `[lo, hi]` (hi - lo < 4; taken
+    /// modulo 4).
+    fn for_beams_in(&self, lo: f32, hi: f32, mut f: impl FnMut(usize)) {
+        let turns = floor_i32(lo / 4.0) as f32 * 4.0;
+        let (lo, hi) = (lo - turns, hi - turns);
+        let mut run = |a: f32, b: f32| {
+            let i0 = self.pseudo.partition_point(|p| *p < a);
+            let i1 = self.pseudo.partition_point(|p| *p <= b);
+            for &i in &self.by_pseudo[i0..i1.max(i0)] {
+                f(i as usize);
+            }
+        };
+        run(lo, hi);
+        if hi >= 4.0 {
+            run(f32::MIN, hi - 4.0);
+        }
     }
 }
 
@@ -279,7 +309,8 @@ impl Bins {
 /// (one division, no trigonometry); opposite directions differ by exactly 2. NaN for (0, 0).
 fn pseudo_angle(x: f32, y: f32) -> f32 {
     let r = y / (x.abs() + y.abs());
-    if x >= 0.0 { if y >= 0.0 { r } else { 4.0 + r } } else { 2.0 - r }
+    let right = if y >= 0.0 { r } else { 4.0 + r };
+    if x >= 0.0 { right } else { 2.0 - r }
 }
 
 fn bin_of(pseudo: f32) -> u8 {
@@ -349,7 +380,7 @@ pub fn scan(
     for r in dynamic.rects {
         let dist = r.distance(origin);
         if dist < range {
-            rect_beams(&ctx, r, dist, invs, bins, out);
+            rect_beams(&ctx, r, dist, None, invs, bins, out);
         }
     }
     for (k, d) in dynamic.discs.iter().enumerate() {
@@ -415,41 +446,55 @@ fn static_rect(ctx: &Ctx<'_>, r: &Rect, inv: &[[f32; 2]], bins: &mut Bins, out: 
     if dist >= ctx.beams.range {
         return;
     }
-    if dist > 0.0 && occluded(ctx, r, dist * (1.0 - NEAR_MARGIN), bins, out) {
+    let span = if dist > 0.0 { pseudo_span(ctx, r) } else { None };
+    if let Some(span) = span
+        && occluded(ctx, span, dist * (1.0 - NEAR_MARGIN), bins, out)
+    {
         return;
     }
-    rect_beams(ctx, r, dist, inv, bins, out);
+    rect_beams(ctx, r, dist, span.filter(|_| dist >= PSEUDO_SPAN_MIN_DIST), inv, bins, out);
 }
 
-/// Is every beam that could meet `r` (seen from the sensor) already no longer than `near` (a
-/// lower bound of any hit's distance)? Then testing `r` could not shorten a beam. `r` must not
-/// contain the sensor. Corners are turned into the robot's frame, where the beams' bins are
-/// fixed.
-fn occluded(ctx: &Ctx<'_>, r: &Rect, near: f32, bins: &mut Bins, out: &[f32]) -> bool {
+/// The pseudo-angles `(lo, hi)` (in the robot's frame, lo possibly below 0 and hi above 4) that
+/// `r`'s corners span as seen from the sensor, which `r` must not contain; None when that is
+/// ambiguous (nearly half a turn) or not a number.
+fn pseudo_span(ctx: &Ctx<'_>, r: &Rect) -> Option<(f32, f32)> {
     let (p, (s, c)) = (ctx.origin, ctx.sin_cos);
-    let turn = |x: f32, y: f32| (c * x + s * y, c * y - s * x);
     let (x0, x1, y0, y1) = (r.min[0] - p[0], r.max[0] - p[0], r.min[1] - p[1], r.max[1] - p[1]);
-    let (fx, fy) = turn(x0, y0);
-    let first = pseudo_angle(fx, fy);
+    // the four corners side by side (one division for all four where SIMD is used)
+    let (xs, ys) = ([x0, x1, x0, x1], [y0, y0, y1, y1]);
+    let mut pa = [0.0f32; 4];
+    for k in 0..4 {
+        pa[k] = pseudo_angle(c * xs[k] + s * ys[k], c * ys[k] - s * xs[k]);
+    }
     let (mut lo, mut hi) = (0.0f32, 0.0f32);
-    for (x, y) in [turn(x1, y0), turn(x0, y1), turn(x1, y1)] {
+    for a in &pa[1..] {
         // corners are less than half a turn apart (the box lies on one side of a line
         // through p), so the difference wraps into (-2, 2)
-        let mut d = pseudo_angle(x, y) - first;
-        if d > 2.0 {
-            d -= 4.0;
+        let d = a - pa[0];
+        let d = if d > 2.0 {
+            d - 4.0
         } else if d < -2.0 {
-            d += 4.0;
-        }
-        lo = lo.min(d);
-        hi = hi.max(d);
+            d + 4.0
+        } else {
+            d
+        };
+        lo = if d < lo { d } else { lo };
+        hi = if d > hi { d } else { hi };
     }
-    // near half a turn the wrap above is ambiguous (the sensor is right at a long face): test it
+    // near half a turn the wrap above is ambiguous (the sensor is right at a long face)
     let width = hi - lo;
-    if width.is_nan() || width >= 1.9 {
-        return false;
+    if width.is_nan() || width >= 1.9 || pa.iter().any(|a| a.is_nan()) {
+        return None;
     }
-    let (lo, hi) = (first + lo - BIN_PAD, first + hi + BIN_PAD);
+    Some((pa[0] + lo, pa[0] + hi))
+}
+
+/// Is every beam that could meet a rectangle spanning the pseudo-angles `span` already no
+/// longer than `near` (a lower bound of any hit's distance)? Then testing the rectangle could
+/// not shorten a beam.
+fn occluded(ctx: &Ctx<'_>, span: (f32, f32), near: f32, bins: &mut Bins, out: &[f32]) -> bool {
+    let (lo, hi) = (span.0 - BIN_PAD, span.1 + BIN_PAD);
     bins.longest_in(&ctx.beams.groups, floor_i32(lo * BIN_SCALE), floor_i32(hi * BIN_SCALE), out) <= near
 }
 
@@ -502,8 +547,18 @@ fn for_beams_in_span(ctx: &Ctx<'_>, lo: f32, hi: f32, mut f: impl FnMut(usize)) 
     }
 }
 
-/// Shorten the beams that meet `r`, at distance `dist` (< range) from the sensor.
-fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dist: f32, inv: &[[f32; 2]], bins: &mut Bins, out: &mut [f32]) {
+/// Shorten the beams that meet `r`, at distance `dist` (< range) from the sensor. The beams
+/// tested are those within `SPAN_PAD` of `r`'s angular span, by the pseudo-angles `pseudo` of
+/// [`pseudo_span`] if given, else by [`fast_atan2`].
+fn rect_beams(
+    ctx: &Ctx<'_>,
+    r: &Rect,
+    dist: f32,
+    pseudo: Option<(f32, f32)>,
+    inv: &[[f32; 2]],
+    bins: &mut Bins,
+    out: &mut [f32],
+) {
     let p = ctx.origin;
     if dist == 0.0 {
         // the sensor is inside this box: every beam reads 0
@@ -513,6 +568,17 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dist: f32, inv: &[[f32; 2]], bins: &mut B
     }
     // no hit is nearer than this: a beam already as short is left untested
     let near = dist * (1.0 - NEAR_MARGIN);
+    let q = [r.min[0] - p[0], r.max[0] - p[0], r.min[1] - p[1], r.max[1] - p[1]];
+    let g = &ctx.beams.groups;
+    if let Some((lo, hi)) = pseudo {
+        let (lo, hi) = (lo - SPAN_PAD, hi + SPAN_PAD);
+        if ctx.finite {
+            g.for_beams_in(lo, hi, |i| rect_beam::<true>(i, q, inv[i], near, g, bins, out));
+        } else {
+            g.for_beams_in(lo, hi, |i| rect_beam::<false>(i, q, inv[i], near, g, bins, out));
+        }
+        return;
+    }
     let c = r.centre();
     let psi = fast_atan2(c[1] - p[1], c[0] - p[0]);
     let (s, co) = psi.sin_cos();
@@ -526,8 +592,6 @@ fn rect_beams(ctx: &Ctx<'_>, r: &Rect, dist: f32, inv: &[[f32; 2]], bins: &mut B
         hi = hi.max(a);
     }
     let (lo, hi) = (psi + lo - SPAN_PAD, psi + hi + SPAN_PAD);
-    let q = [r.min[0] - p[0], r.max[0] - p[0], r.min[1] - p[1], r.max[1] - p[1]];
-    let g = &ctx.beams.groups;
     if ctx.finite {
         for_beams_in_span(ctx, lo, hi, |i| rect_beam::<true>(i, q, inv[i], near, g, bins, out));
     } else {
