@@ -1,5 +1,6 @@
-//! One physics step, and one round of scans (every robot once, 360-beam laser), for 6, 24 and
-//! 48 robots on Cumberland. Real-time factor = 1 s / (50 steps + 10 scan rounds).
+//! One physics step, and one round of scans (every robot once, 360-beam laser; with the noise
+//! draws, without them, and by the rapier oracle), for 6, 24 and 48 robots on Cumberland.
+//! Real-time factor = 1 s / (50 steps + 10 scan rounds).
 //!
 //! `cargo bench -p world --bench world -- --warm-up-time 1 --measurement-time 3`
 
@@ -40,6 +41,14 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 for r in 0..n {
                     w.scan(r, &mut buf);
+                }
+                std::hint::black_box(&buf);
+            })
+        });
+        c.bench_with_input(BenchmarkId::new("scan_exact_round", n), &n, |b, _| {
+            b.iter(|| {
+                for r in 0..n {
+                    w.scan_exact(r, &mut buf);
                 }
                 std::hint::black_box(&buf);
             })

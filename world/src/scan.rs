@@ -3,17 +3,22 @@
 //! Rapier's ray casts ([`crate::physics::Physics::oracle_scan`]) are the correctness oracle; this
 //! is the fast path. Per scan: one query of a uniform bucket grid over the static wall rectangles
 //! (the buckets overlapping the sensor's range square), then each candidate rectangle or disc is
-//! tested only against the beams inside its angular span as seen from the sensor. Spans come from
-//! a cheap polynomial atan2, padded so no beam is ever missed; the intersection itself is exact
-//! (slab test for boxes, quadratic for discs). Nothing allocates after the first scan.
+//! tested only against the beams inside its angular span as seen from the sensor, padded by
+//! `SPAN_PAD` so no beam is ever missed; the intersection itself is exact (slab test for boxes,
+//! quadratic for discs). Nothing allocates after the first scan.
 //!
-//! Occlusion: the beams are also grouped into [`BINS`] direction bins (by a division-only
-//! pseudo-angle), each holding the longest range among its beams. A wall rectangle whose
-//! distance is at least the longest range of every bin its directions fall in cannot shorten
-//! any beam, so it is skipped before its span is computed; inside a span, a beam already shorter
-//! than the rectangle's distance is not tested. Both skips only leave out tests that could not
-//! change the result: the ranges are bit for bit those of the plain scan (kept in test builds as
-//! `reference`, which the tests compare against).
+//! Spans: a wall rectangle's span comes from a division-only pseudo-angle of its corners, turned
+//! into the robot's frame, where each beam table keeps its beams sorted by pseudo-angle; discs,
+//! moving boxes and walls nearer than `PSEUDO_SPAN_MIN_DIST` use a cheap polynomial atan2.
+//!
+//! Occlusion: the beams are also grouped into [`BINS`] direction bins, each holding the longest
+//! range among its beams. A wall rectangle whose distance is at least the longest range of
+//! every bin its directions fall in cannot shorten any beam, so it is skipped; inside a span, a
+//! beam already shorter than the rectangle's distance is not tested.
+//!
+//! All of this only leaves out tests that could not change the result (each constant below says
+//! why): the ranges are bit for bit those of the plain scan, which test builds keep as
+//! `reference` and compare against.
 
 use crate::walls::Rect;
 
@@ -39,7 +44,7 @@ pub struct BeamTable {
 
 impl BeamTable {
     /// `beams` beams over `fov` radians centred on the heading; a full circle does not repeat
-    /// its first beam at the end.
+    /// its first beam at the end. At most 65,536 beams (scenarios allow 1,024).
     pub fn new(beams: usize, fov: f32, range: f32) -> BeamTable {
         let full = fov >= std::f32::consts::TAU - 1e-6;
         let step = if beams <= 1 {
@@ -176,7 +181,7 @@ const BIN_SCALE: f32 = BINS as f32 / 4.0;
 const BIN_PAD: f32 = 2.0 * SPAN_PAD;
 /// A slab-test hit lies no nearer than the rectangle's distance times (1 - 11 float epsilons):
 /// rounding of the differences, the reciprocal, the product and of the beam direction's length
-/// (1 +- 5 epsilons). The occlusion tests use a margin 100 times wider.
+/// (1 +- 5 epsilons). The occlusion tests use a margin about 75 times wider.
 const NEAR_MARGIN: f32 = 1e-4;
 /// From this distance on (m), a rectangle's beams are chosen by pseudo-angle (cheaper than the
 /// atan2 span). The two choices differ only in beams at least `SPAN_PAD` (less the atan2 error)
