@@ -1,0 +1,42 @@
+//! A range scan allocates nothing once the world has taken one: every robot's scans (noise
+//! included) on Cumberland while the team moves, counted by a global allocator. Alone in its
+//! binary, because the count is process-wide.
+
+use test_support::{CountingAllocator, allocations, count_this_thread};
+use world::World;
+use world::scripted::ScriptedDriver;
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+#[test]
+fn scans_after_the_first_allocate_nothing() {
+    let s = scenario::embedded::find("cumberland").unwrap().load().unwrap();
+    let team = 24;
+    let mut w = World::new(&s, team, 5).unwrap();
+    let mut driver = ScriptedDriver::new(&w, &s.graph, 5);
+    let mut commands = Vec::new();
+    let mut buf = vec![0.0f32; 360];
+    for r in 0..team {
+        w.scan(r, &mut buf);
+    }
+    count_this_thread();
+    let mut scans = 0;
+    let mut allocated = 0;
+    for tick in 0..500 {
+        if tick % 5 == 0 {
+            driver.commands(&w, &mut commands);
+        }
+        w.step_physics(&commands);
+        let before = allocations();
+        for r in 0..team {
+            if w.scan_due(r) {
+                w.scan(r, &mut buf);
+                scans += 1;
+            }
+        }
+        allocated += allocations() - before;
+    }
+    assert!(scans >= 2000, "{scans} scans");
+    assert_eq!(allocated, 0, "{allocated} allocations in {scans} scans");
+}
