@@ -246,7 +246,7 @@ impl Endpoints {
             coord_in: bus.inbox()?,
             idle_out: bus.publisher()?,
             idle_in: bus.inbox()?,
-            presence: bus::presence::Presence::open(opts.run_id)?,
+            presence: Presence::open(opts.run_id)?,
             first_drain: true,
             on_the_bell: !opts.spin
                 && matches!(opts.clock, ClockMode::Lockstep)

@@ -37,7 +37,7 @@ use bus::WakeHint;
 use bus::hosts::HostPlan;
 use bus::presence::Presence;
 use bus::services::{self, run_config};
-use bus::wire::{HARNESS, MAX_AGENTS, ParticipantId, WORLD};
+use bus::wire::{AgentSet, HARNESS, MAX_AGENTS, ParticipantId, WORLD};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::port::listener::Listener;
@@ -542,19 +542,21 @@ impl LocalPresence {
     }
 }
 
-/// Whether a clock sample's bytes are the run's final tick (its `is_final` byte, read as a
-/// byte: no unsafe view of foreign bytes as a `bool`).
-/// The lane a republished sample of `route` is posted as to its receivers (coordination and
-/// idleness only: the other routes are read every tick).
-fn posted_lane(route: Route, sender: ParticipantId) -> Option<WakeHint> {
+/// What a republished sample of `route` is posted as, and to whom (coordination and idleness
+/// only: the other routes are read every tick). Every subscriber of a broadcast queue gets the
+/// sample, addressed to it or not; a direct lane has its owner only.
+fn posted(route: Route, header: &bus::wire::Header, team: usize) -> Option<(WakeHint, AgentSet)> {
+    let everyone = AgentSet::first(team);
     match route {
-        Route::Coordination | Route::Idleness => Some(WakeHint::BROADCAST),
-        Route::CoordinationTo => Some(WakeHint::DIRECT),
-        Route::CoordinationLane => Some(WakeHint::from_agent(sender)),
+        Route::Coordination | Route::Idleness => Some((WakeHint::BROADCAST, everyone)),
+        Route::CoordinationTo => Some((WakeHint::DIRECT, header.receivers)),
+        Route::CoordinationLane => Some((WakeHint::from_agent(header.sender), everyone)),
         _ => None,
     }
 }
 
+/// Whether a clock sample's bytes are the run's final tick (its `is_final` byte, read as a
+/// byte: no unsafe view of foreign bytes as a `bool`).
 fn is_final_tick(bytes: &[u8]) -> bool {
     use bus::wire::{ClockTick, Envelope};
     let at = core::mem::offset_of!(Envelope<ClockTick>, payload) + core::mem::offset_of!(ClockTick, is_final);
@@ -720,12 +722,7 @@ impl<'a> Inbound<'a> {
             run_over.store(true, Ordering::SeqCst);
         }
         self.inlets[i].publish(f.bytes).map_err(|e| e.to_string())?;
-        if let Some(hint) = posted_lane(f.route, header.sender) {
-            // Every subscriber of a broadcast queue gets the sample, addressed to it or not.
-            let subscribers = match f.route {
-                Route::CoordinationTo => header.receivers,
-                _ => bus::wire::AgentSet::first(self.opts.plan.agents()),
-            };
+        if let Some((hint, subscribers)) = posted(f.route, &header, self.opts.plan.agents()) {
             self.presence.post_all(subscribers, hint);
         }
         self.received.add(f.route);

@@ -22,8 +22,8 @@ impl BusNode {
     /// A publisher on the service of `P` (see [`Channel`]): how every participant publishes
     /// every type. Types with direct lanes ([`Channel::DIRECT`]) publish single-receiver samples
     /// on the receiver's lane once [`Publisher::open_direct`] opened it; broadcasts go on the
-    /// type's one shared service, which a receiver polling every queue on every tick (the
-    /// simulation agents) reads in one poll.
+    /// type's one shared service, which a receiver reads in one poll (the simulation agents,
+    /// when a sender posted to them).
     pub fn publisher<P: Channel>(&self) -> Result<Publisher<P>, BusError> {
         self.publisher_with(false)
     }

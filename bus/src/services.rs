@@ -26,8 +26,9 @@
 //!   in a receiver's queue (an announce, an offer, an award, a task completion of up to 32
 //!   arcs per sample), and a receiver polls it by the next tick; the same holds for each agent's
 //!   direct lane (`coordination-to/<agent>`). Each queue is mapped by both ends, so its depth
-//!   is resident memory paid team x team times: at 128 agents 256-deep queues took 15 MiB of
-//!   each agent's 42 (docs/performance.md, "Agent memory").
+//!   is resident memory paid team x team times: at 128 agents an agent's queue mappings took
+//!   14.7 of its 42 MiB with 256-deep coordination queues, 6.6 with 64 (docs/performance.md,
+//!   "Agent memory").
 
 use core::fmt;
 
@@ -269,8 +270,8 @@ pub const COMMANDS: PubSubSpec = PubSubSpec {
     buffer_size: 256,
 };
 /// Shared coordination broadcasts: of participants that are not agents (tools, tests), and of
-/// agents of teams that poll every queue each tick (the lockstep simulation agents,
-/// [`crate::BusNode::publisher`]). Every agent reads it. Event-driven agents (the latency
+/// the simulation agents ([`crate::BusNode::publisher`]; their receivers poll it when a sender
+/// posted to them, [`crate::presence::Presence::post_all`]). Every agent reads it. Event-driven agents (the latency
 /// agents) broadcast on broadcast lanes instead ([`COORDINATION_LANE`]).
 pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",
@@ -300,9 +301,10 @@ pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
 /// service's TOML description and formats its whole configuration for each port), and a team
 /// opens team x lanes of them: the bus test's 64-agent team started in 6 s on one shared
 /// service, 12 s with 64 lanes, 10-11 s with 32. Publishers: the agents of the lane, a bridge.
-/// Lanes pay off for receivers that poll what their wake-ups name; a receiver that polls
-/// everything on every tick pays one poll per lane instead of one, so the lockstep simulation
-/// agents broadcast on the shared service ([`COORDINATION`]).
+/// Lanes pay off for receivers that poll what their wake-ups name; the simulation agents, which
+/// poll what senders posted to them, measured no gain from them at 48 or 128 agents and 2.5 MiB
+/// more per agent for the 32 services, so they broadcast on the shared service
+/// ([`COORDINATION`]).
 pub const COORDINATION_LANE: PubSubSpec = PubSubSpec {
     name: "coordination-lane",
     publishers: Limit::LaneAgents,

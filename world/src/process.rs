@@ -27,10 +27,9 @@ use std::time::{Duration, Instant};
 
 use bus::presence::Presence;
 use bus::wire::LaserScan;
-use bus::wire::ParticipantId;
 use bus::wire::{
-    ALL_AGENTS, ClockTick, MAX_PEOPLE, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, PeoplePoses, PersonPose,
-    RobotPose, RobotPoses, TickDone, VelocityCommand as WireCommand, WORLD, agent_bit,
+    ALL_AGENTS, ClockTick, MAX_PEOPLE, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, ParticipantId, PeoplePoses,
+    PersonPose, RobotPose, RobotPoses, TickDone, VelocityCommand as WireCommand, WORLD, agent_bit,
 };
 use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
 use scenario::spec::Scenario;
@@ -163,9 +162,7 @@ impl Ports {
             bus,
         })
     }
-}
 
-impl Ports {
     /// Wake `agent` for a clock tick just published and rung: only an agent that does not wait
     /// on the bell needs its listener notified.
     fn notify_unless_on_the_bell(&mut self, agent: ParticipantId) -> Result<(), bus::BusError> {
