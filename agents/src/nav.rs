@@ -157,6 +157,9 @@ pub struct Navigator {
     /// This step's scan hits in the robot frame (reused buffer), and whether there is a scan.
     hits: Vec<DVec2>,
     scanned: bool,
+    /// The hits near enough to matter to a swept-path check that only needs clearances below
+    /// [`Navigator::near_cap`] exactly ([`Navigator::swept_near`]): all of them in the open.
+    near: Vec<DVec2>,
     /// Unit vector of each beam of the sensor last seen, and that sensor's (angle_min,
     /// angle_increment, beams): computed once instead of one sin and cos per beam per step.
     beam_dirs: Vec<DVec2>,
@@ -178,6 +181,7 @@ impl Navigator {
             recovery: Recovery::None,
             recovered_at: None,
             hits: Vec::with_capacity(1024),
+            near: Vec::with_capacity(1024),
             beam_dirs: Vec::with_capacity(1024),
             beam_dirs_of: (0, 0, 0),
             scanned: false,
@@ -356,11 +360,12 @@ impl Navigator {
         // steer toward the freest nearby direction, preferring directions close to the
         // waypoint's bearing. An obstacle beyond the waypoint (the end wall of a dead end) is no
         // reason to steer away: the robot stops short of it anyway.
-        let clearance = self.swept(0.0);
+        // Only clearances below the slow-down clearance matter here: the near hits suffice.
+        let clearance = self.swept_near(0.0, f64::NEG_INFINITY);
         if let Some(scan) = scan {
-            let toward_goal = self.swept(bearing);
+            let toward_goal = self.swept_near(bearing, f64::NEG_INFINITY);
             if toward_goal < self.params.slow_clearance && toward_goal < to_target.length() {
-                bearing = best_heading(scan, &self.hits, bearing, self.limits.radius, self.params);
+                bearing = best_heading(scan, &self.near, bearing, self.limits.radius, self.params);
             }
         }
 
@@ -387,7 +392,7 @@ impl Navigator {
             // Keep right only where there is room to: in a corridor one robot wide it would
             // steer into the wall, and the robots could not pass anyway.
             let right = wrap_angle(bearing - KEEP_RIGHT_RAD * closeness);
-            if self.swept(right) >= self.params.slow_clearance {
+            if self.swept_near(right, self.params.slow_clearance) >= self.params.slow_clearance {
                 bearing = right;
             }
             if t.has_priority && (self.defiant_for <= 0.0 || t.must_clear) && t.distance < GIVE_WAY_M {
@@ -418,6 +423,8 @@ impl Navigator {
     /// times a step).
     fn load_scan(&mut self, scan: Option<ScanView<'_>>) {
         self.hits.clear();
+        self.near.clear();
+        let reach = self.near_reach();
         self.scanned = scan.is_some();
         if let Some(s) = scan {
             let sensor = (s.angle_min.to_bits(), s.angle_increment.to_bits(), s.ranges.len());
@@ -429,6 +436,9 @@ impl Navigator {
             for (&r, &dir) in s.ranges.iter().zip(&self.beam_dirs) {
                 if r.is_finite() && r < s.range_max {
                     self.hits.push(dir * r as f64);
+                    if (r as f64) < reach {
+                        self.near.push(dir * r as f64);
+                    }
                 }
             }
         }
@@ -439,7 +449,32 @@ impl Navigator {
         if !self.scanned {
             return f64::INFINITY;
         }
-        swept_through(&self.hits, direction, self.limits.radius)
+        swept_through(&self.hits, direction, self.limits.radius, f64::NEG_INFINITY)
+    }
+
+    /// [`Navigator::swept`] where it is below [`Navigator::near_cap`], and at least that
+    /// otherwise: only the near hits can give a clearance below it. With `give_up_below`, any
+    /// value below that once one is found (for a caller that only asks whether it is).
+    fn swept_near(&self, direction: f64, give_up_below: f64) -> f64 {
+        if !self.scanned {
+            return f64::INFINITY;
+        }
+        swept_through(&self.near, direction, self.limits.radius, give_up_below)
+    }
+
+    /// The clearance below which [`Navigator::swept_near`] is exact: what the speed and steering
+    /// rules compare clearances with (the slow-down and stop clearances, the steering score's
+    /// cap of [`HEADING_CLEARANCE_CAP`]).
+    fn near_cap(&self) -> f64 {
+        self.params.slow_clearance.max(self.params.stop_clearance).max(HEADING_CLEARANCE_CAP)
+    }
+
+    /// How far a hit can be and still give a swept clearance below [`Navigator::near_cap`]: a hit
+    /// at range `d` within `half` of the path's line is at least `sqrt(d^2 - half^2)` along it,
+    /// and the disc reaches at most its radius ahead (plus a millimetre for rounding).
+    fn near_reach(&self) -> f64 {
+        let half = self.limits.radius * HEAD_ON_FRACTION;
+        ((self.near_cap() + self.limits.radius + 1e-3).powi(2) + half * half).sqrt()
     }
 
     /// Length of the rest of the route from `position`.
@@ -529,7 +564,7 @@ pub fn swept_clearance(scan: ScanView<'_>, direction: f64, radius: f64) -> f64 {
         .enumerate()
         .filter(|(_, r)| r.is_finite() && **r < scan.range_max)
         .map(|(i, &r)| beam_direction(&scan, i) * r as f64);
-    swept_through(hits, direction, radius)
+    swept_through(hits, direction, radius, f64::NEG_INFINITY)
 }
 
 /// The unit vector of beam `i` of `scan`, in the robot frame.
@@ -538,11 +573,13 @@ fn beam_direction(scan: &ScanView<'_>, i: usize) -> DVec2 {
     DVec2::new(a.cos(), a.sin())
 }
 
-/// [`swept_clearance`] over scan hits given in the robot frame.
+/// [`swept_clearance`] over scan hits given in the robot frame; returns early, with a value below
+/// `give_up_below`, once one below it is found.
 fn swept_through(
     hits: impl IntoIterator<Item = impl std::borrow::Borrow<DVec2>>,
     direction: f64,
     radius: f64,
+    give_up_below: f64,
 ) -> f64 {
     let half = radius * HEAD_ON_FRACTION;
     let (sin_d, cos_d) = direction.sin_cos();
@@ -556,6 +593,9 @@ fn swept_through(
             continue;
         }
         nearest = nearest.min((x - (radius * radius - y * y).sqrt()).max(0.0));
+        if nearest < give_up_below {
+            break;
+        }
     }
     nearest
 }
@@ -565,8 +605,13 @@ fn swept_through(
 /// closes the way (at 90 degrees) only delays finding the arc blocked.
 const MAX_DEFLECTION_RAD: f64 = 1.22;
 
+/// More clearance than this (m) does not make a steering direction better.
+const HEADING_CLEARANCE_CAP: f64 = 2.0;
+
 /// Among the scan's directions within [`MAX_DEFLECTION_RAD`] of `goal_bearing`, the one with
-/// enough clearance closest to it; the goal bearing itself when nothing better is seen.
+/// enough clearance closest to it; the goal bearing itself when nothing better is seen. `hits`
+/// may leave out hits that cannot give a clearance below the slow-down clearance or
+/// [`HEADING_CLEARANCE_CAP`] ([`Navigator::swept_near`]).
 fn best_heading(scan: ScanView<'_>, hits: &[DVec2], goal_bearing: f64, radius: f64, p: NavParams) -> f64 {
     let mut best = goal_bearing;
     let mut best_score = f64::NEG_INFINITY;
@@ -579,12 +624,12 @@ fn best_heading(scan: ScanView<'_>, hits: &[DVec2], goal_bearing: f64, radius: f
         if off > MAX_DEFLECTION_RAD {
             continue;
         }
-        let free = swept_through(hits, angle, radius);
+        let free = swept_through(hits, angle, radius, p.slow_clearance);
         if free < p.slow_clearance {
             continue;
         }
         // prefer directions near the goal; more clearance helps up to a point
-        let score = -off + 0.2 * free.min(2.0);
+        let score = -off + 0.2 * free.min(HEADING_CLEARANCE_CAP);
         if score > best_score {
             best_score = score;
             best = angle;

@@ -310,9 +310,9 @@ impl Endpoints {
         };
         let decoder = &mut self.decoder;
         self.coord_in.drain_ready(now, posted, |env| buf.extend(decoder.coordination(env)))?;
-        // Idleness has one shared service, posted as the broadcast lane.
+        // Idleness has one shared service, posted apart from coordination's.
         let idle = |env: &_| buf.extend(decoder.idleness(env));
-        match posted.broadcast() {
+        match posted.idleness() {
             true => self.idle_in.drain_ready(now, WakeHint::EVERYTHING, idle)?,
             false => self.idle_in.release_ready(now, idle),
         };
@@ -333,20 +333,24 @@ impl Endpoints {
                 allocation::Recipient::One(j) => wire::agent_bit(j) & self.team_mask,
             };
             // One fault plan per message, however many samples it takes.
-            let report = match self.encoder.encode(msg).map_err(|e| fail!("{e}"))? {
+            let (report, posted) = match self.encoder.encode(msg).map_err(|e| fail!("{e}"))? {
                 wire_map::Wire::Coordination(parts) => {
-                    self.coord_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)
+                    let report =
+                        self.coord_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)?;
+                    (report, report.hint)
                 }
                 wire_map::Wire::Idleness(parts) => {
-                    self.idle_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)
+                    let report =
+                        self.idle_out.send_parts_with_faults(injector, parts, receivers, now, deliver_at)?;
+                    (report, WakeHint::IDLENESS)
                 }
-            }?;
+            };
             // Post to every agent whose queues now hold the samples: a unicast's receiver, or for
             // a broadcast every subscriber of the shared service (the sender too, and receivers a
             // fault left out), so that no queue keeps samples it never polls.
             if report.samples > 0 {
-                let subscribers = if report.hint == WakeHint::DIRECT { receivers } else { self.team_mask };
-                self.presence.post_all(subscribers, report.hint);
+                let subscribers = if posted == WakeHint::DIRECT { receivers } else { self.team_mask };
+                self.presence.post_all(subscribers, posted);
             }
             if self.realtime {
                 self.wakers.wake_agents(&self.bus, report.delivered_to, WakeHint::EVERYTHING)?;

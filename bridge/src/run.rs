@@ -548,7 +548,8 @@ impl LocalPresence {
 fn posted(route: Route, header: &bus::wire::Header, team: usize) -> Option<(WakeHint, AgentSet)> {
     let everyone = AgentSet::first(team);
     match route {
-        Route::Coordination | Route::Idleness => Some((WakeHint::BROADCAST, everyone)),
+        Route::Coordination => Some((WakeHint::BROADCAST, everyone)),
+        Route::Idleness => Some((WakeHint::IDLENESS, everyone)),
         Route::CoordinationTo => Some((WakeHint::DIRECT, header.receivers)),
         Route::CoordinationLane => Some((WakeHint::from_agent(header.sender), everyone)),
         _ => None,

@@ -27,6 +27,9 @@ impl WakeHint {
     pub const DIRECT: WakeHint = WakeHint { lanes: 2, senders: AgentSet::EMPTY };
     /// Lane bit of agents' broadcast lanes (whose: [`WakeHint::senders`]).
     pub(crate) const FROM: u8 = 4;
+    /// The receiver's queue on the shared idleness service. Posted to the presence table only:
+    /// as a wake-up's event id it reads as a plain notify (poll everything).
+    pub const IDLENESS: WakeHint = WakeHint { lanes: 8, senders: AgentSet::EMPTY };
     /// No hint: poll everything.
     pub const EVERYTHING: WakeHint = WakeHint { lanes: 0xff, senders: AgentSet::FULL };
 
@@ -40,6 +43,10 @@ impl WakeHint {
     /// Whether the shared broadcast queue may hold new samples.
     pub fn broadcast(self) -> bool {
         self.lanes & Self::BROADCAST.lanes != 0
+    }
+    /// Whether the shared idleness queue may hold new samples.
+    pub fn idleness(self) -> bool {
+        self.lanes & Self::IDLENESS.lanes != 0
     }
     /// Whether the direct lane may hold new samples.
     pub fn direct(self) -> bool {

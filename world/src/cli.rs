@@ -63,6 +63,10 @@ struct Args {
     /// Also publish every control tick's poses on the observer service (for the trial recorder).
     #[arg(long)]
     observer_feed: bool,
+    /// Threads taking the range scans: 2 uses the second CPU while the agents sleep between
+    /// control ticks; the ranges are the same bit for bit with 1.
+    #[arg(long, default_value_t = crate::world::DEFAULT_SCAN_THREADS as u8, value_parser = clap::value_parser!(u8).range(1..=2), value_name = "N")]
+    scan_threads: u8,
 }
 
 fn parse_clock(s: &str) -> Result<ClockMode, String> {
@@ -154,8 +158,9 @@ fn run(args: &Args) -> Result<(), Failure> {
         return run_with_agents(args, &scenario, team, seed).map_err(Failure::Run);
     }
     let started = std::time::Instant::now();
-    let world = crate::scripted::run_in_process(&scenario, team, seed, args.duration)
-        .map_err(|e| Failure::Run(e.to_string()))?;
+    let world =
+        crate::scripted::run_in_process_with(&scenario, team, seed, args.duration, args.scan_threads.into())
+            .map_err(|e| Failure::Run(e.to_string()))?;
     world
         .write_results(&args.out)
         .map_err(|e| Failure::Run(format!("{}: cannot write results: {e}", args.out.display())))?;
@@ -180,6 +185,7 @@ fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> 
         duration: args.duration,
         heartbeat_timeout: std::time::Duration::from_micros(args.heartbeat_timeout.micros()),
         observer_feed: args.observer_feed,
+        scan_threads: args.scan_threads.into(),
     };
     let started = std::time::Instant::now();
     let (world, outcome) = crate::process::run_with_agents(scenario, &opts)?;

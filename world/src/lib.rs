@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod clock;
+pub mod due_scans;
 pub mod monitor;
 pub mod observer;
 pub mod people;

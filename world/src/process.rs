@@ -62,6 +62,8 @@ pub struct RunOptions {
     /// Also publish every control tick's poses for an observer (the trial recorder), see
     /// [`bus::services::OBSERVER_POSES`].
     pub observer_feed: bool,
+    /// Threads taking the range scans (1 or 2; see [`World::set_scan_threads`]).
+    pub scan_threads: usize,
 }
 
 /// How a bus-driven run ended.
@@ -80,7 +82,8 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
     if opts.team > MAX_ROBOTS {
         return Err(format!("--agents {}: the bus carries at most {MAX_ROBOTS} robots", opts.team));
     }
-    let world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
+    let mut world = World::new(scenario, opts.team, opts.seed).map_err(|e| e.to_string())?;
+    world.set_scan_threads(opts.scan_threads).map_err(|e| format!("cannot start the scan thread: {e}"))?;
     let ports = Ports::open(opts, scenario.people.count > 0)?;
     let mut run = Session::new(scenario, opts, world, ports);
     run.world.timing_mut().start();
@@ -222,28 +225,30 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// The scans due at this tick, straight into shared memory.
+    /// The scans due at this tick (taken on the world's scan threads), copied into shared memory.
     fn publish_scans(&mut self) -> Result<(), String> {
         let world = &mut self.world;
+        world.take_due_scans();
         let now = world.time();
-        for (r, publisher) in self.ports.scan_pubs.iter_mut().enumerate() {
-            if world.robots()[r].alive && world.scan_due(r) {
-                let mut loan =
-                    publisher.loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;
-                let p = loan.payload_mut();
-                let beams = (world.sensor_spec(r).beams as usize).min(MAX_SCAN_RANGES);
-                let info = world.scan(r, &mut p.ranges[..beams]);
-                p.tick = world.tick();
-                p.agent = r as u32;
-                p.count = beams as u32;
-                p.angle_min = info.angle_min;
-                p.angle_increment = info.angle_step;
-                p.range_max = info.range_max;
-                p.sensor_x = info.pose.x;
-                p.sensor_y = info.pose.y;
-                p.sensor_theta = info.pose.theta;
-                loan.send().map_err(err("send a scan"))?;
-            }
+        for &r in world.due_scans() {
+            let publisher = &mut self.ports.scan_pubs[r];
+            let mut loan =
+                publisher.loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;
+            let p = loan.payload_mut();
+            let ranges = world.last_scan(r);
+            let beams = ranges.len().min(MAX_SCAN_RANGES);
+            p.ranges[..beams].copy_from_slice(&ranges[..beams]);
+            let info = world.scan_info(r);
+            p.tick = world.tick();
+            p.agent = r as u32;
+            p.count = beams as u32;
+            p.angle_min = info.angle_min;
+            p.angle_increment = info.angle_step;
+            p.range_max = info.range_max;
+            p.sensor_x = info.pose.x;
+            p.sensor_y = info.pose.y;
+            p.sensor_theta = info.pose.theta;
+            loan.send().map_err(err("send a scan"))?;
         }
         Ok(())
     }

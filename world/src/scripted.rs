@@ -100,9 +100,23 @@ pub fn run_in_process(
     seed: u64,
     duration: Option<scenario::time::SimDuration>,
 ) -> Result<World, crate::world::WorldError> {
+    run_in_process_with(scenario, team_size, seed, duration, crate::world::DEFAULT_SCAN_THREADS)
+}
+
+/// [`run_in_process`] taking the scans on `scan_threads` threads (1 or 2).
+pub fn run_in_process_with(
+    scenario: &scenario::spec::Scenario,
+    team_size: usize,
+    seed: u64,
+    duration: Option<scenario::time::SimDuration>,
+    scan_threads: usize,
+) -> Result<World, crate::world::WorldError> {
     use crate::clock::{Clock, ClockMode};
     use crate::timing::Phase;
     let mut world = World::new(scenario, team_size, seed)?;
+    world
+        .set_scan_threads(scan_threads)
+        .map_err(|e| crate::world::WorldError(format!("cannot start the scan thread: {e}")))?;
     let mut driver = ScriptedDriver::new(&world, &scenario.graph, seed);
     let mut clock = Clock::new(
         ClockMode::Lockstep,
@@ -112,8 +126,6 @@ pub fn run_in_process(
     );
     let end = scenario::SimTime::ZERO + duration.unwrap_or(scenario.duration);
     let mut commands = Vec::with_capacity(team_size);
-    let max_beams = scenario.laser.beams.max(scenario.depth.beams) as usize;
-    let mut buffer = vec![0.0f32; max_beams];
     world.timing_mut().start();
     while world.time() < end {
         let control = clock.is_control_tick();
@@ -124,11 +136,7 @@ pub fn run_in_process(
         world.step_physics(&commands);
         clock.advance();
         world.timing_mut().lap(Phase::Physics);
-        for r in 0..team_size {
-            if world.scan_due(r) {
-                world.scan(r, &mut buffer);
-            }
-        }
+        world.take_due_scans();
         world.timing_mut().lap(Phase::Sensors);
         world.timing_mut().count_tick(control);
     }

@@ -1,9 +1,10 @@
 //! [`World`]: a scenario turned into a running simulation, driven one physics tick at a time.
 //!
 //! The process loop (or a test) calls [`World::step_physics`] at the physics rate with the
-//! robots' latest velocity commands, asks [`World::scan_due`] which robots' sensors fire this
-//! tick (robots are staggered across ticks so the scan load per tick is flat) and fills the
-//! caller's buffers with [`World::scan`]. The monitor observes every tick.
+//! robots' latest velocity commands, then [`World::take_due_scans`]: the scans of the robots
+//! whose sensors fire this tick (robots are staggered across ticks so the scan load per tick is
+//! flat; [`World::scan_due`]), on two threads when asked ([`World::set_scan_threads`],
+//! [`crate::due_scans`]). The monitor observes every tick.
 //!
 //! Choices: a command is (forward speed, turn rate) for a differential-drive base; forward speed
 //! is clamped to the robot's max velocity and reaches it under the robot's max acceleration;
@@ -14,6 +15,7 @@
 
 use std::fmt;
 use std::path::Path;
+use std::sync::Arc;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -23,17 +25,34 @@ use scenario::map::OccupancyMap;
 use scenario::spec::{MovingWallSpec, OdometrySpec, RangeSensorSpec, Scenario, SensorKind};
 use scenario::time::SimDuration;
 
+use crate::due_scans::{DueScans, Sensors};
 use crate::monitor::Monitor;
 use crate::people::People;
 use crate::physics::Physics;
-use crate::scan::{self, BeamTable, Disc, DynamicScene, ScanScratch, StaticIndex};
+use crate::scan::{BeamTable, Disc, DynamicScene, StaticIndex, Viewpoint};
 use crate::sightlines::straight_arcs;
 use crate::timing::PhaseTimers;
 use crate::walls::{Rect, merge_blocked_cells};
 
+/// The [`Sensors`] of a world, borrowing only the fields they read (a macro, so that the rest
+/// of the world stays free to borrow mutably).
+macro_rules! sensors_of {
+    ($world:expr) => {
+        Sensors {
+            index: &$world.index,
+            scene: DynamicScene { rects: &$world.dyn_rects, discs: &$world.dyn_discs },
+            laser: &$world.laser,
+            depth: &$world.depth,
+        }
+    };
+}
+
 /// Highest turn rate a robot may be commanded (rad/s): a Kobuki base turns at up to ~3 rad/s;
 /// we use a gentler 2 rad/s.
 pub const MAX_TURN_RATE: f64 = 2.0;
+
+/// Threads taking the range scans unless told otherwise ([`World::set_scan_threads`]).
+pub const DEFAULT_SCAN_THREADS: usize = 2;
 
 /// Bucket size of the static wall index used by the fast scan (m).
 const INDEX_CELL: f32 = 1.0;
@@ -132,9 +151,9 @@ pub struct World {
     dt: SimDuration,
     tick: u64,
     physics: Physics,
-    index: StaticIndex,
-    laser: (RangeSensorSpec, BeamTable),
-    depth: (RangeSensorSpec, BeamTable),
+    index: Arc<StaticIndex>,
+    laser: Arc<(RangeSensorSpec, BeamTable)>,
+    depth: Arc<(RangeSensorSpec, BeamTable)>,
     odometry: OdometrySpec,
     robots: Vec<RobotState>,
     walls: Vec<MovingWall>,
@@ -143,9 +162,9 @@ pub struct World {
     vertices: Vec<[f64; 2]>,
     monitor: Monitor,
     map: OccupancyMap,
-    noise: Vec<ChaCha8Rng>,
+    /// Each robot's noise stream and scan buffers, and the scan helper thread if any.
+    scans: DueScans,
     // reusable buffers (no allocation per tick)
-    scratch: ScanScratch,
     scene_tick: Option<u64>,
     dyn_rects: Vec<Rect>,
     dyn_discs: Vec<Disc>,
@@ -227,9 +246,9 @@ impl World {
             dt,
             tick: 0,
             physics,
-            index,
-            laser: (scenario.laser, beams(&scenario.laser)),
-            depth: (scenario.depth, beams(&scenario.depth)),
+            index: Arc::new(index),
+            laser: Arc::new((scenario.laser, beams(&scenario.laser))),
+            depth: Arc::new((scenario.depth, beams(&scenario.depth))),
             odometry: scenario.odometry,
             robots,
             walls,
@@ -238,8 +257,7 @@ impl World {
             vertices,
             monitor,
             map: scenario.map.clone(),
-            noise,
-            scratch: ScanScratch::default(),
+            scans: DueScans::new(noise, scenario.laser.beams.max(scenario.depth.beams) as usize),
             scene_tick: None,
             dyn_rects: Vec::new(),
             dyn_discs: Vec::new(),
@@ -416,7 +434,7 @@ impl World {
             let trans = dx * c0 + dy * s0;
             let lateral = -dx * s0 + dy * c0;
             let rot = wrap_pi(theta - prev.theta);
-            let rng = &mut self.noise[i];
+            let rng = self.scans.noise(i);
             let n1: f64 = StandardNormal.sample(rng);
             let n2: f64 = StandardNormal.sample(rng);
             let trans_m = trans + n1 * lin_noise * trans.abs();
@@ -486,37 +504,59 @@ impl World {
     /// Take robot `robot`'s range scan now into `out` (at least `beams` long), with gaussian
     /// noise on every beam that hits something (clamped to [0, range]).
     pub fn scan(&mut self, robot: usize, out: &mut [f32]) -> ScanInfo {
-        self.scan_exact(robot, out);
-        let spec = *self.sensor_spec(robot);
-        let n = (spec.beams as usize).min(out.len());
-        if spec.noise_std > 0.0 {
-            let rng = &mut self.noise[robot];
-            let range = spec.range as f32;
-            for o in &mut out[..n] {
-                if *o < range {
-                    let z: f64 = StandardNormal.sample(rng);
-                    *o = (*o + (z * spec.noise_std) as f32).clamp(0.0, range);
-                }
-            }
-        }
+        self.refresh_scene();
+        let (kind, from) = (self.robots[robot].sensor, self.viewpoint(robot));
+        self.scans.one(&sensors_of!(self), robot, kind, from, out);
         self.scan_info(robot)
     }
 
     /// The noiseless fast scan (what [`World::scan`] adds noise to).
     pub fn scan_exact(&mut self, robot: usize, out: &mut [f32]) {
         self.refresh_scene();
+        let (kind, from) = (self.robots[robot].sensor, self.viewpoint(robot));
+        self.scans.one_exact(&sensors_of!(self), robot, kind, from, out);
+    }
+
+    /// Use `threads` (1 or 2) for [`World::take_due_scans`]: with 2, a helper thread takes
+    /// about half of a tick's scans. The ranges are the same bit for bit either way.
+    pub fn set_scan_threads(&mut self, threads: usize) -> std::io::Result<()> {
+        let statics = (threads > 1)
+            .then(|| (Arc::clone(&self.index), Arc::clone(&self.laser), Arc::clone(&self.depth)));
+        self.scans.use_helper(statics)
+    }
+
+    /// Take the scan (as [`World::scan`]) of every live robot whose sensor fires at this tick;
+    /// which robots: [`World::due_scans`], their ranges: [`World::last_scan`].
+    pub fn take_due_scans(&mut self) {
+        self.refresh_scene();
+        self.scans.clear();
+        for r in 0..self.robots.len() {
+            if self.robots[r].alive && self.scan_due(r) {
+                let (kind, from) = (self.robots[r].sensor, self.viewpoint(r));
+                self.scans.add(r, kind, from);
+            }
+        }
+        self.scans.take(&sensors_of!(self));
+    }
+
+    /// The robots [`World::take_due_scans`] scanned, in index order.
+    pub fn due_scans(&self) -> &[usize] {
+        self.scans.robots()
+    }
+
+    /// The ranges of `robot`'s scan taken by [`World::take_due_scans`] (its sensor's beams).
+    pub fn last_scan(&self, robot: usize) -> &[f32] {
+        &self.scans.ranges(robot)[..self.sensor_spec(robot).beams as usize]
+    }
+
+    /// Where `robot`'s sensor looks from now.
+    fn viewpoint(&self, robot: usize) -> Viewpoint {
         let pose = self.robot_pose(robot);
-        let beams = match self.robots[robot].sensor {
-            SensorKind::Laser => &self.laser.1,
-            SensorKind::Depth => &self.depth.1,
-        };
-        let scene = DynamicScene { rects: &self.dyn_rects, discs: &self.dyn_discs };
-        let from = scan::Viewpoint {
+        Viewpoint {
             origin: [pose.x as f32, pose.y as f32],
             heading: pose.theta as f32,
             own_disc: Some(robot),
-        };
-        scan::scan(&self.index, &scene, from, beams, &mut self.scratch, out);
+        }
     }
 
     /// The same scan by rapier ray casts (the correctness oracle; slower).
@@ -524,7 +564,8 @@ impl World {
         self.physics.oracle_scan(robot, self.beams(robot), out);
     }
 
-    fn scan_info(&self, robot: usize) -> ScanInfo {
+    /// The sensor, pose and beam layout of `robot`'s scan taken at this tick.
+    pub fn scan_info(&self, robot: usize) -> ScanInfo {
         let b = self.beams(robot);
         ScanInfo {
             time: self.time(),

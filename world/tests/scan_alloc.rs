@@ -1,6 +1,6 @@
 //! A range scan allocates nothing once the world has taken one: every robot's scans (noise
-//! included) on Cumberland while the team moves, counted by a global allocator. Alone in its
-//! binary, because the count is process-wide.
+//! included) on Cumberland while the team moves, and a tick's due scans on two threads, counted
+//! by a global allocator. Alone in its binary, because the count is process-wide.
 
 use test_support::{CountingAllocator, allocations, count_this_thread};
 use world::World;
@@ -39,4 +39,20 @@ fn scans_after_the_first_allocate_nothing() {
     }
     assert!(scans >= 2000, "{scans} scans");
     assert_eq!(allocated, 0, "{allocated} allocations in {scans} scans");
+
+    // A tick's due scans on two threads: handing half of them to the helper thread and taking
+    // them back allocates nothing on the world's thread either (the helper runs the same scans).
+    w.set_scan_threads(2).unwrap();
+    w.take_due_scans();
+    let mut allocated = 0;
+    for tick in 0..500 {
+        if tick % 5 == 0 {
+            driver.commands(&w, &mut commands);
+        }
+        w.step_physics(&commands);
+        let before = allocations();
+        w.take_due_scans();
+        allocated += allocations() - before;
+    }
+    assert_eq!(allocated, 0, "{allocated} allocations in 500 ticks of due scans on two threads");
 }
