@@ -28,7 +28,7 @@ pub use crate::brain::Brain;
 use crate::metrics::{
     AgentMetrics, ArcEvent, GoalChange, GoalLog, KindCounts, KindTally, Percentiles, TaskCounts,
 };
-use crate::nav::{Command, NavEvent, NavParams, Navigator, Pose, ScanView, Traffic};
+use crate::nav::{Command, NavEvent, NavParams, Navigator, Pose, ScanView, TRAFFIC_RANGE_M, Traffic};
 pub use crate::notes::Note;
 use crate::route::{Applied, Route, vertex_pos};
 use crate::router::BLOCKED_ARC_METRES;
@@ -561,7 +561,8 @@ enum RightOfWay {
 
 /// The nearest other robot within the front half-plane's wide cone, for the traffic rules;
 /// robots the scan shows to be behind a wall are not traffic (two robots on either side of a
-/// closed door would otherwise wait for each other forever).
+/// closed door would otherwise wait for each other forever), nor are robots at
+/// [`TRAFFIC_RANGE_M`] or farther: the rules ignore them, so their bearings are not computed.
 fn nearest_traffic(
     others: &[(u32, DVec2)],
     me: u32,
@@ -574,13 +575,16 @@ fn nearest_traffic(
         .iter()
         .filter_map(|&(id, p)| {
             let rel = p - pose.position;
+            let distance = rel.length();
+            if distance >= TRAFFIC_RANGE_M {
+                return None;
+            }
             let bearing = crate::nav::wrap_angle(rel.y.atan2(rel.x) - pose.heading);
             let has_priority = match rule {
                 RightOfWay::ById => id < me,
                 RightOfWay::GiveWay => true,
                 RightOfWay::Go => false,
             };
-            let distance = rel.length();
             let visible = scan.is_none_or(|s| !occluded(s, bearing, distance - radius));
             // coming out of a dead end, it cannot give way: this robot clears the way
             let must_clear = rule == RightOfWay::GiveWay;

@@ -511,7 +511,7 @@ impl Navigator {
 }
 
 /// Robots closer than this (centre to centre, m) ahead are traffic.
-const TRAFFIC_RANGE_M: f64 = 1.6;
+pub const TRAFFIC_RANGE_M: f64 = 1.6;
 /// A robot without right of way stops within this distance of one that has it (m).
 const GIVE_WAY_M: f64 = 1.0;
 /// ... and backs off within this one (m).
