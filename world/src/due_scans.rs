@@ -72,6 +72,14 @@ impl<'a> Sensors<'a> {
     }
 }
 
+/// One scan to take: whose, with which sensor, from where.
+#[derive(Clone, Copy, Debug)]
+pub struct ScanOf {
+    pub robot: usize,
+    pub kind: SensorKind,
+    pub from: Viewpoint,
+}
+
 /// The robots `first..first + noise.len()` and what scanning them needs.
 #[derive(Default)]
 struct Half {
@@ -79,8 +87,8 @@ struct Half {
     noise: Vec<ChaCha8Rng>,
     ranges: Vec<Vec<f32>>,
     scratch: ScanScratch,
-    /// This tick's due scans of the half: robot, its sensor, where it looks from.
-    due: Vec<(usize, SensorKind, Viewpoint)>,
+    /// This tick's due scans of the half.
+    due: Vec<ScanOf>,
     /// The moving obstacles, copied for the helper thread.
     rects: Vec<Rect>,
     discs: Vec<Disc>,
@@ -93,7 +101,7 @@ impl Half {
 
     fn take(&mut self, sensors: &Sensors<'_>) {
         let Half { first, noise, ranges, scratch, due, .. } = self;
-        for &(robot, kind, from) in due.iter() {
+        for &ScanOf { robot, kind, from } in due.iter() {
             sensors.noisy(kind, from, &mut noise[robot - *first], scratch, &mut ranges[robot - *first]);
         }
     }
@@ -243,29 +251,16 @@ impl DueScans {
         &mut self.halves[usize::from(!lower)]
     }
 
-    /// One noisy scan of `robot` into `out`, on this thread.
-    pub fn one(
-        &mut self,
-        sensors: &Sensors<'_>,
-        robot: usize,
-        kind: SensorKind,
-        from: Viewpoint,
-        out: &mut [f32],
-    ) {
-        let half = self.half_of(robot);
-        sensors.noisy(kind, from, &mut half.noise[robot - half.first], &mut half.scratch, out);
+    /// One noisy scan into `out`, on this thread.
+    pub fn one(&mut self, sensors: &Sensors<'_>, scan: ScanOf, out: &mut [f32]) {
+        let half = self.half_of(scan.robot);
+        let rng = &mut half.noise[scan.robot - half.first];
+        sensors.noisy(scan.kind, scan.from, rng, &mut half.scratch, out);
     }
 
-    /// One noiseless scan of `robot` into `out`, on this thread.
-    pub fn one_exact(
-        &mut self,
-        sensors: &Sensors<'_>,
-        robot: usize,
-        kind: SensorKind,
-        from: Viewpoint,
-        out: &mut [f32],
-    ) {
-        sensors.exact(kind, from, &mut self.half_of(robot).scratch, out);
+    /// One noiseless scan into `out`, on this thread.
+    pub fn one_exact(&mut self, sensors: &Sensors<'_>, scan: ScanOf, out: &mut [f32]) {
+        sensors.exact(scan.kind, scan.from, &mut self.half_of(scan.robot).scratch, out);
     }
 
     /// Forget the last tick's due scans.
@@ -276,10 +271,10 @@ impl DueScans {
         }
     }
 
-    /// `robot`'s `kind` sensor, looking from `from`, is due (robots in index order).
-    pub fn add(&mut self, robot: usize, kind: SensorKind, from: Viewpoint) {
-        self.robots.push(robot);
-        self.half_of(robot).due.push((robot, kind, from));
+    /// `scan` is due (added in robot order).
+    pub fn add(&mut self, scan: ScanOf) {
+        self.robots.push(scan.robot);
+        self.half_of(scan.robot).due.push(scan);
     }
 
     /// Take the scans added since [`DueScans::clear`], on both threads when there is a helper

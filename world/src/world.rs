@@ -25,7 +25,7 @@ use scenario::map::OccupancyMap;
 use scenario::spec::{MovingWallSpec, OdometrySpec, RangeSensorSpec, Scenario, SensorKind};
 use scenario::time::SimDuration;
 
-use crate::due_scans::{DueScans, Sensors};
+use crate::due_scans::{DueScans, ScanOf, Sensors};
 use crate::monitor::Monitor;
 use crate::people::People;
 use crate::physics::Physics;
@@ -505,16 +505,16 @@ impl World {
     /// noise on every beam that hits something (clamped to [0, range]).
     pub fn scan(&mut self, robot: usize, out: &mut [f32]) -> ScanInfo {
         self.refresh_scene();
-        let (kind, from) = (self.robots[robot].sensor, self.viewpoint(robot));
-        self.scans.one(&sensors_of!(self), robot, kind, from, out);
+        let scan = self.scan_of(robot);
+        self.scans.one(&sensors_of!(self), scan, out);
         self.scan_info(robot)
     }
 
     /// The noiseless fast scan (what [`World::scan`] adds noise to).
     pub fn scan_exact(&mut self, robot: usize, out: &mut [f32]) {
         self.refresh_scene();
-        let (kind, from) = (self.robots[robot].sensor, self.viewpoint(robot));
-        self.scans.one_exact(&sensors_of!(self), robot, kind, from, out);
+        let scan = self.scan_of(robot);
+        self.scans.one_exact(&sensors_of!(self), scan, out);
     }
 
     /// Use `threads` (1 or 2) for [`World::take_due_scans`]: with 2, a helper thread takes
@@ -532,8 +532,8 @@ impl World {
         self.scans.clear();
         for r in 0..self.robots.len() {
             if self.robots[r].alive && self.scan_due(r) {
-                let (kind, from) = (self.robots[r].sensor, self.viewpoint(r));
-                self.scans.add(r, kind, from);
+                let scan = self.scan_of(r);
+                self.scans.add(scan);
             }
         }
         self.scans.take(&sensors_of!(self));
@@ -549,14 +549,15 @@ impl World {
         &self.scans.ranges(robot)[..self.sensor_spec(robot).beams as usize]
     }
 
-    /// Where `robot`'s sensor looks from now.
-    fn viewpoint(&self, robot: usize) -> Viewpoint {
+    /// `robot`'s scan now: its sensor, looking from its pose.
+    fn scan_of(&self, robot: usize) -> ScanOf {
         let pose = self.robot_pose(robot);
-        Viewpoint {
+        let from = Viewpoint {
             origin: [pose.x as f32, pose.y as f32],
             heading: pose.theta as f32,
             own_disc: Some(robot),
-        }
+        };
+        ScanOf { robot, kind: self.robots[robot].sensor, from }
     }
 
     /// The same scan by rapier ray casts (the correctness oracle; slower).
