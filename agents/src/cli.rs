@@ -53,6 +53,10 @@ pub struct AgentArgs {
     /// Busy-poll instead of blocking on events (latency measurements only).
     #[arg(long)]
     pub spin: bool,
+    /// Read the world's relay of the team's broadcasts (lockstep; the world started with
+    /// `--relay-broadcasts`).
+    #[arg(long)]
+    pub relayed_broadcasts: bool,
     /// Set a method parameter over the scenario's [methods.*] tables: SECTION.KEY=VALUE, e.g.
     /// saude.window=2s (repeatable; sections saude, dtap, dtas, dtag, interference).
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE", value_parser = parse_setting)]
@@ -86,6 +90,13 @@ where
             return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
         }
     };
+    if args.relayed_broadcasts && !matches!(args.clock, ClockMode::Lockstep) {
+        eprintln!(
+            "agent {}: error: --relayed-broadcasts needs --clock lockstep, not {}",
+            args.agent, args.clock
+        );
+        return ExitCode::from(2);
+    }
     let opts = AgentOptions {
         scenario: args.scenario,
         run_id: args.run_id,
@@ -100,6 +111,7 @@ where
         restarted: args.restarted,
         sigkill_at: args.sigkill_at,
         spin: args.spin,
+        relayed: args.relayed_broadcasts,
         method_overrides: args.set,
     };
     match crate::process::run(&opts) {

@@ -67,6 +67,9 @@ pub struct AgentOptions {
     pub sigkill_at: Option<SimDuration>,
     /// Busy-poll instead of blocking (latency measurements only).
     pub spin: bool,
+    /// Read the world's relay of the team's broadcasts instead of the shared services
+    /// ([`bus::relay`]; lockstep, on the world's host, the world started to relay them).
+    pub relayed: bool,
     /// Method parameters set on the command line (`section.key`, value), over the scenario's
     /// `[methods.*]` tables.
     pub method_overrides: Vec<(String, String)>,
@@ -217,6 +220,8 @@ struct Endpoints {
     first_drain: bool,
     /// Lockstep on the world's host: wait on the run's clock bell instead of the listener.
     on_the_bell: bool,
+    /// Broadcasts come through the world's relay: read it every tick, post only unicasts.
+    relayed: bool,
     waiter: Waiter,
     wakers: Wakers,
     /// Core messages into samples (fragments when too big for one) and back.
@@ -243,14 +248,15 @@ impl Endpoints {
             // what was posted to them either way, and 32 lane services cost every agent 2.5 MiB
             // of resident memory for no measurable gain (48 and 128 agents, alternating runs).
             coord_out: bus.publisher()?,
-            coord_in: bus.inbox()?,
+            coord_in: if opts.relayed { bus.relay_inbox()? } else { bus.inbox()? },
             idle_out: bus.publisher()?,
-            idle_in: bus.inbox()?,
+            idle_in: if opts.relayed { bus.relay_inbox()? } else { bus.inbox()? },
             presence: Presence::open(opts.run_id)?,
             first_drain: true,
             on_the_bell: !opts.spin
                 && matches!(opts.clock, ClockMode::Lockstep)
                 && bus::hosts::local_host() == bus::hosts::MAIN_HOST,
+            relayed: opts.relayed,
             waiter: bus.waiter(opts.spin)?,
             wakers: bus.wakers(),
             encoder: wire_map::Encoder::new(),
@@ -304,10 +310,14 @@ impl Endpoints {
     /// next tick starts. An empty queue's poll still costs a look at each of its publishers.
     fn drain(&mut self, now: SimTime, buf: &mut Vec<Message>) -> Result<(), AgentError> {
         buf.clear();
-        let posted = match std::mem::replace(&mut self.first_drain, false) {
+        let mut posted = match std::mem::replace(&mut self.first_drain, false) {
             true => WakeHint::EVERYTHING,
             false => self.presence.take_posted(self.me).unwrap_or(WakeHint::NONE),
         };
+        if self.relayed {
+            // The relay's one queue per type is read every tick: nobody posts broadcasts.
+            posted = posted.union(WakeHint::BROADCAST).union(WakeHint::IDLENESS);
+        }
         let decoder = &mut self.decoder;
         self.coord_in.drain_ready(now, posted, |env| buf.extend(decoder.coordination(env)))?;
         // Idleness has one shared service, posted apart from coordination's.
@@ -317,6 +327,25 @@ impl Endpoints {
             false => self.idle_in.release_ready(now, idle),
         };
         Ok(())
+    }
+
+    /// What was sent to this agent but is not yet due (counted per kind), so that sent -
+    /// dropped + duplicated = received + in flight holds over a run, message by message.
+    fn in_flight(&mut self) -> KindTally {
+        let mut in_flight = KindTally::default();
+        let end_of_time = SimTime(u64::MAX);
+        let decoder = &mut self.decoder;
+        let _ = self.coord_in.drain_ready(end_of_time, WakeHint::EVERYTHING, |env| {
+            if let Some(msg) = decoder.coordination(env) {
+                in_flight.add(msg.body.kind());
+            }
+        });
+        let _ = self.idle_in.drain_ready(end_of_time, WakeHint::EVERYTHING, |env| {
+            if decoder.idleness(env).is_some() {
+                in_flight.add(bus::faults::MessageKind::Idleness);
+            }
+        });
+        in_flight
     }
 
     /// Send one tick's output: coordination messages, then the velocity command.
@@ -347,10 +376,16 @@ impl Endpoints {
             };
             // Post to every agent whose queues now hold the samples: a unicast's receiver, or for
             // a broadcast every subscriber of the shared service (the sender too, and receivers a
-            // fault left out), so that no queue keeps samples it never polls.
+            // fault left out), so that no queue keeps samples it never polls. One message's
+            // samples may take both (a copy a fault gave one receiver goes on its direct lane).
+            // Relayed, only direct lanes are posted: the relay is read every tick.
             if report.samples > 0 {
-                let subscribers = if posted == WakeHint::DIRECT { receivers } else { self.team_mask };
-                self.presence.post_all(subscribers, posted);
+                match (self.relayed, posted == WakeHint::DIRECT) {
+                    (_, true) => self.presence.post_all(receivers, posted),
+                    (false, false) => self.presence.post_all(self.team_mask, posted),
+                    (true, false) if posted.direct() => self.presence.post_all(receivers, WakeHint::DIRECT),
+                    (true, false) => {}
+                }
             }
             if self.realtime {
                 self.wakers.wake_agents(&self.bus, report.delivered_to, WakeHint::EVERYTHING)?;
@@ -394,6 +429,8 @@ struct Shell<'a> {
     last_tick_wall: Instant,
     /// Why the agent gave up (it was stuck too long), if it did.
     gave_up: Option<String>,
+    /// The messages still in flight at the final tick ([`Endpoints::in_flight`]).
+    in_flight: Option<KindTally>,
 }
 
 impl<'a> Shell<'a> {
@@ -421,6 +458,7 @@ impl<'a> Shell<'a> {
             last_answered: None,
             last_tick_wall: Instant::now(),
             gave_up: None,
+            in_flight: None,
         }
     }
 
@@ -458,6 +496,9 @@ impl<'a> Shell<'a> {
         }
         if tick.is_final {
             self.now = SimTime(tick.sim_time_us);
+            // Counted before answering: once every agent has answered, the world goes, and
+            // with it the relay's samples.
+            self.in_flight = Some(ep.in_flight());
             ep.answer(tick.tick, self.now)?;
             return Ok(Some("final tick"));
         }
@@ -569,23 +610,8 @@ impl<'a> Shell<'a> {
 
     /// The agent's report at the end of the run.
     fn report(&mut self, ep: &mut Endpoints, exit_reason: &str, wall_start: Instant) -> AgentReport {
-        // What was sent to this agent but not yet due when it stopped (counted per kind), so
-        // that sent - dropped + duplicated = received + in flight holds over a run, message by
-        // message.
-        let mut in_flight = KindTally::default();
-        let end_of_time = SimTime(u64::MAX);
-        let decoder = &mut ep.decoder;
-        let _ = ep.coord_in.drain_ready(end_of_time, WakeHint::EVERYTHING, |env| {
-            if let Some(msg) = decoder.coordination(env) {
-                in_flight.add(msg.body.kind());
-            }
-        });
-        let _ = ep.idle_in.drain_ready(end_of_time, WakeHint::EVERYTHING, |env| {
-            if decoder.idleness(env).is_some() {
-                in_flight.add(bus::faults::MessageKind::Idleness);
-            }
-        });
-        decoder.finish();
+        let in_flight = self.in_flight.take().unwrap_or_else(|| ep.in_flight());
+        ep.decoder.finish();
         let mut sent = crate::metrics::KindCounts::new();
         let mut samples = crate::metrics::KindCounts::new();
         for kind in bus::faults::MessageKind::ALL {

@@ -105,6 +105,8 @@ fn setup(a: &JoinArgs) -> Result<(HostPlan, TrialSetup, TrialSpec), String> {
         kills: Vec::new(),
         wall_timeout: Duration::MAX,
         spin: false,
+        // another host's agents: their broadcasts cross the bridge, not the world's relay
+        relay: false,
         hosts: None,
         method_overrides: a.set.clone(),
         // the main host's harness records the trial

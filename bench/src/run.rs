@@ -57,6 +57,9 @@ pub struct RunConfig {
     pub record: recorder::RecordMode,
     /// `--live`: the run served over the Foxglove WebSocket protocol, one trial at a time.
     pub live: Option<crate::recording::Live>,
+    /// `--broadcasts relayed`: the world relays the agents' broadcasts where it can
+    /// ([`trial::TrialSetup::relay`]).
+    pub relay_broadcasts: bool,
 }
 
 /// Why a run could not complete.
@@ -127,6 +130,7 @@ pub fn run(cfg: &RunConfig) -> Result<RunResult, RunError> {
         kills: cfg.kills.clone(),
         wall_timeout: wall_timeout(cfg),
         spin: false,
+        relay: cfg.relay_broadcasts && cfg.hosts.is_none(),
         hosts: cfg.hosts.clone(),
         method_overrides: cfg.method_overrides.clone(),
         record: (cfg.record != recorder::RecordMode::Off).then(|| crate::recording::Record {

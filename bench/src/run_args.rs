@@ -111,6 +111,12 @@ pub(crate) struct RunArgs {
     /// No progress line. [default: off: a progress line on stderr]
     #[arg(long)]
     pub(crate) quiet: bool,
+    /// How the agents' broadcasts travel in a lockstep run with every agent on this host:
+    /// relayed (the world republishes them once per control tick and each agent reads one
+    /// queue) or direct (each agent reads a queue per team mate). The results are the same
+    /// byte for byte; relayed costs the team less CPU. A realtime clock or --hosts is direct.
+    #[arg(long, default_value = "relayed", value_parser = ["relayed", "direct"])]
+    pub(crate) broadcasts: String,
     /// Record each trial into trials/<trial>/run.mcap (Foxglove and Lichtblick open it): off,
     /// light (everything but range scans) or full (with every robot's scans at 2 Hz).
     #[arg(long, default_value = "light", value_parser = recorder::RecordMode::parse)]
@@ -458,6 +464,7 @@ pub(crate) fn resolve(
         params,
         record: a.record,
         live,
+        relay_broadcasts: a.broadcasts == "relayed",
     };
     Ok(ResolvedRun { config, preset, copies, warnings })
 }

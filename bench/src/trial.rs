@@ -108,6 +108,9 @@ pub struct TrialSetup {
     /// Wall-clock limit for the whole trial (a hung child must not hang the harness).
     pub wall_timeout: Duration,
     pub spin: bool,
+    /// The world relays the agents' broadcasts ([`bus::relay`]) when the clock is lockstep and
+    /// nothing spins: every agent must be on the world's host.
+    pub relay: bool,
     /// Agents placed on other hosts (`--hosts`), each host its own iceoryx2 domain bridged over
     /// Zenoh on loopback; `None`: one host.
     pub hosts: Option<Hosts>,
@@ -203,7 +206,15 @@ fn world_command(setup: &TrialSetup, spec: &TrialSpec, run_id: u64) -> Command {
     if setup.record.is_some() {
         c.arg("--observer-feed");
     }
+    if relays(setup) {
+        c.arg("--relay-broadcasts");
+    }
     c
+}
+
+/// Whether a trial of `setup` relays the agents' broadcasts through the world.
+fn relays(setup: &TrialSetup) -> bool {
+    setup.relay && matches!(setup.clock, ClockMode::Lockstep) && !setup.spin
 }
 
 pub(crate) fn agent_command(
@@ -246,6 +257,9 @@ pub(crate) fn agent_command(
     }
     if setup.spin {
         c.arg("--spin");
+    }
+    if relays(setup) {
+        c.arg("--relayed-broadcasts");
     }
     c
 }

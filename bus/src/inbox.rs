@@ -33,9 +33,20 @@ impl BusNode {
         self.inbox_with(peers)
     }
 
+    /// [`BusNode::inbox`] reading the world's relay of `P`'s broadcasts ([`crate::relay`])
+    /// instead of the shared service (and this agent's direct lane, as ever).
+    pub fn relay_inbox<P: Channel>(&self) -> Result<Inbox<P>, BusError> {
+        let spec = P::RELAY.ok_or_else(|| BusError::new("relay inbox", "the type has no relay"))?;
+        self.inbox_on(self.subscriber_on(spec.name, &spec)?, AgentSet::EMPTY)
+    }
+
     fn inbox_with<P: Channel>(&self, peers: AgentSet) -> Result<Inbox<P>, BusError> {
+        self.inbox_on(self.subscriber::<P>()?, peers)
+    }
+
+    fn inbox_on<P: Channel>(&self, broadcasts: Subscriber<P>, peers: AgentSet) -> Result<Inbox<P>, BusError> {
         let me = self.me();
-        let mut inbox = Inbox::new(self.subscriber::<P>()?, me);
+        let mut inbox = Inbox::new(broadcasts, me);
         if let Some(spec) = P::DIRECT
             && (me as usize) < MAX_AGENTS
         {

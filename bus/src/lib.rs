@@ -131,6 +131,7 @@ pub mod node;
 pub mod presence;
 pub mod publisher;
 pub mod raw;
+pub mod relay;
 pub mod services;
 mod shutdown;
 pub mod subscriber;

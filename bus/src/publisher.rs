@@ -157,6 +157,36 @@ struct Lane<P: Payload> {
     seq: u64,
 }
 
+impl<P: Payload> Lane<P> {
+    /// Write `header` and `payload`'s used bytes into a loaned sample (the armed one if any)
+    /// and send it.
+    fn send(&mut self, header: Header, payload: &P) -> Result<(), BusError> {
+        let mut sample = match self.armed.take() {
+            Some(sample) => sample,
+            None => self.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?,
+        };
+        // Header and the payload's used bytes straight into shared memory: no envelope built on
+        // the stack first, and an offer writes ~60 bytes, not the 1.3 KiB of a full envelope.
+        // SAFETY: `dst` points to one loaned, writable envelope, and the copy's length is at most
+        // `size_of::<P>()`. Its bytes past the ones written are what the segment held: zeros (a
+        // fresh segment) or an earlier envelope of this type; by the `Payload` contract the
+        // written bytes followed by either are a valid envelope that means what `header` and
+        // `payload` say, so `assume_init` is sound.
+        let sample = unsafe {
+            let dst = sample.payload_mut().as_mut_ptr();
+            core::ptr::addr_of_mut!((*dst).header).write(header);
+            core::ptr::copy_nonoverlapping(
+                (payload as *const P).cast::<u8>(),
+                core::ptr::addr_of_mut!((*dst).payload).cast::<u8>(),
+                payload.used_len().min(size_of::<P>()),
+            );
+            sample.assume_init()
+        };
+        sample.send().map_err(|e| BusError::new("send", e))?;
+        Ok(())
+    }
+}
+
 /// A typed publisher stamping run id, sender, sequence numbers and times.
 pub struct Publisher<P: Payload> {
     lane: Lane<P>,
@@ -237,29 +267,16 @@ impl<P: Payload> Publisher<P> {
         let lane = self.lane_for(header.receivers);
         lane.seq += 1;
         header.lane_seq = lane.seq;
-        let mut sample = match lane.armed.take() {
-            Some(sample) => sample,
-            None => lane.port.loan_uninit().map_err(|e| BusError::new("loan sample", e))?,
-        };
-        // Header and the payload's used bytes straight into shared memory: no envelope built on
-        // the stack first, and an offer writes ~60 bytes, not the 1.3 KiB of a full envelope.
-        // SAFETY: `dst` points to one loaned, writable envelope, and the copy's length is at most
-        // `size_of::<P>()`. Its bytes past the ones written are what the segment held: zeros (a
-        // fresh segment) or an earlier envelope of this type; by the `Payload` contract the
-        // written bytes followed by either are a valid envelope that means what `header` and
-        // `payload` say, so `assume_init` is sound.
-        let sample = unsafe {
-            let dst = sample.payload_mut().as_mut_ptr();
-            core::ptr::addr_of_mut!((*dst).header).write(header);
-            core::ptr::copy_nonoverlapping(
-                (payload as *const P).cast::<u8>(),
-                core::ptr::addr_of_mut!((*dst).payload).cast::<u8>(),
-                payload.used_len().min(size_of::<P>()),
-            );
-            sample.assume_init()
-        };
-        sample.send().map_err(|e| BusError::new("send", e))?;
+        lane.send(header, payload)?;
         self.counters.samples[payload.kind().index()] += 1;
+        Ok(())
+    }
+
+    /// Publish `envelope` on the broadcast service as it is, its header (sender, sequence
+    /// numbers, times, receivers) unchanged: the world's relay ([`crate::relay`]).
+    pub(crate) fn forward(&mut self, envelope: &Envelope<P>) -> Result<(), BusError> {
+        self.lane.send(envelope.header, &envelope.payload)?;
+        self.counters.samples[envelope.payload.kind().index()] += 1;
         Ok(())
     }
 

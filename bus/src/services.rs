@@ -341,9 +341,30 @@ pub const IDLENESS: PubSubSpec = PubSubSpec {
     buffer_size: 128,
 };
 
+/// The world's relay of the agents' coordination broadcasts ([`crate::relay`]): world -> every
+/// agent, one queue per agent, deep enough for a whole control tick's broadcasts of the team.
+pub const COORDINATION_RELAY: PubSubSpec = PubSubSpec {
+    name: "coordination-relay",
+    publishers: Limit::Fixed(2),
+    subscribers: Limit::Participants,
+    buffer_size: RELAY_DEPTH,
+};
+/// The world's relay of the agents' idleness broadcasts ([`crate::relay`]).
+pub const IDLENESS_RELAY: PubSubSpec = PubSubSpec {
+    name: "idleness-relay",
+    publishers: Limit::Fixed(2),
+    subscribers: Limit::Participants,
+    buffer_size: RELAY_DEPTH,
+};
+/// Samples a relay queue holds: one control tick's broadcasts of the whole team (a few per
+/// agent; more are counted as overflowed by the receivers, as on any queue).
+pub const RELAY_DEPTH: usize = 1024;
+
 /// Binds a payload type to its service's limits.
 pub trait Channel: Payload {
     const SPEC: PubSubSpec;
+    /// The world's relay of this type's broadcasts, if it has one ([`crate::relay`]).
+    const RELAY: Option<PubSubSpec> = None;
     /// Per-receiver services (`<name>/<agent>`) for single-receiver samples, if the type has them.
     const DIRECT: Option<PubSubSpec> = None;
     /// Broadcast lanes (`<name>/<lane>`, see [`COORDINATION_LANE`]) agents broadcast on instead
@@ -371,11 +392,13 @@ impl Channel for VelocityCommand {
 }
 impl Channel for Coordination {
     const SPEC: PubSubSpec = COORDINATION;
+    const RELAY: Option<PubSubSpec> = Some(COORDINATION_RELAY);
     const DIRECT: Option<PubSubSpec> = Some(COORDINATION_TO);
     const LANES: Option<PubSubSpec> = Some(COORDINATION_LANE);
 }
 impl Channel for IdlenessBroadcast {
     const SPEC: PubSubSpec = IDLENESS;
+    const RELAY: Option<PubSubSpec> = Some(IDLENESS_RELAY);
 }
 /// Laser scans: one service per agent, `scan/<agent>`: world -> that agent (and a monitor).
 impl Channel for LaserScan {
@@ -461,6 +484,7 @@ pub struct RunServices {
     _commands: PubSubService<VelocityCommand>,
     _coordination: PubSubService<Coordination>,
     _idleness: PubSubService<IdlenessBroadcast>,
+    _relays: (PubSubService<Coordination>, PubSubService<IdlenessBroadcast>),
     _per_agent: Vec<(PubSubService<Coordination>, PubSubService<LaserScan>)>,
     _wake: Vec<EventService>,
 }
@@ -496,6 +520,10 @@ pub fn create_run_services(
         _commands: open_pubsub(node, run_id, team, COMMANDS.name, &COMMANDS)?,
         _coordination: open_pubsub(node, run_id, team, COORDINATION.name, &COORDINATION)?,
         _idleness: open_pubsub(node, run_id, team, IDLENESS.name, &IDLENESS)?,
+        _relays: (
+            open_pubsub(node, run_id, team, COORDINATION_RELAY.name, &COORDINATION_RELAY)?,
+            open_pubsub(node, run_id, team, IDLENESS_RELAY.name, &IDLENESS_RELAY)?,
+        ),
         _per_agent: per_agent,
         _wake: wake,
     })

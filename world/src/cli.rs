@@ -67,6 +67,10 @@ struct Args {
     /// control ticks; the ranges are the same bit for bit with 1.
     #[arg(long, default_value_t = crate::world::DEFAULT_SCAN_THREADS as u8, value_parser = clap::value_parser!(u8).range(1..=2), value_name = "N")]
     scan_threads: u8,
+    /// Relay the agents' broadcasts once per control tick (lockstep, every agent on this host,
+    /// each started with `--relayed-broadcasts`).
+    #[arg(long)]
+    relay_broadcasts: bool,
 }
 
 fn parse_clock(s: &str) -> Result<ClockMode, String> {
@@ -154,6 +158,9 @@ fn run(args: &Args) -> Result<(), Failure> {
     let team = if args.agents == 0 { scenario.robots.len() } else { args.agents };
     check_run(args, &scenario, team).map_err(Failure::Input)?;
     let seed = args.seed.unwrap_or(scenario.seed);
+    if args.relay_broadcasts && !matches!(args.clock, ClockMode::Lockstep) {
+        return Err(Failure::Input(format!("--relay-broadcasts needs --clock lockstep, not {}", args.clock)));
+    }
     if !args.scripted {
         return run_with_agents(args, &scenario, team, seed).map_err(Failure::Run);
     }
@@ -186,6 +193,7 @@ fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> 
         heartbeat_timeout: std::time::Duration::from_micros(args.heartbeat_timeout.micros()),
         observer_feed: args.observer_feed,
         scan_threads: args.scan_threads.into(),
+        relay: args.relay_broadcasts,
     };
     let started = std::time::Instant::now();
     let (world, outcome) = crate::process::run_with_agents(scenario, &opts)?;
@@ -193,7 +201,7 @@ fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> 
         .write_results(&args.out)
         .map_err(|e| format!("{}: cannot write results: {e}", args.out.display()))?;
     println!(
-        "world: scenario '{}', {team} agents, seed {seed}, run {}, {}: {:.0} s simulated in {:.2} s; {} visits; {} agents dropped; results in {}",
+        "world: scenario '{}', {team} agents, seed {seed}, run {}, {}: {:.0} s simulated in {:.2} s; {} visits; {} agents dropped; {}; results in {}",
         scenario.name,
         args.run_id,
         args.clock,
@@ -201,6 +209,10 @@ fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> 
         started.elapsed().as_secs_f64(),
         world.monitor().visits().len(),
         outcome.dropped.len(),
+        match args.relay_broadcasts {
+            true => format!("{} broadcast samples relayed", outcome.relayed),
+            false => "broadcasts direct".to_string(),
+        },
         args.out.display()
     );
     if outcome.interrupted {

@@ -26,10 +26,12 @@ use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use bus::presence::Presence;
+use bus::relay::Relay;
 use bus::wire::LaserScan;
 use bus::wire::{
-    ALL_AGENTS, ClockTick, MAX_PEOPLE, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL, ParticipantId, PeoplePoses,
-    PersonPose, RobotPose, RobotPoses, TickDone, VelocityCommand as WireCommand, WORLD, agent_bit,
+    ALL_AGENTS, ClockTick, Coordination, IdlenessBroadcast, MAX_PEOPLE, MAX_ROBOTS, MAX_SCAN_RANGES, NO_GOAL,
+    ParticipantId, PeoplePoses, PersonPose, RobotPose, RobotPoses, TickDone, VelocityCommand as WireCommand,
+    WORLD, agent_bit,
 };
 use bus::{BusNode, Publisher, Subscriber, WaitOutcome, Waiter, Wakers};
 use scenario::spec::Scenario;
@@ -64,6 +66,9 @@ pub struct RunOptions {
     pub observer_feed: bool,
     /// Threads taking the range scans (1 or 2; see [`World::set_scan_threads`]).
     pub scan_threads: usize,
+    /// Relay the agents' broadcasts once per control tick ([`bus::relay`]; lockstep, every agent
+    /// on this host, and the agents told so too).
+    pub relay: bool,
 }
 
 /// How a bus-driven run ended.
@@ -75,6 +80,8 @@ pub struct RunOutcome {
     pub dropped: Vec<(u32, u64)>,
     /// Dropped agents that came back (a restarted process), with the sim time (us).
     pub rejoined: Vec<(u32, u64)>,
+    /// Broadcast samples the world relayed ([`RunOptions::relay`]).
+    pub relayed: u64,
 }
 
 /// Run `scenario` with agent processes over the bus; returns the world (for its results).
@@ -97,6 +104,10 @@ pub fn run_with_agents(scenario: &Scenario, opts: &RunOptions) -> Result<(World,
         run.world.timing_mut().lap(Phase::Waiting);
         if run.outcome.interrupted {
             break;
+        }
+        if control {
+            run.outcome.relayed += run.ports.relay_broadcasts()?;
+            run.world.timing_mut().lap(Phase::Publishing);
         }
         run.world.step_physics(&run.commands);
         run.clock.advance();
@@ -125,6 +136,8 @@ struct Ports {
     clock_pub: Publisher<ClockTick>,
     /// The run's presence table, for its clock bell.
     presence: Presence,
+    /// The relays of the agents' broadcasts, when the run relays them.
+    relays: Option<(Relay<Coordination>, Relay<IdlenessBroadcast>)>,
     bus: BusNode,
 }
 
@@ -151,8 +164,16 @@ impl Ports {
         let waiter = bus.waiter(false).map_err(err("waiter"))?;
         let wakers = bus.wakers();
         let presence = Presence::open(opts.run_id).map_err(err("presence table"))?;
+        let relays = match opts.relay {
+            true => Some((
+                bus.relay().map_err(err("coordination relay"))?,
+                bus.relay().map_err(err("idleness relay"))?,
+            )),
+            false => None,
+        };
         Ok(Ports {
             presence,
+            relays,
             wakers,
             waiter,
             cmd_sub,
@@ -164,6 +185,15 @@ impl Ports {
             clock_pub,
             bus,
         })
+    }
+
+    /// Republish what the agents broadcast during the control tick that just ended (every live
+    /// agent answered it), before the next one is published ([`bus::relay`]).
+    fn relay_broadcasts(&mut self) -> Result<u64, String> {
+        let Some((coordination, idleness)) = &mut self.relays else { return Ok(0) };
+        let n = coordination.forward().map_err(err("relay coordination"))?
+            + idleness.forward().map_err(err("relay idleness"))?;
+        Ok(n as u64)
     }
 
     /// Wake `agent` for a clock tick just published and rung: only an agent that does not wait
@@ -217,7 +247,7 @@ impl<'a> Session<'a> {
             end: scenario::SimTime::ZERO + opts.duration.unwrap_or(scenario.duration),
             commands: vec![VelocityCommand::default(); opts.team],
             heard: BTreeSet::new(),
-            outcome: RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new() },
+            outcome: RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new(), relayed: 0 },
             poses: Box::<RobotPoses>::default(),
             people: Box::<PeoplePoses>::default(),
             last_liveness_check: Instant::now(),
@@ -420,6 +450,9 @@ impl<'a> Session<'a> {
             is_final: true,
         };
         let p = &mut self.ports;
+        // What the last control tick sent reaches the agents before they stop (they count it
+        // as in flight).
+        self.outcome.relayed += p.relay_broadcasts()?;
         p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
         let mut waiting_for: BTreeSet<u32> = self.clock.live_agents().collect();
         p.presence.ring();

@@ -162,6 +162,7 @@ fn full_run(cfg: &RunConfig, n: usize, seed: u64, dir: &Path) -> Result<Measured
         kills: Vec::new(),
         wall_timeout: crate::run::trial_wall_timeout(cfg.duration, cfg.clock, n),
         spin: false,
+        relay: cfg.relay_broadcasts,
         hosts: None,
         method_overrides: cfg.method_overrides.clone(),
         // the full run is measured as `run --record off` runs it
