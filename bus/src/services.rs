@@ -156,6 +156,8 @@ pub enum Limit {
     Participants,
     /// The agents of one broadcast lane ([`COORDINATION_LANE`]), plus a bridge and a spare.
     LaneAgents,
+    /// This many per agent of the team.
+    PerAgent(usize),
 }
 
 /// Ports a team-sized service keeps beyond one per participant: a host's bridge, a monitor or
@@ -175,6 +177,7 @@ impl Limit {
             Limit::Fixed(n) => n,
             Limit::Participants => participants(team) + SPARE_PORTS,
             Limit::LaneAgents => team.div_ceil(BROADCAST_LANES as usize) + 2,
+            Limit::PerAgent(n) => n * team,
         }
     }
 }
@@ -199,7 +202,8 @@ pub struct PubSubSpec {
     pub name: &'static str,
     pub publishers: Limit,
     pub subscribers: Limit,
-    pub buffer_size: usize,
+    /// Samples a subscriber's queue holds, per publisher.
+    pub buffer_size: Limit,
 }
 
 impl PubSubSpec {
@@ -216,21 +220,21 @@ pub const CLOCK: PubSubSpec = PubSubSpec {
     name: "clock",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Participants,
-    buffer_size: 16,
+    buffer_size: Limit::Fixed(16),
 };
 /// Tick-done: every agent -> world (and harness); room for four ticks of a full team.
 pub const TICK_DONE: PubSubSpec = PubSubSpec {
     name: "tick-done",
     publishers: Limit::Participants,
     subscribers: Limit::Fixed(4),
-    buffer_size: 256,
+    buffer_size: Limit::Fixed(256),
 };
 /// Poses: world -> everyone; only the newest matters.
 pub const POSES: PubSubSpec = PubSubSpec {
     name: "poses",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Participants,
-    buffer_size: 2,
+    buffer_size: Limit::Fixed(2),
 };
 /// Poses for observers that do not take part in the lockstep (the trial recorder): the world
 /// publishes every control tick's poses here as well as on [`POSES`], which keeps only the 2
@@ -242,7 +246,7 @@ pub const OBSERVER_POSES: PubSubSpec = PubSubSpec {
     name: "observer-poses",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Fixed(1),
-    buffer_size: 2048,
+    buffer_size: Limit::Fixed(2048),
 };
 /// The recorder's progress on [`OBSERVER_POSES`], recorder -> world: the last control tick it
 /// has read (a [`crate::wire::ClockTick`]). The world never gets a whole observer queue ahead of
@@ -251,7 +255,7 @@ pub const OBSERVER_ACK: PubSubSpec = PubSubSpec {
     name: "observer-ack",
     publishers: Limit::Fixed(1),
     subscribers: Limit::Fixed(2),
-    buffer_size: 1,
+    buffer_size: Limit::Fixed(1),
 };
 /// People for observers, beside [`OBSERVER_POSES`] and as deep: every control tick's
 /// [`crate::wire::PeoplePoses`]; the world publishes it only with the observer feed on and people
@@ -260,14 +264,14 @@ pub const OBSERVER_PEOPLE: PubSubSpec = PubSubSpec {
     name: "observer-people",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Fixed(1),
-    buffer_size: 2048,
+    buffer_size: Limit::Fixed(2048),
 };
 /// Velocity commands: every agent -> world.
 pub const COMMANDS: PubSubSpec = PubSubSpec {
     name: "commands",
     publishers: Limit::Participants,
     subscribers: Limit::Fixed(4),
-    buffer_size: 256,
+    buffer_size: Limit::Fixed(256),
 };
 /// Shared coordination broadcasts: of participants that are not agents (tools, tests), and of
 /// the simulation agents ([`crate::BusNode::publisher`]; their receivers poll it when a sender
@@ -277,7 +281,7 @@ pub const COORDINATION: PubSubSpec = PubSubSpec {
     name: "coordination",
     publishers: Limit::Participants,
     subscribers: Limit::Participants,
-    buffer_size: 64,
+    buffer_size: Limit::Fixed(64),
 };
 /// Direct coordination: one service per agent, `coordination-to/<agent>`: any agent -> that
 /// agent, for coordination samples with exactly one receiver (offers, acks, bids, "no offer"), so
@@ -287,7 +291,7 @@ pub const COORDINATION_TO: PubSubSpec = PubSubSpec {
     name: "coordination-to",
     publishers: Limit::Participants,
     subscribers: Limit::Fixed(3),
-    buffer_size: 64,
+    buffer_size: Limit::Fixed(64),
 };
 /// Agents' broadcast lanes: [`BROADCAST_LANES`] services, `coordination-lane/<k>`, agent `a`
 /// broadcasting on lane `a % BROADCAST_LANES` (announces, awards, task-completes: samples with
@@ -309,7 +313,7 @@ pub const COORDINATION_LANE: PubSubSpec = PubSubSpec {
     name: "coordination-lane",
     publishers: Limit::LaneAgents,
     subscribers: Limit::Participants,
-    buffer_size: 256,
+    buffer_size: Limit::Fixed(256),
 };
 
 /// How many broadcast lanes a type with them has (see [`COORDINATION_LANE`]).
@@ -338,7 +342,7 @@ pub const IDLENESS: PubSubSpec = PubSubSpec {
     name: "idleness",
     publishers: Limit::Participants,
     subscribers: Limit::Participants,
-    buffer_size: 128,
+    buffer_size: Limit::Fixed(128),
 };
 
 /// The world's relay of the agents' coordination broadcasts ([`crate::relay`]): world -> every
@@ -347,18 +351,22 @@ pub const COORDINATION_RELAY: PubSubSpec = PubSubSpec {
     name: "coordination-relay",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Participants,
-    buffer_size: RELAY_DEPTH,
+    buffer_size: relay_depth(&COORDINATION),
 };
 /// The world's relay of the agents' idleness broadcasts ([`crate::relay`]).
 pub const IDLENESS_RELAY: PubSubSpec = PubSubSpec {
     name: "idleness-relay",
     publishers: Limit::Fixed(2),
     subscribers: Limit::Participants,
-    buffer_size: RELAY_DEPTH,
+    buffer_size: relay_depth(&IDLENESS),
 };
-/// Samples a relay queue holds: one control tick's broadcasts of the whole team (a few per
-/// agent; more are counted as overflowed by the receivers, as on any queue).
-pub const RELAY_DEPTH: usize = 1024;
+/// Samples a relay queue of `shared`'s broadcasts holds: as many as one control tick of the
+/// whole team can bring, the depth of the world's queue from each sender on the shared service
+/// (what direct broadcasts give every receiver). Bursts need it: 96 DTAP agents overflowed a
+/// 1024-deep relay at the start of a run.
+const fn relay_depth(shared: &PubSubSpec) -> Limit {
+    Limit::PerAgent(shared.buffer_size.of(1))
+}
 
 /// Binds a payload type to its service's limits.
 pub trait Channel: Payload {
@@ -406,7 +414,7 @@ impl Channel for LaserScan {
         name: "scan",
         publishers: Limit::Fixed(2),
         subscribers: Limit::Fixed(4),
-        buffer_size: 2,
+        buffer_size: Limit::Fixed(2),
     };
 }
 
@@ -428,7 +436,7 @@ pub fn open_pubsub<P: Payload>(
         .max_publishers(spec.max_publishers(team))
         .max_subscribers(spec.max_subscribers(team))
         .max_nodes(max_nodes(team))
-        .subscriber_max_buffer_size(spec.buffer_size)
+        .subscriber_max_buffer_size(spec.buffer_size.of(team))
         .subscriber_max_borrowed_samples(2)
         .history_size(0)
         .open_or_create()

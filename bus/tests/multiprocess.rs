@@ -781,7 +781,7 @@ fn an_inbox_counts_samples_lost_to_queue_overflow() {
         out.send(&Coordination::Heartbeat { tick: 0 }, agent_bit(1), t, t).unwrap();
         assert_eq!(inbox.poll(WakeHint::EVERYTHING).unwrap(), 1);
         let spec = if direct { bus::services::COORDINATION_TO } else { bus::services::COORDINATION_LANE };
-        let queue = spec.buffer_size as u64;
+        let queue = spec.buffer_size.of(1) as u64;
         for i in 0..queue + 44 {
             out.send(&Coordination::Heartbeat { tick: i }, agent_bit(1), t, t).unwrap();
         }
@@ -1139,5 +1139,44 @@ fn a_fragmented_message_meets_one_fault_plan_and_arrives_whole_or_not_at_all() {
     assert_eq!((joiner_b.discarded(), joiner_c.discarded()), (0, 0));
     assert_eq!((inbox_b.overflowed(), inbox_c.overflowed()), (0, 0));
     drop((out, inbox_b, inbox_c, nodes));
+    assert_run_left_nothing(run);
+}
+
+#[test]
+fn the_relay_delivers_a_whole_tick_of_every_senders_fullest_burst_unchanged() {
+    // Every sender fills the world's queue from it on the shared service (its depth) in one
+    // tick; the relay holds all of it for every receiver, headers unchanged.
+    let run = unique_run();
+    let team = 6;
+    let world = BusNode::open_in_team(run, team, bus::wire::WORLD).expect("world");
+    let mut relay = world.relay::<Coordination>().expect("relay");
+    let senders: Vec<_> =
+        (0..team as u32 - 1).map(|a| BusNode::open_in_team(run, team, a).expect("agent")).collect();
+    let mut outs: Vec<_> = senders.iter().map(|n| n.publisher::<Coordination>().expect("out")).collect();
+    let receiver = BusNode::open_in_team(run, team, 5).expect("receiver");
+    let mut inbox = receiver.relay_inbox::<Coordination>().expect("relay inbox");
+    let burst = bus::services::COORDINATION.buffer_size.of(team) as u64;
+    assert!(burst >= 64);
+    let t = SimTime(0);
+    for (a, out) in outs.iter_mut().enumerate() {
+        for i in 0..burst {
+            out.send(&Coordination::Heartbeat { tick: 1000 * a as u64 + i }, agent_bit(5), t, t).unwrap();
+        }
+    }
+    let sent = burst * (team as u64 - 1);
+    assert_eq!(relay.forward().unwrap() as u64, sent);
+    assert_eq!(inbox.poll(WakeHint::EVERYTHING).unwrap() as u64, sent);
+    assert_eq!(inbox.overflowed(), 0, "the relay dropped part of the tick");
+    let mut seen = Vec::new();
+    inbox
+        .drain_ready(SimTime(1), WakeHint::NONE, |e| seen.push((e.header.sender, e.header.seq, e.payload)))
+        .unwrap();
+    assert_eq!(seen.len() as u64, sent);
+    // (delivery, sender, seq) order, each sender's samples as it numbered them
+    for w in seen.windows(2) {
+        assert!((w[0].0, w[0].1) < (w[1].0, w[1].1));
+    }
+    assert!(matches!(seen[0].2, Coordination::Heartbeat { tick: 0 }));
+    drop((inbox, outs, relay, senders, receiver, world));
     assert_run_left_nothing(run);
 }

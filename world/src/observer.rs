@@ -40,7 +40,7 @@ impl ObserverFeed {
     /// Publish one control tick's poses, first waiting while the recorder is a whole queue
     /// behind.
     pub fn send(&mut self, poses: &RobotPoses, now: SimTime) -> Result<(), BusError> {
-        let room = (OBSERVER_POSES.buffer_size as u64).saturating_sub(SLACK);
+        let room = (OBSERVER_POSES.buffer_size.of(1) as u64).saturating_sub(SLACK);
         let started = Instant::now();
         while !self.gave_up && self.published - self.read.min(self.published) >= room {
             self.catch_up()?;

@@ -40,7 +40,7 @@ fn a_recorder_that_falls_a_whole_queue_behind_still_reads_every_tick() {
     let node = BusNode::open_in_team(run, 1, RECORDER).expect("recorder node");
     let mut poses = node.observer_poses_subscriber().expect("observer subscriber");
     let mut progress = node.observer_ack_publisher().expect("progress publisher");
-    let total = OBSERVER_POSES.buffer_size as u64 * 2;
+    let total = OBSERVER_POSES.buffer_size.of(1) as u64 * 2;
     let world = publish(run, total);
     std::thread::sleep(Duration::from_millis(300)); // descheduled: the queue fills up
     let (mut read, deadline) = (0, Instant::now() + Duration::from_secs(20));
@@ -68,7 +68,7 @@ fn a_recorder_that_never_reads_holds_the_world_back_once_for_the_patience_only()
     let run = unique_run();
     let node = BusNode::open_in_team(run, 1, RECORDER).expect("recorder node");
     let _poses = node.observer_poses_subscriber().expect("observer subscriber");
-    let took = publish(run, OBSERVER_POSES.buffer_size as u64 * 3).join().expect("world thread");
+    let took = publish(run, OBSERVER_POSES.buffer_size.of(1) as u64 * 3).join().expect("world thread");
     assert!(took >= PATIENCE, "it waited: {took:?}");
     assert!(took < PATIENCE * 3, "once, not per tick: {took:?}");
     drop((_poses, node));
