@@ -492,7 +492,8 @@ pub struct RunServices {
     _commands: PubSubService<VelocityCommand>,
     _coordination: PubSubService<Coordination>,
     _idleness: PubSubService<IdlenessBroadcast>,
-    _relays: (PubSubService<Coordination>, PubSubService<IdlenessBroadcast>),
+    /// The world's relays, for a run that relays broadcasts ([`crate::relay`]).
+    _relays: Option<(PubSubService<Coordination>, PubSubService<IdlenessBroadcast>)>,
     _per_agent: Vec<(PubSubService<Coordination>, PubSubService<LaserScan>)>,
     _wake: Vec<EventService>,
 }
@@ -504,11 +505,12 @@ pub struct RunServices {
 /// same services at once (every agent a direct lane to every other: team x team opens); on a
 /// loaded 2-core machine 128 agents then spun in those retries for minutes, starving the
 /// creators. Opening a service that exists is the cheap path. Broadcast lanes are left to the
-/// latency agents that use them.
+/// latency agents that use them; the relays are created only for a run that relays.
 pub fn create_run_services(
     node: &Node<ipc::Service>,
     run_id: u64,
     team: usize,
+    relays: bool,
 ) -> Result<RunServices, BusError> {
     let mut per_agent = Vec::with_capacity(team);
     let mut wake = Vec::with_capacity(team + 2);
@@ -528,10 +530,13 @@ pub fn create_run_services(
         _commands: open_pubsub(node, run_id, team, COMMANDS.name, &COMMANDS)?,
         _coordination: open_pubsub(node, run_id, team, COORDINATION.name, &COORDINATION)?,
         _idleness: open_pubsub(node, run_id, team, IDLENESS.name, &IDLENESS)?,
-        _relays: (
-            open_pubsub(node, run_id, team, COORDINATION_RELAY.name, &COORDINATION_RELAY)?,
-            open_pubsub(node, run_id, team, IDLENESS_RELAY.name, &IDLENESS_RELAY)?,
-        ),
+        _relays: match relays {
+            true => Some((
+                open_pubsub(node, run_id, team, COORDINATION_RELAY.name, &COORDINATION_RELAY)?,
+                open_pubsub(node, run_id, team, IDLENESS_RELAY.name, &IDLENESS_RELAY)?,
+            )),
+            false => None,
+        },
         _per_agent: per_agent,
         _wake: wake,
     })

@@ -204,8 +204,6 @@ impl Drop for Helper {
 pub struct DueScans {
     halves: [Half; 2],
     helper: Option<Helper>,
-    /// The robots scanned at the last [`DueScans::take`], in index order.
-    robots: Vec<usize>,
 }
 
 impl DueScans {
@@ -221,11 +219,7 @@ impl DueScans {
             due: Vec::with_capacity(team),
             ..Half::default()
         };
-        DueScans {
-            halves: [half(0, lower_noise), half(team / 2, upper_noise)],
-            helper: None,
-            robots: Vec::new(),
-        }
+        DueScans { halves: [half(0, lower_noise), half(team / 2, upper_noise)], helper: None }
     }
 
     /// Robot `robot`'s noise stream (odometry draws from it too).
@@ -265,7 +259,6 @@ impl DueScans {
 
     /// Forget the last tick's due scans.
     pub fn clear(&mut self) {
-        self.robots.clear();
         for half in &mut self.halves {
             half.due.clear();
         }
@@ -273,7 +266,6 @@ impl DueScans {
 
     /// `scan` is due (added in robot order).
     pub fn add(&mut self, scan: ScanOf) {
-        self.robots.push(scan.robot);
         self.half_of(scan.robot).due.push(scan);
     }
 
@@ -282,7 +274,9 @@ impl DueScans {
     pub fn take(&mut self, sensors: &Sensors<'_>) {
         let [lower, upper] = &mut self.halves;
         match &self.helper {
-            Some(helper) if self.robots.len() >= PARALLEL_SCANS_MIN && !lower.due.is_empty() => {
+            Some(helper)
+                if lower.due.len() + upper.due.len() >= PARALLEL_SCANS_MIN && !lower.due.is_empty() =>
+            {
                 let mut job = std::mem::take(lower);
                 job.rects.clear();
                 job.rects.extend_from_slice(sensors.scene.rects);
@@ -298,8 +292,8 @@ impl DueScans {
     }
 
     /// The robots scanned by the last [`DueScans::take`], in index order.
-    pub fn robots(&self) -> &[usize] {
-        &self.robots
+    pub fn robots(&self) -> impl Iterator<Item = usize> + '_ {
+        self.halves.iter().flat_map(|half| half.due.iter().map(|scan| scan.robot))
     }
 
     /// The ranges buffer of `robot` (its last scan's first beams).

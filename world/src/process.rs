@@ -260,7 +260,7 @@ impl<'a> Session<'a> {
         let world = &mut self.world;
         world.take_due_scans();
         let now = world.time();
-        for &r in world.due_scans() {
+        for r in world.due_scans() {
             let publisher = &mut self.ports.scan_pubs[r];
             let mut loan =
                 publisher.loan(agent_bit(r as u32), now, now).map_err(err("loan a scan sample"))?;

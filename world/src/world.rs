@@ -540,7 +540,7 @@ impl World {
     }
 
     /// The robots [`World::take_due_scans`] scanned, in index order.
-    pub fn due_scans(&self) -> &[usize] {
+    pub fn due_scans(&self) -> impl Iterator<Item = usize> + '_ {
         self.scans.robots()
     }
 

@@ -15,28 +15,20 @@ fn scans_after_the_first_allocate_nothing() {
     let team = 24;
     let mut w = World::new(&s, team, 5).unwrap();
     let mut driver = ScriptedDriver::new(&w, &s.graph, 5);
-    let mut commands = Vec::new();
     let mut buf = vec![0.0f32; 360];
     for r in 0..team {
         w.scan(r, &mut buf);
     }
     count_this_thread();
     let mut scans = 0;
-    let mut allocated = 0;
-    for tick in 0..500 {
-        if tick % 5 == 0 {
-            driver.commands(&w, &mut commands);
-        }
-        w.step_physics(&commands);
-        let before = allocations();
+    let allocated = allocations_while_driving(&mut w, &mut driver, |w| {
         for r in 0..team {
             if w.scan_due(r) {
                 w.scan(r, &mut buf);
                 scans += 1;
             }
         }
-        allocated += allocations() - before;
-    }
+    });
     assert!(scans >= 2000, "{scans} scans");
     assert_eq!(allocated, 0, "{allocated} allocations in {scans} scans");
 
@@ -44,15 +36,27 @@ fn scans_after_the_first_allocate_nothing() {
     // them back allocates nothing on the world's thread either (the helper runs the same scans).
     w.set_scan_threads(2).unwrap();
     w.take_due_scans();
+    let allocated = allocations_while_driving(&mut w, &mut driver, World::take_due_scans);
+    assert_eq!(allocated, 0, "{allocated} allocations in 500 ticks of due scans on two threads");
+}
+
+/// Drive the team for 500 physics ticks (commands at the control rate) and count the
+/// allocations of `scan` after each step.
+fn allocations_while_driving(
+    w: &mut World,
+    driver: &mut ScriptedDriver,
+    mut scan: impl FnMut(&mut World),
+) -> u64 {
+    let mut commands = Vec::new();
     let mut allocated = 0;
     for tick in 0..500 {
         if tick % 5 == 0 {
-            driver.commands(&w, &mut commands);
+            driver.commands(w, &mut commands);
         }
         w.step_physics(&commands);
         let before = allocations();
-        w.take_due_scans();
+        scan(w);
         allocated += allocations() - before;
     }
-    assert_eq!(allocated, 0, "{allocated} allocations in 500 ticks of due scans on two threads");
+    allocated
 }

@@ -23,9 +23,10 @@ fn two_scan_threads_give_the_ranges_of_one_bit_for_bit() {
         two.step_physics(&commands);
         one.take_due_scans();
         two.take_due_scans();
-        assert_eq!(one.due_scans(), two.due_scans(), "tick {tick}");
-        assert!(one.due_scans().len() >= 8, "enough scans per tick for the helper to take a share");
-        for &r in one.due_scans() {
+        let due: Vec<usize> = one.due_scans().collect();
+        assert_eq!(due, two.due_scans().collect::<Vec<_>>(), "tick {tick}");
+        assert!(due.len() >= 8, "enough scans per tick for the helper to take a share");
+        for &r in &due {
             let (a, b) = (one.last_scan(r), two.last_scan(r));
             assert_eq!(a.len(), 360);
             let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
