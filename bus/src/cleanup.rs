@@ -168,7 +168,8 @@ fn run_of_entry(name: &str) -> Option<(u64, String)> {
 
 /// Clean the dead nodes of every run found on this machine, and remove what is left of runs
 /// with no live node (start-up hygiene for the harness, e.g. after it was SIGKILLed; runs still
-/// alive are left alone). Which runs it removed is in [`CleanupReport::removed_runs`].
+/// alive are left alone), and old empty node folders. Which runs it removed is in
+/// [`CleanupReport::removed_runs`].
 ///
 /// A run's state goes only when none of its nodes is alive and it had a dead node (its
 /// processes died: what a SIGKILLed harness and its children leave), or when nothing of it is
@@ -208,18 +209,48 @@ pub fn cleanup_stale_runs() -> Result<CleanupReport, BusError> {
             });
         }
     }
+    remove_empty_node_folders(ORPHAN_AGE);
     Ok(total)
 }
 
 /// Remove every entry of run `run_id` in `host`'s domain by name (its node files included: they
-/// carry the run's prefix too). Only once no node of the run is alive.
+/// carry the run's prefix too), and the node folders they were in. Only once no node of the run
+/// is alive.
 fn remove_by_name(run_id: u64, host: &str) {
+    let mut node_folders = BTreeSet::new();
     for path in run_leftovers_in(run_id, host) {
         let _ = match std::fs::symlink_metadata(&path) {
             Ok(m) if m.is_dir() => std::fs::remove_dir_all(&path),
             _ => std::fs::remove_file(&path),
         };
+        node_folders.extend(path.parent().filter(|d| is_node_folder(d)).map(Path::to_path_buf));
     }
+    // A node folder is named by its node's id, not the run's prefix: only the run's own files
+    // tell it apart. `remove_dir` keeps a folder that still holds anything.
+    for folder in node_folders {
+        let _ = std::fs::remove_dir(folder);
+    }
+}
+
+/// Whether `dir` is a node's folder in an iceoryx2 root (`<root>/nodes/<node id>`).
+fn is_node_folder(dir: &Path) -> bool {
+    dir.parent().and_then(Path::file_name).is_some_and(|n| n == "nodes")
+}
+
+/// Remove the empty node folders in the iceoryx2 root that are older than `min_age`: what a
+/// node killed while its folder was being emptied, or a build that left its folders, leaves
+/// behind. A folder is empty only for moments while its node is created, so an old empty one has
+/// no owner. Returns how many it removed.
+fn remove_empty_node_folders(min_age: std::time::Duration) -> usize {
+    let nodes = Path::new(&crate::services::iceoryx_root()).join("nodes");
+    let Ok(entries) = std::fs::read_dir(&nodes) else { return 0 };
+    let now = std::time::SystemTime::now();
+    let old = |p: &Path| {
+        std::fs::symlink_metadata(p)
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| now.duration_since(t).unwrap_or_default() >= min_age)
+    };
+    entries.flatten().map(|e| e.path()).filter(|p| old(p)).filter(|p| std::fs::remove_dir(p).is_ok()).count()
 }
 
 /// Remove the entries of a run that a process left half-created (it died between creating a
@@ -398,6 +429,27 @@ mod tests {
         assert_eq!(remove_half_created(run, MAIN_HOST, std::time::Duration::ZERO), 1);
         assert!(!unready.exists() && ready.exists());
         std::fs::remove_file(&ready).unwrap();
+    }
+
+    #[test]
+    fn only_old_empty_node_folders_are_removed() {
+        let nodes = Path::new(&crate::services::iceoryx_root()).join("nodes");
+        let folder = |tag: &str| nodes.join(format!("{}{tag}", std::process::id()));
+        let (old_empty, young_empty, old_full) = (folder("01"), folder("02"), folder("03"));
+        for f in [&old_empty, &young_empty, &old_full] {
+            std::fs::create_dir_all(f).unwrap();
+        }
+        std::fs::write(old_full.join("node"), b"").unwrap();
+        let an_hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        for f in [&old_empty, &old_full] {
+            std::fs::File::open(f).unwrap().set_modified(an_hour_ago).unwrap();
+        }
+        remove_empty_node_folders(ORPHAN_AGE);
+        assert!(!old_empty.exists(), "an old empty folder has no owner");
+        assert!(young_empty.exists(), "a young empty folder may be a node being created");
+        assert!(old_full.exists(), "a folder with files is its node's");
+        std::fs::remove_dir(young_empty).unwrap();
+        std::fs::remove_dir_all(old_full).unwrap();
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! raw ping-pong baseline. Every test uses its own run id (pid + counter), so tests running in
 //! parallel, and other users of the machine, never see each other.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -325,6 +325,31 @@ fn a_sigkilled_child_never_blocks_a_sender_and_the_run_restarts_cleanly_after_cl
     assert_eq!(stats.received, 50, "nothing of the crashed run may leak into the new one");
     drop(world);
     assert_run_left_nothing(run);
+}
+
+/// The node folders (`<iceoryx2 root>/nodes/<node id>/`) that hold files of run `run`.
+fn node_folders_of(run: u64) -> BTreeSet<std::path::PathBuf> {
+    run_leftovers(run)
+        .iter()
+        .filter_map(|p| p.parent())
+        .filter(|d| d.parent().and_then(|n| n.file_name()).is_some_and(|n| n == "nodes"))
+        .map(|d| d.to_path_buf())
+        .collect()
+}
+
+#[test]
+fn a_run_whose_processes_were_all_killed_is_removed_with_its_node_folders() {
+    let run = unique_run();
+    let mut agents = [Agent::spawn(run, 1), Agent::spawn(run, 2)];
+    let folders = node_folders_of(run);
+    assert_eq!(folders.len(), 2, "one node folder per agent: {folders:?}");
+    for agent in &mut agents {
+        agent.child.kill().expect("SIGKILL the agent");
+        agent.child.wait().expect("reap");
+    }
+    assert_run_left_nothing(run);
+    let kept: Vec<_> = folders.iter().filter(|d| d.exists()).collect();
+    assert!(kept.is_empty(), "node folders left behind: {kept:?}");
 }
 
 #[test]
