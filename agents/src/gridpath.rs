@@ -8,7 +8,8 @@
 //! and other robots are not in the static map: the navigator's sensor handles them.
 //!
 //! Integer costs and a fixed tie-break make paths identical on every run. The search buffers are
-//! allocated once per agent and reused.
+//! allocated once per agent and reused; they are read only where this search's stamp is set, so
+//! they start as untouched zero pages and are resident only where searches went (7 bytes a cell).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -32,14 +33,17 @@ pub struct GridPlanner {
     clearance: Vec<u16>,
     /// Cells whose clearance is below this are not driveable for this robot.
     min_clearance: u16,
+    /// Cost from the start, valid where `stamp` is this search's.
     g: Vec<u32>,
-    parent: Vec<u32>,
-    stamp: Vec<u32>,
-    search: u32,
+    /// Which of [`NEIGHBOURS`] leads from the cell's parent to it ([`START`]: the start cell).
+    parent: Vec<u8>,
+    stamp: Vec<u16>,
+    search: u16,
     open: BinaryHeap<Reverse<(u32, u32)>>,
 }
 
-const NO_PARENT: u32 = u32::MAX;
+/// The parent code of the start cell (the neighbour codes are 0-7).
+const START: u8 = 8;
 
 impl GridPlanner {
     /// A planner for a disc robot of `radius` metres (plus `margin`) on `map`.
@@ -82,8 +86,8 @@ impl GridPlanner {
             origin: DVec2::new(map.origin[0], map.origin[1]),
             clearance,
             min_clearance,
-            g: vec![u32::MAX; n],
-            parent: vec![NO_PARENT; n],
+            g: vec![0; n],
+            parent: vec![0; n],
             stamp: vec![0; n],
             search: 0,
             open: BinaryHeap::new(),
@@ -166,7 +170,7 @@ impl GridPlanner {
             STRAIGHT * dx.max(dy) + (DIAGONAL - STRAIGHT) * dx.min(dy)
         };
         self.open.clear();
-        self.visit(start, 0, NO_PARENT);
+        self.visit(start, 0, START);
         self.open.push(Reverse((h(start), start)));
         let mut found = false;
         while let Some(Reverse((f, i))) = self.open.pop() {
@@ -179,7 +183,7 @@ impl GridPlanner {
                 break;
             }
             let (c, r) = (i % w, i / w);
-            for (dc, dr) in NEIGHBOURS {
+            for (code, (dc, dr)) in (0u8..).zip(NEIGHBOURS) {
                 let (nc, nr) = (c as i64 + dc, r as i64 + dr);
                 if nc < 0 || nr < 0 || nc >= w as i64 || nr >= self.height as i64 {
                     continue;
@@ -194,7 +198,7 @@ impl GridPlanner {
                 let ng = gi + step + penalty;
                 let seen = self.stamp[j as usize] == self.search;
                 if !seen || ng < self.g[j as usize] {
-                    self.visit(j, ng, i);
+                    self.visit(j, ng, code);
                     self.open.push(Reverse((ng + h(j), j)));
                 }
             }
@@ -205,9 +209,15 @@ impl GridPlanner {
         // walk back, then prune by line of sight
         let mut cells = Vec::new();
         let mut i = goal;
-        while i != NO_PARENT {
+        loop {
             cells.push(i);
-            i = self.parent[i as usize];
+            let code = self.parent[i as usize];
+            if code == START {
+                break;
+            }
+            let (dc, dr) = NEIGHBOURS[code as usize];
+            let (c, r) = (i64::from(i % w) - dc, i64::from(i / w) - dr);
+            i = r as u32 * w + c as u32;
         }
         cells.reverse();
         let mut anchor = 0;
@@ -227,7 +237,7 @@ impl GridPlanner {
         true
     }
 
-    fn visit(&mut self, i: u32, g: u32, parent: u32) {
+    fn visit(&mut self, i: u32, g: u32, parent: u8) {
         self.stamp[i as usize] = self.search;
         self.g[i as usize] = g;
         self.parent[i as usize] = parent;
@@ -298,6 +308,21 @@ mod tests {
         let mut again = Vec::new();
         assert!(p.plan(from, to, &mut again));
         assert_eq!(out, again);
+    }
+
+    #[test]
+    fn a_search_after_the_stamps_wrap_ignores_the_cells_of_earlier_searches() {
+        let map = map_with_wall();
+        let (from, to) = (DVec2::new(0.8, 0.5), DVec2::new(3.2, 0.5));
+        let (mut expected, mut out) = (Vec::new(), Vec::new());
+        assert!(GridPlanner::new(&map, 0.15, 0.02).plan(to, from, &mut expected));
+        let mut p = GridPlanner::new(&map, 0.15, 0.02);
+        assert!(p.plan(from, to, &mut out));
+        // The next search's stamp wraps to 0 and restarts at 1, the stamp the cells of the first
+        // search carry: without the reset it would take their costs and parents for its own.
+        p.search = u16::MAX;
+        assert!(p.plan(to, from, &mut out));
+        assert_eq!(out, expected);
     }
 
     #[test]
