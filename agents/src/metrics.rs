@@ -25,7 +25,7 @@ pub struct Percentiles {
 }
 
 impl Percentiles {
-    pub fn of(h: &Histogram<u64>) -> Self {
+    pub fn of(h: &Histogram<u32>) -> Self {
         if h.is_empty() {
             return Percentiles::default();
         }
@@ -41,8 +41,9 @@ impl Percentiles {
     }
 }
 
-fn histogram() -> Histogram<u64> {
-    // 1 us .. 1 h, 3 significant digits
+fn histogram() -> Histogram<u32> {
+    // 1 us .. 1 h, 3 significant digits; 32-bit counts (a run records far fewer than 4e9 samples
+    // per histogram) halve its 180 KiB of buckets
     Histogram::new_with_bounds(1, 3_600_000_000, 3).expect("static histogram bounds are valid")
 }
 
@@ -68,9 +69,9 @@ pub struct TaskCounts {
 /// Everything an agent measures.
 pub struct AgentMetrics {
     open_negotiations: BTreeMap<u32, (Instant, SimTime)>,
-    pub negotiation_wall: Histogram<u64>,
-    pub negotiation_sim: Histogram<u64>,
-    pub path_update: Histogram<u64>,
+    pub negotiation_wall: Histogram<u32>,
+    pub negotiation_sim: Histogram<u32>,
+    pub path_update: Histogram<u32>,
     pub tasks: TaskCounts,
 }
 
