@@ -112,6 +112,7 @@ pub fn plan(s: &Scenario, team: usize) -> Result<TeamStarts, ScenarioError> {
     let mut placed: Vec<([f64; 2], f64)> = Vec::with_capacity(team);
     let mut warnings = Vec::new();
     let mut spread_next = 0usize;
+    let (mut shared, mut farthest) = (0usize, 0.0f64);
     for (k, asked) in asked.iter().enumerate() {
         let robot = s.robot_for(k);
         let (want, vertex) = match asked {
@@ -137,19 +138,34 @@ pub fn plan(s: &Scenario, team: usize) -> Result<TeamStarts, ScenarioError> {
             error(s, &start_field(s, k), message)
         })?;
         if let Some(j) = placed.iter().position(|(q, r)| dist2(want, *q) < (radius + r + ROBOT_GAP).powi(2)) {
-            let spot = vertex.map_or(format!("({:.3}, {:.3})", want[0], want[1]), |v| format!("vertex {v}"));
-            warnings.push(format!(
-                "robots {j} and {k} would start on the same spot ({spot}): robot {k} starts {:.2} m from it, at ({:.3}, {:.3})",
-                dist2(want, got).sqrt(),
-                got[0],
-                got[1]
-            ));
+            let moved = dist2(want, got).sqrt();
+            shared += 1;
+            farthest = farthest.max(moved);
+            if shared <= SHARED_SPOTS_LISTED {
+                let spot =
+                    vertex.map_or(format!("({:.3}, {:.3})", want[0], want[1]), |v| format!("vertex {v}"));
+                warnings.push(format!(
+                    "robots {j} and {k} would start on the same spot ({spot}): robot {k} starts {moved:.2} m from it, at ({:.3}, {:.3})",
+                    got[0], got[1]
+                ));
+            }
         }
         placed.push((got, radius));
         poses.push(StartPose { position: got, heading: robot.start_heading, vertex });
     }
+    if shared > SHARED_SPOTS_LISTED {
+        warnings.push(format!(
+            "{} more robots would start on a spot another robot has: each starts beside it, at most \
+             {farthest:.2} m away",
+            shared - SHARED_SPOTS_LISTED
+        ));
+    }
     Ok(TeamStarts { poses, warnings })
 }
+
+/// How many robots that share a start spot are named one by one; the rest are counted in one
+/// warning (a large team on a small map would otherwise print a line per robot).
+const SHARED_SPOTS_LISTED: usize = 3;
 
 /// An asked-for spot must have its centre on a free cell, outside every wall at t = 0.
 fn check_asked(s: &Scenario, obstacles: &Obstacles, k: usize, p: [f64; 2]) -> Result<(), ScenarioError> {

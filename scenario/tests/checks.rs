@@ -110,10 +110,17 @@ fn a_team_larger_than_the_graph_cycles_and_is_spread_apart_with_a_warning() {
     let mut vertices: Vec<u32> = team.poses[2..27].iter().map(|p| p.vertex.unwrap()).collect();
     vertices.sort_unstable();
     assert_eq!(vertices, (0..25).collect::<Vec<_>>(), "the first 25 spread robots take every vertex once");
-    assert_eq!(team.warnings.len(), 5, "{:?}", team.warnings);
+    // Five robots share a spot: three are named, the other two counted in one line.
+    assert_eq!(team.warnings.len(), 4, "{:?}", team.warnings);
+    assert!(team.warnings[..3].iter().all(|w| w.starts_with("robots ")), "{:?}", team.warnings);
+    assert!(
+        team.warnings[3].starts_with("2 more robots would start on a spot another robot has"),
+        "{:?}",
+        team.warnings
+    );
     let checked = check_grid(&s, &[2, 30]).unwrap();
     assert_eq!(checked.starts.len(), 2);
-    assert!(checked.warnings.iter().all(|w| w.starts_with("team of 30: robots ")), "{:?}", checked.warnings);
+    assert!(checked.warnings.iter().all(|w| w.starts_with("team of 30: ")), "{:?}", checked.warnings);
 }
 
 #[test]
