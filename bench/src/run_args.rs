@@ -112,12 +112,11 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     pub(crate) quiet: bool,
     /// How the agents' broadcasts travel in a lockstep run with every agent on this host:
-    /// direct (each agent reads a queue per team mate) or relayed (the world republishes them
-    /// once per control tick and each agent reads one queue). The results are the same byte for
-    /// byte; relayed ticks cost a large team less CPU, but its deep relay queues cost the world
-    /// memory and every process start-up time (docs/performance.md). A realtime clock or
-    /// --hosts is always direct.
-    #[arg(long, default_value = "direct", value_parser = ["relayed", "direct"])]
+    /// relayed (the world copies each control tick's broadcasts onto one board in shared memory
+    /// that every agent reads) or direct (each agent reads a queue per team mate). The results
+    /// are the same byte for byte; relayed costs a large team less CPU and memory
+    /// (docs/performance.md). A realtime clock or --hosts is always direct.
+    #[arg(long, default_value = "relayed", value_parser = ["relayed", "direct"])]
     pub(crate) broadcasts: String,
     /// Record each trial into trials/<trial>/run.mcap (Foxglove and Lichtblick open it): off,
     /// light (everything but range scans) or full (with every robot's scans at 2 Hz).

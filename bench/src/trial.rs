@@ -281,11 +281,10 @@ pub struct ClockWatch {
 
 impl ClockWatch {
     /// The harness handles its own signals: its node leaves iceoryx2's signal latch alone.
-    /// `team` is the trial's team, as the world and agents are told (`--agents`); `relays`: the
-    /// world relays the agents' broadcasts.
-    pub fn open(run_id: u64, team: usize, relays: bool) -> Result<Self, bus::BusError> {
+    /// `team` is the trial's team, as the world and agents are told (`--agents`).
+    pub fn open(run_id: u64, team: usize) -> Result<Self, bus::BusError> {
         let node = bus::BusNode::open_with_own_signals(run_id, team, bus::wire::HARNESS)?;
-        let services = bus::services::create_run_services(node.node(), run_id, team, relays)?;
+        let services = bus::services::create_run_services(node.node(), run_id, team)?;
         let clock = node.subscriber::<bus::wire::ClockTick>()?;
         Ok(ClockWatch { _services: services, _bus: node, clock, last: SimTime::ZERO, final_seen: false })
     }
@@ -451,7 +450,7 @@ impl<'a> Trial<'a> {
         }
         // Subscribed before the world publishes: a short trial's final tick is not missed. The
         // run's services are created with it, before the world and the agents open them.
-        self.watch = ClockWatch::open(run_id, spec.agents, relays(setup)).ok();
+        self.watch = ClockWatch::open(run_id, spec.agents).ok();
         if let Some(record) = &setup.record {
             self.recording = crate::recording::start(record, run_id, spec.agents, &spec.dir);
         }

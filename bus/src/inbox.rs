@@ -13,6 +13,7 @@ use scenario::time::SimTime;
 
 use crate::hint::WakeHint;
 use crate::node::{BusCounters, BusNode};
+use crate::relay::RelayReader;
 use crate::services::{self, BusError, Channel};
 use crate::subscriber::Subscriber;
 use crate::wire::{AgentSet, Envelope, MAX_AGENTS, MAX_PARTICIPANTS, ParticipantId, Payload};
@@ -36,17 +37,16 @@ impl BusNode {
     /// [`BusNode::inbox`] reading the world's relay of `P`'s broadcasts ([`crate::relay`])
     /// instead of the shared service (and this agent's direct lane, as ever).
     pub fn relay_inbox<P: Channel>(&self) -> Result<Inbox<P>, BusError> {
-        let spec = P::RELAY.ok_or_else(|| BusError::new("relay inbox", "the type has no relay"))?;
-        self.inbox_on(self.subscriber_on(spec.name, &spec)?, AgentSet::EMPTY)
+        self.inbox_on(Broadcasts::Relayed(self.relay_reader()?), AgentSet::EMPTY)
     }
 
     fn inbox_with<P: Channel>(&self, peers: AgentSet) -> Result<Inbox<P>, BusError> {
-        self.inbox_on(self.subscriber::<P>()?, peers)
+        self.inbox_on(Broadcasts::Shared(self.subscriber::<P>()?), peers)
     }
 
-    fn inbox_on<P: Channel>(&self, broadcasts: Subscriber<P>, peers: AgentSet) -> Result<Inbox<P>, BusError> {
+    fn inbox_on<P: Channel>(&self, broadcasts: Broadcasts<P>, peers: AgentSet) -> Result<Inbox<P>, BusError> {
         let me = self.me();
-        let mut inbox = Inbox::new(broadcasts, me);
+        let mut inbox = Inbox::new(broadcasts, self.run_id(), me);
         if let Some(spec) = P::DIRECT
             && (me as usize) < MAX_AGENTS
         {
@@ -155,8 +155,10 @@ impl<P: Payload> Batch<P> {
 
 /// Receives messages addressed to one participant and releases them at their delivery time in
 /// a deterministic order (delivery time, then sender, then sequence number).
-pub struct Inbox<P: Payload> {
-    subscriber: Subscriber<P>,
+pub struct Inbox<P: Channel> {
+    broadcasts: Broadcasts<P>,
+    run_id: u64,
+    counters: BusCounters,
     /// This agent's direct lane of `P`, if the type has them.
     direct: Option<Subscriber<P>>,
     /// The broadcast lanes of `P` (empty for types without them; `None` if no peer is on it).
@@ -173,10 +175,18 @@ pub struct Inbox<P: Payload> {
     overflowed: u64,
 }
 
-impl<P: Payload> Inbox<P> {
-    fn new(subscriber: Subscriber<P>, me: ParticipantId) -> Self {
+/// Where an inbox reads broadcasts: the type's shared service, or the world's relay of it.
+enum Broadcasts<P: Channel> {
+    Shared(Subscriber<P>),
+    Relayed(RelayReader<P>),
+}
+
+impl<P: Channel> Inbox<P> {
+    fn new(broadcasts: Broadcasts<P>, run_id: u64, me: ParticipantId) -> Self {
         Inbox {
-            subscriber,
+            broadcasts,
+            run_id,
+            counters: BusCounters::default(),
             direct: None,
             lanes: Vec::new(),
             lanes_open: 0,
@@ -198,7 +208,9 @@ impl<P: Payload> Inbox<P> {
     /// Samples on a lane that is not polled stay queued for a later poll.
     pub fn poll(&mut self, hint: WakeHint) -> Result<usize, BusError> {
         let Inbox {
-            subscriber,
+            broadcasts,
+            run_id,
+            counters,
             direct,
             lanes,
             lanes_open,
@@ -209,8 +221,7 @@ impl<P: Payload> Inbox<P> {
             last_direct_seq,
             overflowed,
         } = self;
-        let run_id = subscriber.run_id;
-        let counters = &mut subscriber.counters;
+        let run_id = *run_id;
         let mut held = Holder { heap, slab, counters };
         let mut accepted = 0;
         if let Some(direct) = direct
@@ -220,7 +231,12 @@ impl<P: Payload> Inbox<P> {
         }
         // A type without direct lanes has everything on its broadcast service.
         if hint.broadcast() || direct.is_none() {
-            accepted += poll_lane(&subscriber.port, run_id, *me, last_seq, overflowed, &mut held)?;
+            accepted += match broadcasts {
+                Broadcasts::Shared(shared) => {
+                    poll_lane(&shared.port, run_id, *me, last_seq, overflowed, &mut held)?
+                }
+                Broadcasts::Relayed(relay) => poll_relay(relay, run_id, *me, last_seq, overflowed, &mut held),
+            };
         }
         let mut polled = services::broadcast_lanes_of(hint.senders()) & *lanes_open;
         while polled != 0 {
@@ -277,7 +293,7 @@ impl<P: Payload> Inbox<P> {
     }
 
     pub fn counters(&self) -> &BusCounters {
-        &self.subscriber.counters
+        &self.counters
     }
 }
 
@@ -299,28 +315,73 @@ fn poll_lane<P: Payload>(
 ) -> Result<usize, BusError> {
     let mut accepted = 0;
     while let Some(sample) = port.receive().map_err(|e| BusError::new("receive", e))? {
-        let header = &sample.payload().header;
-        if header.run_id != run_id {
-            continue;
+        if let Some(slot) = copy_if_for_me(sample.payload(), run_id, me, last_seq, overflowed, held) {
+            held.heap.push(Held::of(&held.slab.slots[slot as usize], slot));
+            accepted += 1;
         }
-        // Every subscriber of a lane sees every sample a sender publishes on it (the receiver
-        // mask is applied here), so a gap in a sender's lane numbers is a sample the full queue
-        // dropped.
-        if let Some(last) = last_seq.get_mut(header.sender as usize) {
-            if *last != 0 && header.lane_seq > *last + 1 {
-                *overflowed += header.lane_seq - *last - 1;
-            }
-            *last = header.lane_seq;
-        }
-        if !header.is_for(me) {
-            continue;
-        }
-        // The one copy out of shared memory, straight into the inbox's slab.
-        let envelope = sample.payload();
-        held.counters.received[envelope.payload.kind().index()] += 1;
-        let slot = held.slab.insert(envelope);
-        held.heap.push(Held::of(envelope, slot));
-        accepted += 1;
     }
     Ok(accepted)
+}
+
+/// Take a new generation of the world's relay board into the inbox; see [`Inbox::poll`]. A copy
+/// the world wrote over meanwhile (only an agent it stopped waiting for reads that late) is
+/// dropped and counted as overflowed.
+fn poll_relay<P: Channel>(
+    relay: &mut RelayReader<P>,
+    run_id: u64,
+    me: ParticipantId,
+    last_seq: &mut [u64],
+    overflowed: &mut u64,
+    held: &mut Holder<'_, P>,
+) -> usize {
+    let mut accepted = 0;
+    for i in 0..relay.begin() {
+        let Some(entry) = relay.entry(i) else {
+            *overflowed += 1;
+            continue;
+        };
+        let Some(slot) = copy_if_for_me(entry.envelope(), run_id, me, last_seq, overflowed, held) else {
+            continue;
+        };
+        if entry.still_whole() {
+            held.heap.push(Held::of(&held.slab.slots[slot as usize], slot));
+            accepted += 1;
+        } else {
+            let kind = held.slab.slots[slot as usize].payload.kind();
+            held.counters.received[kind.index()] -= 1;
+            held.slab.free.push(slot);
+            *overflowed += 1;
+        }
+    }
+    accepted
+}
+
+/// Copy `envelope` into the inbox's slab if it is of this run and addressed to `me`; its slot.
+/// Counts the samples a full queue dropped from the gaps in each sender's lane numbers.
+fn copy_if_for_me<P: Payload>(
+    envelope: &Envelope<P>,
+    run_id: u64,
+    me: ParticipantId,
+    last_seq: &mut [u64],
+    overflowed: &mut u64,
+    held: &mut Holder<'_, P>,
+) -> Option<u32> {
+    let header = &envelope.header;
+    if header.run_id != run_id {
+        return None;
+    }
+    // Every subscriber of a lane sees every sample a sender publishes on it (the receiver mask
+    // is applied here), so a gap in a sender's lane numbers is a sample the full queue dropped.
+    if let Some(last) = last_seq.get_mut(header.sender as usize) {
+        if *last != 0 && header.lane_seq > *last + 1 {
+            *overflowed += header.lane_seq - *last - 1;
+        }
+        *last = header.lane_seq;
+    }
+    if !header.is_for(me) {
+        return None;
+    }
+    // The one copy out of shared memory, straight into the inbox's slab.
+    held.counters.received[envelope.payload.kind().index()] += 1;
+    Some(held.slab.insert(envelope))
 }

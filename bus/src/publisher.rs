@@ -272,14 +272,6 @@ impl<P: Payload> Publisher<P> {
         Ok(())
     }
 
-    /// Publish `envelope` on the broadcast service as it is, its header (sender, sequence
-    /// numbers, times, receivers) unchanged: the world's relay ([`crate::relay`]).
-    pub(crate) fn forward(&mut self, envelope: &Envelope<P>) -> Result<(), BusError> {
-        self.lane.send(envelope.header, &envelope.payload)?;
-        self.counters.samples[envelope.payload.kind().index()] += 1;
-        Ok(())
-    }
-
     /// Loan the sample the next send to `receivers` will fill, now, on the lane that send
     /// will use (no-op if that lane is armed already). A loan is where iceoryx2 reclaims the
     /// samples every subscriber of the lane handed back since the last send (one queue per

@@ -6,8 +6,18 @@
 //! broadcast sample costs every receiver about N / 2 looks, and the team O(N^2) per control
 //! tick (docs/performance.md, "Where a large lockstep run spends its CPU"). Relayed, the agents
 //! still publish on the shared service, but only the world (and the trial recorder) read it;
-//! once per control tick, when every agent has answered, the world republishes what arrived on
-//! a relay service with itself as the one publisher, and each agent reads that one queue.
+//! once per control tick, when every agent has answered, the world copies what arrived onto a
+//! board in shared memory, and each agent reads the board.
+//!
+//! The board is one file per type and run (`/dev/shm/<run prefix><type>-relay`), written by the
+//! world alone: a header word `generation << 24 | count`, then `count` slots, each an envelope
+//! with a stamp (`2 * generation` once written, odd while being written). The world writes
+//! only after every agent answered the tick before, when none is reading, so the stamps only
+//! matter for an agent the world stopped waiting for (dropped): a slot whose stamp is not its
+//! generation's, before or after the copy, is counted lost, never handed on. A pub-sub relay
+//! would give every agent its own queue of a whole tick's samples, and iceoryx2 sizes the
+//! world's segment and every connection for all of them full: 687 MiB of /dev/shm and 30 s of
+//! start-up at 128 agents. The board is one copy for the whole team.
 //!
 //! Nothing changes for the messages: the relay copies each envelope as it is (sender, sequence
 //! numbers, receivers, delivery time), each sender's samples in their order, and everything
@@ -17,38 +27,256 @@
 //! core the same messages in the same order either way. Unicasts keep their direct lanes (one
 //! receiver, polled only when posted).
 
-use crate::node::BusNode;
-use crate::publisher::Publisher;
-use crate::services::{BusError, Channel};
-use crate::subscriber::Subscriber;
+use core::sync::atomic::{AtomicU64, Ordering};
+use std::ffi::CString;
 
-/// One type's relay: the world's subscriber on the shared service and its publisher on the
-/// relay service ([`Channel::RELAY`]).
+use crate::node::BusNode;
+use crate::services::{BusError, Channel, run_prefix_in};
+use crate::subscriber::Subscriber;
+use crate::wire::Envelope;
+
+/// Bits of the header word that hold the count (the rest is the generation).
+const COUNT_BITS: u32 = 24;
+/// The header's cache line, before the slots.
+const HEADER_BYTES: usize = 64;
+
+/// One relayed envelope and the generation it belongs to.
+#[repr(C)]
+struct Slot<P: Channel> {
+    stamp: AtomicU64,
+    envelope: Envelope<P>,
+}
+
+/// A mapping of one type's board (see the module doc).
+struct Board<P: Channel> {
+    header: *const AtomicU64,
+    slots: *mut Slot<P>,
+    capacity: usize,
+    len: usize,
+}
+
+// SAFETY: the pointers are to a MAP_SHARED mapping that lives until `drop` and belongs to no
+// thread; other processes access it concurrently anyway, under the stamp protocol.
+unsafe impl<P: Channel> Send for Board<P> {}
+
+impl<P: Channel> Board<P> {
+    /// Open (or create) the board of `P` for run `run_id` with a team of `team`.
+    fn open(run_id: u64, team: usize) -> Result<Self, BusError> {
+        let spec = P::RELAY.ok_or_else(|| BusError::new("relay", "the type has no relay"))?;
+        let capacity = spec.capacity.of(team).min((1 << COUNT_BITS) - 1);
+        let name = board_name(run_id, spec.name);
+        let what = || format!("relay board /dev/shm/{name}");
+        let len = HEADER_BYTES + capacity * core::mem::size_of::<Slot<P>>();
+        let c_name = CString::new(format!("/{name}")).map_err(|e| BusError::new(what(), e))?;
+        // SAFETY: plain syscalls on a NUL-terminated name and a descriptor opened and closed
+        // here (the mapping stays); the file is at least `len` bytes before it is mapped, so
+        // every slot is backed; all-zero bytes are a valid header and stamps (atomics).
+        unsafe {
+            let fd = libc::shm_open(c_name.as_ptr(), libc::O_CREAT | libc::O_RDWR | libc::O_CLOEXEC, 0o600);
+            if fd < 0 {
+                return Err(BusError::new(what(), std::io::Error::last_os_error()));
+            }
+            let mut stat: libc::stat = core::mem::zeroed();
+            let ok = libc::fstat(fd, &mut stat) == 0
+                && (stat.st_size as usize >= len || libc::ftruncate(fd, len as libc::off_t) == 0);
+            let map = if ok {
+                libc::mmap(
+                    core::ptr::null_mut(),
+                    len,
+                    libc::PROT_READ | libc::PROT_WRITE,
+                    libc::MAP_SHARED,
+                    fd,
+                    0,
+                )
+            } else {
+                libc::MAP_FAILED
+            };
+            let error = std::io::Error::last_os_error();
+            libc::close(fd);
+            if map == libc::MAP_FAILED {
+                return Err(BusError::new(what(), error));
+            }
+            Ok(Board { header: map.cast(), slots: map.cast::<u8>().add(HEADER_BYTES).cast(), capacity, len })
+        }
+    }
+
+    fn header(&self) -> &AtomicU64 {
+        // SAFETY: the first word of the live mapping, 8-byte aligned (page-aligned mapping).
+        unsafe { &*self.header }
+    }
+
+    fn slot(&self, i: usize) -> *mut Slot<P> {
+        assert!(i < self.capacity, "slot {i} of {}", self.capacity);
+        // SAFETY: in bounds of the mapping (asserted); Slot's alignment divides the offset.
+        unsafe { self.slots.add(i) }
+    }
+}
+
+impl<P: Channel> Drop for Board<P> {
+    fn drop(&mut self) {
+        // SAFETY: the `len`-byte mapping made in `open`, unmapped once; no reference into it
+        // outlives `self` (they borrow it).
+        unsafe { libc::munmap(self.header as *mut libc::c_void, self.len) };
+    }
+}
+
+/// The shared-memory name of `P`'s board in run `run_id` on this host.
+fn board_name(run_id: u64, relay: &str) -> String {
+    format!("{}{relay}", run_prefix_in(run_id, crate::hosts::local_host()))
+}
+
+/// One type's relay: the world's subscriber on the shared service and its board.
 pub struct Relay<P: Channel> {
     from: Subscriber<P>,
-    to: Publisher<P>,
+    to: Board<P>,
+    generation: u64,
+    dropped: u64,
 }
 
 impl BusNode {
     /// The relay of `P`'s broadcasts (the world opens it; see the module doc).
     pub fn relay<P: Channel>(&self) -> Result<Relay<P>, BusError> {
-        let spec = P::RELAY.ok_or_else(|| BusError::new("relay", "the type has no relay service"))?;
-        Ok(Relay { from: self.subscriber::<P>()?, to: self.publisher_on(spec.name, &spec)? })
+        let to = Board::open(self.run_id(), self.team())?;
+        Ok(Relay { from: self.subscriber::<P>()?, to, generation: 0, dropped: 0 })
+    }
+
+    /// The reader of the world's relay of `P` (an agent's relay inbox reads it).
+    pub(crate) fn relay_reader<P: Channel>(&self) -> Result<RelayReader<P>, BusError> {
+        Ok(RelayReader { board: Board::open(self.run_id(), self.team())?, seen: 0, reading: 0 })
     }
 }
 
 impl<P: Channel> Relay<P> {
-    /// Republish, unchanged, every sample of this run broadcast since the last call; returns
-    /// how many.
+    /// Put on the board, unchanged, every sample of this run broadcast since the last call (the
+    /// board's previous contents go); returns how many. Call it only when no agent is reading:
+    /// after every agent answered the control tick.
     pub fn forward(&mut self) -> Result<usize, BusError> {
-        let mut forwarded = 0;
+        let generation = self.generation + 1;
+        let mut count = 0;
         while let Some(sample) = self.from.port.receive().map_err(|e| BusError::new("receive", e))? {
             let envelope = sample.payload();
-            if envelope.header.run_id == self.from.run_id {
-                self.to.forward(envelope)?;
-                forwarded += 1;
+            if envelope.header.run_id != self.from.run_id {
+                continue;
             }
+            if count == self.to.capacity {
+                // Its receivers count it lost from the gap in the sender's numbers.
+                self.dropped += 1;
+                continue;
+            }
+            let slot = self.to.slot(count);
+            // SAFETY: the world is the board's only writer and `slot` is in bounds; readers
+            // take the envelope only with the stamp set after the copy (Release).
+            unsafe {
+                (*slot).stamp.store(2 * generation - 1, Ordering::Relaxed);
+                core::sync::atomic::fence(Ordering::Release);
+                envelope.copy_to(&mut (*slot).envelope);
+                (*slot).stamp.store(2 * generation, Ordering::Release);
+            }
+            count += 1;
         }
-        Ok(forwarded)
+        self.to.header().store(generation << COUNT_BITS | count as u64, Ordering::Release);
+        self.generation = generation;
+        Ok(count)
+    }
+
+    /// Samples that did not fit on the board (none in a healthy run: it holds as many as the
+    /// world's queues from every sender can).
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
+/// An agent's view of one type's board: [`RelayReader::begin`] a generation not read yet, then
+/// [`RelayReader::entry`] each of its slots.
+pub(crate) struct RelayReader<P: Channel> {
+    board: Board<P>,
+    /// The generation read last.
+    seen: u64,
+    /// The generation being read.
+    reading: u64,
+}
+
+impl<P: Channel> RelayReader<P> {
+    /// How many envelopes the board holds of a generation not read yet (0: nothing new).
+    pub(crate) fn begin(&mut self) -> usize {
+        let word = self.board.header().load(Ordering::Acquire);
+        let generation = word >> COUNT_BITS;
+        if generation == self.seen {
+            return 0;
+        }
+        self.seen = generation;
+        self.reading = generation;
+        ((word & ((1 << COUNT_BITS) - 1)) as usize).min(self.board.capacity)
+    }
+
+    /// Slot `i` of the generation begun, unless the world has begun writing another over it.
+    pub(crate) fn entry(&self, i: usize) -> Option<BoardEntry<'_, P>> {
+        // SAFETY: `slot` is in bounds of the live mapping and its stamp is an atomic.
+        let slot = unsafe { &*self.board.slot(i) };
+        (slot.stamp.load(Ordering::Acquire) == 2 * self.reading)
+            .then_some(BoardEntry { slot, stamp: 2 * self.reading })
+    }
+}
+
+/// One envelope on a board, written whole when it was taken.
+pub(crate) struct BoardEntry<'a, P: Channel> {
+    slot: &'a Slot<P>,
+    stamp: u64,
+}
+
+impl<P: Channel> BoardEntry<'_, P> {
+    pub(crate) fn envelope(&self) -> &Envelope<P> {
+        &self.slot.envelope
+    }
+
+    /// Whether the envelope is still the one stamped when the entry was taken: false only if
+    /// the world began the next generation meanwhile (this reader was too late), and then what
+    /// was copied from [`BoardEntry::envelope`] must be dropped.
+    pub(crate) fn still_whole(&self) -> bool {
+        core::sync::atomic::fence(Ordering::Acquire);
+        self.slot.stamp.load(Ordering::Relaxed) == self.stamp
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{AgentSet, Coordination, WORLD};
+    use scenario::time::SimTime;
+
+    #[test]
+    fn a_reader_late_for_its_generation_takes_nothing_the_world_wrote_over() {
+        let run = (std::process::id() as u64) << 20 | 0x7e1;
+        let world = BusNode::open_in_team(run, 2, WORLD).unwrap();
+        let mut relay = world.relay::<Coordination>().unwrap();
+        let sender = BusNode::open_in_team(run, 2, 0).unwrap();
+        let mut out = sender.publisher::<Coordination>().unwrap();
+        let reader_node = BusNode::open_in_team(run, 2, 1).unwrap();
+        let mut reader = reader_node.relay_reader::<Coordination>().unwrap();
+        let mut send = |n: u64| {
+            for tick in 0..n {
+                out.send(&Coordination::Heartbeat { tick }, AgentSet::one(1), SimTime(0), SimTime(0))
+                    .unwrap();
+            }
+        };
+        send(3);
+        assert_eq!(relay.forward().unwrap(), 3);
+        assert_eq!(reader.begin(), 3);
+        assert_eq!(reader.begin(), 0, "a generation is read once");
+        {
+            let first = reader.entry(0).expect("written whole");
+            assert!(first.still_whole());
+            // The world writes the next generation over the first two slots meanwhile.
+            send(2);
+            assert_eq!(relay.forward().unwrap(), 2);
+            assert!(!first.still_whole(), "a copy taken while the slot was written over is not whole");
+        }
+        assert!(reader.entry(1).is_none(), "a slot of the next generation is not this one's");
+        assert!(reader.entry(2).is_some(), "a slot not written over is still this generation's");
+        assert_eq!(reader.begin(), 2);
+        assert!((0..2).all(|i| reader.entry(i).is_some_and(|e| e.still_whole())));
+        drop((reader, reader_node, out, sender, relay, world));
+        let left = crate::cleanup::remove_run(run).unwrap();
+        assert!(left.is_empty(), "{left:?}");
     }
 }

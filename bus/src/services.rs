@@ -345,34 +345,30 @@ pub const IDLENESS: PubSubSpec = PubSubSpec {
     buffer_size: Limit::Fixed(128),
 };
 
-/// The world's relay of the agents' coordination broadcasts ([`crate::relay`]): world -> every
-/// agent, one queue per agent, deep enough for a whole control tick's broadcasts of the team.
-pub const COORDINATION_RELAY: PubSubSpec = PubSubSpec {
-    name: "coordination-relay",
-    publishers: Limit::Fixed(2),
-    subscribers: Limit::Participants,
-    buffer_size: relay_depth(&COORDINATION),
-};
-/// The world's relay of the agents' idleness broadcasts ([`crate::relay`]).
-pub const IDLENESS_RELAY: PubSubSpec = PubSubSpec {
-    name: "idleness-relay",
-    publishers: Limit::Fixed(2),
-    subscribers: Limit::Participants,
-    buffer_size: relay_depth(&IDLENESS),
-};
-/// Samples a relay queue of `shared`'s broadcasts holds: as many as one control tick of the
-/// whole team can bring, the depth of the world's queue from each sender on the shared service
-/// (what direct broadcasts give every receiver). Bursts need it: 96 DTAP agents overflowed a
-/// 1024-deep relay at the start of a run.
-const fn relay_depth(shared: &PubSubSpec) -> Limit {
-    Limit::PerAgent(shared.buffer_size.of(1))
+/// The world's relay board of one type's broadcasts ([`crate::relay`]).
+#[derive(Clone, Copy, Debug)]
+pub struct RelaySpec {
+    /// The board's name after the run prefix (`/dev/shm/<prefix><name>`).
+    pub name: &'static str,
+    /// Envelopes it holds per control tick.
+    pub capacity: Limit,
 }
+
+/// The relay board of the agents' coordination broadcasts: as many envelopes as one control
+/// tick of the whole team can bring, the depth of the world's queue from each sender on the
+/// shared service (what direct broadcasts give every receiver). Bursts need it: 96 DTAP agents
+/// overflowed a relay of 1024 at the start of a run.
+pub const COORDINATION_RELAY: RelaySpec =
+    RelaySpec { name: "coordination-relay", capacity: Limit::PerAgent(COORDINATION.buffer_size.of(1)) };
+/// The relay board of the agents' idleness broadcasts (see [`COORDINATION_RELAY`]).
+pub const IDLENESS_RELAY: RelaySpec =
+    RelaySpec { name: "idleness-relay", capacity: Limit::PerAgent(IDLENESS.buffer_size.of(1)) };
 
 /// Binds a payload type to its service's limits.
 pub trait Channel: Payload {
     const SPEC: PubSubSpec;
-    /// The world's relay of this type's broadcasts, if it has one ([`crate::relay`]).
-    const RELAY: Option<PubSubSpec> = None;
+    /// The world's relay board of this type's broadcasts, if it has one ([`crate::relay`]).
+    const RELAY: Option<RelaySpec> = None;
     /// Per-receiver services (`<name>/<agent>`) for single-receiver samples, if the type has them.
     const DIRECT: Option<PubSubSpec> = None;
     /// Broadcast lanes (`<name>/<lane>`, see [`COORDINATION_LANE`]) agents broadcast on instead
@@ -400,13 +396,13 @@ impl Channel for VelocityCommand {
 }
 impl Channel for Coordination {
     const SPEC: PubSubSpec = COORDINATION;
-    const RELAY: Option<PubSubSpec> = Some(COORDINATION_RELAY);
+    const RELAY: Option<RelaySpec> = Some(COORDINATION_RELAY);
     const DIRECT: Option<PubSubSpec> = Some(COORDINATION_TO);
     const LANES: Option<PubSubSpec> = Some(COORDINATION_LANE);
 }
 impl Channel for IdlenessBroadcast {
     const SPEC: PubSubSpec = IDLENESS;
-    const RELAY: Option<PubSubSpec> = Some(IDLENESS_RELAY);
+    const RELAY: Option<RelaySpec> = Some(IDLENESS_RELAY);
 }
 /// Laser scans: one service per agent, `scan/<agent>`: world -> that agent (and a monitor).
 impl Channel for LaserScan {
@@ -492,8 +488,6 @@ pub struct RunServices {
     _commands: PubSubService<VelocityCommand>,
     _coordination: PubSubService<Coordination>,
     _idleness: PubSubService<IdlenessBroadcast>,
-    /// The world's relays, for a run that relays broadcasts ([`crate::relay`]).
-    _relays: Option<(PubSubService<Coordination>, PubSubService<IdlenessBroadcast>)>,
     _per_agent: Vec<(PubSubService<Coordination>, PubSubService<LaserScan>)>,
     _wake: Vec<EventService>,
 }
@@ -505,12 +499,11 @@ pub struct RunServices {
 /// same services at once (every agent a direct lane to every other: team x team opens); on a
 /// loaded 2-core machine 128 agents then spun in those retries for minutes, starving the
 /// creators. Opening a service that exists is the cheap path. Broadcast lanes are left to the
-/// latency agents that use them; the relays are created only for a run that relays.
+/// latency agents that use them.
 pub fn create_run_services(
     node: &Node<ipc::Service>,
     run_id: u64,
     team: usize,
-    relays: bool,
 ) -> Result<RunServices, BusError> {
     let mut per_agent = Vec::with_capacity(team);
     let mut wake = Vec::with_capacity(team + 2);
@@ -530,13 +523,6 @@ pub fn create_run_services(
         _commands: open_pubsub(node, run_id, team, COMMANDS.name, &COMMANDS)?,
         _coordination: open_pubsub(node, run_id, team, COORDINATION.name, &COORDINATION)?,
         _idleness: open_pubsub(node, run_id, team, IDLENESS.name, &IDLENESS)?,
-        _relays: match relays {
-            true => Some((
-                open_pubsub(node, run_id, team, COORDINATION_RELAY.name, &COORDINATION_RELAY)?,
-                open_pubsub(node, run_id, team, IDLENESS_RELAY.name, &IDLENESS_RELAY)?,
-            )),
-            false => None,
-        },
         _per_agent: per_agent,
         _wake: wake,
     })

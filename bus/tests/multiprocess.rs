@@ -388,8 +388,7 @@ fn team_of_processes(n: u32) {
     let team: Vec<u32> = (0..n).collect();
     let mut world = World::in_team(run, n as usize);
     // As the harness does: the run's services exist before the team opens them.
-    let services =
-        bus::services::create_run_services(world.bus.node(), run, n as usize, false).expect("services");
+    let services = bus::services::create_run_services(world.bus.node(), run, n as usize).expect("services");
     let mut poses = world.bus.publisher::<RobotPoses>().expect("poses");
     let commands = world.bus.subscriber::<VelocityCommand>().expect("commands");
     let mut scans: Vec<Publisher<LaserScan>> =

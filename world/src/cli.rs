@@ -210,6 +210,10 @@ fn run_with_agents(args: &Args, scenario: &Scenario, team: usize, seed: u64) -> 
         world.monitor().visits().len(),
         outcome.dropped.len(),
         match args.relay_broadcasts {
+            true if outcome.relay_dropped > 0 => format!(
+                "{} broadcast samples relayed, {} did not fit on the relay boards",
+                outcome.relayed, outcome.relay_dropped
+            ),
             true => format!("{} broadcast samples relayed", outcome.relayed),
             false => "broadcasts direct".to_string(),
         },

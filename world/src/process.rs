@@ -82,6 +82,8 @@ pub struct RunOutcome {
     pub rejoined: Vec<(u32, u64)>,
     /// Broadcast samples the world relayed ([`RunOptions::relay`]).
     pub relayed: u64,
+    /// Broadcast samples that did not fit on a relay board (none in a healthy run).
+    pub relay_dropped: u64,
 }
 
 /// Run `scenario` with agent processes over the bus; returns the world (for its results).
@@ -187,8 +189,8 @@ impl Ports {
         })
     }
 
-    /// Republish what the agents broadcast during the control tick that just ended (every live
-    /// agent answered it), before the next one is published ([`bus::relay`]).
+    /// Put what the agents broadcast during the control tick that just ended (every live agent
+    /// answered it) on the relay boards, before the next tick is published ([`bus::relay`]).
     fn relay_broadcasts(&mut self) -> Result<u64, String> {
         let Some((coordination, idleness)) = &mut self.relays else { return Ok(0) };
         let n = coordination.forward().map_err(err("relay coordination"))?
@@ -247,7 +249,13 @@ impl<'a> Session<'a> {
             end: scenario::SimTime::ZERO + opts.duration.unwrap_or(scenario.duration),
             commands: vec![VelocityCommand::default(); opts.team],
             heard: BTreeSet::new(),
-            outcome: RunOutcome { interrupted: false, dropped: Vec::new(), rejoined: Vec::new(), relayed: 0 },
+            outcome: RunOutcome {
+                interrupted: false,
+                dropped: Vec::new(),
+                rejoined: Vec::new(),
+                relayed: 0,
+                relay_dropped: 0,
+            },
             poses: Box::<RobotPoses>::default(),
             people: Box::<PeoplePoses>::default(),
             last_liveness_check: Instant::now(),
@@ -453,6 +461,9 @@ impl<'a> Session<'a> {
         // What the last control tick sent reaches the agents before they stop (they count it
         // as in flight).
         self.outcome.relayed += p.relay_broadcasts()?;
+        if let Some((coordination, idleness)) = &p.relays {
+            self.outcome.relay_dropped = coordination.dropped() + idleness.dropped();
+        }
         p.clock_pub.send(&tick, ALL_AGENTS, now, now).map_err(err("send the final clock tick"))?;
         let mut waiting_for: BTreeSet<u32> = self.clock.live_agents().collect();
         p.presence.ring();

@@ -36,6 +36,10 @@ pub(crate) struct ScaleArgs {
     /// Output folder (default: a new folder under runs/).
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
+    /// How the agents' broadcasts travel in the full runs: relayed or direct (as `run
+    /// --broadcasts`).
+    #[arg(long, default_value = "relayed", value_parser = ["relayed", "direct"])]
+    pub(crate) broadcasts: String,
     /// No progress lines on stderr.
     #[arg(long)]
     pub(crate) quiet: bool,
@@ -67,6 +71,7 @@ fn run_args(a: &ScaleArgs, method: &str) -> Result<RunArgs, UsageError> {
             .map(|s| s.to_string())
             .collect();
     list.extend(["--trials", "1", "--jobs", "1", "--clock", "lockstep"].iter().map(|s| s.to_string()));
+    list.extend(["--broadcasts".into(), a.broadcasts.clone()]);
     if let Some(p) = &a.preset {
         list.extend(["--preset".into(), p.clone()]);
     }

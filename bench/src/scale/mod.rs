@@ -86,6 +86,7 @@ fn summary(cfg: &ScaleConfig, rows: Vec<ScaleRow>) -> ScaleSummary {
         scenario: cfg.run.scenario.name.clone(),
         method: cfg.run.methods[0].name().into(),
         clock: cfg.run.clock.to_string(),
+        broadcasts: if cfg.run.relay_broadcasts { "relayed" } else { "direct" }.into(),
         duration_seconds: cfg.run.duration.as_secs_f64(),
         max_team: bus::wire::MAX_TEAM,
         interrupted: supervise::stop_requested(),

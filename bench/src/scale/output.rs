@@ -16,12 +16,20 @@ pub struct ScaleSummary {
     pub scenario: String,
     pub method: String,
     pub clock: String,
+    /// How the full runs' broadcasts travelled: "relayed" or "direct" (`run --broadcasts`).
+    #[serde(default = "direct")]
+    pub broadcasts: String,
     pub duration_seconds: f64,
     /// The largest team the sweep accepts (`bus::wire::MAX_TEAM`).
     pub max_team: usize,
     /// Ctrl-C or SIGTERM stopped the sweep: `rows` are the team sizes that finished.
     pub interrupted: bool,
     pub rows: Vec<ScaleRow>,
+}
+
+/// What a `scale.json` written before `broadcasts` was recorded used.
+fn direct() -> String {
+    "direct".into()
 }
 
 /// One team size: the full run, the world alone, and their ratio.
@@ -63,8 +71,8 @@ fn cell<T>(m: &Measured<T>, f: impl Fn(&T) -> String) -> String {
 /// The terminal table.
 pub fn table(s: &ScaleSummary) -> String {
     let mut out = format!(
-        "scale: {} agents, {} s of sim time each, lockstep, {}\n",
-        s.method, s.duration_seconds, s.scenario
+        "scale: {} agents, {} s of sim time each, lockstep, broadcasts {}, {}\n",
+        s.method, s.duration_seconds, s.broadcasts, s.scenario
     );
     out.push_str(&format!(
         "{:>6} {:>9} {:>9} {:>7} {:>15} {:>10} {:>35} {:>13} {:>8}\n",
@@ -259,6 +267,7 @@ mod tests {
             scenario: "cumberland".into(),
             method: "saude".into(),
             clock: "lockstep".into(),
+            broadcasts: "relayed".into(),
             duration_seconds: 30.0,
             max_team: 64,
             interrupted: false,
