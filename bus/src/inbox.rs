@@ -176,6 +176,9 @@ pub struct Inbox<P: Channel> {
 }
 
 /// Where an inbox reads broadcasts: the type's shared service, or the world's relay of it.
+// One per inbox (a few per process): its size does not matter, a box would add a pointer to
+// follow on every poll.
+#[allow(clippy::large_enum_variant)]
 enum Broadcasts<P: Channel> {
     Shared(Subscriber<P>),
     Relayed(RelayReader<P>),
