@@ -338,7 +338,11 @@ fn poll_relay<P: Channel>(
     held: &mut Holder<'_, P>,
 ) -> usize {
     let mut accepted = 0;
-    for i in 0..relay.begin() {
+    let (count, skipped) = relay.begin();
+    // A skipped generation lost at least one envelope: counted, so that a reader that skipped
+    // never reports nothing lost (the gaps in its senders' numbers may count more).
+    *overflowed += u64::from(skipped);
+    for i in 0..count {
         let Some(entry) = relay.entry(i) else {
             *overflowed += 1;
             continue;

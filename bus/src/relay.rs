@@ -148,8 +148,10 @@ impl BusNode {
 
 impl<P: Channel> Relay<P> {
     /// Put on the board, unchanged, every sample of this run broadcast since the last call (the
-    /// board's previous contents go); returns how many. Call it only when no agent is reading:
-    /// after every agent answered the control tick.
+    /// board's previous contents go, unless nothing came: an empty call leaves the board as it
+    /// was, so that a generation the agents have not read yet is not lost to one that brings
+    /// nothing); returns how many. Call it only when no agent is reading: after every agent
+    /// answered the control tick.
     pub fn forward(&mut self) -> Result<usize, BusError> {
         let generation = self.generation + 1;
         let mut count = 0;
@@ -174,8 +176,10 @@ impl<P: Channel> Relay<P> {
             }
             count += 1;
         }
-        self.to.header().store(generation << COUNT_BITS | count as u64, Ordering::Release);
-        self.generation = generation;
+        if count > 0 {
+            self.to.header().store(generation << COUNT_BITS | count as u64, Ordering::Release);
+            self.generation = generation;
+        }
         Ok(count)
     }
 
@@ -197,16 +201,19 @@ pub(crate) struct RelayReader<P: Channel> {
 }
 
 impl<P: Channel> RelayReader<P> {
-    /// How many envelopes the board holds of a generation not read yet (0: nothing new).
-    pub(crate) fn begin(&mut self) -> usize {
+    /// How many envelopes the board holds of a generation not read yet (0: nothing new), and
+    /// whether a generation was skipped (written over before this reader looked: its envelopes
+    /// are lost; an agent reads every control tick, so only a late one skips).
+    pub(crate) fn begin(&mut self) -> (usize, bool) {
         let word = self.board.header().load(Ordering::Acquire);
         let generation = word >> COUNT_BITS;
         if generation == self.seen {
-            return 0;
+            return (0, false);
         }
+        let skipped = self.seen != 0 && generation != self.seen + 1;
         self.seen = generation;
         self.reading = generation;
-        ((word & ((1 << COUNT_BITS) - 1)) as usize).min(self.board.capacity)
+        (((word & ((1 << COUNT_BITS) - 1)) as usize).min(self.board.capacity), skipped)
     }
 
     /// Slot `i` of the generation begun, unless the world has begun writing another over it.
@@ -261,8 +268,8 @@ mod tests {
         };
         send(3);
         assert_eq!(relay.forward().unwrap(), 3);
-        assert_eq!(reader.begin(), 3);
-        assert_eq!(reader.begin(), 0, "a generation is read once");
+        assert_eq!(reader.begin(), (3, false));
+        assert_eq!(reader.begin(), (0, false), "a generation is read once");
         {
             let first = reader.entry(0).expect("written whole");
             assert!(first.still_whole());
@@ -273,8 +280,17 @@ mod tests {
         }
         assert!(reader.entry(1).is_none(), "a slot of the next generation is not this one's");
         assert!(reader.entry(2).is_some(), "a slot not written over is still this generation's");
-        assert_eq!(reader.begin(), 2);
+        assert_eq!(reader.begin(), (2, false));
         assert!((0..2).all(|i| reader.entry(i).is_some_and(|e| e.still_whole())));
+        // A forward with nothing to relay keeps the board: the agents have not read it yet.
+        assert_eq!(relay.forward().unwrap(), 0);
+        assert_eq!(reader.begin(), (0, false));
+        // Two generations written before the reader looks: the first one's envelopes are lost.
+        send(1);
+        relay.forward().unwrap();
+        send(1);
+        relay.forward().unwrap();
+        assert_eq!(reader.begin(), (1, true));
         drop((reader, reader_node, out, sender, relay, world));
         let left = crate::cleanup::remove_run(run).unwrap();
         assert!(left.is_empty(), "{left:?}");
