@@ -329,6 +329,17 @@ impl Endpoints {
         Ok(())
     }
 
+    /// Relayed, take the relay boards' new generations into the inboxes without handing anything
+    /// on (a tick with no pose yet): a board keeps only the last control tick's broadcasts,
+    /// where a queue per team mate would have kept them until this agent first drained.
+    fn hold_relayed(&mut self) -> Result<(), AgentError> {
+        if self.relayed {
+            self.coord_in.poll(WakeHint::BROADCAST)?;
+            self.idle_in.poll(WakeHint::EVERYTHING)?;
+        }
+        Ok(())
+    }
+
     /// What was sent to this agent but is not yet due (counted per kind), so that sent -
     /// dropped + duplicated = received + in flight holds over a run, message by message.
     fn in_flight(&mut self) -> KindTally {
@@ -530,6 +541,8 @@ impl<'a> Shell<'a> {
             if let Some(pose) = self.latest_pose {
                 self.control_tick(ep, pose)?;
                 acted = true;
+            } else {
+                ep.hold_relayed()?;
             }
         }
         ep.answer(tick.tick, self.now)?;
