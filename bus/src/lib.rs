@@ -133,6 +133,7 @@ pub mod publisher;
 pub mod raw;
 pub mod relay;
 pub mod services;
+mod shm;
 mod shutdown;
 pub mod subscriber;
 pub mod waiter;

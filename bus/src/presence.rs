@@ -47,6 +47,7 @@ use crate::agent_set::AGENT_SET_WORDS;
 use crate::hint::WakeHint;
 use crate::node::BusNode;
 use crate::services::{BusError, run_prefix_in};
+use crate::shm::Mapping;
 use crate::wire::{AgentSet, MAX_PARTICIPANTS, ParticipantId};
 
 /// One participant's entry, alone on its cache line (senders write other entries).
@@ -90,6 +91,8 @@ impl BusNode {
 /// A mapping of a run's presence table.
 pub struct Presence {
     entries: *const Entry,
+    /// Keeps `entries` mapped.
+    _map: Mapping,
 }
 
 // SAFETY: the pointer is to a MAP_SHARED mapping that lives until `drop` and belongs to no
@@ -103,38 +106,8 @@ impl Presence {
     /// Open (or create) run `run_id`'s table.
     pub fn open(run_id: u64) -> Result<Presence, BusError> {
         let name = presence_name(run_id, crate::hosts::local_host());
-        let what = || format!("presence table /dev/shm/{name}");
-        let c_name = CString::new(format!("/{name}")).map_err(|e| BusError::new(what(), e))?;
-        // SAFETY: plain syscalls on a NUL-terminated name and a descriptor we opened and close
-        // here (the mapping stays); the mapping is used only if mmap succeeded, and `fstat`
-        // writes one `stat` into a zeroed one (all-zero is a valid `stat`).
-        unsafe {
-            let fd = libc::shm_open(c_name.as_ptr(), libc::O_CREAT | libc::O_RDWR | libc::O_CLOEXEC, 0o600);
-            if fd < 0 {
-                return Err(BusError::new(what(), std::io::Error::last_os_error()));
-            }
-            let mut stat: libc::stat = core::mem::zeroed();
-            let ok = libc::fstat(fd, &mut stat) == 0
-                && (stat.st_size as usize >= SIZE || libc::ftruncate(fd, SIZE as libc::off_t) == 0);
-            let map = if ok {
-                libc::mmap(
-                    core::ptr::null_mut(),
-                    SIZE,
-                    libc::PROT_READ | libc::PROT_WRITE,
-                    libc::MAP_SHARED,
-                    fd,
-                    0,
-                )
-            } else {
-                libc::MAP_FAILED
-            };
-            let error = std::io::Error::last_os_error();
-            libc::close(fd);
-            if map == libc::MAP_FAILED {
-                return Err(BusError::new(what(), error));
-            }
-            Ok(Presence { entries: map.cast() })
-        }
+        let map = Mapping::open(&name, SIZE, &format!("presence table /dev/shm/{name}"))?;
+        Ok(Presence { entries: map.base().cast(), _map: map })
     }
 
     fn entry(&self, who: ParticipantId) -> &Entry {
@@ -282,14 +255,6 @@ impl Presence {
     /// `me` stops taking part (senders notify it again), e.g. before it exits.
     pub fn leave(&self, me: ParticipantId) {
         self.entry(me).awake.store(0, Ordering::SeqCst);
-    }
-}
-
-impl Drop for Presence {
-    fn drop(&mut self) {
-        // SAFETY: `entries` is the SIZE-byte mapping made in `open`, unmapped once here, and no
-        // `&Entry` outlives `self` (`entry` borrows it).
-        unsafe { libc::munmap(self.entries as *mut libc::c_void, SIZE) };
     }
 }
 

@@ -27,13 +27,12 @@
 //! core the same messages in the same order either way. Unicasts keep their direct lanes (one
 //! receiver, polled only when posted).
 
-use core::sync::atomic::{AtomicU64, Ordering};
-use std::ffi::CString;
-
 use crate::node::BusNode;
 use crate::services::{BusError, Channel, run_prefix_in};
+use crate::shm::Mapping;
 use crate::subscriber::Subscriber;
 use crate::wire::Envelope;
+use core::sync::atomic::{AtomicU64, Ordering};
 
 /// Bits of the header word that hold the count (the rest is the generation).
 const COUNT_BITS: u32 = 24;
@@ -52,11 +51,12 @@ struct Board<P: Channel> {
     header: *const AtomicU64,
     slots: *mut Slot<P>,
     capacity: usize,
-    len: usize,
+    /// Keeps `header` and `slots` mapped.
+    _map: Mapping,
 }
 
-// SAFETY: the pointers are to a MAP_SHARED mapping that lives until `drop` and belongs to no
-// thread; other processes access it concurrently anyway, under the stamp protocol.
+// SAFETY: the pointers are into `_map`, a MAP_SHARED mapping that lives as long as the board
+// and belongs to no thread; other processes access it concurrently anyway, under the stamps.
 unsafe impl<P: Channel> Send for Board<P> {}
 
 impl<P: Channel> Board<P> {
@@ -65,39 +65,16 @@ impl<P: Channel> Board<P> {
         let spec = P::RELAY.ok_or_else(|| BusError::new("relay", "the type has no relay"))?;
         let capacity = spec.capacity.of(team).min((1 << COUNT_BITS) - 1);
         let name = board_name(run_id, spec.name);
-        let what = || format!("relay board /dev/shm/{name}");
+        assert!(
+            HEADER_BYTES.is_multiple_of(core::mem::align_of::<Slot<P>>()),
+            "slots aligned after the header"
+        );
         let len = HEADER_BYTES + capacity * core::mem::size_of::<Slot<P>>();
-        let c_name = CString::new(format!("/{name}")).map_err(|e| BusError::new(what(), e))?;
-        // SAFETY: plain syscalls on a NUL-terminated name and a descriptor opened and closed
-        // here (the mapping stays); the file is at least `len` bytes before it is mapped, so
-        // every slot is backed; all-zero bytes are a valid header and stamps (atomics).
-        unsafe {
-            let fd = libc::shm_open(c_name.as_ptr(), libc::O_CREAT | libc::O_RDWR | libc::O_CLOEXEC, 0o600);
-            if fd < 0 {
-                return Err(BusError::new(what(), std::io::Error::last_os_error()));
-            }
-            let mut stat: libc::stat = core::mem::zeroed();
-            let ok = libc::fstat(fd, &mut stat) == 0
-                && (stat.st_size as usize >= len || libc::ftruncate(fd, len as libc::off_t) == 0);
-            let map = if ok {
-                libc::mmap(
-                    core::ptr::null_mut(),
-                    len,
-                    libc::PROT_READ | libc::PROT_WRITE,
-                    libc::MAP_SHARED,
-                    fd,
-                    0,
-                )
-            } else {
-                libc::MAP_FAILED
-            };
-            let error = std::io::Error::last_os_error();
-            libc::close(fd);
-            if map == libc::MAP_FAILED {
-                return Err(BusError::new(what(), error));
-            }
-            Ok(Board { header: map.cast(), slots: map.cast::<u8>().add(HEADER_BYTES).cast(), capacity, len })
-        }
+        let map = Mapping::open(&name, len, &format!("relay board /dev/shm/{name}"))?;
+        // SAFETY: the slots start HEADER_BYTES into the page-aligned mapping of `len` bytes, a
+        // multiple of their alignment; all-zero bytes are a valid header and stamps (atomics).
+        let slots = unsafe { map.base().add(HEADER_BYTES).cast() };
+        Ok(Board { header: map.base().cast(), slots, capacity, _map: map })
     }
 
     fn header(&self) -> &AtomicU64 {
@@ -109,14 +86,6 @@ impl<P: Channel> Board<P> {
         assert!(i < self.capacity, "slot {i} of {}", self.capacity);
         // SAFETY: in bounds of the mapping (asserted); Slot's alignment divides the offset.
         unsafe { self.slots.add(i) }
-    }
-}
-
-impl<P: Channel> Drop for Board<P> {
-    fn drop(&mut self) {
-        // SAFETY: the `len`-byte mapping made in `open`, unmapped once; no reference into it
-        // outlives `self` (they borrow it).
-        unsafe { libc::munmap(self.header as *mut libc::c_void, self.len) };
     }
 }
 
