@@ -148,3 +148,35 @@ fn bad_options_exit_2_naming_the_option_and_leave_nothing() {
         assert!(!out.exists(), "{args:?} left {}", out.display());
     }
 }
+
+#[test]
+fn a_repeated_sweep_keeps_every_measurement_and_shows_the_one_with_the_median_ratio() {
+    let base = scratch("scale-repeat");
+    let out = base.join("out");
+    let args =
+        ["scale", "--agents", "6", "--duration", "10s", "--repeat", "3", "--seed", "5", "--quiet", "--out"];
+    let o = run_patrolbench(&[&args[..], &[out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ratio range"), "{}", describe(&o));
+    let s = read_json(&out.join("scale.json"));
+    assert_eq!(s["repeat"], 3);
+    let row = &s["rows"][0];
+    let repeats = row["repeats"].as_array().unwrap();
+    assert_eq!(repeats.len(), 3);
+    let mut ratios = Vec::new();
+    for (k, p) in repeats.iter().enumerate() {
+        assert_eq!(p["full"]["dir"], format!("full-6r-{}", k + 1));
+        assert_eq!(p["world_alone"]["dir"], format!("world-6r-{}", k + 1));
+        assert_eq!((&p["full"]["status"], &p["world_alone"]["status"]), (&"ok".into(), &"ok".into()), "{p}");
+        assert!(out.join(format!("full-6r-{}/visits.csv", k + 1)).is_file());
+        ratios.push((num(p, "overhead_ratio"), p["full"]["dir"].clone()));
+    }
+    ratios.sort_by(|a, b| a.0.total_cmp(&b.0));
+    assert_eq!(num(row, "overhead_ratio"), ratios[1].0, "the median of three");
+    assert_eq!(row["full"]["dir"], ratios[1].1, "the row's figures are that measurement's");
+
+    let o = run_patrolbench(&["scale", "--repeat", "0", "--out", base.join("zero").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--repeat"), "{}", describe(&o));
+    assert!(!base.join("zero").exists());
+}

@@ -36,6 +36,10 @@ pub(crate) struct ScaleArgs {
     /// Output folder (default: a new folder under runs/).
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
+    /// Measure each team size this many times, each time the world alone then the full run;
+    /// each row shows the measurement with the median ratio (this machine's speed drifts).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=20))]
+    pub(crate) repeat: u16,
     /// How the agents' broadcasts travel in the full runs: relayed or direct (as `run
     /// --broadcasts`).
     #[arg(long, default_value = "relayed", value_parser = ["relayed", "direct"])]
@@ -49,6 +53,8 @@ pub(crate) struct ScaleArgs {
 /// narrows it to one), the preset to write, the scenario check's warnings.
 pub(crate) struct ScaleConfig {
     pub(crate) run: RunConfig,
+    /// Measurements per team size.
+    pub(crate) repeat: usize,
     /// No progress lines.
     pub(crate) quiet: bool,
     pub(crate) preset: Option<&'static Preset>,
@@ -120,7 +126,14 @@ pub(crate) fn resolve(
             "{file}: fault rules ([faults], or [experiment] loss, latency, ...): scale measures undisturbed runs; use a scenario without them"
         )));
     }
-    Ok(ScaleConfig { run, quiet: a.quiet, preset: r.preset, copies: r.copies, warnings: r.warnings })
+    Ok(ScaleConfig {
+        run,
+        repeat: usize::from(a.repeat),
+        quiet: a.quiet,
+        preset: r.preset,
+        copies: r.copies,
+        warnings: r.warnings,
+    })
 }
 
 /// Resolve against this process's environment and create the output folder (with the preset's
@@ -144,12 +157,15 @@ pub(crate) fn resolve_scale(a: &ScaleArgs) -> Result<ScaleConfig, UsageError> {
 }
 
 /// Where a team size's full run and its world-alone run write.
-pub(crate) fn run_dir(base: &Path, agents: usize) -> PathBuf {
-    base.join(format!("full-{agents}r"))
+/// The full run's folder of a team size (and measurement `repeat`, counted from 1, of a
+/// repeated sweep).
+pub(crate) fn run_dir(base: &Path, agents: usize, repeat: Option<usize>) -> PathBuf {
+    base.join(format!("full-{agents}r{}", repeat.map_or_else(String::new, |k| format!("-{k}"))))
 }
 
-pub(crate) fn world_dir(base: &Path, agents: usize) -> PathBuf {
-    base.join(format!("world-{agents}r"))
+/// The world alone's folder, named as [`run_dir`].
+pub(crate) fn world_dir(base: &Path, agents: usize, repeat: Option<usize>) -> PathBuf {
+    base.join(format!("world-{agents}r{}", repeat.map_or_else(String::new, |k| format!("-{k}"))))
 }
 
 #[cfg(test)]

@@ -2,8 +2,9 @@
 //! costs. For each team size, one after the other so both see the same machine load: the world
 //! alone with the built-in scripted robots (`patrolbench world --scripted`, same scenario, seed
 //! and duration), then the full lockstep run (the world and one agent process per robot, one
-//! trial as `run` runs it). Writes `scale.json` and `scale.svg` into the output folder and
-//! prints a table; every measurement's own files stay in `world-<N>r/` and `full-<N>r/`.
+//! trial as `run` runs it), `--repeat` times. Writes `scale.json` and `scale.svg` into the
+//! output folder and prints a table; every measurement's own files stay in `world-<N>r/` and
+//! `full-<N>r/` (`world-<N>r-<k>/`, `full-<N>r-<k>/` for measurement k of a repeated sweep).
 //!
 //! Exit codes as `run`'s: 0, 2 (bad input), 3 (a measurement failed: it shows no figures),
 //! 130 (interrupted: what finished is written), 1 (the harness itself failed).
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 pub(crate) use args::ScaleArgs;
 use args::{ScaleConfig, resolve_scale, run_dir, world_dir};
 use measure::{FullFigures, Measured, WorldFigures};
-use output::{ScaleRow, ScaleSummary};
+use output::{ScalePair, ScaleRow, ScaleSummary};
 
 use crate::exit_code;
 use crate::plan::TrialSpec;
@@ -58,9 +59,12 @@ pub(crate) fn command(a: &ScaleArgs) -> ExitCode {
     let summary = summary(&cfg, rows);
     print!("{}", output::table(&summary));
     for r in &summary.rows {
-        for (what, why) in [("full run", &r.full.failure), ("world alone", &r.world_alone.failure)] {
-            if let Some(why) = why {
-                println!("FAILED: {} agents, {what}: {why}", r.agents);
+        for (k, p) in r.repeats.iter().enumerate() {
+            let which = if r.repeats.len() > 1 { format!(" (measurement {})", k + 1) } else { String::new() };
+            for (what, why) in [("full run", &p.full.failure), ("world alone", &p.world_alone.failure)] {
+                if let Some(why) = why {
+                    println!("FAILED: {} agents{which}, {what}: {why}", r.agents);
+                }
             }
         }
     }
@@ -80,12 +84,13 @@ pub(crate) fn command(a: &ScaleArgs) -> ExitCode {
 
 fn summary(cfg: &ScaleConfig, rows: Vec<ScaleRow>) -> ScaleSummary {
     ScaleSummary {
-        schema_version: 1,
+        schema_version: 2,
         patrolbench_version: env!("CARGO_PKG_VERSION").into(),
         created_by: cfg.run.created_by.clone(),
         scenario: cfg.run.scenario.name.clone(),
         method: cfg.run.methods[0].name().into(),
         clock: cfg.run.clock.to_string(),
+        repeat: cfg.repeat,
         broadcasts: if cfg.run.relay_broadcasts { "relayed" } else { "direct" }.into(),
         duration_seconds: cfg.run.duration.as_secs_f64(),
         max_team: bus::wire::MAX_TEAM,
@@ -101,27 +106,33 @@ fn write(base: &Path, s: &ScaleSummary) -> Result<(), String> {
     std::fs::write(base.join("scale.svg"), svg).map_err(|e| e.to_string())
 }
 
-/// Both measurements of one team size; None when the sweep was interrupted meanwhile.
+/// Every measurement of one team size (`--repeat` pairs of the world alone and the full run);
+/// None when the sweep was interrupted meanwhile.
 fn measure_team(cfg: &ScaleConfig, n: usize) -> Result<Option<ScaleRow>, String> {
     let base = &cfg.run.out;
     let seed = crate::plan::trial_seed(cfg.run.seed, n, 1);
-    let dir = world_dir(base, n);
-    if !cfg.quiet {
-        eprintln!("patrolbench scale: {n} agents: the world alone, scripted robots -> {}", dir.display());
+    let mut pairs = Vec::with_capacity(cfg.repeat);
+    for k in 1..=cfg.repeat {
+        let repeat = (cfg.repeat > 1).then_some(k);
+        let dir = world_dir(base, n, repeat);
+        if !cfg.quiet {
+            eprintln!("patrolbench scale: {n} agents: the world alone, scripted robots -> {}", dir.display());
+        }
+        let world = world_alone(&cfg.run, n, seed, &dir)?;
+        if supervise::stop_requested() {
+            return Ok(None);
+        }
+        let dir = run_dir(base, n, repeat);
+        if !cfg.quiet {
+            eprintln!("patrolbench scale: {n} agents: the full run -> {}", dir.display());
+        }
+        let full = full_run(&cfg.run, n, seed, &dir)?;
+        if supervise::stop_requested() {
+            return Ok(None);
+        }
+        pairs.push(ScalePair::new(full, world));
     }
-    let world = world_alone(&cfg.run, n, seed, &dir)?;
-    if supervise::stop_requested() {
-        return Ok(None);
-    }
-    let dir = run_dir(base, n);
-    if !cfg.quiet {
-        eprintln!("patrolbench scale: {n} agents: the full run -> {}", dir.display());
-    }
-    let full = full_run(&cfg.run, n, seed, &dir)?;
-    if supervise::stop_requested() {
-        return Ok(None);
-    }
-    Ok(Some(ScaleRow::new(n, seed, full, world)))
+    Ok(Some(ScaleRow::new(n, seed, pairs)))
 }
 
 /// Figures only for an ok measurement; an ok one whose files cannot be read has failed.

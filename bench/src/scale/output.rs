@@ -16,6 +16,9 @@ pub struct ScaleSummary {
     pub scenario: String,
     pub method: String,
     pub clock: String,
+    /// Measurements per team size (`--repeat`).
+    #[serde(default = "one")]
+    pub repeat: usize,
     /// How the full runs' broadcasts travelled: "relayed" or "direct" (`run --broadcasts`).
     #[serde(default = "direct")]
     pub broadcasts: String,
@@ -27,37 +30,91 @@ pub struct ScaleSummary {
     pub rows: Vec<ScaleRow>,
 }
 
+/// A `scale.json` written before `repeat` was recorded measured once.
+fn one() -> usize {
+    1
+}
+
 /// What a `scale.json` written before `broadcasts` was recorded used.
 fn direct() -> String {
     "direct".into()
 }
 
-/// One team size: the full run, the world alone, and their ratio.
+/// One team size: the full run, the world alone, and their ratio, of the repeat with the median
+/// ratio; every repeat in `repeats`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ScaleRow {
     pub agents: usize,
-    /// The trial's seed (as `run` derives it), used by both measurements.
+    /// The trial's seed (as `run` derives it), used by every measurement of the row.
     pub seed: u64,
     pub full: Measured<FullFigures>,
     pub world_alone: Measured<WorldFigures>,
     /// The full run's real-time factor over the world alone's: what the agent processes and
     /// the lockstep cost (1 = none). Null unless both ended ok.
     pub overhead_ratio: Option<f64>,
+    /// Every pair measured (`scale --repeat`), in the order run.
+    #[serde(default)]
+    pub repeats: Vec<ScalePair>,
 }
 
-impl ScaleRow {
-    pub fn new(agents: usize, seed: u64, full: Measured<FullFigures>, world: Measured<WorldFigures>) -> Self {
-        let overhead_ratio = match (full.ok(), world.ok()) {
+/// One measurement of a team size: the world alone, then right after it the full run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ScalePair {
+    pub full: Measured<FullFigures>,
+    pub world_alone: Measured<WorldFigures>,
+    /// As [`ScaleRow::overhead_ratio`].
+    pub overhead_ratio: Option<f64>,
+}
+
+impl ScalePair {
+    pub fn new(full: Measured<FullFigures>, world_alone: Measured<WorldFigures>) -> Self {
+        let overhead_ratio = match (full.ok(), world_alone.ok()) {
             (Some(f), Some(w)) => Some(f.world.realtime_factor / w.realtime_factor.max(1e-9)),
             _ => None,
         };
-        ScaleRow { agents, seed, full, world_alone: world, overhead_ratio }
+        ScalePair { full, world_alone, overhead_ratio }
     }
 
-    /// Whether either measurement failed (the sweep exits 3).
-    pub fn failed(&self) -> bool {
+    fn failed(&self) -> bool {
         use crate::status::TrialStatus::Failed;
         self.full.status == Failed || self.world_alone.status == Failed
+    }
+}
+
+impl ScaleRow {
+    /// The row of `repeats` (at least one): its figures are the repeat's with the median ratio
+    /// (the lower middle one of an even count) among those that ended ok, or the first
+    /// repeat's when none did. Each pair's ratio compares two runs under the same load, so
+    /// the median pair is the one least moved by the machine's drift between pairs.
+    pub fn new(agents: usize, seed: u64, repeats: Vec<ScalePair>) -> Self {
+        let mut ok: Vec<(f64, usize)> =
+            repeats.iter().enumerate().filter_map(|(i, p)| p.overhead_ratio.map(|r| (r, i))).collect();
+        ok.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let pick = ok.get(ok.len().saturating_sub(1) / 2).map_or(0, |&(_, i)| i);
+        let median = repeats[pick].clone();
+        ScaleRow {
+            agents,
+            seed,
+            full: median.full,
+            world_alone: median.world_alone,
+            overhead_ratio: median.overhead_ratio,
+            repeats,
+        }
+    }
+
+    /// Whether any measurement failed (the sweep exits 3).
+    pub fn failed(&self) -> bool {
+        use crate::status::TrialStatus::Failed;
+        self.full.status == Failed
+            || self.world_alone.status == Failed
+            || self.repeats.iter().any(ScalePair::failed)
+    }
+
+    /// The smallest and largest ratio over the repeats that ended ok.
+    pub fn ratio_range(&self) -> Option<(f64, f64)> {
+        let mut ratios = self.repeats.iter().filter_map(|p| p.overhead_ratio);
+        let first = ratios.next()?;
+        Some(ratios.fold((first, first), |(lo, hi), r| (lo.min(r), hi.max(r))))
     }
 }
 
@@ -75,7 +132,7 @@ pub fn table(s: &ScaleSummary) -> String {
         s.method, s.duration_seconds, s.broadcasts, s.scenario
     );
     out.push_str(&format!(
-        "{:>6} {:>9} {:>9} {:>7} {:>15} {:>10} {:>35} {:>13} {:>8}\n",
+        "{:>6} {:>9} {:>9} {:>7} {:>15} {:>10} {:>35} {:>13} {:>8}{}\n",
         "agents",
         "full RTF",
         "world RTF",
@@ -84,7 +141,8 @@ pub fn table(s: &ScaleSummary) -> String {
         "agent CPU",
         "world ms/ctrl tick: cpu (p/s/pub/w)",
         "alone ms cpu",
-        "visited"
+        "visited",
+        if s.repeat > 1 { format!(" {:>12}", "ratio range") } else { String::new() }
     ));
     for r in &s.rows {
         let ratio = r.overhead_ratio.map_or_else(|| "-".into(), |x| format!("{x:.2}"));
@@ -92,8 +150,13 @@ pub fn table(s: &ScaleSummary) -> String {
             let t = &f.world.world_per_control_tick_ms;
             format!("{:.2} ({:.2}/{:.2}/{:.2}/{:.2})", t.cpu, t.physics, t.sensors, t.publishing, t.waiting)
         };
+        let range = match (s.repeat > 1, r.ratio_range()) {
+            (false, _) => String::new(),
+            (true, Some((lo, hi))) => format!(" {:>12}", format!("{lo:.2}-{hi:.2}")),
+            (true, None) => format!(" {:>12}", "-"),
+        };
         out.push_str(&format!(
-            "{:>6} {:>9} {:>9} {:>7} {:>15} {:>10} {:>35} {:>13} {:>8}\n",
+            "{:>6} {:>9} {:>9} {:>7} {:>15} {:>10} {:>35} {:>13} {:>8}{range}\n",
             r.agents,
             cell(&r.full, |f| format!("{:.1}x", f.world.realtime_factor)),
             cell(&r.world_alone, |w| format!("{:.1}x", w.realtime_factor)),
@@ -110,6 +173,12 @@ pub fn table(s: &ScaleSummary) -> String {
          over agents; agent CPU: mean user+sys per agent process;\nworld ms per control tick: CPU of \
          its loop, then wall time in physics / sensors / publishing / waiting for agents\n",
     );
+    if s.repeat > 1 {
+        out.push_str(&format!(
+            "each row: of {} measurements, the one with the median ratio; ratio range: all that ended ok\n",
+            s.repeat
+        ));
+    }
     out
 }
 
@@ -267,6 +336,7 @@ mod tests {
             scenario: "cumberland".into(),
             method: "saude".into(),
             clock: "lockstep".into(),
+            repeat: 1,
             broadcasts: "relayed".into(),
             duration_seconds: 30.0,
             max_team: 64,
@@ -279,11 +349,12 @@ mod tests {
     fn the_ratio_is_full_over_world_alone_and_a_failure_shows_no_number() {
         let alone =
             |status| Measured { status, failure: None, dir: "world-6r".into(), figures: Some(world(80.0)) };
-        let good = ScaleRow::new(6, 1, full(TrialStatus::Ok, 20.0), alone(TrialStatus::Ok));
+        let pair = |full, alone| vec![ScalePair::new(full, alone)];
+        let good = ScaleRow::new(6, 1, pair(full(TrialStatus::Ok, 20.0), alone(TrialStatus::Ok)));
         assert_eq!(good.overhead_ratio, Some(0.25));
         assert!(!good.failed());
         // figures present but the status is not ok: never shown (and the ratio is null)
-        let bad = ScaleRow::new(12, 2, full(TrialStatus::Failed, 123.4), alone(TrialStatus::Ok));
+        let bad = ScaleRow::new(12, 2, pair(full(TrialStatus::Failed, 123.4), alone(TrialStatus::Ok)));
         assert_eq!(bad.overhead_ratio, None);
         assert!(bad.failed());
         let s = summary(vec![good, bad]);
@@ -293,5 +364,26 @@ mod tests {
         assert!(text.contains("20.0x") && text.contains("80.0x") && text.contains("0.25"), "{text}");
         let svg = figure(&s).unwrap();
         assert!(svg.contains("<svg") && svg.contains("world alone"));
+    }
+
+    #[test]
+    fn a_row_of_repeats_shows_the_pair_with_the_median_ratio_and_fails_if_any_failed() {
+        let alone =
+            Measured { status: TrialStatus::Ok, failure: None, dir: "w".into(), figures: Some(world(100.0)) };
+        let pairs = |rtfs: &[f64]| -> Vec<ScalePair> {
+            rtfs.iter().map(|&r| ScalePair::new(full(TrialStatus::Ok, r), alone.clone())).collect()
+        };
+        let odd = ScaleRow::new(6, 1, pairs(&[40.0, 20.0, 30.0]));
+        assert_eq!((odd.overhead_ratio, odd.ratio_range()), (Some(0.3), Some((0.2, 0.4))));
+        let even = ScaleRow::new(6, 1, pairs(&[40.0, 20.0, 30.0, 10.0]));
+        assert_eq!(even.overhead_ratio, Some(0.2), "the lower middle one");
+        let mut mixed = pairs(&[40.0, 30.0]);
+        mixed.insert(0, ScalePair::new(full(TrialStatus::Failed, 99.0), alone.clone()));
+        let row = ScaleRow::new(6, 1, mixed);
+        assert_eq!(row.overhead_ratio, Some(0.3), "the median of the repeats that ended ok");
+        assert!(row.failed(), "a failed repeat fails the sweep");
+        let mut s = summary(vec![odd]);
+        s.repeat = 3;
+        assert!(table(&s).contains("0.20-0.40"), "{}", table(&s));
     }
 }
