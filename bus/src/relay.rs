@@ -111,7 +111,7 @@ impl BusNode {
 
     /// The reader of the world's relay of `P` (an agent's relay inbox reads it).
     pub(crate) fn relay_reader<P: Channel>(&self) -> Result<RelayReader<P>, BusError> {
-        Ok(RelayReader { board: Board::open(self.run_id(), self.team())?, seen: 0, reading: 0 })
+        Ok(RelayReader { board: Board::open(self.run_id(), self.team())?, seen: 0 })
     }
 }
 
@@ -163,10 +163,8 @@ impl<P: Channel> Relay<P> {
 /// [`RelayReader::entry`] each of its slots.
 pub(crate) struct RelayReader<P: Channel> {
     board: Board<P>,
-    /// The generation read last.
+    /// The generation read last (or being read).
     seen: u64,
-    /// The generation being read.
-    reading: u64,
 }
 
 impl<P: Channel> RelayReader<P> {
@@ -181,7 +179,6 @@ impl<P: Channel> RelayReader<P> {
         }
         let skipped = self.seen != 0 && generation != self.seen + 1;
         self.seen = generation;
-        self.reading = generation;
         (((word & ((1 << COUNT_BITS) - 1)) as usize).min(self.board.capacity), skipped)
     }
 
@@ -189,8 +186,8 @@ impl<P: Channel> RelayReader<P> {
     pub(crate) fn entry(&self, i: usize) -> Option<BoardEntry<'_, P>> {
         // SAFETY: `slot` is in bounds of the live mapping and its stamp is an atomic.
         let slot = unsafe { &*self.board.slot(i) };
-        (slot.stamp.load(Ordering::Acquire) == 2 * self.reading)
-            .then_some(BoardEntry { slot, stamp: 2 * self.reading })
+        (slot.stamp.load(Ordering::Acquire) == 2 * self.seen)
+            .then_some(BoardEntry { slot, stamp: 2 * self.seen })
     }
 }
 

@@ -112,20 +112,21 @@ fn measure_team(cfg: &ScaleConfig, n: usize) -> Result<Option<ScaleRow>, String>
     let base = &cfg.run.out;
     let seed = crate::plan::trial_seed(cfg.run.seed, n, 1);
     let mut pairs = Vec::with_capacity(cfg.repeat);
+    let starting = |what: &str, dir: &Path| {
+        if !cfg.quiet {
+            eprintln!("patrolbench scale: {n} agents: {what} -> {}", dir.display());
+        }
+    };
     for k in 1..=cfg.repeat {
         let repeat = (cfg.repeat > 1).then_some(k);
         let dir = world_dir(base, n, repeat);
-        if !cfg.quiet {
-            eprintln!("patrolbench scale: {n} agents: the world alone, scripted robots -> {}", dir.display());
-        }
+        starting("the world alone, scripted robots", &dir);
         let world = world_alone(&cfg.run, n, seed, &dir)?;
         if supervise::stop_requested() {
             return Ok(None);
         }
         let dir = run_dir(base, n, repeat);
-        if !cfg.quiet {
-            eprintln!("patrolbench scale: {n} agents: the full run -> {}", dir.display());
-        }
+        starting("the full run", &dir);
         let full = full_run(&cfg.run, n, seed, &dir)?;
         if supervise::stop_requested() {
             return Ok(None);
