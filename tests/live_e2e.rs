@@ -137,7 +137,9 @@ fn nanos(t: &foxglove::messages::Timestamp) -> u64 {
 #[test]
 fn a_live_run_serves_robot_poses_that_advance_in_sim_time() {
     let out = scratch("live").join("run");
-    let run = Run::default_scenario().methods("saude").agents(2).duration("20s").args([
+    // 40 s of sim time at realtime:4 is 10 s of wall time: a client that a loaded machine
+    // connects seconds late still hears most of it.
+    let run = Run::default_scenario().methods("saude").agents(2).duration("40s").args([
         "--clock",
         "realtime:4",
         "--live",
@@ -164,7 +166,7 @@ fn a_live_run_serves_robot_poses_that_advance_in_sim_time() {
     assert_eq!(heard.advertised.get("/tf").map(String::as_str), Some("foxglove.FrameTransforms"));
     assert_eq!(heard.advertised.get("/map").map(String::as_str), Some("foxglove.Grid"));
     assert!(heard.maps >= 1, "the map, logged once at the start, reaches a client that subscribed after");
-    // 20 s of sim time at 10 control ticks a second, 5 s of wall time: the client hears most.
+    // 40 s of sim time at 10 control ticks a second: the client hears at least an eighth.
     assert!(heard.tf.len() >= 50, "{} pose messages", heard.tf.len());
     let mut moved = false;
     for pair in heard.tf.windows(2) {
